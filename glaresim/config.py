@@ -1,0 +1,140 @@
+"""Configs whose defaults are the paper's Tables II and III and the public D435 figures.
+
+All configs are frozen dataclasses; each field's docstring-comment says its unit and source. Presets are
+data: pass a modified copy with ``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["TOL", "CostmapConfig", "SensorConfig"]
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """An Intel RealSense D435 as the emulator models it (public figures, ../shared/DESIGN.md).
+
+    Positions are in the left-IR optical frame (x right, y down, z forward), metres. The left IR camera is
+    the depth frame.
+    """
+
+    width: int = 848
+    """Depth/IR image width in pixels (Table II: 848x480)."""
+    height: int = 480
+    """Depth/IR image height in pixels."""
+    fps: float = 30.0
+    """Frame rate, frames per second (Table II)."""
+    hfov_deg: float = 2.0 * math.degrees(math.atan(424.0 / 430.14))
+    """Depth horizontal field of view in degrees: a real unit's fx = 430.14 px at 848x480 (~89.2 deg)."""
+    baseline_m: float = 0.050
+    """IR stereo baseline; the right IR camera sits at +baseline_m along x."""
+    depth_min_m: float = 0.17
+    """Shortest reported depth (Table II; ~fx*B/126 at 848x480)."""
+    depth_max_m: float = 10.0
+    """Longest reported depth (Table II)."""
+    rgb_offset_m: tuple[float, float, float] = (-0.015, 0.0, 0.0)
+    """RGB camera centre in the left-IR frame (a real unit: depth-to-colour translation ~14.3 mm)."""
+    rgb_hfov_deg: float = 69.0
+    """RGB horizontal field of view in degrees."""
+    projector_offset_m: tuple[float, float, float] = (0.029, 0.0, 0.0)
+    """IR projector centre in the left-IR frame (between the IR cameras, ~29 mm from the left one)."""
+    projector_fov_deg: tuple[float, float] = (86.0, 57.0)
+    """Projector field (horizontal, vertical) in degrees."""
+    projector_dots: int = 5000
+    """Number of projector dots (one VCSEL, ~5000 dots)."""
+    depth_units_m: float = 0.001
+    """Metres per raw depth unit on disk (uint16 z16)."""
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            msg = f"SensorConfig width/height must be positive, got {self.width}x{self.height}"
+            raise ValueError(msg)
+        if not 0.0 < self.depth_min_m < self.depth_max_m:
+            msg = f"SensorConfig needs 0 < depth_min_m < depth_max_m, got {self.depth_min_m}, {self.depth_max_m}"
+            raise ValueError(msg)
+        if not 0.0 < self.hfov_deg < 180.0:
+            msg = f"SensorConfig hfov_deg must be in (0, 180), got {self.hfov_deg}"
+            raise ValueError(msg)
+
+    @property
+    def fx_px(self) -> float:
+        """Depth focal length in pixels at this width."""
+        return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2.0)
+
+
+@dataclass(frozen=True)
+class CostmapConfig:
+    """The costmap configuration shared by every method (paper Tables II and III, Nav2 conventions)."""
+
+    resolution_m: float = 0.05
+    """Cell size in metres (Table III)."""
+    size_m: float = 12.0
+    """Side of the square local map that follows the robot, metres (Table II: 12 m x 12 m)."""
+    z_min_m: float = 0.1
+    """Lower edge of the obstacle height band, metres above the floor (Table III)."""
+    z_max_m: float = 2.0
+    """Upper edge of the obstacle height band, metres (Table III)."""
+    mark_range_m: float = 5.0
+    """Points further than this from the camera (horizontally) mark nothing (Table III)."""
+    clear_range_m: float = 5.0
+    """Rays clear free space out to this range (Table III)."""
+    depth_min_m: float = 0.17
+    """Shortest trusted depth (Table II)."""
+    depth_max_m: float = 10.0
+    """Longest trusted depth (Table II)."""
+    inflation_radius_m: float = 0.55
+    """Nav2 inflation radius (Table III, Nav2 default)."""
+    inscribed_radius_m: float = 0.22
+    """Robot (footprint) radius: cells within it of an obstacle cost 253 (Nav2 robot_radius default)."""
+    cost_scaling_factor: float = 10.0
+    """Nav2 cost_scaling_factor k in 252 exp(-k (d - r_inscribed))."""
+    t_on: float = 0.7
+    """Hysteresis: a free cell turns occupied when p >= t_on (Table III)."""
+    t_off: float = 0.5
+    """Hysteresis: an occupied cell turns free when p < t_off (Table III)."""
+    forgetting: float = 0.85
+    """lambda of paper eq. (1): weight of the previous occupancy."""
+    tau_r: float = 0.3
+    """Reliability gate tau_R: points with R <= tau_r give no obstacle evidence (Table II)."""
+    confirm_frames: int = 1
+    """K consecutive reliable confirmations before a cell may be inserted (1 = off)."""
+
+    def __post_init__(self) -> None:
+        if self.resolution_m <= 0 or self.size_m <= 0:
+            msg = f"CostmapConfig resolution_m and size_m must be positive, got {self.resolution_m}, {self.size_m}"
+            raise ValueError(msg)
+        if not self.z_min_m < self.z_max_m:
+            msg = f"CostmapConfig needs z_min_m < z_max_m, got {self.z_min_m}, {self.z_max_m}"
+            raise ValueError(msg)
+        if not 0.0 <= self.t_off <= self.t_on <= 1.0:
+            msg = f"CostmapConfig needs 0 <= t_off <= t_on <= 1, got {self.t_off}, {self.t_on}"
+            raise ValueError(msg)
+        if not 0.0 <= self.forgetting < 1.0:
+            msg = f"CostmapConfig forgetting (lambda) must be in [0, 1), got {self.forgetting}"
+            raise ValueError(msg)
+        if self.inscribed_radius_m > self.inflation_radius_m:
+            msg = "CostmapConfig inscribed_radius_m must not exceed inflation_radius_m"
+            raise ValueError(msg)
+        if self.confirm_frames < 1:
+            msg = f"CostmapConfig confirm_frames must be >= 1, got {self.confirm_frames}"
+            raise ValueError(msg)
+
+    @property
+    def cells(self) -> int:
+        """Cells along each side of the local map."""
+        return round(self.size_m / self.resolution_m)
+
+
+@dataclass(frozen=True)
+class _Tolerances:
+    """The one place for numeric tolerances (trimesh's habit)."""
+
+    rotation: float = 1e-5
+    """Max deviation of R^T R from I (and det from 1) for a pose to count as rigid."""
+    reprojection_px: float = 1e-4
+    """Round-trip accuracy of Intrinsics project/back-project."""
+
+
+TOL = _Tolerances()

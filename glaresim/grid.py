@@ -1,0 +1,156 @@
+"""2-D grids in the world frame and Nav2's cost conventions, shared by ground truth and costmaps.
+
+Grid frame (../shared/DESIGN.md): cell (i, j) is (row along world x, column along world y); cell (0, 0)
+has its lower corner at ``origin_xy_m``. Nav2 cost values: 0 free, 1..252 inflated, 253 inscribed,
+254 lethal, 255 unknown.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from glaresim.config import CostmapConfig
+
+__all__ = [
+    "FREE",
+    "INSCRIBED",
+    "LETHAL",
+    "MAX_NON_OBSTACLE",
+    "UNKNOWN",
+    "GridSpec",
+    "inflate",
+    "inflation_cost",
+    "occupancy_from_points",
+]
+
+FREE = 0
+MAX_NON_OBSTACLE = 252
+INSCRIBED = 253
+LETHAL = 254
+UNKNOWN = 255
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """A square-celled grid: ``shape`` = (cells along x, cells along y), lower corner at ``origin_xy_m``."""
+
+    origin_xy_m: tuple[float, float]
+    shape: tuple[int, int]
+    resolution_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.resolution_m <= 0:
+            msg = f"GridSpec resolution_m must be positive, got {self.resolution_m}"
+            raise ValueError(msg)
+        if len(self.shape) != 2 or min(self.shape) <= 0:
+            msg = f"GridSpec shape must be two positive ints, got {self.shape}"
+            raise ValueError(msg)
+
+    @classmethod
+    def centred(cls, centre_xy_m: tuple[float, float], config: CostmapConfig = CostmapConfig()) -> GridSpec:
+        """The local ``size_m`` x ``size_m`` window around ``centre_xy_m``, snapped to whole cells.
+
+        Snapping keeps every window on one global lattice, so scrolling moves cells by whole indices.
+        """
+        n = config.cells
+        res = config.resolution_m
+        ox = math.floor(centre_xy_m[0] / res - n / 2) * res
+        oy = math.floor(centre_xy_m[1] / res - n / 2) * res
+        return cls((ox, oy), (n, n), res)
+
+    @classmethod
+    def covering(cls, min_xy_m: tuple[float, float], max_xy_m: tuple[float, float], resolution_m: float = 0.05,
+                 margin_m: float = 0.0) -> GridSpec:
+        """The lattice-aligned grid covering the box [min_xy_m, max_xy_m] plus ``margin_m``."""
+        lo = [math.floor((v - margin_m) / resolution_m) for v in min_xy_m]
+        hi = [math.ceil((v + margin_m) / resolution_m) for v in max_xy_m]
+        return cls((lo[0] * resolution_m, lo[1] * resolution_m), (hi[0] - lo[0], hi[1] - lo[1]), resolution_m)
+
+    def cell_of(self, xy_m: np.ndarray) -> np.ndarray:
+        """(n, 2) int64 cell indices (i, j) of world (x, y) points; may lie outside the grid."""
+        xy_m = np.asarray(xy_m, dtype=np.float64)
+        return np.floor((xy_m - np.asarray(self.origin_xy_m)) / self.resolution_m).astype(np.int64)
+
+    def inside(self, ij: np.ndarray) -> np.ndarray:
+        """(n,) bool: which (n, 2) cell indices fall inside the grid."""
+        ij = np.asarray(ij)
+        return (ij[:, 0] >= 0) & (ij[:, 0] < self.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < self.shape[1])
+
+    def centres_xy_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """World x of each row's centre (shape[0],) and world y of each column's centre (shape[1],)."""
+        xs = self.origin_xy_m[0] + (np.arange(self.shape[0]) + 0.5) * self.resolution_m
+        ys = self.origin_xy_m[1] + (np.arange(self.shape[1]) + 0.5) * self.resolution_m
+        return xs, ys
+
+    def offset_to(self, other: GridSpec) -> tuple[int, int]:
+        """Whole-cell index offset of ``other``'s origin relative to this grid's (same lattice)."""
+        d = (np.asarray(other.origin_xy_m) - np.asarray(self.origin_xy_m)) / self.resolution_m
+        return round(float(d[0])), round(float(d[1]))
+
+
+def occupancy_from_points(points_world_m: np.ndarray, spec: GridSpec, config: CostmapConfig = CostmapConfig()) -> np.ndarray:
+    """Cells whose column holds at least one point inside the height band.
+
+    Args:
+        points_world_m: (n, 3) float world-frame points, metres (z up, floor at z = 0).
+    Returns:
+        spec.shape bool occupancy.
+    """
+    pts = np.asarray(points_world_m)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        msg = f"points_world_m must have shape (n, 3), got {pts.shape}"
+        raise ValueError(msg)
+    band = (pts[:, 2] >= config.z_min_m) & (pts[:, 2] <= config.z_max_m)
+    ij = spec.cell_of(pts[band, :2])
+    ij = ij[spec.inside(ij)]
+    occ = np.zeros(spec.shape, dtype=bool)
+    occ[ij[:, 0], ij[:, 1]] = True
+    return occ
+
+
+def inflation_cost(distance_m: np.ndarray, config: CostmapConfig = CostmapConfig()) -> np.ndarray:
+    """Nav2's InflationLayer::computeCost as a function of distance to the nearest obstacle cell.
+
+    254 at distance 0, 253 within the inscribed radius, int(252 exp(-k (d - r_in))) out to the inflation
+    radius, 0 beyond.
+    """
+    d = np.asarray(distance_m, dtype=np.float64)
+    cost = ((INSCRIBED - 1) * np.exp(-config.cost_scaling_factor * (d - config.inscribed_radius_m))).astype(np.int64)
+    cost = np.where(d <= config.inscribed_radius_m, INSCRIBED, cost)
+    cost = np.where(d == 0, LETHAL, cost)
+    cost = np.where(d > config.inflation_radius_m, FREE, cost)
+    return cost.astype(np.uint8)
+
+
+def inflate(occupied: np.ndarray, resolution_m: float = 0.05, config: CostmapConfig = CostmapConfig(),
+            unknown: np.ndarray | None = None) -> np.ndarray:
+    """Nav2 costs of a binary occupancy grid.
+
+    Distances are Euclidean between cell centres (Nav2 propagates cell distances the same way), cut at
+    ``ceil(inflation_radius / resolution)`` cells as Nav2's ``cellDistance`` does.
+
+    Args:
+        occupied: (X, Y) bool, True = obstacle.
+        unknown: optional (X, Y) bool; unknown cells that are not within reach of an obstacle stay 255.
+    Returns:
+        (X, Y) uint8 Nav2 costs.
+    """
+    occupied = np.asarray(occupied, dtype=bool)
+    if occupied.ndim != 2:
+        msg = f"occupied must have shape (X, Y), got {occupied.shape}"
+        raise ValueError(msg)
+    if not occupied.any():
+        cost = np.zeros(occupied.shape, dtype=np.uint8)
+    else:
+        dist_cells = ndimage.distance_transform_edt(~occupied)
+        reach_cells = math.ceil(config.inflation_radius_m / resolution_m - 1e-9)
+        cost = inflation_cost(dist_cells * resolution_m, config)
+        cost[dist_cells > reach_cells] = FREE
+        # Nav2 cuts by cell distance; the formula above already uses metres, so the two cuts agree.
+    if unknown is not None:
+        cost = np.where(np.asarray(unknown, dtype=bool) & (cost == FREE), UNKNOWN, cost).astype(np.uint8)
+    return cost
