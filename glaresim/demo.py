@@ -21,11 +21,13 @@ from glaresim.grid import GridSpec, inflate, occupancy_from_points
 __all__ = ["DemoResult", "demo_room", "robot_camera_pose", "run_demo"]
 
 WALL_X_M = 3.0
-BOX_CENTRE_M = (1.5, 0.2, 0.2)
+BOX_CENTRE_M = (1.5, 0.0, 0.2)
 BOX_SIZE_M = 0.4
 
 
-def robot_camera_pose(x_m: float, y_m: float, height_m: float, pitch_down_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
+def robot_camera_pose(
+    x_m: float, y_m: float, height_m: float, pitch_down_deg: float, yaw_deg: float = 0.0
+) -> np.ndarray:
     """T_world_from_camera of an optical frame on a robot at (x, y) looking along yaw, pitched down.
 
     Returns:
@@ -37,7 +39,7 @@ def robot_camera_pose(x_m: float, y_m: float, height_m: float, pitch_down_deg: f
     pitch = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
     y = math.radians(yaw_deg)
     yaw = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
-    T = np.eye(4)  # noqa: N806
+    T = np.eye(4)
     T[:3, :3] = yaw @ pitch @ base
     T[:3, 3] = (x_m, y_m, height_m)
     return T
@@ -45,12 +47,14 @@ def robot_camera_pose(x_m: float, y_m: float, height_m: float, pitch_down_deg: f
 
 def demo_room(mi: Any) -> dict:
     """Mitsuba scene dict of the demo room (lit by a constant environment)."""
-    T = mi.ScalarTransform4f  # noqa: N806
+    T = mi.ScalarTransform4f
     matte = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.6]}}
     return {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": 4},
-        "floor": {"type": "rectangle", "to_world": T().translate([2.0, 0.0, 0.0]).scale([4.0, 4.0, 1.0]), "bsdf": matte},
+        "floor": {
+            "type": "rectangle", "to_world": T().translate([2.0, 0.0, 0.0]).scale([4.0, 4.0, 1.0]), "bsdf": matte
+        },
         "wall": {
             "type": "rectangle",
             "to_world": T().translate([WALL_X_M, 0.0, 1.5]).rotate([0, 1, 0], -90).scale([1.5, 4.0, 1.0]),
@@ -92,7 +96,7 @@ def run_demo(out_dir: Path, width: int = 160, height: int = 96, spp: int = 8) ->
     mi = setup.mi
     scene_dict = demo_room(mi)
     intr = Intrinsics.from_hfov(width, height, 87.0)
-    T = robot_camera_pose(0.0, 0.0, 0.35, 10.0)  # noqa: N806
+    T = robot_camera_pose(0.0, 0.0, 0.35, 10.0)
     # Mitsuba's camera looks along +z with +x to the left; the optical frame has +x to the right.
     to_world = mi.ScalarTransform4f(T @ np.diag([-1.0, -1.0, 1.0, 1.0]))
     scene_dict["sensor"] = {
@@ -117,7 +121,8 @@ def run_demo(out_dir: Path, width: int = 160, height: int = 96, spp: int = 8) ->
     cv2.imwrite(str(out_dir / "depth.png"), cv2.applyColorMap(depth_vis, cv2.COLORMAP_TURBO))
     # Top-down as seen from above: world x up the image, world y to the left.
     top = costs[::-1, ::-1]
-    cv2.imwrite(str(out_dir / "occupancy.png"), cv2.resize(255 - top, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST))
+    big = cv2.resize(255 - top, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(out_dir / "occupancy.png"), big)
     occ_ij = np.argwhere(occupied)
     xs, _ = grid.centres_xy_m()
     summary = {

@@ -49,7 +49,7 @@ def run_checks() -> list[Check]:
     for mod_name, pip_name, required in _PACKAGES:
         try:
             mod = importlib.import_module(mod_name)
-        except Exception as err:  # noqa: BLE001 - any import failure is worth reporting, not raising
+        except Exception as err:
             checks.append(Check(mod_name, f"missing: pip install {pip_name} ({type(err).__name__})", False, required))
         else:
             checks.append(Check(mod_name, _version(mod), True, required))
@@ -66,6 +66,6 @@ def run_checks() -> list[Check]:
         setup = setup_mitsuba("mono")
         checks.append(Check("libLLVM", setup.llvm.describe(), setup.llvm.path is not None, required=False))
         checks.append(Check("mitsuba variant", setup.variant + ("" if setup.fast else " (slow fallback)"), True))
-    except Exception as err:  # noqa: BLE001
+    except Exception as err:
         checks.append(Check("mitsuba variant", f"unavailable: {err}", False))
     return checks

@@ -53,7 +53,7 @@ class Intrinsics:
         return cls(fx, fx, (width - 1) / 2.0, (height - 1) / 2.0, width, height)
 
     @property
-    def K(self) -> np.ndarray:  # noqa: N802 - the usual name of the camera matrix
+    def K(self) -> np.ndarray:
         """(3, 3) float64 camera matrix."""
         return np.array(
             [[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]], dtype=np.float64
@@ -140,9 +140,9 @@ class Intrinsics:
         return self.backproject_image(np.ones(self.shape, dtype=np.float32))
 
 
-def check_pose(T: np.ndarray, name: str = "T_world_from_camera") -> np.ndarray:  # noqa: N803
+def check_pose(T: np.ndarray, name: str = "T_world_from_camera") -> np.ndarray:
     """Return ``T`` as a (4, 4) float64 rigid transform, or raise ValueError naming ``name``."""
-    T = np.asarray(T, dtype=np.float64)  # noqa: N806
+    T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         msg = f"{name} must have shape (4, 4), got {T.shape}"
         raise ValueError(msg)
@@ -152,7 +152,7 @@ def check_pose(T: np.ndarray, name: str = "T_world_from_camera") -> np.ndarray: 
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=TOL.rotation):
         msg = f"{name} last row must be [0, 0, 0, 1], got {T[3].tolist()}"
         raise ValueError(msg)
-    R = T[:3, :3]  # noqa: N806
+    R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=TOL.rotation) or abs(np.linalg.det(R) - 1.0) > TOL.rotation:
         msg = f"{name} is not rigid: its 3x3 block is not a rotation (R^T R != I or det != 1)"
         raise ValueError(msg)
@@ -261,7 +261,8 @@ class Frame:
         if np.any(self.depth_m < 0):
             msg = "Frame.depth_m has negative values (0 marks invalid depth)"
             raise ValueError(msg)
-        object.__setattr__(self, "T_world_from_camera", check_pose(self.T_world_from_camera, "Frame.T_world_from_camera"))
+        pose = check_pose(self.T_world_from_camera, "Frame.T_world_from_camera")
+        object.__setattr__(self, "T_world_from_camera", pose)
         if not math.isfinite(self.timestamp_s):
             msg = f"Frame.timestamp_s must be finite, got {self.timestamp_s}"
             raise ValueError(msg)
@@ -295,5 +296,5 @@ class Frame:
     def points_world(self) -> np.ndarray:
         """(H, W, 3) float32 world-frame points of every pixel (invalid pixels map to the camera centre)."""
         pts = self.intrinsics.backproject_image(self.depth_m)
-        T = self.T_world_from_camera.astype(np.float32)  # noqa: N806
+        T = self.T_world_from_camera.astype(np.float32)
         return pts @ T[:3, :3].T + T[:3, 3]

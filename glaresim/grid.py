@@ -33,6 +33,9 @@ INSCRIBED = 253
 LETHAL = 254
 UNKNOWN = 255
 
+_DIST_TOL_M = 1e-9
+"""Distances are products of cell counts and resolution: 11 * 0.05 must count as 0.55 m."""
+
 
 @dataclass(frozen=True)
 class GridSpec:
@@ -92,7 +95,9 @@ class GridSpec:
         return round(float(d[0])), round(float(d[1]))
 
 
-def occupancy_from_points(points_world_m: np.ndarray, spec: GridSpec, config: CostmapConfig = CostmapConfig()) -> np.ndarray:
+def occupancy_from_points(
+    points_world_m: np.ndarray, spec: GridSpec, config: CostmapConfig = CostmapConfig()
+) -> np.ndarray:
     """Cells whose column holds at least one point inside the height band.
 
     Args:
@@ -122,7 +127,7 @@ def inflation_cost(distance_m: np.ndarray, config: CostmapConfig = CostmapConfig
     cost = ((INSCRIBED - 1) * np.exp(-config.cost_scaling_factor * (d - config.inscribed_radius_m))).astype(np.int64)
     cost = np.where(d <= config.inscribed_radius_m, INSCRIBED, cost)
     cost = np.where(d == 0, LETHAL, cost)
-    cost = np.where(d > config.inflation_radius_m, FREE, cost)
+    cost = np.where(d > config.inflation_radius_m + _DIST_TOL_M, FREE, cost)
     return cost.astype(np.uint8)
 
 
@@ -150,7 +155,6 @@ def inflate(occupied: np.ndarray, resolution_m: float = 0.05, config: CostmapCon
         reach_cells = math.ceil(config.inflation_radius_m / resolution_m - 1e-9)
         cost = inflation_cost(dist_cells * resolution_m, config)
         cost[dist_cells > reach_cells] = FREE
-        # Nav2 cuts by cell distance; the formula above already uses metres, so the two cuts agree.
     if unknown is not None:
         cost = np.where(np.asarray(unknown, dtype=bool) & (cost == FREE), UNKNOWN, cost).astype(np.uint8)
     return cost

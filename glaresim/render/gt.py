@@ -37,7 +37,7 @@ def shape_ids(mi_scene: Any) -> list[str]:
     return [s.id() for s in mi_scene.shapes()]
 
 
-def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray) -> GroundTruth:  # noqa: N803
+def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray) -> GroundTruth:
     """Trace one ray through each pixel centre of ``intrinsics`` from the pose.
 
     Args:
@@ -47,7 +47,7 @@ def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera
     import drjit as dr
     import mitsuba as mi
 
-    T = check_pose(T_world_from_camera)  # noqa: N806
+    T = check_pose(T_world_from_camera)
     rays_cam = intrinsics.ray_directions().reshape(-1, 3).astype(np.float64)  # z = 1
     norm = np.linalg.norm(rays_cam, axis=1)
     dirs_world = (rays_cam / norm[:, None]) @ T[:3, :3].T
@@ -74,7 +74,8 @@ def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera
         t = np.where(valid, np.array(si.t, dtype=np.float64), np.inf)
         nrm = np.stack([np.array(si.n[c]) for c in range(3)], axis=1).astype(np.float64)
         ptr = np.array(dr.reinterpret_array(mi.UInt32, si.shape))
-        lut = {int(np.array(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)))[0]): i for i, s in enumerate(mi_scene.shapes())}
+        shapes = mi_scene.shapes()
+        lut = {int(np.array(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)))[0]): i for i, s in enumerate(shapes)}
         idx = _map_ids(ptr, lut)
         idx[~valid] = -1
 
