@@ -13,7 +13,7 @@ def test_doctor_reports_variant_and_llvm(capsys: pytest.CaptureFixture[str]) -> 
     rows = {line[3:].split("  ")[0].strip(): line[3:] for line in capsys.readouterr().out.splitlines()}
     for name in ("python", "mitsuba", "drjit", "torch", "OpenEXR", "cv2", "mitsuba variant", "libLLVM", "cpu threads"):
         assert name in rows, name
-    assert rows["mitsuba variant"].split()[-1].startswith(("llvm_ad_mono", "scalar"))
+    assert rows["mitsuba variant"].split()[0].startswith(("llvm_ad_mono", "scalar"))
 
 
 def test_doctor_fails_when_required_package_missing(monkeypatch: pytest.MonkeyPatch,
