@@ -1,0 +1,85 @@
+"""Planner, emergency stop and the closed loop on hand-made cost grids with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from glaresim.frame import Frame, Intrinsics
+from glaresim.grid import LETHAL, GridSpec, inflate
+from glaresim.nav import NavConfig, RobotState, estop_triggered, path_length_m, plan_path, run_trial
+
+SPEC = GridSpec((-1.0, -1.5), (160, 60), 0.05)  # 8 m along x, 3 m along y
+
+
+def _corridor(blob_at_x_m: float | None = None) -> np.ndarray:
+    occ = np.zeros(SPEC.shape, bool)
+    occ[:, 0] = occ[:, -1] = True  # side walls at y = -1.5 and y = +1.5
+    if blob_at_x_m is not None:
+        i = SPEC.cell_of(np.array([[blob_at_x_m, 0.0]]))[0, 0]
+        occ[i - 2:i + 2, 20:40] = True  # a 1 m wide obstacle across the middle
+    return occ
+
+
+def test_straight_path_in_empty_corridor() -> None:
+    costs = inflate(_corridor(), SPEC.resolution_m)
+    path = plan_path(costs, SPEC, (0.0, 0.0), (5.0, 0.0))
+    assert path is not None
+    assert abs(path_length_m(path) - 5.0) < 0.1
+    assert np.abs(path[:, 1]).max() < 0.06
+
+
+def test_path_goes_around_blob_and_none_when_blocked() -> None:
+    costs = inflate(_corridor(2.5), SPEC.resolution_m)
+    path = plan_path(costs, SPEC, (0.0, 0.0), (5.0, 0.0))
+    assert path is not None and path_length_m(path) > 5.3
+    # The free gaps beside the blob are 0.5 m each: narrower than 2 x 0.22 m + cells -> still passable;
+    # a full-width wall is not.
+    occ = _corridor()
+    occ[70:72, :] = True
+    assert plan_path(inflate(occ, SPEC.resolution_m), SPEC, (0.0, 0.0), (5.0, 0.0)) is None
+
+
+def test_estop_corridor_geometry() -> None:
+    costs = np.zeros(SPEC.shape, np.uint8)
+    cfg = NavConfig()
+    state = RobotState(0.0, 0.0, 0.0)
+    i = SPEC.cell_of(np.array([[0.6, 0.0]]))[0]
+    costs[i[0], i[1]] = LETHAL  # 0.6 m ahead: within r + stopping distance = 0.67 m
+    assert estop_triggered(costs, SPEC, state, cfg)
+    assert not estop_triggered(costs, SPEC, RobotState(0.0, 0.0, math.pi), cfg)  # behind
+    assert not estop_triggered(costs, SPEC, RobotState(0.0, 0.5, 0.0), cfg)  # 0.5 m to the side
+
+
+class _StaticMap:
+    def __init__(self, costs: np.ndarray) -> None:
+        self._costs = costs
+        self.updates = 0
+
+    def update(self, frame: Frame) -> None:
+        self.updates += 1
+
+    def costs(self) -> tuple[np.ndarray, GridSpec]:
+        return self._costs, SPEC
+
+
+def _sense(state: RobotState) -> Frame:
+    return Frame(np.zeros((2, 2), np.float32), Intrinsics.from_hfov(2, 2, 90.0))
+
+
+def test_trial_reaches_goal_straight() -> None:
+    m = _StaticMap(inflate(_corridor(), SPEC.resolution_m))
+    res = run_trial(RobotState(0.0, 0.0, 0.0), (5.0, 0.0), _sense, m, lambda x, y: False)
+    assert res.success and res.reason == "goal" and res.emergency_stops == 0
+    assert 4.6 < res.distance_m < 5.2
+    assert res.time_s < 5.0 / 0.5 + 2.0  # ~10 s at 0.5 m/s
+    assert m.updates >= res.time_s / NavConfig().control_dt_s - 1
+
+
+def test_trial_times_out_when_blocked() -> None:
+    occ = _corridor()
+    occ[70:72, :] = True
+    res = run_trial(RobotState(0.0, 0.0, 0.0), (5.0, 0.0), _sense, _StaticMap(inflate(occ, 0.05)),
+                    lambda x, y: False, NavConfig(time_limit_s=5.0))
+    assert not res.success and res.reason == "timeout" and res.extra["no_path_steps"] > 0
