@@ -1,0 +1,91 @@
+"""Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
+
+Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]``
+(or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
+time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
+the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+
+TARGET_S = 1.0
+"""Issue 3's target: one full frame at 848x480 on 2 cores in at most 1 s."""
+
+
+def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None) -> dict:
+    """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part."""
+    import dataclasses
+
+    import glaresim.render.emulator as em_mod
+    import glaresim.render.gt as gt_mod
+    import glaresim.stereo as stereo_mod
+    from glaresim.render.builtin_scenes import mirror_floor_scene
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+
+    config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp)
+    t0 = time.perf_counter()
+    emulator = Emulator(mirror_floor_scene(), config)
+    emulator.frame(seed=0)  # loads both Mitsuba scenes, compiles kernels
+    first_s = time.perf_counter() - t0
+
+    parts: dict[str, float] = defaultdict(float)
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                parts[name] += time.perf_counter() - t
+        return wrapper
+
+    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels)
+    emulator._render = timed("render (IR pair + RGB)", emulator._render)
+    gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
+    stereo_mod.match = timed("matching", stereo_mod.match)
+    em_mod.compute_labels = timed("labels", em_mod.compute_labels)
+    try:
+        t = time.perf_counter()
+        for i in range(frames):
+            emulator.frame(seed=i + 1, frame_index=i + 1)
+        total = (time.perf_counter() - t) / frames
+    finally:
+        emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels = originals
+    out = {"seconds_per_frame": total, "first_frame_s": first_s, "spp": emulator.spp,
+           "width": width, "height": height}
+    out.update({k: v / frames for k, v in parts.items()})
+    return out
+
+
+def test_emulate_frame(benchmark):
+    """pytest-benchmark entry: one 848x480 frame (steady state)."""
+    from glaresim.render.builtin_scenes import mirror_floor_scene
+    from glaresim.render.emulator import Emulator
+
+    emulator = Emulator(mirror_floor_scene())
+    emulator.frame(seed=0)
+    benchmark.pedantic(lambda: emulator.frame(seed=1), rounds=3, iterations=1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=3)
+    parser.add_argument("--width", type=int, default=848)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--spp", type=int, default=None)
+    args = parser.parse_args()
+    r = measure(args.frames, args.width, args.height, args.spp)
+    total = r["seconds_per_frame"]
+    print(f"{r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
+          f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
+    for key, value in r.items():
+        if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
+            print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,414 @@
+"""The D435 emulator: scene + pose -> the Frame a RealSense D435 would give (paper Sec. IV-C physics).
+
+One frame is made the way the camera makes it:
+1. Mitsuba renders the left and right IR views (a rectified pair, right camera at +baseline along the left
+   camera's x axis) of the scene lit by the dot projector (a ``projector`` emitter carrying the pattern)
+   and any ambient IR; one scene, two sensors, seeded.
+2. The IR imagers turn radiance into 10-bit counts (auto-exposure from the left view, shot and read noise,
+   saturation): ``glaresim.render.ir_sensor``.
+3. The D4 matcher (``glaresim.stereo.match``) computes disparity from that pair; depth = fx B / d, rounded
+   to the camera's millimetres. Holes and spikes come only from the rendering and the matching.
+4. The exact pass (``glaresim.render.gt.cast_ground_truth``) gives z-depth D*, normals and shape ids; the
+   labels (paper eqs. 2-3) compare the measured depth with it.
+5. The RGB camera (its own intrinsics, ``rgb_offset_m`` beside the left IR) is rendered with the 'rgb'
+   variant and aligned to the depth pixels through the exact depth.
+
+Frames: left-IR optical frame (x right, y down, z forward); the world frame is x forward, y left, z up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glaresim.config import SensorConfig
+from glaresim.errors import ConfigError, RenderError, SceneError
+from glaresim.frame import Frame, Intrinsics, check_pose
+from glaresim.labels import LabelConfig, compute_labels
+from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, exposure_e_per_radiance
+from glaresim.render.pattern import PatternConfig, pattern_for
+from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
+
+__all__ = ["Emulator", "EmulatorConfig", "ProjectorConfig", "SceneSource", "auto_spp", "emulate", "resolve_scene"]
+
+_REFERENCE_PIXELS = 848 * 480
+
+
+@dataclass(frozen=True)
+class ProjectorConfig:
+    """The IR dot projector (one VCSEL behind a diffractive element, 850 nm)."""
+
+    enabled: bool = True
+    """Projector on (the D435 emitter_enabled option)."""
+    power: float = 1.0
+    """Peak irradiance of a dot on a surface 1 m away facing the projector, rendered units (falls as 1/z^2)."""
+    pattern: PatternConfig | None = None
+    """The dot pattern; None: generated with the sensor's ``projector_dots`` and ``projector_fov_deg``."""
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """Everything the emulator needs besides the scene and the pose."""
+
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    """Geometry of the D435 (resolution, field of view, baseline, RGB and projector offsets, depth range)."""
+    preset: str = "default"
+    """D4 preset: a name in ``glaresim.stereo.PRESETS`` ('default', 'high_accuracy') or a JSON file path."""
+    num_disparities: int = 126
+    """Disparity search window of the matcher (126 on the ASIC)."""
+    spp: int | None = None
+    """IR samples per pixel; None: 4 at 848x480, scaled to keep 4 * 848 * 480 samples per view (<= 64)."""
+    rgb_spp: int | None = None
+    """RGB samples per pixel; None: as ``spp``."""
+    max_depth: int = 5
+    """Longest light path (Mitsuba max_depth): 3 already shows dots mirrored by a floor; 5 adds two more."""
+    projector: ProjectorConfig = field(default_factory=ProjectorConfig)
+    """The dot projector."""
+    ir: IRSensorConfig = field(default_factory=IRSensorConfig)
+    """Exposure, gain and noise of the IR imagers."""
+    ambient_ir_radiance: float = 0.0
+    """Radiance of a uniform IR environment (daylight through windows, lamps: put emitters in the scene)."""
+    rgb_ambient_radiance: float = 1.0
+    """Radiance of a uniform visible environment added to the scene's own emitters for the RGB camera."""
+    render_rgb: bool = True
+    """Render the RGB camera (False: Frame.rgb is None, saves about a third of the time)."""
+    ir_output_bits: int = 8
+    """Bit depth of Frame.ir_left/ir_right: 8 (Y8, uint8; the matcher still sees ``ir.bits``) or 10."""
+    labels: LabelConfig = field(default_factory=LabelConfig)
+    """Hole/spike thresholds and reliability target scales (paper eqs. 2-3)."""
+
+    def __post_init__(self) -> None:
+        if self.spp is not None and self.spp < 1:
+            raise ConfigError(f"EmulatorConfig.spp must be >= 1, got {self.spp}", key="spp")
+        if self.rgb_spp is not None and self.rgb_spp < 1:
+            raise ConfigError(f"EmulatorConfig.rgb_spp must be >= 1, got {self.rgb_spp}", key="rgb_spp")
+        if self.max_depth < 2:
+            raise ConfigError(f"EmulatorConfig.max_depth must be >= 2 (direct light), got {self.max_depth}",
+                              key="max_depth")
+        if self.num_disparities < 3:
+            raise ConfigError(f"EmulatorConfig.num_disparities must be >= 3, got {self.num_disparities}",
+                              key="num_disparities")
+        if self.ir_output_bits not in (8, 10) or self.ir_output_bits > self.ir.bits:
+            raise ConfigError(f"EmulatorConfig.ir_output_bits must be 8 or 10 and <= ir.bits, got "
+                              f"{self.ir_output_bits}", key="ir_output_bits")
+        if self.ambient_ir_radiance < 0 or self.rgb_ambient_radiance < 0 or self.projector.power < 0:
+            raise ConfigError("EmulatorConfig radiances and projector power must be >= 0", key="ambient_ir_radiance")
+
+    def pattern_config(self) -> PatternConfig:
+        """The projector pattern in use (the sensor's dot count and field unless one is given)."""
+        if self.projector.pattern is not None:
+            return self.projector.pattern
+        return PatternConfig(dots=self.sensor.projector_dots, fov_deg=tuple(self.sensor.projector_fov_deg))
+
+
+def auto_spp(width: int, height: int) -> int:
+    """Default samples per pixel: a square number near 4 * 848 * 480 / (width * height), in [4, 64]."""
+    target = 4.0 * _REFERENCE_PIXELS / float(width * height)
+    side = max(2, min(8, round(math.sqrt(target))))
+    return side * side
+
+
+@dataclass(frozen=True)
+class SceneSource:
+    """A scene as the emulator sees it: Mitsuba dicts per mode, shape classes, default poses, provenance."""
+
+    name: str
+    ir_dict: Mapping[str, Any]
+    """Shapes and emitters for the IR views ('mono' mode: 850 nm reflectances)."""
+    rgb_dict: Mapping[str, Any]
+    """Shapes and emitters for the RGB camera ('rgb' mode)."""
+    material_classes: Mapping[str, int]
+    """{shape id: material class id} (glaresim.scene.MATERIAL_CLASSES)."""
+    trajectory: Sequence[np.ndarray] = ()
+    """(4, 4) T_world_from_camera poses of the left-IR optical frame; the first is the default pose."""
+    timestamps_s: Sequence[float] = ()
+    glare_level: str | None = None
+
+
+def resolve_scene(scene: Any, seed: int = 0) -> SceneSource:
+    """Turn what ``emulate`` accepts into a ``SceneSource``.
+
+    Accepts a Mitsuba scene dict (world frame), a Scene-like object (has ``mitsuba_dict(mode)``), a
+    built-in test scene name ``'builtin:<name>'`` (``glaresim.render.builtin_scenes``), or a shipped scene
+    name / spec file path (``glaresim.scene.load_spec`` + ``build``).
+    """
+    if isinstance(scene, SceneSource):
+        return scene
+    if isinstance(scene, Mapping):
+        d = dict(scene)
+        return SceneSource("mitsuba_dict", d, d, material_classes_from_dict(d))
+    if hasattr(scene, "mitsuba_dict"):
+        ir = scene.mitsuba_dict("mono")
+        rgb = scene.mitsuba_dict("rgb")
+        classes = dict(material_classes_from_dict(ir))
+        classes.update(dict(getattr(scene, "material_classes", {}) or {}))
+        return SceneSource(
+            str(getattr(scene, "name", type(scene).__name__)), ir, rgb, classes,
+            [np.asarray(T, dtype=np.float64) for T in (getattr(scene, "trajectory", None) or ())],
+            [float(t) for t in (getattr(scene, "timestamps_s", None) or ())],
+            getattr(scene, "glare_level", None),
+        )
+    if isinstance(scene, (str, Path)):
+        text = str(scene)
+        if text.startswith("builtin:"):
+            from glaresim.render.builtin_scenes import builtin_scene
+
+            return resolve_scene(builtin_scene(text[len("builtin:"):]), seed)
+        try:
+            from glaresim.scene import build, load_spec
+        except ImportError as err:
+            msg = (f"cannot load scene {text!r}: the scene package (glaresim.scene) is not available ({err}); "
+                   "use a Mitsuba dict or a built-in test scene 'builtin:<name>'")
+            raise SceneError(msg, path=text) from err
+        return resolve_scene(build(load_spec(scene), seed), seed)
+    msg = f"scene must be a Mitsuba dict, a Scene, a scene name or a spec path, got {type(scene).__name__}"
+    raise SceneError(msg)
+
+
+_SETUPS: dict[str, Any] = {}
+
+
+def _use_variant(mode: str) -> Any:
+    """Activate the 'mono' or 'rgb' Mitsuba variant (set up once per process); returns ``mi``."""
+    setup = _SETUPS.get(mode)
+    if setup is None:
+        from glaresim.render.backend import setup_mitsuba
+
+        setup = setup_mitsuba(mode)
+        _SETUPS[mode] = setup
+    mi = setup.mi
+    if mi.variant() != setup.variant:
+        mi.set_variant(setup.variant)
+    return mi
+
+
+def _translate(offset_m: Sequence[float]) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = offset_m
+    return T
+
+
+def _sensor_dict(mi: Any, intr: Intrinsics, spp: int, pixel_format: str, offset_m: Sequence[float]) -> dict[str, Any]:
+    # Distinct start poses: Mitsuba merges plugins with identical properties into one object.
+    return {
+        "type": "perspective", "fov": intr.hfov_deg, "fov_axis": "x",
+        "to_world": mi.ScalarTransform4f(mitsuba_to_world(_translate(offset_m))),
+        "film": {"type": "hdrfilm", "width": intr.width, "height": intr.height, "pixel_format": pixel_format,
+                 "rfilter": {"type": "box"}},
+        "sampler": {"type": "stratified", "sample_count": spp},
+    }
+
+
+@dataclass
+class _Loaded:
+    scene: Any
+    params: Any
+    sensor_keys: tuple[str, ...]
+    projector_key: str | None
+
+
+def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
+    return [int(s) for s in np.random.SeedSequence([seed, frame_index]).generate_state(n)]
+
+
+class Emulator:
+    """A D435 looking at one scene: loads the scene once per Mitsuba variant, then makes frames at poses.
+
+    Args:
+        scene: anything :func:`resolve_scene` accepts.
+        config: the emulator settings.
+        scene_seed: seed passed to the scene builder (shipped scenes / spec files).
+    """
+
+    def __init__(self, scene: Any, config: EmulatorConfig | None = None, scene_seed: int = 0) -> None:
+        self.config = config if config is not None else EmulatorConfig()
+        self.source = resolve_scene(scene, scene_seed)
+        s = self.config.sensor
+        self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
+        self.rgb_intrinsics = Intrinsics.from_hfov(s.width, s.height, s.rgb_hfov_deg)
+        self.spp = self.config.spp or auto_spp(s.width, s.height)
+        self.rgb_spp = self.config.rgb_spp or self.spp
+        from glaresim.stereo import get_preset
+
+        self.preset = get_preset(self.config.preset)
+        self._loaded: dict[str, _Loaded] = {}
+
+    # -- Mitsuba scenes -------------------------------------------------------------------------------------
+    def _load(self, mode: str) -> tuple[Any, _Loaded]:
+        mi = _use_variant(mode)
+        loaded = self._loaded.get(mode)
+        if loaded is not None:
+            return mi, loaded
+        cfg = self.config
+        source = self.source.ir_dict if mode == "mono" else self.source.rgb_dict
+        scene_dict, thin_glass = clean_scene_dict(source, mi)
+        taken = set(scene_dict)
+        if taken & {"d435_left", "d435_right", "d435_rgb", "d435_projector", "d435_ambient"}:
+            raise SceneError("scene dict uses a key reserved by the emulator ('d435_*')")
+        scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": cfg.max_depth}
+        projector_key = None
+        if mode == "mono":
+            scene_dict["d435_left"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance", (0.0, 0.0, 0.0))
+            scene_dict["d435_right"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance",
+                                                    (self.config.sensor.baseline_m, 0.0, 0.0))
+            sensor_keys: tuple[str, ...] = ("d435_left", "d435_right")
+            if cfg.projector.enabled and cfg.projector.power > 0:
+                pattern, hfov = pattern_for(cfg.pattern_config())
+                projector_key = "d435_projector"
+                scene_dict[projector_key] = {
+                    "type": "projector", "fov": hfov, "scale": cfg.projector.power,
+                    "irradiance": {"type": "bitmap", "bitmap": mi.Bitmap(pattern), "raw": True,
+                                   "filter_type": "bilinear", "wrap_mode": "clamp"},
+                    "to_world": mi.ScalarTransform4f(mitsuba_to_world(np.eye(4))),
+                }
+            ambient = cfg.ambient_ir_radiance
+        else:
+            scene_dict["d435_rgb"] = _sensor_dict(mi, self.rgb_intrinsics, self.rgb_spp, "rgb",
+                                                  self.config.sensor.rgb_offset_m)
+            sensor_keys = ("d435_rgb",)
+            ambient = cfg.rgb_ambient_radiance
+        if ambient > 0:
+            scene_dict["d435_ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": [ambient] * 3}}
+        try:
+            mi_scene = mi.load_dict(scene_dict)
+        except Exception as err:
+            raise RenderError(f"Mitsuba could not load scene {self.source.name!r} ({mode}): {err}") from err
+        loaded = _Loaded(mi_scene, mi.traverse(mi_scene), sensor_keys, projector_key)
+        self._loaded[mode] = loaded
+        return mi, loaded
+
+    def _place(self, mi: Any, loaded: _Loaded, poses: Mapping[str, np.ndarray]) -> None:
+        for key, T in poses.items():
+            loaded.params[f"{key}.to_world"] = mi.ScalarTransform4f(mitsuba_to_world(T))
+        loaded.params.update()
+
+    def _render(self, mi: Any, loaded: _Loaded, sensor_index: int, spp: int, seed: int) -> np.ndarray:
+        sensor = loaded.scene.sensors()[sensor_index]
+        image = mi.render(loaded.scene, sensor=sensor, spp=spp, seed=seed)
+        return np.array(image, dtype=np.float32)
+
+    # -- one frame ------------------------------------------------------------------------------------------
+    def default_pose(self) -> np.ndarray:
+        """The scene's first trajectory pose; ConfigError when the scene has none."""
+        if not self.source.trajectory:
+            raise ConfigError(f"scene {self.source.name!r} has no trajectory: pass a pose "
+                              "(4x4 T_world_from_camera of the left-IR optical frame)", key="pose")
+        return np.asarray(self.source.trajectory[0], dtype=np.float64)
+
+    def frame(self, pose: np.ndarray | None = None, seed: int = 0, frame_index: int = 0,
+              timestamp_s: float | None = None) -> Frame:
+        """Emulate one D435 frame at ``pose`` (default: the scene's first pose).
+
+        Args:
+            pose: (4, 4) T_world_from_camera of the left-IR (depth) optical frame.
+            seed: seeds the render samplers and the sensor noise (same seed, same bytes).
+            frame_index: recorded in ``meta`` and mixed into the seeds.
+        """
+        from glaresim.render.gt import cast_ground_truth, shape_ids
+        from glaresim.stereo import depth_m_to_mm, disparity_to_depth_m, match
+
+        cfg, s = self.config, self.config.sensor
+        T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        poses = {"d435_left": T, "d435_right": T @ _translate((s.baseline_m, 0.0, 0.0))}
+        seeds = _seeds(seed, frame_index, 4)
+
+        mi, mono = self._load("mono")
+        if mono.projector_key is not None:
+            poses[mono.projector_key] = T @ _translate(s.projector_offset_m)
+        self._place(mi, mono, poses)
+        rad_left = self._render(mi, mono, 0, self.spp, seeds[0])[..., 0]
+        rad_right = self._render(mi, mono, 1, self.spp, seeds[1])[..., 0]
+        gt = cast_ground_truth(mono.scene, self.intrinsics, T)
+        ids = shape_ids(mono.scene)
+
+        psf_px = math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
+        rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
+        rng = np.random.default_rng(seeds[2])
+        exposure = exposure_e_per_radiance(rad_left, cfg.ir)
+        ir_left = digitize(rad_left, exposure, rng, cfg.ir)
+        ir_right = digitize(rad_right, exposure, rng, cfg.ir)
+
+        rgb = None
+        if cfg.render_rgb:
+            mi, rgb_scene = self._load("rgb")
+            self._place(mi, rgb_scene, {"d435_rgb": T @ _translate(s.rgb_offset_m)})
+            rgb_linear = self._render(mi, rgb_scene, 0, self.rgb_spp, seeds[3])
+            rgb = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
+                             np.asarray(s.rgb_offset_m, dtype=np.float64))
+
+        result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities)
+        depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
+                                     s.depth_max_m)
+        depth_m = (depth_m_to_mm(depth).astype(np.float32) * np.float32(s.depth_units_m)).astype(np.float32)
+        labels = compute_labels(depth_m, gt.depth_m, cfg.labels)
+
+        lut = np.array([self.source.material_classes.get(i, 1) for i in ids] + [0], dtype=np.int32)
+        material_id = lut[gt.shape_index]  # shape_index -1 (miss) picks the trailing 0
+        shift = cfg.ir.bits - cfg.ir_output_bits
+        out_dtype = np.uint8 if cfg.ir_output_bits == 8 else np.uint16
+        meta = {
+            "scene": self.source.name, "seed": int(seed), "frame_index": int(frame_index),
+            "glare_level": self.source.glare_level, "source": "glaresim.emulate", "preset": str(cfg.preset),
+            "spp": self.spp, "ir_exposure_e_per_radiance": exposure, "shape_ids": ids,
+            "rgb_intrinsics": [self.rgb_intrinsics.fx_px, self.rgb_intrinsics.fy_px, self.rgb_intrinsics.cx_px,
+                               self.rgb_intrinsics.cy_px],
+        }
+        if timestamp_s is None:
+            timestamp_s = (float(self.source.timestamps_s[frame_index])
+                           if frame_index < len(self.source.timestamps_s) else frame_index / s.fps)
+        return Frame(
+            depth_m=depth_m, intrinsics=self.intrinsics, T_world_from_camera=T, timestamp_s=timestamp_s, rgb=rgb,
+            ir_left=(ir_left >> shift).astype(out_dtype), ir_right=(ir_right >> shift).astype(out_dtype),
+            depth_gt_m=gt.depth_m, labels=labels,
+            extras={"normals_cam": gt.normals_cam, "material_id": material_id,
+                    "disparity_px": result.disparity_px.astype(np.float32), "reject_reason": result.reject_reason},
+            meta=meta,
+        )
+
+
+def _to_srgb8(linear: np.ndarray) -> np.ndarray:
+    """(H, W, 3) linear RGB -> uint8 sRGB (clipped)."""
+    x = np.clip(linear[..., :3], 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.rint(srgb * 255.0).astype(np.uint8)
+
+
+def _align_rgb(rgb: np.ndarray, rgb_intr: Intrinsics, depth_intr: Intrinsics, depth_m: np.ndarray,
+               rgb_offset_m: np.ndarray, far_m: float = 100.0) -> np.ndarray:
+    """Colour of each depth pixel: back-project with the exact depth, project into the RGB camera.
+
+    The RGB camera's axes are parallel to the left IR's and its centre sits at ``rgb_offset_m`` (left-IR
+    frame); pixels outside the RGB field read 0 (black), as in librealsense's colour-to-depth alignment.
+    """
+    import cv2
+
+    z = np.where(depth_m > 0, depth_m, far_m).astype(np.float32)
+    pts = depth_intr.backproject_image(z) - rgb_offset_m.astype(np.float32)
+    u = rgb_intr.fx_px * pts[..., 0] / pts[..., 2] + rgb_intr.cx_px
+    v = rgb_intr.fy_px * pts[..., 1] / pts[..., 2] + rgb_intr.cy_px
+    return cv2.remap(rgb, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def emulate(scene: Any, pose: np.ndarray | None = None, config: EmulatorConfig | None = None,
+            seed: int = 0) -> Frame:
+    """One emulated D435 frame (see the module docstring); for many frames reuse an :class:`Emulator`.
+
+    Args:
+        scene: a Mitsuba scene dict (shapes + emitters, world frame), a Scene, a shipped scene name or a spec
+            path, or ``'builtin:<name>'``.
+        pose: (4, 4) T_world_from_camera of the left-IR optical frame; default: the scene's first pose.
+        config: emulator settings (default ``EmulatorConfig()``).
+        seed: render and noise seed (and the scene builder's seed for names/spec paths).
+    """
+    return Emulator(scene, config, scene_seed=seed).frame(pose, seed=seed)
+
+
+def with_resolution(config: EmulatorConfig, width: int, height: int) -> EmulatorConfig:
+    """``config`` at another image size (same fields of view)."""
+    return replace(config, sensor=replace(config.sensor, width=width, height=height))

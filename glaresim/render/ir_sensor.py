@@ -1,0 +1,117 @@
+"""The IR imager: rendered radiance -> electrons (exposure) -> shot + read noise -> gain -> n-bit counts.
+
+Both IR imagers of the D435 share one exposure and gain (the left image sets it when auto-exposure is on),
+so a pattern that saturates or vanishes in one does so in both. Everything random takes a
+``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from glaresim.errors import ConfigError
+
+__all__ = ["IRSensorConfig", "blur", "digitize", "exposure_e_per_radiance"]
+
+
+@dataclass(frozen=True)
+class IRSensorConfig:
+    """Exposure, gain and noise of the IR imagers (a global-shutter CMOS pair)."""
+
+    bits: int = 10
+    """ADC bit depth: 10 (the imager's, uint16; the matcher sees this) or 8 (uint8). Saturates at 2^bits - 1."""
+    full_well_e: float = 8000.0
+    """Electrons a pixel holds before it clips."""
+    read_noise_e: float = 4.0
+    """Read noise, electrons RMS (Gaussian)."""
+    gain: float = 1.0
+    """Analog gain: counts per electron are gain * (2^bits - 1) / full_well_e."""
+    psf_sigma_deg: float = 0.12
+    """Lens blur: Gaussian point-spread sigma in degrees (0.12 deg ~ 1.1 px at 848x480; 0 = none)."""
+    auto_exposure: bool = True
+    """Set the exposure from the left image (the D435 default) instead of ``exposure_e``."""
+    ae_percentile: float = 99.5
+    """Auto-exposure meters this percentile of the left image's radiance (the bright dots)."""
+    ae_target: float = 0.6
+    """... and brings it to this fraction of full well."""
+    exposure_e: float = 20000.0
+    """Electrons per unit of rendered radiance when auto-exposure is off (and the AE starting point)."""
+    exposure_max_e: float = 2.0e6
+    """Longest exposure auto-exposure may choose, electrons per unit radiance (a dark scene stays dark)."""
+
+    def __post_init__(self) -> None:
+        if self.bits not in (8, 10):
+            raise ConfigError(f"IRSensorConfig.bits must be 8 or 10, got {self.bits}", key="ir.bits")
+        for name in ("full_well_e", "gain", "exposure_e", "exposure_max_e"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"IRSensorConfig.{name} must be positive, got {getattr(self, name)}",
+                                  key=f"ir.{name}")
+        if self.read_noise_e < 0:
+            raise ConfigError(f"IRSensorConfig.read_noise_e must be >= 0, got {self.read_noise_e}",
+                              key="ir.read_noise_e")
+        if not 0.0 < self.ae_percentile <= 100.0 or not 0.0 < self.ae_target <= 1.0:
+            raise ConfigError("IRSensorConfig needs 0 < ae_percentile <= 100 and 0 < ae_target <= 1",
+                              key="ir.ae_target")
+
+    @property
+    def max_count(self) -> int:
+        """Largest output value (saturation), 2^bits - 1."""
+        return (1 << self.bits) - 1
+
+    @property
+    def dtype(self) -> type:
+        """numpy dtype of the output images."""
+        return np.uint8 if self.bits == 8 else np.uint16
+
+
+def blur(radiance: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Lens point-spread: (H, W) radiance convolved with a Gaussian of ``sigma_px`` pixels (0: unchanged)."""
+    if sigma_px <= 0:
+        return np.asarray(radiance, dtype=np.float32)
+    import cv2
+
+    return cv2.GaussianBlur(np.asarray(radiance, dtype=np.float32), (0, 0), sigmaX=sigma_px, sigmaY=sigma_px,
+                            borderType=cv2.BORDER_REPLICATE)
+
+
+def exposure_e_per_radiance(radiance_left: np.ndarray, config: IRSensorConfig = IRSensorConfig()) -> float:
+    """Electrons per unit radiance: fixed, or auto-exposure metering the left image.
+
+    Args:
+        radiance_left: (H, W) float rendered radiance of the left view (arbitrary linear units).
+    """
+    if not config.auto_exposure:
+        return float(config.exposure_e)
+    level = float(np.percentile(radiance_left, config.ae_percentile))
+    if level <= 0.0:
+        return float(config.exposure_max_e)
+    return float(min(config.ae_target * config.full_well_e / level, config.exposure_max_e))
+
+
+def digitize(radiance: np.ndarray, exposure_e: float, rng: np.random.Generator,
+             config: IRSensorConfig = IRSensorConfig()) -> np.ndarray:
+    """One IR image as the imager reads it out.
+
+    electrons ~ Poisson(radiance * exposure_e) + Normal(0, read_noise_e), clipped to [0, full well];
+    counts = round(electrons * gain * (2^bits - 1) / full_well_e), clipped to 2^bits - 1.
+
+    Args:
+        radiance: (H, W) float >= 0 rendered radiance.
+        exposure_e: electrons per unit radiance (see :func:`exposure_e_per_radiance`).
+        rng: the noise source (same generator state, same bytes).
+    Returns:
+        (H, W) uint8 (8 bits) or uint16 (10 bits) counts.
+    """
+    radiance = np.asarray(radiance, dtype=np.float64)
+    if radiance.ndim != 2:
+        msg = f"radiance must have shape (H, W), got {radiance.shape}"
+        raise ValueError(msg)
+    mean_e = np.clip(np.nan_to_num(radiance, nan=0.0, posinf=0.0) * exposure_e, 0.0, 50.0 * config.full_well_e)
+    electrons = rng.poisson(mean_e).astype(np.float64)  # shot noise
+    if config.read_noise_e > 0:
+        electrons += rng.normal(0.0, config.read_noise_e, size=electrons.shape)
+    electrons = np.clip(electrons, 0.0, config.full_well_e)  # full well
+    counts = np.rint(electrons * (config.gain * config.max_count / config.full_well_e))
+    return np.clip(counts, 0, config.max_count).astype(config.dtype)  # ADC saturation

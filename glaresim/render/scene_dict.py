@@ -1,0 +1,179 @@
+"""Mitsuba scene dicts for the emulator: clean a user's dict, add the D435's cameras and projector.
+
+A scene dict holds shapes and emitters in the world frame (x forward, y left, z up, floor z = 0); its keys
+are the shape ids. ``to_world`` values may be (4, 4) numpy arrays or Mitsuba transforms. The emulator
+drops any sensor or integrator it finds and adds its own.
+
+Thin glass: Mitsuba's path tracers cannot connect a point light (the projector) through a specular
+surface, so a wall behind a ``thindielectric`` pane would get no dots although the real pane passes ~92 %
+of the 850 nm light. We therefore render a ``thindielectric`` as a ``mask`` (null BSDF with the pane's
+reflectance as opacity) over a perfect mirror, which the ``volpath`` integrator's shadow rays cross with
+transmission 1 - R: the same straight-through transmission and mirror reflection, with the Fresnel
+reflectance at normal incidence R = 2 R0 / (1 + R0), R0 = ((n1 - n2) / (n1 + n2))^2, at every angle.
+Solid ``dielectric`` glass keeps its refraction (and so casts a projector shadow: a known limit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "INTEGRATOR_TYPES",
+    "MATERIAL_CLASSES",
+    "SENSOR_TYPES",
+    "SHAPE_TYPES",
+    "clean_scene_dict",
+    "material_class_of_bsdf",
+    "material_classes_from_dict",
+    "mitsuba_to_world",
+    "thin_glass_reflectance",
+]
+
+MATERIAL_CLASSES: dict[str, int] = {"none": 0, "matte": 1, "glossy": 2, "mirror": 3, "glass": 4, "emitter": 5}
+"""Shared material class ids (docs/contracts.md)."""
+
+SENSOR_TYPES = frozenset({"perspective", "thinlens", "orthographic", "radiancemeter", "irradiancemeter", "batch"})
+"""Plugin types the emulator drops from a user's dict (it brings its own cameras)."""
+INTEGRATOR_TYPES = frozenset({
+    "path", "volpath", "volpathmis", "direct", "aov", "prb", "prb_basic", "prbvolpath", "depth", "moment",
+    "stokes", "ptracer", "direct_projective", "prb_projective", "path_projective",
+})
+"""Integrator plugin types the emulator drops (it brings its own)."""
+SHAPE_TYPES = frozenset({
+    "obj", "ply", "serialized", "rectangle", "cube", "sphere", "cylinder", "disk", "mesh", "shapegroup",
+    "instance", "bsplinecurve", "linearcurve", "sdfgrid", "ellipsoids", "ellipsoidsmesh",
+})
+"""Plugin types that are shapes (their keys are the shape ids)."""
+
+_MIRROR_ROUGHNESS = 0.05  # near-mirror: roughness <= 0.05 (docs/contracts.md, DESIGN glare levels)
+_GLASS = frozenset({"dielectric", "thindielectric", "roughdielectric"})
+_WRAPPERS = frozenset({"twosided", "bumpmap", "normalmap", "polarizer", "retarder", "circular"})
+_BSDF_TYPES = _GLASS | _WRAPPERS | frozenset({
+    "ref", "mask", "diffuse", "roughdiffuse", "conductor", "roughconductor", "plastic", "roughplastic",
+    "principled", "principledthin", "blendbsdf", "null", "hair", "measured", "pplastic",
+})
+
+
+def mitsuba_to_world(T_world_from_camera: np.ndarray) -> np.ndarray:
+    """(4, 4) ``to_world`` of a Mitsuba camera/projector at an optical-frame pose (Mitsuba's +x is left)."""
+    return np.asarray(T_world_from_camera, dtype=np.float64) @ np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def thin_glass_reflectance(int_ior: float = 1.5046, ext_ior: float = 1.000277) -> float:
+    """Reflectance of a thin slab at normal incidence with its inter-reflections, 2 R0 / (1 + R0)."""
+    r0 = ((int_ior - ext_ior) / (int_ior + ext_ior)) ** 2
+    return 2.0 * r0 / (1.0 + r0)
+
+
+def _ior(value: Any, default: float) -> float:
+    return float(value) if isinstance(value, (int, float)) else default
+
+
+def _convert(value: Any, mi: Any, stats: dict[str, int]) -> Any:
+    if isinstance(value, Mapping):
+        kind = value.get("type")
+        if kind == "thindielectric":
+            stats["thin_glass"] += 1
+            r = thin_glass_reflectance(_ior(value.get("int_ior"), 1.5046), _ior(value.get("ext_ior"), 1.000277))
+            return {"type": "mask", "opacity": {"type": "rgb", "value": [r, r, r]}, "bsdf": {"type": "conductor"}}
+        out = {}
+        for key, item in value.items():
+            if key == "to_world":
+                out[key] = _transform(item, mi)
+            else:
+                out[key] = _convert(item, mi, stats)
+        return out
+    if isinstance(value, list):
+        return [_convert(v, mi, stats) for v in value]
+    return value
+
+
+def _transform(value: Any, mi: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return mi.ScalarTransform4f(np.asarray(value, dtype=np.float64))
+    matrix = getattr(value, "matrix", None)
+    if matrix is not None:
+        return mi.ScalarTransform4f(np.array(matrix, dtype=np.float64).reshape(4, 4))
+    return value
+
+
+def clean_scene_dict(scene_dict: Mapping[str, Any], mi: Any) -> tuple[dict[str, Any], bool]:
+    """A copy of ``scene_dict`` without sensors and integrators, with transforms for the active variant.
+
+    ``thindielectric`` BSDFs become shadow-transmissive masks (module docstring).
+
+    Returns:
+        (dict with "type": "scene", whether thin glass was converted: then render with ``volpath``).
+    """
+    stats = {"thin_glass": 0}
+    out: dict[str, Any] = {"type": "scene"}
+    for key, value in scene_dict.items():
+        if key == "type" or key == "integrator":
+            continue
+        if isinstance(value, Mapping) and (value.get("type") in SENSOR_TYPES or value.get("type") in INTEGRATOR_TYPES):
+            continue
+        out[key] = _convert(value, mi, stats)
+    return out, stats["thin_glass"] > 0
+
+
+def _roughness(bsdf: Mapping[str, Any], key: str = "alpha") -> float:
+    value = bsdf.get(key, bsdf.get("alpha_u", 0.1))
+    return float(value) if isinstance(value, (int, float)) else 0.1
+
+
+def material_class_of_bsdf(bsdf: Mapping[str, Any] | None, refs: Mapping[str, Any] | None = None) -> int:
+    """Material class id of a BSDF dict: 1 matte, 2 glossy, 3 mirror (roughness <= 0.05), 4 glass.
+
+    Args:
+        bsdf: the BSDF dict (None: Mitsuba's default diffuse).
+        refs: top-level dict entries, to follow ``{"type": "ref", "id": ...}``.
+    """
+    if bsdf is None:
+        return MATERIAL_CLASSES["matte"]
+    kind = bsdf.get("type")
+    if kind == "ref" and refs is not None and isinstance(refs.get(bsdf.get("id")), Mapping):
+        return material_class_of_bsdf(refs[bsdf["id"]], refs)
+    if kind in _WRAPPERS:
+        inner = bsdf.get("bsdf") or next((v for v in bsdf.values() if isinstance(v, Mapping)), None)
+        return material_class_of_bsdf(inner, refs)
+    if kind == "mask":
+        inner = bsdf.get("bsdf")
+        return material_class_of_bsdf(inner, refs) if isinstance(inner, Mapping) else MATERIAL_CLASSES["matte"]
+    if kind in _GLASS:
+        return MATERIAL_CLASSES["glass"]
+    if kind in ("conductor", "plastic"):
+        return MATERIAL_CLASSES["mirror"]
+    if kind in ("roughconductor", "roughplastic"):
+        return MATERIAL_CLASSES["mirror"] if _roughness(bsdf) <= _MIRROR_ROUGHNESS else MATERIAL_CLASSES["glossy"]
+    if kind == "principled":
+        rough = bsdf.get("roughness", 0.5)
+        rough = float(rough) if isinstance(rough, (int, float)) else 0.5
+        if rough <= _MIRROR_ROUGHNESS:
+            return MATERIAL_CLASSES["mirror"]
+        return MATERIAL_CLASSES["glossy"]
+    if kind in ("diffuse", "roughdiffuse"):
+        return MATERIAL_CLASSES["matte"]
+    return MATERIAL_CLASSES["glossy"]
+
+
+def material_classes_from_dict(scene_dict: Mapping[str, Any]) -> dict[str, int]:
+    """{shape id: material class id} for the top-level shapes of a Mitsuba scene dict.
+
+    A shape with an ``area`` emitter is class 5 (emitter); otherwise its BSDF decides.
+    """
+    out: dict[str, int] = {}
+    for key, value in scene_dict.items():
+        if not isinstance(value, Mapping) or value.get("type") not in SHAPE_TYPES:
+            continue
+        emitter = value.get("emitter")
+        if isinstance(emitter, Mapping) and emitter.get("type") == "area":
+            out[key] = MATERIAL_CLASSES["emitter"]
+            continue
+        bsdf = value.get("bsdf")
+        if not isinstance(bsdf, Mapping):  # a BSDF may sit under any key name
+            bsdf = next((v for v in value.values() if isinstance(v, Mapping) and v.get("type") in _BSDF_TYPES), None)
+        out[key] = material_class_of_bsdf(bsdf, scene_dict)
+    return out

@@ -1,0 +1,136 @@
+"""glaresim.emulate / Emulator / the `glaresim emulate` CLI: inputs accepted, Frame contents, seeds, files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import glaresim
+from glaresim.cli import main
+from glaresim.config import SensorConfig
+from glaresim.errors import ConfigError, SceneError
+from glaresim.frame import Frame
+from glaresim.render.builtin_scenes import rectangle_to_world, wall_scene
+from glaresim.render.emulator import Emulator, EmulatorConfig, auto_spp
+from glaresim.render.outputs import parse_pose
+from glaresim.render.scene_dict import material_classes_from_dict
+
+TINY = SensorConfig(width=160, height=96)
+
+
+def _dict_scene() -> dict:
+    """A raw Mitsuba dict: matte wall 1.5 m ahead, a glossy box in front of it, numpy to_world values."""
+    box = np.eye(4)
+    box[:3, :3] *= 0.15
+    box[:3, 3] = (1.0, 0.0, 1.0)
+    return {
+        "wall": {"type": "rectangle", "to_world": rectangle_to_world((1.5, 0.0, 1.0), "-x", 3.0, 3.0),
+                 "bsdf": {"type": "diffuse"}},
+        "box": {"type": "cube", "to_world": box, "bsdf": {"type": "roughconductor", "alpha": 0.2}},
+        "cam": {"type": "perspective"},  # dropped: the emulator brings its own cameras
+    }
+
+
+@pytest.fixture(scope="module")
+def dict_frame() -> Frame:
+    pose = wall_scene(1.5).trajectory[0]
+    return glaresim.emulate(_dict_scene(), pose, EmulatorConfig(sensor=TINY), seed=7)
+
+
+def test_emulate_returns_a_full_frame(dict_frame):
+    f = dict_frame
+    assert isinstance(f, Frame)
+    assert f.shape == (96, 160)
+    assert f.rgb.shape == (96, 160, 3) and f.rgb.dtype == np.uint8
+    assert f.ir_left.dtype == np.uint8 and f.ir_right.dtype == np.uint8
+    assert f.extras["normals_cam"].shape == (96, 160, 3)
+    assert f.extras["material_id"].dtype == np.int32
+    assert f.labels.hole.shape == (96, 160)
+    # exact depth: the box front face at x = 0.85 m in the centre, the wall at 1.5 m at the corner
+    assert f.depth_gt_m[48, 80] == pytest.approx(0.85, abs=1e-4)
+    assert f.depth_gt_m[5, 5] == pytest.approx(1.5, abs=1e-4)
+    assert f.extras["material_id"][48, 80] == 2 and f.extras["material_id"][5, 5] == 1  # glossy box, matte wall
+    np.testing.assert_allclose(f.extras["normals_cam"][5, 5], [0.0, 0.0, -1.0], atol=1e-4)
+    assert f.labels.hole.mean() < 0.5, "projector dots give depth on most of a matte scene"
+
+
+def test_rgb_is_aligned_and_black_outside_the_colour_field(dict_frame):
+    rgb = dict_frame.rgb
+    # depth HFOV ~89 deg, RGB HFOV 69 deg: the outer columns have no colour, the centre has
+    assert rgb[:, :8].max() == 0 and rgb[:, -8:].max() == 0
+    assert rgb[40:56, 70:90].mean() > 20
+
+
+def test_same_seed_same_bytes_other_seed_other_noise():
+    em = Emulator(wall_scene(1.0), EmulatorConfig(sensor=TINY, render_rgb=False))
+    a, b, c = em.frame(seed=1), em.frame(seed=1), em.frame(seed=2)
+    assert np.array_equal(a.ir_left, b.ir_left) and np.array_equal(a.depth_m, b.depth_m)
+    assert not np.array_equal(a.ir_left, c.ir_left)
+    assert a.rgb is None
+
+
+def test_scene_errors():
+    with pytest.raises(ConfigError, match="no trajectory: pass a pose"):
+        glaresim.emulate(_dict_scene(), None, EmulatorConfig(sensor=TINY))
+    with pytest.raises(SceneError, match="unknown built-in scene 'nope'"):
+        glaresim.emulate("builtin:nope")
+    with pytest.raises(SceneError, match="scene must be a Mitsuba dict"):
+        glaresim.emulate(42)
+    with pytest.raises(ConfigError, match="spp must be >= 1"):
+        EmulatorConfig(spp=0)
+
+
+def test_material_classes_from_dict():
+    d = {
+        "a": {"type": "rectangle", "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse"}}},
+        "b": {"type": "rectangle", "bsdf": {"type": "roughconductor", "alpha": 0.02}},
+        "c": {"type": "sphere", "bsdf": {"type": "thindielectric"}},
+        "d": {"type": "disk", "emitter": {"type": "area"}},
+        "e": {"type": "cube", "bsdf": {"type": "roughplastic", "alpha": 0.2}},
+        "light": {"type": "constant"},
+    }
+    assert material_classes_from_dict(d) == {"a": 1, "b": 3, "c": 4, "d": 5, "e": 2}
+
+
+def test_auto_spp_keeps_samples_per_view():
+    assert auto_spp(848, 480) == 4
+    assert auto_spp(424, 240) == 16
+    assert auto_spp(212, 120) == 64
+
+
+def test_parse_pose():
+    T = parse_pose("0,0,0.35,10")
+    assert T[2, 3] == pytest.approx(0.35)
+    np.testing.assert_allclose(parse_pose(",".join(map(str, np.eye(4).ravel()))), np.eye(4))
+    with pytest.raises(ConfigError, match="16 numbers or x,y,height"):
+        parse_pose("1,2")
+    with pytest.raises(ConfigError, match="not rigid"):
+        parse_pose(",".join(["2"] * 12 + ["0", "0", "0", "1"]))
+
+
+def test_cli_emulate_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["emulate", "builtin:wall_1m", "--width", "160", "--height", "96", "--out", str(out),
+               "--preset", "high_accuracy"])
+    assert rc == 0
+    for name in ("depth.png", "depth_gt.exr", "ir_left.png", "ir_right.png", "rgb.png", "side_by_side.png",
+                 "summary.json", "hole.png", "spike.png"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0.0 <= summary["hole_rate"] <= 1.0 and 0.0 <= summary["spike_rate"] <= 1.0
+    assert summary["rmse_m"] < 0.1  # a matte wall at 1 m
+    assert summary["meta"]["preset"] == "high_accuracy"
+    import cv2
+
+    depth_mm = cv2.imread(str(out / "depth.png"), cv2.IMREAD_UNCHANGED)
+    assert depth_mm.dtype == np.uint16
+    assert np.median(depth_mm[depth_mm > 0]) == pytest.approx(1000, abs=20)
+    assert "hole_rate:" in capsys.readouterr().out
+
+
+def test_cli_emulate_bad_pose_is_one_line_error(tmp_path, capsys):
+    rc = main(["emulate", "builtin:wall", "--pose", "1,2,3", "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "key 'pose'" in capsys.readouterr().err
