@@ -1,0 +1,174 @@
+"""Costmap update time per 848x480 frame, numba vs the plain numpy reference, and the L2 corridor table.
+
+Part 1 (always): one update = projection + clearing + RGF (paper eq. (1)) + hysteresis + Nav2 inflation
+of an 848x480 frame of the synthetic L2 corridor (``glaresim.costmap.synthetic``) with a noisy-oracle
+reliability map, pinned to one core. Printed per pixel stride: the median and minimum over
+``--repeats`` runs of the numba path (``LocalCostmap``) and of the numpy reference (``NumpyCostmap``) in
+the same process, their ratio, and the numba path's parts. Target: <= 5 ms (the paper: 10 ms on a
+Jetson Orin Nano).
+
+Part 2 (when glaresim.drm imports): the full online step on 2 cores: DRM-Net inference
+(``glaresim.drm.infer.Reliability`` around an untrained ``DRMNet``: timing does not depend on the
+weights) + the update. Target <= 12 ms.
+
+Part 3 (``--table``): FOR / FSR of every method on the synthetic L2 corridor (a scripted stand-in until
+the emulator's corridor scenes are used), plus the obstacle-cell recall |O_hat ∩ O_gt| / |O_gt| over
+observed cells, which FOR/FSR alone do not show.
+
+    .venv/bin/python benchmarks/bench_costmap.py                 # parts 1-2
+    .venv/bin/python benchmarks/bench_costmap.py --table         # and the corridor table
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import time
+
+import numpy as np
+
+from glaresim.config import SensorConfig
+from glaresim.costmap import METHODS, GroundTruthMap, LocalCostmap, NumpyCostmap, fuse_frames, kernels, map_sets
+from glaresim.costmap.layer import frame_arrays
+from glaresim.costmap.synthetic import NoisyReliability, corridor_frames, corridor_ground_truth, oracle_reliability
+from glaresim.frame import Frame, Intrinsics
+
+
+def _times_ms(fn, repeats: int) -> np.ndarray:
+    out = np.zeros(repeats)
+    for k in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out[k] = (time.perf_counter() - t0) * 1e3
+    return out
+
+
+def _warm_map(cls, frames: list[Frame], rel: np.ndarray, stride: int) -> LocalCostmap:
+    m = cls(stride=stride)
+    for f in frames:
+        m.update_frame(f, reliability=rel)
+    m.costs()
+    return m
+
+
+def part_update(repeats: int) -> None:
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    s = SensorConfig()
+    intr = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
+    frames = corridor_frames(12, intr, seed=0)
+    frame = frames[-1]
+    rel = NoisyReliability(0.15, seed=1)(frame)
+    print(f"## One costmap update, {s.width}x{s.height}, one core, {repeats} runs (ms: median / min)")
+    print("| stride | numba update+inflate | numpy reference | numpy / numba | accumulate | raytrace | eq.1+hyst "
+          "| inflate |")
+    print("|---|---|---|---|---|---|---|---|")
+    for stride in (1, 2):
+        m = _warm_map(LocalCostmap, frames, rel, stride)
+        ref = _warm_map(NumpyCostmap, frames, rel, stride)
+
+        def numba_step(m=m):
+            m.update_frame(frame, reliability=rel)
+            m.costs()
+
+        def numpy_step(ref=ref):
+            ref.update_frame(frame, reliability=rel)
+            ref.costs()
+
+        t_nb = _times_ms(numba_step, repeats)
+        t_np = _times_ms(numpy_step, max(repeats // 5, 3))
+        intr_a, T, grid, params = frame_arrays(intr, frame.T_world_from_camera, m.spec, m.config)
+        c = m.config
+
+        def acc(m=m, stride=stride, args=(intr_a, T, grid, params)):
+            return kernels.accumulate_frame(frame.depth_m, rel, True, *args, stride,
+                                            m._mark_sum, m._mark_cnt, m._ends)
+
+        t_acc = _times_ms(acc, repeats)
+        ci, cj = acc()
+        t_ray = _times_ms(lambda m=m, ci=ci, cj=cj: kernels.raytrace_ends(m._ends, ci, cj, m._free), repeats)
+        t_upd = _times_ms(lambda m=m, c=c: kernels.update_cells(
+            m._mark_sum, m._mark_cnt, m._free, m.prob.copy(), m.known.copy(), m.occupied.copy(), m.streak.copy(),
+            c.forgetting, 1, c.t_on, c.t_off), repeats)
+        t_inf = _times_ms(m.costs, repeats)
+        print(f"| {stride} | {np.median(t_nb):.2f} / {t_nb.min():.2f} | {np.median(t_np):.1f} / {t_np.min():.1f} | "
+              f"{np.median(t_np) / np.median(t_nb):.1f}x | {np.median(t_acc):.2f} | {np.median(t_ray):.2f} | "
+              f"{np.median(t_upd):.2f} | {np.median(t_inf):.2f} |")
+    part_drm(frames, repeats)
+
+
+def part_drm(frames: list[Frame], repeats: int) -> None:
+    try:
+        import torch
+
+        from glaresim.drm.infer import Reliability
+        from glaresim.drm.model import DRMNet
+    except ImportError as err:
+        print(f"\nDRM step skipped: glaresim.drm does not import ({err})")
+        return
+    os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0) | set(range(os.cpu_count() or 1)))[:2]))
+    torch.manual_seed(0)
+    frames = [f if f.rgb is not None else _with_grey_rgb(f) for f in frames]
+    source = Reliability(model=DRMNet(), threads=2)
+    m = LocalCostmap(stride=2)
+    for a, b in itertools.pairwise(frames):
+        m.update_frame(b, reliability=source(b, previous=a))
+    prev, cur = frames[-2], frames[-1]
+    t_drm = _times_ms(lambda: source(cur, previous=prev), repeats)
+    rel = source(cur, previous=prev)
+
+    def step():
+        m.update_frame(cur, reliability=rel)
+        m.costs()
+
+    t_map = _times_ms(step, repeats)
+    print(f"\n## Online step on 2 cores ({source.backend}, untrained DRMNet, stride 2), ms median / min")
+    print(f"DRM inference {np.median(t_drm):.2f} / {t_drm.min():.2f}; costmap update {np.median(t_map):.2f} / "
+          f"{t_map.min():.2f}; total {np.median(t_drm) + np.median(t_map):.2f} (target <= 12)")
+
+
+def _with_grey_rgb(f: Frame) -> Frame:
+    import dataclasses
+
+    return dataclasses.replace(f, rgb=np.full((*f.shape, 3), 128, np.uint8))
+
+
+def part_table(n_frames: int) -> None:
+    from glaresim.scene.ground_truth import observed_cells
+
+    intr = Intrinsics.from_hfov(424, 240, SensorConfig().hfov_deg)
+    grid, occ, interior = corridor_ground_truth()
+    print(f"\n## Synthetic L2 corridor (stand-in), {n_frames} frames at 424x240, final map")
+    print("| method | FOR | FSR | obstacle recall |")
+    print("|---|---|---|---|")
+    for seed in (0,):
+        frames = corridor_frames(n_frames, intr, seed=seed)
+        seen = observed_cells(occ, grid, [f.T_world_from_camera for f in frames], intr)
+        gt = GroundTruthMap(grid, occ, interior & seen)
+        runs = [(m, None) for m in METHODS if m != "drm"]
+        runs += [("drm (oracle R)", oracle_reliability), ("drm (noisy R, sd 0.15)", NoisyReliability(0.15, 1)),
+                 ("drm (noisy R, sd 0.3)", NoisyReliability(0.3, 1))]
+        for name, rel in runs:
+            method = name.split(" ")[0]
+            res = fuse_frames(frames, method, reliability=rel, gt=gt)
+            occ_gt, _ = gt.sets(res.spec)
+            occ_hat, _ = map_sets(res.costs)
+            seen_occ = occ_gt & res.known
+            recall = np.count_nonzero(occ_hat & seen_occ) / max(np.count_nonzero(seen_occ), 1)
+            row = res.rows[-1]
+            print(f"| {name} | {row['for']:.4f} | {row['fsr']:.4f} | {recall:.3f} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=50)
+    parser.add_argument("--table", action="store_true", help="also print the L2 corridor method table")
+    parser.add_argument("--frames", type=int, default=40, help="corridor frames for --table")
+    args = parser.parse_args()
+    part_update(args.repeats)
+    if args.table:
+        part_table(args.frames)
+
+
+if __name__ == "__main__":
+    main()

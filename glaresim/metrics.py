@@ -1,0 +1,173 @@
+"""Sensor-, reliability- and map-level metrics (paper Sec. "Metrics", eqs. (5)-(6)).
+
+All functions take numpy arrays and an optional boolean ``mask`` of the same shape selecting the pixels
+or cells that count; they return Python floats (NaN when the denominator is empty).
+
+Conventions:
+- Sensor level: a pixel is *valid* when its depth lies in the trusted range [depth_min_m, depth_max_m]
+  (glaresim.labels.LabelConfig, Table II), so HR counts holes and out-of-range depths together. SR and
+  RMSE use the valid pixels that have a reference (D* > 0); SR's threshold is
+  ``glaresim.labels.spike_threshold_m`` so SR equals the fraction of ``Labels.spike`` pixels.
+- Reliability: AUPRC is the step-wise average precision AP = sum_n (R_n - R_{n-1}) P_n over the distinct
+  score thresholds (as sklearn's ``average_precision_score``); ``positive='reliable'`` scores the reliable
+  class (target 1) by R, ``positive='unreliable'`` scores the unreliable class (target 0) by 1 - R.
+- Map level: predicted occupied / free sets O_hat, F_hat; unknown predicted cells are in neither, so
+  they lower FSR and do not raise FOR.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from glaresim.labels import LabelConfig, spike_threshold_m
+
+__all__ = [
+    "auprc",
+    "f1_score",
+    "false_obstacle_rate",
+    "free_space_recall",
+    "hole_rate",
+    "rmse_m",
+    "spike_rate",
+]
+
+
+def _mask(shape: tuple[int, ...], mask: np.ndarray | None) -> np.ndarray:
+    if mask is None:
+        return np.ones(shape, dtype=bool)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != shape:
+        msg = f"mask must have shape {shape}, got {mask.shape}"
+        raise ValueError(msg)
+    return mask
+
+
+def _same_shape(**arrays: np.ndarray) -> tuple[int, ...]:
+    shapes = {name: np.shape(a) for name, a in arrays.items()}
+    first = next(iter(shapes.values()))
+    if any(s != first for s in shapes.values()):
+        msg = "arrays must have one shape, got " + ", ".join(f"{k} {v}" for k, v in shapes.items())
+        raise ValueError(msg)
+    return first
+
+
+def _ratio(num: int | float, den: int | float) -> float:
+    return float(num) / float(den) if den else float("nan")
+
+
+def _valid(depth_m: np.ndarray, config: LabelConfig) -> np.ndarray:
+    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
+    return (d >= config.depth_min_m) & (d <= config.depth_max_m)
+
+
+def hole_rate(depth_m: np.ndarray, mask: np.ndarray | None = None, config: LabelConfig = LabelConfig()) -> float:
+    """HR: invalid or out-of-range pixels / all pixels (in ``mask``).
+
+    Args:
+        depth_m: (H, W) measured z-depth, metres, 0 = invalid.
+    """
+    m = _mask(np.shape(depth_m), mask)
+    return _ratio(np.count_nonzero(~_valid(depth_m, config) & m), np.count_nonzero(m))
+
+
+def spike_rate(depth_m: np.ndarray, depth_ref_m: np.ndarray, mask: np.ndarray | None = None,
+               config: LabelConfig = LabelConfig()) -> float:
+    """SR: valid pixels with |D - D*| > delta_s(D*) / valid pixels with a reference.
+
+    Args:
+        depth_m: (H, W) measured depth, metres, 0 = invalid.
+        depth_ref_m: (H, W) reference depth D*, metres, 0 = unknown.
+    """
+    shape = _same_shape(depth_m=depth_m, depth_ref_m=depth_ref_m)
+    d = np.asarray(depth_m, dtype=np.float32)
+    ref = np.asarray(depth_ref_m, dtype=np.float32)
+    base = _valid(d, config) & (ref > 0) & _mask(shape, mask)
+    err = np.abs(d - ref)
+    spikes = base & (err > spike_threshold_m(ref, config))
+    return _ratio(np.count_nonzero(spikes), np.count_nonzero(base))
+
+
+def rmse_m(depth_m: np.ndarray, depth_ref_m: np.ndarray, mask: np.ndarray | None = None,
+           config: LabelConfig = LabelConfig()) -> float:
+    """Depth RMSE in metres over valid pixels with a reference: sqrt(mean((D - D*)^2))."""
+    shape = _same_shape(depth_m=depth_m, depth_ref_m=depth_ref_m)
+    d = np.asarray(depth_m, dtype=np.float64)
+    ref = np.asarray(depth_ref_m, dtype=np.float64)
+    base = _valid(d, config) & (ref > 0) & _mask(shape, mask)
+    if not base.any():
+        return float("nan")
+    return float(np.sqrt(np.mean((d[base] - ref[base]) ** 2)))
+
+
+def _scores_targets(reliability: np.ndarray, target: np.ndarray, mask: np.ndarray | None,
+                    positive: str) -> tuple[np.ndarray, np.ndarray]:
+    shape = _same_shape(reliability=reliability, target=target)
+    m = _mask(shape, mask)
+    r = np.asarray(reliability, dtype=np.float64)[m]
+    t = np.asarray(target)[m] > 0.5
+    if positive == "reliable":
+        return r, t
+    if positive == "unreliable":
+        return 1.0 - r, ~t
+    msg = f"positive must be 'reliable' or 'unreliable', got {positive!r}"
+    raise ValueError(msg)
+
+
+def auprc(reliability: np.ndarray, target: np.ndarray, mask: np.ndarray | None = None,
+          positive: str = "reliable") -> float:
+    """Area under the precision-recall curve as step-wise average precision (sklearn's definition).
+
+    Args:
+        reliability: (H, W) predicted R in [0, 1].
+        target: (H, W) binary target R* (1 = reliable; values > 0.5 count as 1).
+        positive: 'reliable' (class R* = 1 scored by R) or 'unreliable' (class R* = 0 scored by 1 - R).
+    Returns:
+        AP in [0, 1]; NaN when there is no positive.
+    """
+    score, pos = _scores_targets(reliability, target, mask, positive)
+    n_pos = np.count_nonzero(pos)
+    if n_pos == 0:
+        return float("nan")
+    order = np.argsort(-score, kind="mergesort")
+    s, p = score[order], pos[order]
+    tp = np.cumsum(p)
+    last = np.r_[np.flatnonzero(np.diff(s)), s.size - 1]  # last index of each distinct threshold
+    tp = tp[last]
+    fp = (last + 1) - tp
+    precision = tp / (tp + fp)
+    recall = tp / n_pos
+    return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+
+
+def f1_score(reliability: np.ndarray, target: np.ndarray, threshold: float = 0.5, mask: np.ndarray | None = None,
+             positive: str = "reliable") -> float:
+    """F1 of the prediction ``R > threshold`` (reliable) against the binary target.
+
+    With ``positive='unreliable'`` the positive prediction is ``R <= threshold`` and the positive class
+    R* = 0. Returns 2 TP / (2 TP + FP + FN), NaN when there are no positives in either.
+    """
+    score, pos = _scores_targets(reliability, target, mask, positive)
+    pred = score > threshold if positive == "reliable" else score >= 1.0 - threshold
+    tp = np.count_nonzero(pred & pos)
+    fp = np.count_nonzero(pred & ~pos)
+    fn = np.count_nonzero(~pred & pos)
+    return _ratio(2 * tp, 2 * tp + fp + fn)
+
+
+def false_obstacle_rate(occupied_pred: np.ndarray, free_gt: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """FOR = |O_hat ∩ F_gt| / |F_gt| (paper eq. (5)).
+
+    Args:
+        occupied_pred: (X, Y) bool O_hat.
+        free_gt: (X, Y) bool F_gt.
+    """
+    shape = _same_shape(occupied_pred=occupied_pred, free_gt=free_gt)
+    f = np.asarray(free_gt, dtype=bool) & _mask(shape, mask)
+    return _ratio(np.count_nonzero(np.asarray(occupied_pred, dtype=bool) & f), np.count_nonzero(f))
+
+
+def free_space_recall(free_pred: np.ndarray, free_gt: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """FSR = |F_hat ∩ F_gt| / |F_gt| (paper eq. (6)); unknown predicted cells are not in F_hat."""
+    shape = _same_shape(free_pred=free_pred, free_gt=free_gt)
+    f = np.asarray(free_gt, dtype=bool) & _mask(shape, mask)
+    return _ratio(np.count_nonzero(np.asarray(free_pred, dtype=bool) & f), np.count_nonzero(f))
