@@ -1,0 +1,58 @@
+"""Scenes: the YAML spec, the procedural corridor generator, Mitsuba export, user scenes and ground truth.
+
+``load_spec(name_or_path)`` reads a spec (shipped names resolve to ``scenes/<name>.yaml``),
+``build(spec, seed)`` turns it into a :class:`Scene` (trimesh meshes with materials, lights, a camera
+trajectory), ``Scene.mitsuba_dict(mode)`` gives its Mitsuba dict, and ``ground_truth(scene)`` its exact
+occupancy, free space and inflated costs.
+"""
+
+from glaresim.scene.generator import (
+    MATERIAL_CLASSES,
+    MIRROR_ROUGHNESS_MAX,
+    Light,
+    Material,
+    Scene,
+    SceneMesh,
+    build,
+    robot_camera_pose,
+)
+from glaresim.scene.ground_truth import (
+    GroundTruthMap,
+    free_space,
+    ground_truth,
+    gt_occupancy,
+    local_ground_truth,
+    observed_cells,
+    rasterize_triangles,
+    scene_grid,
+)
+from glaresim.scene.spec import GLARE_LEVELS, SCENES_DIR, SceneSpec, list_specs, load_spec, spec_from_dict
+from glaresim.scene.user import UserScene, load_user_mesh, load_user_xml
+
+__all__ = [
+    "GLARE_LEVELS",
+    "MATERIAL_CLASSES",
+    "MIRROR_ROUGHNESS_MAX",
+    "SCENES_DIR",
+    "GroundTruthMap",
+    "Light",
+    "Material",
+    "Scene",
+    "SceneMesh",
+    "SceneSpec",
+    "UserScene",
+    "build",
+    "free_space",
+    "ground_truth",
+    "gt_occupancy",
+    "list_specs",
+    "load_spec",
+    "load_user_mesh",
+    "load_user_xml",
+    "local_ground_truth",
+    "observed_cells",
+    "rasterize_triangles",
+    "robot_camera_pose",
+    "scene_grid",
+    "spec_from_dict",
+]

@@ -1,0 +1,146 @@
+"""A Scene as a Mitsuba 3 scene dict: in-memory meshes, BSDFs and emitters, cached per (scene, mode).
+
+Meshes become ``mi.Mesh`` objects whose vertex and face buffers are written in one go through
+``mi.traverse`` (no per-triangle Python, no temporary files); glass slabs that are exact boxes become
+``cube`` dicts (same geometry) so that the emulator can rewrite their thin-glass BSDF. Materials map to Mitsuba plugins:
+
+- a surface with specular 0 -> ``diffuse``; with a coat -> ``roughplastic`` (GGX, ``alpha`` = roughness,
+  ``specular_reflectance`` = specular weight) or the smooth ``plastic`` when roughness < 1e-3;
+- glass -> ``thindielectric`` on each face of the slab (default, ``glass='thin'``), with an effective index
+  chosen so that the two faces together pass what one pane of the material's ior passes at normal
+  incidence (see :func:`effective_sheet_ior`): the emulator renders thin glass so that the projector's
+  dots cross it, as they do on a real pane; ``glass='solid'`` gives a refracting ``dielectric`` instead
+  (exact optics, but a path tracer's shadow rays cannot cross it, so no dots reach what is behind it);
+- an emitter -> ``area`` light on a diffuse panel;
+- a directional light -> ``directional``; an environment -> ``constant``.
+
+'mono' mode uses the 850 nm values (``ir_reflectance``, ``radiance_ir``, ``ir``), 'rgb' the visible ones.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from glaresim.errors import RenderError
+
+if TYPE_CHECKING:
+    from glaresim.scene.generator import Light, Material, Scene
+
+__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_mesh", "scene_to_mitsuba"]
+
+GLASS_MODES = ("thin", "solid")
+"""How glass slabs are exported (see the module docstring)."""
+
+
+def effective_sheet_ior(ior: float) -> float:
+    """Index n_s such that two thin sheets of n_s in series transmit what one pane of ``ior`` transmits.
+
+    A pane's reflectance with its inter-reflections is R = 2 R0 / (1 + R0), R0 = ((n - 1) / (n + 1))^2;
+    two sheets transmit T_s^2 (inter-reflections between them neglected), so T_s = sqrt(1 - R).
+    """
+    r0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    t_sheet = np.sqrt(1.0 - 2.0 * r0 / (1.0 + r0))
+    r_sheet = 1.0 - t_sheet
+    r0_sheet = r_sheet / (2.0 - r_sheet)
+    q = np.sqrt(r0_sheet)
+    return float((1.0 + q) / (1.0 - q))
+
+
+def _spectrum(mode: str, rgb: tuple[float, float, float], ir: float) -> dict:
+    if mode == "mono":
+        return {"type": "uniform", "value": float(ir)}
+    return {"type": "rgb", "value": [float(v) for v in rgb]}
+
+
+def bsdf_dict(material: Material, mode: str, glass: str = "thin") -> dict:
+    """The Mitsuba BSDF dict of a material in 'mono' (850 nm) or 'rgb' mode."""
+    if material.kind == "glass":
+        if glass == "thin":
+            return {"type": "thindielectric", "int_ior": effective_sheet_ior(material.ior), "ext_ior": 1.0}
+        return {"type": "dielectric", "int_ior": float(material.ior), "ext_ior": 1.0}
+    diffuse = _spectrum(mode, material.base_color, material.ir_reflectance)
+    if material.kind == "emitter" or material.specular <= 0.0:
+        return {"type": "diffuse", "reflectance": diffuse}
+    spec = {"type": "uniform", "value": float(material.specular)}
+    if material.roughness < 1e-3:
+        return {"type": "plastic", "diffuse_reflectance": diffuse, "specular_reflectance": spec,
+                "int_ior": float(material.ior)}
+    return {"type": "roughplastic", "distribution": "ggx", "alpha": float(material.roughness),
+            "diffuse_reflectance": diffuse, "specular_reflectance": spec, "int_ior": float(material.ior)}
+
+
+def emitter_dict(light: Light, mode: str) -> dict:
+    """The Mitsuba emitter dict of a directional or environment light."""
+    value = _spectrum(mode, light.rgb, light.ir)
+    if light.kind == "directional":
+        return {"type": "directional", "direction": list(light.direction), "irradiance": value}
+    if light.kind == "environment":
+        return {"type": "constant", "radiance": value}
+    msg = f"light {light.name!r} of kind {light.kind!r} is not a standalone emitter"
+    raise RenderError(msg, key=light.name)
+
+
+def mitsuba_mesh(mi: Any, name: str, vertices_m: np.ndarray, faces: np.ndarray, bsdf: Any = None,
+                 emitter: Any = None) -> Any:
+    """An in-memory ``mi.Mesh`` from (V, 3) float vertices and (F, 3) int faces (flat shading).
+
+    Args:
+        mi: the mitsuba module with a variant set.
+        bsdf, emitter: loaded Mitsuba objects (or dicts) attached to the mesh.
+    """
+    v = np.ascontiguousarray(vertices_m, dtype=np.float32)
+    f = np.ascontiguousarray(faces, dtype=np.uint32)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        msg = f"mesh {name!r}: vertices must be (V, 3) and faces (F, 3), got {v.shape} and {f.shape}"
+        raise RenderError(msg, key=name)
+    if len(f) and (f.max() >= len(v)):
+        msg = f"mesh {name!r}: a face refers to vertex {int(f.max())} of {len(v)}"
+        raise RenderError(msg, key=name)
+    props = mi.Properties()
+    if bsdf is not None:
+        props["bsdf"] = mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf
+    if emitter is not None:
+        props["emitter"] = mi.load_dict(emitter) if isinstance(emitter, dict) else emitter
+    mesh = mi.Mesh(name, len(v), len(f), props=props, has_vertex_normals=False, has_vertex_texcoords=False)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(v.ravel())
+    params["faces"] = mi.UInt32(f.ravel())
+    params.update()
+    return mesh
+
+
+def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
+    """Cached Mitsuba dict of ``scene`` (see Scene.mitsuba_dict); a fresh top-level dict per call."""
+    if mode not in ("mono", "rgb"):
+        msg = f"mode must be 'mono' or 'rgb', got {mode!r}"
+        raise ValueError(msg)
+    if glass not in GLASS_MODES:
+        msg = f"glass must be one of {GLASS_MODES}, got {glass!r}"
+        raise ValueError(msg)
+    from glaresim.render.backend import setup_mitsuba
+
+    mi = setup_mitsuba(mode).mi
+    key = (mode, mi.variant(), glass)
+    cached = scene._mitsuba_cache.get(key)
+    if cached is None:
+        cached = {"type": "scene"}
+        for m in scene.meshes:
+            mat = m.material
+            emitter = None
+            if mat.kind == "emitter":
+                emitter = {"type": "area", "radiance": _spectrum(mode, mat.radiance_rgb, mat.radiance_ir)}
+            cube = getattr(m, "cube_to_world", None)
+            if mat.kind == "glass" and cube is not None:
+                # a plain dict, so that the emulator can swap thin glass for its shadow-transmissive form
+                cached[m.name] = {"type": "cube", "to_world": mi.ScalarTransform4f(np.asarray(cube, np.float64)),
+                                  "bsdf": bsdf_dict(mat, mode, glass)}
+                continue
+            bsdf = bsdf_dict(mat, mode, glass)
+            cached[m.name] = mitsuba_mesh(mi, m.name, m.mesh.vertices, m.mesh.faces, bsdf, emitter)
+        for light in scene.lights:
+            if light.kind != "area":
+                cached[light.name] = emitter_dict(light, mode)
+        scene._mitsuba_cache[key] = cached
+    return dict(cached)
