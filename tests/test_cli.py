@@ -10,10 +10,13 @@ from glaresim.cli import main
 
 def test_doctor_reports_variant_and_llvm(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["doctor"]) == 0
-    rows = {line[3:].split("  ")[0].strip(): line[3:] for line in capsys.readouterr().out.splitlines()}
+    rows = {}
+    for line in capsys.readouterr().out.splitlines():
+        name, _, value = line[3:].partition("  ")
+        rows[name.strip()] = value.strip()
     for name in ("python", "mitsuba", "drjit", "torch", "OpenEXR", "cv2", "mitsuba variant", "libLLVM", "cpu threads"):
         assert name in rows, name
-    assert rows["mitsuba variant"].split()[0].startswith(("llvm_ad_mono", "scalar"))
+    assert rows["mitsuba variant"].startswith(("llvm_ad_mono", "scalar"))
 
 
 def test_doctor_fails_when_required_package_missing(monkeypatch: pytest.MonkeyPatch,

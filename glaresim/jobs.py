@@ -1,0 +1,627 @@
+"""Rendering jobs: split (scene spec, seed, frame range) work into shards and run them anywhere.
+
+A job renders ``frames`` frames of every scene spec into a dataset folder (glaresim.dataset.format). The
+work is cut into shards of at most ``shard_size`` consecutive frames of one spec; ``run_shard`` renders
+one shard and is the only function that touches files, whether it runs in-process (``workers=0``), in a
+local process pool (spawn start method: Mitsuba/drjit and fork do not mix) or as a Ray task.
+
+Frame content depends only on (spec, seed, frame index, config): the scene is built with the job seed and
+each frame's randomness comes from numpy SeedSequence([seed, frame_index]) (the emulator derives its
+sampler and noise seeds from it; other producers can use ``frame_seed``), never from anything that
+depends on the worker count or the order shards run in.
+
+Nothing is lost: each EXR file and each manifest rewrite is atomic (temporary name, fsync, os.replace).
+A frame counts as done when its manifest record exists and the file's sha256 matches; a rerun skips those
+frames and re-renders the rest (partial or corrupt ones included).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import logging
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+import glaresim
+from glaresim.dataset.format import (
+    DATASET_FILE,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    MANIFEST_FILE,
+    SHARDS_DIR,
+    FrameRecord,
+    atomic_write_bytes,
+    atomic_write_with,
+    canonical_json,
+    file_sha256,
+    frame_id_for,
+    is_tmp_name,
+    jsonable,
+    read_manifest,
+    slugify,
+    write_frame_exr,
+    write_manifest,
+)
+from glaresim.errors import ConfigError, DatasetError, SceneError
+from glaresim.frame import Frame
+
+__all__ = [
+    "DEFAULT_PRODUCER",
+    "DEFAULT_SHARD_SIZE",
+    "FrameProducer",
+    "JobResult",
+    "Shard",
+    "ShardResult",
+    "check_trajectories",
+    "default_workers",
+    "emulator_config",
+    "frame_seed",
+    "plan_shards",
+    "render_dataset",
+    "render_frame",
+    "resolve_producer",
+    "run_shard",
+    "spec_hash",
+]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_SHARD_SIZE = 16
+"""Frames per shard: small enough to balance over workers, large enough to amortise a scene build."""
+DEFAULT_PRODUCER = "glaresim.jobs:render_frame"
+"""The frame producer a job uses unless told otherwise (scene build + emulator)."""
+
+
+class FrameProducer(Protocol):
+    """Makes one frame: ``(spec, seed, frame_index, config) -> Frame``.
+
+    Must be deterministic in its arguments (same arguments, same arrays) and importable by name
+    (``module:function``) so process-pool and Ray workers can load it.
+    """
+
+    def __call__(self, spec: str, seed: int, frame_index: int, config: Any) -> Frame: ...
+
+
+def frame_seed(seed: int, frame_index: int) -> int:
+    """Per-frame emulator seed: the first 32-bit word of numpy SeedSequence([seed, frame_index])."""
+    return int(np.random.SeedSequence([int(seed), int(frame_index)]).generate_state(1, np.uint32)[0])
+
+
+# ------------------------------------------------------------------------------------ default producer
+
+_EMULATOR_CACHE: dict[tuple[str, int, str], Any] = {}
+
+
+def _scene_api() -> Any:
+    try:
+        return importlib.import_module("glaresim.scene")
+    except ImportError as err:
+        msg = f"the default frame producer needs glaresim.scene, which cannot be imported ({err})"
+        raise SceneError(msg) from err
+
+
+def spec_hash(spec: str) -> str:
+    """sha256 of a scene spec's canonical content (glaresim.scene.load_spec), so renamed copies of one
+    spec hash alike and edited specs do not."""
+    loaded = _scene_api().load_spec(spec)
+    return hashlib.sha256(canonical_json(loaded).encode()).hexdigest()
+
+
+_THREADS_LIMITED: list[int] = []
+
+
+def _limit_threads() -> None:
+    """In a pool worker (GLARESIM_THREADS set by the pool), cap drjit's and OpenCV's thread pools so N
+    workers do not oversubscribe the cores (numba reads NUMBA_NUM_THREADS, set before it is imported)."""
+    threads = os.environ.get("GLARESIM_THREADS")
+    if not threads or _THREADS_LIMITED:
+        return
+    import cv2
+
+    from glaresim.render.backend import setup_mitsuba
+
+    setup_mitsuba("mono")  # picks the libLLVM before drjit is imported
+    import drjit
+
+    drjit.set_thread_count(int(threads))
+    cv2.setNumThreads(int(threads))
+    _THREADS_LIMITED.append(int(threads))
+
+
+def _emulator_for(spec: str, seed: int, config: Any) -> tuple[Any, Any, str]:
+    """(Scene, Emulator, spec hash) for a spec, built once per worker process and reused by its frames."""
+    key = (spec, int(seed), canonical_json(config))
+    if key not in _EMULATOR_CACHE:
+        _limit_threads()
+        from glaresim.render.emulator import Emulator
+
+        scene_api = _scene_api()
+        spec_obj = scene_api.load_spec(spec)
+        scene = scene_api.build(spec_obj, int(seed))
+        _EMULATOR_CACHE.clear()  # one scene at a time: a worker's shards of one spec mostly run back to back
+        _EMULATOR_CACHE[key] = (scene, Emulator(scene, config, scene_seed=int(seed)),
+                                hashlib.sha256(canonical_json(spec_obj).encode()).hexdigest())
+    return _EMULATOR_CACHE[key]
+
+
+def render_frame(spec: str, seed: int, frame_index: int, config: Any) -> Frame:
+    """The default producer: build the scene with ``seed`` (cached per worker) and emulate the D435 at
+    trajectory pose ``frame_index``; the emulator seeds its samplers and noise from
+    SeedSequence([seed, frame_index]); timestamp from the scene's ``timestamps_s``."""
+    scene, emulator, spec_h = _emulator_for(spec, seed, config)
+    trajectory = list(scene.trajectory)
+    if not 0 <= frame_index < len(trajectory):
+        msg = (f"scene trajectory has {len(trajectory)} poses; frame index {frame_index} is out of range "
+               "(render fewer --frames or set camera.frames in the spec)")
+        raise SceneError(msg, key=spec, frame=frame_index)
+    frame = emulator.frame(trajectory[frame_index], seed=int(seed), frame_index=int(frame_index),
+                           timestamp_s=float(scene.timestamps_s[frame_index]))
+    meta = {**dict(frame.meta), "scene": scene.name, "glare_level": scene.glare_level, "spec_hash": spec_h}
+    return dataclasses.replace(frame, meta=meta)
+
+
+def check_trajectories(specs: Sequence[str], frames: int, seed: int) -> None:
+    """Raise SceneError before any rendering when a spec's trajectory (built with ``seed``) has fewer than
+    ``frames`` poses (the default producer renders trajectory poses 0..frames-1)."""
+    scene_api = _scene_api()
+    for spec in specs:
+        n = len(scene_api.build(scene_api.load_spec(spec), int(seed)).trajectory)
+        if n < frames:
+            msg = (f"scene trajectory has {n} poses, fewer than --frames {frames} (render fewer frames or set "
+                   "camera.frames in the spec)")
+            raise SceneError(msg, key=spec)
+
+
+def emulator_config(width: int, height: int, spp: int | None = None) -> Any:
+    """An ``EmulatorConfig`` for a ``width`` x ``height`` D435 (same fields of view; other fields at their
+    defaults; ``spp`` None = the emulator's resolution-dependent default)."""
+    from glaresim.render.emulator import EmulatorConfig, with_resolution
+
+    config = with_resolution(EmulatorConfig(), int(width), int(height))
+    return config if spp is None else dataclasses.replace(config, spp=int(spp))
+
+
+def resolve_producer(ref: str | FrameProducer) -> FrameProducer:
+    """A producer from ``'module:function'`` (or the callable itself)."""
+    if callable(ref):
+        return ref
+    module_name, _, attr = str(ref).partition(":")
+    if not module_name or not attr:
+        msg = f"producer must be given as 'module:function', got {ref!r}"
+        raise ConfigError(msg, key="producer")
+    try:
+        fn = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as err:
+        msg = f"cannot load frame producer {ref!r} ({err})"
+        raise ConfigError(msg, key="producer") from err
+    if not callable(fn):
+        msg = f"frame producer {ref!r} is not callable"
+        raise ConfigError(msg, key="producer")
+    return fn
+
+
+def _producer_ref(producer: str | FrameProducer) -> str:
+    if isinstance(producer, str):
+        return producer
+    return f"{producer.__module__}:{producer.__qualname__}"
+
+
+# ------------------------------------------------------------------------------------------------ plan
+
+
+@dataclass(frozen=True)
+class Shard:
+    """A unit of work: frames ``start <= i < stop`` of one spec, rendered with one seed."""
+
+    shard_id: str
+    """Folder name under ``shards/``: ``<spec slug>_s<seed>_<start, 6 digits>``."""
+    spec: str
+    """Scene spec as given (shipped name or path)."""
+    spec_slug: str
+    """File-name-safe short form of the spec, used in ids."""
+    seed: int
+    """Job seed (scene build seed)."""
+    start: int
+    """First frame index (inclusive)."""
+    stop: int
+    """Last frame index (exclusive)."""
+
+    @property
+    def frame_indices(self) -> range:
+        """The frame indices of this shard."""
+        return range(self.start, self.stop)
+
+
+def plan_shards(specs: Sequence[str], frames: int, seed: int = 0, shard_size: int = DEFAULT_SHARD_SIZE,
+                ) -> list[Shard]:
+    """Cut ``frames`` frames of each spec into shards of at most ``shard_size`` consecutive frames."""
+    if frames < 1:
+        msg = f"frames must be >= 1, got {frames}"
+        raise ConfigError(msg, key="frames")
+    if shard_size < 1:
+        msg = f"shard_size must be >= 1, got {shard_size}"
+        raise ConfigError(msg, key="shard_size")
+    if not specs:
+        msg = "at least one scene spec is needed"
+        raise ConfigError(msg, key="specs")
+    slugs: dict[str, str] = {}
+    for spec in specs:
+        slug = slugify(spec)
+        if slug in slugs and slugs[slug] != spec:
+            msg = f"specs {slugs[slug]!r} and {spec!r} share the id {slug!r}; rename one"
+            raise ConfigError(msg, key="specs")
+        slugs[slug] = spec
+    shards = []
+    for slug, spec in slugs.items():
+        for start in range(0, frames, shard_size):
+            stop = min(start + shard_size, frames)
+            shards.append(Shard(f"{slug}_s{seed}_{start:06d}", spec, slug, int(seed), start, stop))
+    return shards
+
+
+# ----------------------------------------------------------------------------------------- shard runner
+
+
+@dataclass(frozen=True)
+class ShardResult:
+    """What ``run_shard`` did."""
+
+    shard_id: str
+    """The shard."""
+    rendered: int
+    """Frames rendered now."""
+    skipped: int
+    """Frames found complete (record + matching checksum) and left alone."""
+
+
+def _record_ok(shard_dir: Path, record: FrameRecord, config_hash: str) -> bool:
+    path = shard_dir / record.file
+    if record.config_hash != config_hash or not path.is_file() or path.stat().st_size != record.bytes:
+        return False
+    return file_sha256(path)[0] == record.sha256
+
+
+def run_shard(out_dir: str | Path, shard: Shard, config: Any, producer: str | FrameProducer = DEFAULT_PRODUCER,
+              on_frame: Callable[[str], None] | None = None) -> ShardResult:
+    """Render the missing frames of ``shard`` into ``out_dir/shards/<shard_id>/`` (the same function runs
+    in-process, in pool workers and as a Ray task).
+
+    Complete frames (manifest record whose file has the recorded size and sha256, same config) are kept;
+    the others are rendered, written atomically, and the manifest is rewritten atomically after each one.
+    Stale temporary files of a killed run are deleted first. ``on_frame(frame_id)`` is called per frame.
+    """
+    producer_fn = resolve_producer(producer)
+    config_hash = _config_hash(config, _producer_ref(producer))
+    shard_dir = Path(out_dir) / SHARDS_DIR / shard.shard_id
+    shard_dir.mkdir(parents=True, exist_ok=True)
+    for p in shard_dir.iterdir():
+        if is_tmp_name(p.name):
+            p.unlink(missing_ok=True)
+    manifest = shard_dir / MANIFEST_FILE
+    try:
+        old = read_manifest(manifest)
+    except DatasetError as err:  # a manifest is replaced atomically, so this is outside damage: redo all
+        log.warning("%s; re-rendering shard %s", err, shard.shard_id)
+        old = []
+    records: dict[int, FrameRecord] = {}
+    for rec in old:
+        if rec.frame_index in shard.frame_indices and rec.frame_index not in records and _record_ok(
+                shard_dir, rec, config_hash):
+            records[rec.frame_index] = rec
+    skipped = len(records)
+    if len(old) != skipped:
+        write_manifest(manifest, records.values())
+    rendered = 0
+    for i in shard.frame_indices:
+        if i in records:
+            continue
+        frame = producer_fn(shard.spec, shard.seed, i, config)
+        if not isinstance(frame, Frame):
+            msg = f"producer returned {type(frame).__name__}, not a glaresim Frame"
+            raise DatasetError(msg, path=shard_dir, frame=i)
+        frame_id = frame_id_for(shard.spec_slug, shard.seed, i)
+        meta = {**dict(frame.meta), "frame_id": frame_id, "frame_index": i, "seed": shard.seed}
+        frame = dataclasses.replace(frame, meta=meta)
+        path = shard_dir / f"{frame_id}.exr"
+        atomic_write_with(path, lambda tmp, fr=frame: write_frame_exr(tmp, fr))
+        sha, size = file_sha256(path)
+        records[i] = _make_record(shard, i, frame_id, path.name, sha, size, frame, config_hash)
+        write_manifest(manifest, records.values())
+        rendered += 1
+        if on_frame is not None:
+            on_frame(frame_id)
+    return ShardResult(shard.shard_id, rendered, skipped)
+
+
+def _make_record(shard: Shard, i: int, frame_id: str, file: str, sha: str, size: int, frame: Frame,
+                 config_hash: str) -> FrameRecord:
+    intr = frame.intrinsics
+    meta = frame.meta
+    spec_h = meta.get("spec_hash") or hashlib.sha256(shard.spec.encode()).hexdigest()
+    emulator = str(meta.get("emulator") or meta.get("source") or "glaresim.emulate")
+    return FrameRecord(
+        frame_id=frame_id, shard_id=shard.shard_id, frame_index=i, file=file, sha256=sha, bytes=size,
+        spec=shard.spec, spec_hash=str(spec_h), scene=str(meta.get("scene", shard.spec_slug)),
+        glare_level=meta.get("glare_level"), seed=shard.seed,
+        timestamp_s=float(frame.timestamp_s), width=intr.width, height=intr.height,
+        intrinsics={"fx_px": intr.fx_px, "fy_px": intr.fy_px, "cx_px": intr.cx_px, "cy_px": intr.cy_px,
+                    "width": intr.width, "height": intr.height},
+        T_world_from_camera=frame.T_world_from_camera.tolist(), config_hash=config_hash,
+        emulator=f"{emulator} {meta.get('emulator_version', glaresim.__version__)}",
+        glaresim_version=glaresim.__version__,
+    )
+
+
+def _config_hash(config: Any, producer_ref: str) -> str:
+    return hashlib.sha256(canonical_json({"config": config, "producer": producer_ref}).encode()).hexdigest()
+
+
+# ------------------------------------------------------------------------------------------- workers
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_PROGRESS_QUEUE: Any = None
+
+
+def _init_pool_worker(queue: Any, threads: int) -> None:
+    global _PROGRESS_QUEUE  # one queue per worker process, set by the pool initializer
+    _PROGRESS_QUEUE = queue
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, str(threads))
+    os.environ["GLARESIM_THREADS"] = str(threads)
+
+
+def _pool_task(out_dir: str, shard: Shard, config: Any, producer: str) -> ShardResult:
+    queue = _PROGRESS_QUEUE
+    return run_shard(out_dir, shard, config, producer, on_frame=queue.put if queue is not None else None)
+
+
+def _ray_task(out_dir: str, shard: Shard, config: Any, producer: str) -> ShardResult:
+    return run_shard(out_dir, shard, config, producer)
+
+
+# ---------------------------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    """A tqdm bar on a terminal, else a log line (frames, frames/s, ETA) at most every ``interval_s``."""
+
+    def __init__(self, total: int, done: int, mode: str, interval_s: float = 10.0) -> None:
+        self.total, self.done, self.start_done = total, done, done
+        self.t0 = time.monotonic()
+        self.last_log = self.t0
+        self.interval_s = interval_s
+        use_bar = mode == "bar" or (mode == "auto" and sys.stderr.isatty())
+        self.bar = None
+        if use_bar and mode != "off":
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, unit="frame", dynamic_ncols=True)
+        self.quiet = mode == "off"
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+            return
+        now = time.monotonic()
+        if not self.quiet and (now - self.last_log >= self.interval_s or self.done >= self.total):
+            self.last_log = now
+            log.info("%s", self.line(now))
+
+    def line(self, now: float) -> str:
+        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
+        left = self.total - self.done
+        eta = f"{left / rate:.0f} s" if rate > 0 else "?"
+        return f"{self.done}/{self.total} frames, {rate:.2f} frames/s, ETA {eta}"
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# ------------------------------------------------------------------------------------------------- job
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """Outcome of ``render_dataset``."""
+
+    out_dir: Path
+    """The dataset folder."""
+    frames_total: int
+    """Frames the job covers."""
+    rendered: int
+    """Frames rendered by this run."""
+    skipped: int
+    """Frames already complete from an earlier run."""
+    seconds: float
+    """Wall time of this run."""
+    backend: str
+    """'inprocess', 'pool[N]' or 'ray'."""
+
+
+def _dataset_info(specs: Sequence[str], frames: int, seed: int, shard_size: int, config: Any, producer: str,
+                  shards: Iterable[Shard]) -> dict[str, Any]:
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "glaresim_version": glaresim.__version__,
+        "producer": producer,
+        "config": jsonable(config),
+        "config_hash": _config_hash(config, producer),
+        "specs": list(specs),
+        "frames_per_spec": int(frames),
+        "seed": int(seed),
+        "shard_size": int(shard_size),
+        "shards": [{"shard_id": s.shard_id, "spec": s.spec, "spec_slug": s.spec_slug, "seed": s.seed,
+                    "start": s.start, "stop": s.stop} for s in shards],
+    }
+
+
+def _write_or_check_dataset_json(out: Path, info: dict[str, Any]) -> None:
+    path = out / DATASET_FILE
+    data = (canonical_json(info) + "\n").encode()
+    if path.exists():
+        try:
+            old = path.read_bytes()
+        except OSError as err:
+            msg = f"cannot read {DATASET_FILE} ({err})"
+            raise DatasetError(msg, path=path) from err
+        if old != data:
+            msg = ("this folder holds a dataset made with another job (specs, frames, seed, shard size, config "
+                   "or producer differ); render into a new --out folder")
+            raise DatasetError(msg, path=path)
+        return
+    atomic_write_bytes(path, data)
+
+
+def _count_done(out: Path, shards: Sequence[Shard], config_hash: str) -> int:
+    done = 0
+    for s in shards:
+        try:
+            recs = read_manifest(out / SHARDS_DIR / s.shard_id / MANIFEST_FILE)
+        except DatasetError:
+            continue
+        done += len({r.frame_index for r in recs if r.config_hash == config_hash and r.frame_index in s.frame_indices})
+    return done
+
+
+def render_dataset(
+    specs: Sequence[str],
+    out_dir: str | Path,
+    frames: int,
+    config: Any,
+    *,
+    seed: int = 0,
+    shard_size: int = DEFAULT_SHARD_SIZE,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    producer: str = DEFAULT_PRODUCER,
+    progress: str = "auto",
+) -> JobResult:
+    """Render ``frames`` frames of each spec into the dataset folder ``out_dir`` (resumable).
+
+    Args:
+        specs: scene spec names or paths (glaresim.scene.load_spec).
+        out_dir: dataset folder; created if missing; a rerun of the same job resumes it.
+        frames: frames per spec (trajectory indices 0..frames-1).
+        config: the producer's config (an EmulatorConfig for the default producer); must pickle.
+        seed: job seed: scene build seed; frame seeds are SeedSequence([seed, frame_index]).
+        shard_size: frames per shard.
+        workers: 0 = in this process; N >= 1 = a spawn process pool of N workers; None = all cores.
+        ray_address: run shards as Ray tasks instead: 'auto' (running cluster), 'local' (start one here) or
+            a cluster address; if Ray is already initialised in this process, that connection is used.
+        producer: 'module:function' of the FrameProducer (default: scene build + emulator).
+        progress: 'auto' (bar on a terminal, log lines otherwise), 'bar', 'log' or 'off'.
+    """
+    out = Path(out_dir)
+    shards = plan_shards(specs, frames, seed, shard_size)
+    resolve_producer(producer)  # fail early on a bad reference, before any worker starts
+    if producer == DEFAULT_PRODUCER:
+        check_trajectories(specs, frames, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / SHARDS_DIR).mkdir(exist_ok=True)
+    _write_or_check_dataset_json(out, _dataset_info(specs, frames, seed, shard_size, config, producer, shards))
+    total = len(specs) * frames
+    done0 = _count_done(out, shards, _config_hash(config, producer))
+    bar = _Progress(total, done0, progress)
+    t0 = time.monotonic()
+    results: list[ShardResult] = []
+    try:
+        if ray_address is not None:
+            backend = "ray"
+            results = _run_ray(out, shards, config, producer, ray_address, workers, bar)
+        elif workers == 0:
+            backend = "inprocess"
+            for s in shards:
+                results.append(run_shard(out, s, config, producer, on_frame=lambda _fid: bar.update()))
+        else:
+            n = default_workers() if workers is None else int(workers)
+            if n < 0:
+                msg = f"workers must be >= 0, got {n}"
+                raise ConfigError(msg, key="workers")
+            n = min(n, len(shards))
+            backend = f"pool[{n}]"
+            results = _run_pool(out, shards, config, producer, n, bar)
+    finally:
+        bar.close()
+    return JobResult(out, total, sum(r.rendered for r in results), sum(r.skipped for r in results),
+                     time.monotonic() - t0, backend)
+
+
+def _run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: int, bar: _Progress,
+              ) -> list[ShardResult]:
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("spawn")
+    progress_q = ctx.Queue()
+    threads = max(1, default_workers() // n)
+    results = []
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_pool_worker,
+                             initargs=(progress_q, threads)) as pool:
+        pending = {pool.submit(_pool_task, str(out), s, config, producer) for s in shards}
+        try:
+            while pending:
+                finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                while True:
+                    try:
+                        progress_q.get_nowait()
+                    except queue_mod.Empty:
+                        break
+                    bar.update()
+                for fut in finished:
+                    results.append(fut.result())  # re-raises a worker's error here
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+    while True:
+        try:
+            progress_q.get_nowait()
+        except queue_mod.Empty:
+            break
+        bar.update()
+    return results
+
+
+def _run_ray(out: Path, shards: Sequence[Shard], config: Any, producer: str, address: str,
+             workers: int | None, bar: _Progress) -> list[ShardResult]:
+    try:
+        import ray
+    except ImportError as err:
+        msg = "Ray is not installed: pip install 'glaresim[cluster]' (or 'ray>=2.9')"
+        raise ConfigError(msg, key="ray") from err
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(num_cpus=workers or None, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=2)(_ray_task)
+    refs = {task.remote(str(out.resolve()), s, config, producer): s for s in shards}
+    results = []
+    pending = list(refs)
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        res: ShardResult = ray.get(ready[0])
+        results.append(res)
+        bar.update(res.rendered)
+    return results

@@ -1,0 +1,74 @@
+"""A cheap, deterministic frame producer for the job and dataset tests (analytic frames of a plane).
+
+The camera looks at a fronto-parallel wall whose distance grows with the frame index:
+z = 2.0 + 0.01 * frame_index metres. Measured depth is the exact depth plus Gaussian noise, a random
+rectangle of holes and a patch of +0.5 m spikes, all drawn from glaresim.jobs.frame_seed, so a frame
+depends only on (spec, seed, frame_index, config). ``GLARESIM_TEST_FRAME_DELAY_S`` slows each frame down
+(for the kill test).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from glaresim.frame import Frame, Intrinsics
+from glaresim.jobs import frame_seed
+from glaresim.labels import compute_labels
+
+PLANE_Z0_M = 2.0
+PLANE_STEP_M = 0.01
+SPIKE_M = 0.5
+
+
+@dataclass(frozen=True)
+class PlaneConfig:
+    """Config of the test producer."""
+
+    width: int = 64
+    """Image width, px."""
+    height: int = 48
+    """Image height, px."""
+    noise_m: float = 0.004
+    """Depth noise standard deviation, metres."""
+
+
+def plane_depth_m(frame_index: int) -> float:
+    """Exact wall distance of a frame, metres."""
+    return PLANE_Z0_M + PLANE_STEP_M * frame_index
+
+
+def plane_frame(spec: str, seed: int, frame_index: int, config: PlaneConfig) -> Frame:
+    delay = float(os.environ.get("GLARESIM_TEST_FRAME_DELAY_S", "0"))
+    if delay > 0:
+        time.sleep(delay)
+    rng = np.random.default_rng(frame_seed(seed, frame_index))
+    h, w = config.height, config.width
+    intr = Intrinsics.from_hfov(w, h, 87.0)
+    gt = np.full((h, w), plane_depth_m(frame_index), np.float32)
+    depth = (gt + rng.normal(0.0, config.noise_m, (h, w))).astype(np.float32)
+    y0, x0 = rng.integers(0, h // 2), rng.integers(0, w // 2)
+    depth[y0:y0 + h // 4, x0:x0 + w // 4] = 0.0
+    depth[-4:, -6:] = gt[-4:, -6:] + SPIKE_M
+    rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    ir_l = rng.integers(0, 256, (h, w), dtype=np.uint8)
+    ir_r = np.roll(ir_l, -3, axis=1)
+    normals = np.zeros((h, w, 3), np.float32)
+    normals[..., 2] = -1.0
+    material = np.ones((h, w), np.int32)
+    material[: h // 2] = 2
+    pose = np.eye(4)
+    pose[0, 3] = 0.05 * frame_index
+    level = "L1" if "gloss" in spec else "L0"
+    return Frame(depth_m=depth, intrinsics=intr, T_world_from_camera=pose, timestamp_s=frame_index / 30.0,
+                 rgb=rgb, ir_left=ir_l, ir_right=ir_r, depth_gt_m=gt, labels=compute_labels(depth, gt),
+                 extras={"normals_cam": normals, "material_id": material},
+                 meta={"scene": spec, "glare_level": level, "source": "tests.plane"})
+
+
+def plane_config(width: int, height: int, spp: int | None = None) -> PlaneConfig:
+    """Config factory for ``glaresim render --config-factory`` (spp is not used by the plane)."""
+    return PlaneConfig(width=width, height=height)

@@ -1,0 +1,203 @@
+"""Job machinery: shard plan, determinism across backends, resume after SIGKILL, progress lines.
+
+Uses the analytic plane producer of tests/jobs_helpers.py (cheap, deterministic); the real emulator is
+exercised in tests/test_jobs_emulator.py.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from jobs_helpers import PlaneConfig, plane_depth_m
+
+from glaresim.dataset import open_dataset, verify_dataset
+from glaresim.dataset.format import MANIFEST_FILE, SHARDS_DIR, file_sha256, read_manifest
+from glaresim.errors import ConfigError, DatasetError
+from glaresim.jobs import frame_seed, plan_shards, render_dataset, run_shard
+
+TESTS_DIR = Path(__file__).resolve().parent
+PRODUCER = "jobs_helpers:plane_frame"
+
+
+def _payloads(root: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every EXR file and manifest under root/shards."""
+    out = {}
+    for p in sorted((root / SHARDS_DIR).rglob("*")):
+        if p.is_file():
+            out[str(p.relative_to(root))] = file_sha256(p)[0]
+    return out
+
+
+def test_plan_covers_every_frame_once() -> None:
+    shards = plan_shards(["a", "scenes/b.yaml"], frames=10, seed=3, shard_size=4)
+    assert [s.shard_id for s in shards] == ["a_s3_000000", "a_s3_000004", "a_s3_000008",
+                                            "b_s3_000000", "b_s3_000004", "b_s3_000008"]
+    for spec in ("a", "scenes/b.yaml"):
+        idx = [i for s in shards if s.spec == spec for i in s.frame_indices]
+        assert idx == list(range(10))
+    with pytest.raises(ConfigError, match="frames must be >= 1"):
+        plan_shards(["a"], frames=0)
+    with pytest.raises(ConfigError, match="share the id 'b'"):
+        plan_shards(["x/b.yaml", "y/b.yaml"], frames=1)
+
+
+def test_frame_seed_depends_on_seed_and_index_only() -> None:
+    seeds = {frame_seed(s, i) for s in range(3) for i in range(50)}
+    assert len(seeds) == 150  # all distinct
+    assert frame_seed(7, 12) == frame_seed(7, 12)
+    assert frame_seed(7, 12) == int(np.random.SeedSequence([7, 12]).generate_state(1, np.uint32)[0])
+
+
+def test_same_bytes_inprocess_pool1_pool2(tmp_path: Path) -> None:
+    cfg = PlaneConfig()
+    roots = {}
+    for name, workers in (("inproc", 0), ("pool1", 1), ("pool2", 2)):
+        roots[name] = tmp_path / name
+        res = render_dataset(["plane", "gloss"], roots[name], 6, cfg, seed=5, shard_size=2, workers=workers,
+                             producer=PRODUCER, progress="off")
+        assert (res.rendered, res.skipped, res.frames_total) == (12, 0, 12)
+    ref = _payloads(roots["inproc"])
+    assert len([k for k in ref if k.endswith(".exr")]) == 12
+    assert _payloads(roots["pool1"]) == ref
+    assert _payloads(roots["pool2"]) == ref
+    assert (roots["pool2"] / "dataset.json").read_bytes() == (roots["inproc"] / "dataset.json").read_bytes()
+    # content is what the producer's geometry says: the wall at 2.0 + 0.01 i metres
+    ds = open_dataset(roots["pool2"])
+    for fid in ds.frame_ids:
+        rec = ds.record(fid)
+        gt = ds.frame(fid).depth_gt_m
+        np.testing.assert_allclose(gt, plane_depth_m(rec.frame_index), rtol=0, atol=1e-6)
+
+
+def test_ray_local_cluster_same_bytes(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'glaresim[cluster]'")
+    cfg = PlaneConfig()
+    render_dataset(["plane"], tmp_path / "ref", 6, cfg, seed=1, shard_size=2, workers=0, producer=PRODUCER,
+                   progress="off")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": str(TESTS_DIR)}})
+    try:
+        res = render_dataset(["plane"], tmp_path / "ray", 6, cfg, seed=1, shard_size=2, ray_address="local",
+                             producer=PRODUCER, progress="off")
+    finally:
+        ray.shutdown()
+    assert res.backend == "ray" and res.rendered == 6
+    assert _payloads(tmp_path / "ray") == _payloads(tmp_path / "ref")
+    assert verify_dataset(tmp_path / "ray").ok
+
+
+def test_rerun_skips_complete_and_redoes_damaged(tmp_path: Path) -> None:
+    cfg = PlaneConfig()
+    root = tmp_path / "ds"
+    render_dataset(["plane"], root, 5, cfg, shard_size=5, workers=0, producer=PRODUCER, progress="off")
+    ref = _payloads(root)
+    shard_dir = root / SHARDS_DIR / "plane_s0_000000"
+    victim = shard_dir / "plane_s0_000003.exr"
+    victim.write_bytes(victim.read_bytes()[:1000])  # a partial frame
+    (shard_dir / ".plane_s0_000004.exr.tmp-deadbeef").write_bytes(b"half")  # a killed write
+    res = render_dataset(["plane"], root, 5, cfg, shard_size=5, workers=0, producer=PRODUCER, progress="off")
+    assert (res.rendered, res.skipped) == (1, 4)
+    assert _payloads(root) == ref
+    assert verify_dataset(root).ok
+    res = render_dataset(["plane"], root, 5, cfg, shard_size=5, workers=0, producer=PRODUCER, progress="off")
+    assert (res.rendered, res.skipped) == (0, 5)
+
+
+def test_rerun_with_other_config_is_refused(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    render_dataset(["plane"], root, 2, PlaneConfig(), workers=0, producer=PRODUCER, progress="off")
+    with pytest.raises(DatasetError, match=r"dataset\.json: this folder holds a dataset made with another job"):
+        render_dataset(["plane"], root, 2, PlaneConfig(noise_m=0.0), workers=0, producer=PRODUCER,
+                       progress="off")
+
+
+def test_bad_producer_reference() -> None:
+    with pytest.raises(ConfigError, match="cannot load frame producer 'jobs_helpers:nope'"):
+        render_dataset(["plane"], "unused", 1, PlaneConfig(), producer="jobs_helpers:nope")
+
+
+def test_progress_log_lines(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.INFO, logger="glaresim.jobs"):
+        render_dataset(["plane"], tmp_path / "ds", 3, PlaneConfig(), workers=0, producer=PRODUCER,
+                       progress="log")
+    last = [r.getMessage() for r in caplog.records if r.name == "glaresim.jobs"][-1]
+    assert last.startswith("3/3 frames, ") and "frames/s, ETA 0 s" in last
+
+
+def _cli(args: list[str], env: dict[str, str], **kw: object) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "glaresim.cli", *args], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_sigkill_midway_then_rerun_is_complete(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+    frames = 16
+    args = ["render", "plane", "--frames", str(frames), "--out", str(root), "--width", "64", "--height", "48",
+            "--workers", "2", "--shard-size", "4", "--producer", PRODUCER,
+            "--config-factory", "jobs_helpers:plane_config"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
+    slow = {**env, "GLARESIM_TEST_FRAME_DELAY_S": "0.3"}
+    proc = _cli(args, slow, start_new_session=True)
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline:
+            if len(list(root.glob(f"{SHARDS_DIR}/*/*.exr"))) >= 3:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"render exited early: {proc.communicate()}")
+            time.sleep(0.05)
+        else:
+            pytest.fail("no frames appeared within 60 s")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the parent and its pool workers, like a lost node
+        proc.communicate()
+    done_before = sum(len(read_manifest(p)) for p in root.glob(f"{SHARDS_DIR}/*/{MANIFEST_FILE}"))
+    assert 0 < done_before < frames
+    assert not verify_dataset(root).ok
+
+    rerun = _cli(args, env)
+    out, err = rerun.communicate(timeout=120)
+    assert rerun.returncode == 0, err
+    assert f"of {frames} in" in out
+    report = verify_dataset(root)
+    assert report.ok, report.lines()
+    assert report.frames_ok == frames
+    ds = open_dataset(root)
+    assert sorted(ds.record(f).frame_index for f in ds.frame_ids) == list(range(frames))
+    assert len(list(root.glob(f"{SHARDS_DIR}/*/*.exr"))) == frames
+    # the interrupted-and-resumed dataset equals an uninterrupted one, byte for byte
+    clean = tmp_path / "clean"
+    render_dataset(["plane"], clean, frames, PlaneConfig(), shard_size=4, workers=0, producer=PRODUCER,
+                   progress="off")
+    assert _payloads(root) == _payloads(clean)
+    verify = subprocess.run([sys.executable, "-m", "glaresim.cli", "dataset", "verify", str(root)],
+                            capture_output=True, text=True, env=env, check=False)
+    assert verify.returncode == 0 and f"{frames}/{frames} frames ok" in verify.stdout
+
+
+def test_run_shard_rejects_non_frames(tmp_path: Path) -> None:
+    shard = plan_shards(["plane"], 1)[0]
+    with pytest.raises(DatasetError, match="producer returned dict, not a glaresim Frame"):
+        run_shard(tmp_path, shard, None, lambda spec, seed, i, cfg: {})
+
+
+def test_cli_render_then_conflicting_rerun(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from glaresim.cli import main
+
+    base = ["render", "plane", "--frames", "3", "--out", str(tmp_path / "ds"), "--workers", "0",
+            "--producer", PRODUCER, "--config-factory", "jobs_helpers:plane_config", "--progress", "off"]
+    assert main([*base, "--width", "40", "--height", "30"]) == 0
+    assert "rendered 3 frames (0 already done) of 3" in capsys.readouterr().out
+    assert open_dataset(tmp_path / "ds")[2].shape == (30, 40)
+    assert main([*base, "--width", "40", "--height", "30"]) == 0
+    assert "rendered 0 frames (3 already done) of 3" in capsys.readouterr().out
+    assert main([*base, "--width", "32", "--height", "24"]) == 2
+    assert "made with another job" in capsys.readouterr().err
