@@ -55,11 +55,496 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_render(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("render", help="render frames of scene specs into a sharded dataset folder (resumable)")
+    p.add_argument("specs", nargs="+", metavar="SPEC", help="shipped scene name or spec YAML path")
+    p.add_argument("--frames", type=int, required=True, help="frames per spec (trajectory poses 0..N-1)")
+    p.add_argument("--out", type=Path, required=True, help="dataset folder (a rerun resumes it)")
+    p.add_argument("--seed", type=int, default=0, help="scene build seed; frame seeds derive from it (default 0)")
+    p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
+    p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
+    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="0 = in this process; N = local process pool of N (default: all cores)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run shards on Ray: 'auto' (running cluster), 'local', or a cluster address")
+    p.add_argument("--shard-size", type=int, default=None, help="frames per shard (default 16)")
+    p.add_argument("--producer", default=None, metavar="MODULE:FUNC",
+                   help="frame producer (spec, seed, frame_index, config) -> Frame (default: scene + emulator)")
+    p.add_argument("--config-factory", default=None, metavar="MODULE:FUNC",
+                   help="(width, height, spp) -> the producer's config (default: an EmulatorConfig)")
+    p.add_argument("--progress", choices=("auto", "bar", "log", "off"), default="auto",
+                   help="progress bar on a terminal, log lines otherwise (default auto)")
+    p.set_defaults(func=_cmd_render)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import logging
+
+    from glaresim import jobs
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
+    factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
+    config = factory(args.width, args.height, args.spp)
+    result = jobs.render_dataset(
+        args.specs, args.out, args.frames, config, seed=args.seed,
+        shard_size=args.shard_size or jobs.DEFAULT_SHARD_SIZE, workers=args.workers, ray_address=args.ray,
+        producer=args.producer or jobs.DEFAULT_PRODUCER, progress=args.progress,
+    )
+    rate = result.rendered / result.seconds if result.seconds > 0 else 0.0
+    print(f"rendered {result.rendered} frames ({result.skipped} already done) of {result.frames_total} "
+          f"in {result.seconds:.1f} s ({rate:.2f} frames/s, {result.backend}) -> {result.out_dir}")
+    return 0
+
+
+def _add_dataset(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dataset", help="check or summarise a rendered dataset folder")
+    dsub = p.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
+    v = dsub.add_parser("verify", help="check every file against the manifests (exit 1 if anything is wrong)")
+    v.add_argument("dir", type=Path)
+    v.add_argument("--decode", action="store_true", help="also decode every EXR file")
+    v.set_defaults(func=_cmd_dataset_verify)
+    s = dsub.add_parser("stats", help="per glare level: frames, hole/spike rate, RMSE, reliable share; "
+                        "error-vs-range histograms")
+    s.add_argument("dir", type=Path)
+    s.add_argument("--out", type=Path, default=None, help="where to write PNGs + stats.json (default DIR/stats)")
+    s.set_defaults(func=_cmd_dataset_stats)
+
+
+def _cmd_dataset_verify(args: argparse.Namespace) -> int:
+    from glaresim.dataset import verify_dataset
+
+    report = verify_dataset(args.dir, decode=args.decode)
+    for line in report.lines():
+        print(line)
+    return 0 if report.ok else 1
+
+
+def _cmd_dataset_stats(args: argparse.Namespace) -> int:
+    from glaresim.dataset.stats import dataset_stats, write_stats
+    from glaresim.dataset.verify import STATS_DIR
+
+    stats = dataset_stats(args.dir)
+    for line in stats.table():
+        print(line)
+    written = write_stats(stats, args.out or args.dir / STATS_DIR)
+    print(f"wrote {', '.join(p.name for p in written)} to {written[0].parent}")
+    return 0
+
+
+def _add_emulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("emulate", help="emulate one D435 frame of a scene: IR pair, RGB, depth, exact depth, "
+                       "labels, side-by-side PNG + summary.json")
+    p.add_argument("scene", metavar="SCENE",
+                   help="shipped scene name (plane, mirror_floor, glass_pane, corridors...), spec file, or "
+                   "builtin:<name> (wall, wall_1m, mirror_floor, glass_pane)")
+    p.add_argument("--pose", default=None,
+                   help="16 comma-separated numbers (row-major T_world_from_camera) or x,y,height,pitch_down_deg"
+                   "[,yaw_deg]; default: the scene's first camera pose")
+    p.add_argument("--preset", default="default", help="D4 preset name (default, high_accuracy) or JSON file")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
+    p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
+    p.add_argument("--spp", type=int, default=None, help="IR samples per pixel (default: 4 at 848x480)")
+    p.add_argument("--seed", type=int, default=0, help="render/noise seed and scene build seed (default 0)")
+    p.add_argument("--no-projector", action="store_true", help="switch the dot projector off")
+    p.set_defaults(func=_cmd_emulate)
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
+    from glaresim.render.outputs import parse_pose, write_frame_outputs
+
+    config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
+                                 spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector))
+    emulator = Emulator(args.scene, config, scene_seed=args.seed)
+    frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
+    summary = write_frame_outputs(frame, args.out)
+    for key in ("hole_rate", "spike_rate", "rmse_m"):
+        print(f"{key}: {summary[key]:.4f}")
+    print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir()))} to {args.out}")
+    return 0
+
+
+def _add_scene(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("scene", help="scene specs: list the shipped ones, draw one from above")
+    scene_sub = p.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND")
+    ls = scene_sub.add_parser("list", help="list the shipped scene specs (scenes/*.yaml)")
+    ls.set_defaults(func=_cmd_scene_list)
+    show = scene_sub.add_parser("show", help="write a top-down PNG: geometry, materials, lights, trajectory, GT grid")
+    show.add_argument("spec", help="a shipped scene name (see `glaresim scene list`) or a spec .yaml path")
+    show.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
+    show.add_argument("--out", type=Path, default=None, help="output PNG (default: <name>_seed<N>.png)")
+    show.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a spec key, e.g. --set floor.roughness=0.01 (repeatable; VALUE is YAML)")
+    show.set_defaults(func=_cmd_scene_show)
+
+
+def _cmd_scene_list(args: argparse.Namespace) -> int:
+    from glaresim.scene.topdown import describe_specs
+
+    rows = describe_specs()
+    width = max(len(r["name"]) for r in rows) if rows else 0
+    for r in rows:
+        print(f"{r['name']:<{width}}  {r['layout']:<12} {r['glare_level'] or '-':<3} {r['description']}")
+    return 0
+
+
+def _cmd_scene_show(args: argparse.Namespace) -> int:
+    from glaresim.scene.topdown import parse_overrides, show_scene
+
+    summary = show_scene(args.spec, args.seed, args.out, overrides=parse_overrides(args.set))
+    for key, value in summary.items():
+        print(f"{key}: {value}")
+    return 0
+
+
+def _add_fuse(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fuse", help="fuse a sequence of frames into a local costmap with one method")
+    p.add_argument("input", help="a dataset folder, a real recording, or synthetic:corridor (scripted stand-in)")
+    p.add_argument("--method", required=True, choices=("drm", "naive", "gating", "median", "temporal", "rs-filters"))
+    p.add_argument("--model", type=Path, default=None, help="DRM weight file for --method drm (default: shipped)")
+    p.add_argument("--oracle", action="store_true",
+                   help="--method drm with the oracle reliability (soft target vs the frames' reference depth)")
+    p.add_argument("--sequence", type=int, default=0, help="which (scene, seed) sequence of a dataset (default 0)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=_cmd_fuse)
+
+
+def _cmd_fuse(args: argparse.Namespace) -> int:
+    from glaresim.costmap import fuse_frames, write_fuse_outputs
+    from glaresim.costmap.inputs import load_frames, scene_ground_truth
+
+    frames = load_frames(args.input, args.sequence)
+    reliability = None
+    if args.method == "drm":
+        if args.oracle:
+            from glaresim.costmap.synthetic import oracle_reliability as reliability
+        else:
+            from glaresim.drm.infer import Reliability
+
+            reliability = Reliability(args.model)
+    gt = scene_ground_truth(frames)
+    result = fuse_frames(frames, args.method, reliability=reliability, gt=gt, snapshot_every=max(len(frames) // 8, 1))
+    written = write_fuse_outputs(result, args.out)
+    print(f"frames: {len(frames)}  method: {args.method}")
+    if gt is not None:
+        print(f"FOR: {result.rows[-1]['for']:.4f}  FSR: {result.rows[-1]['fsr']:.4f}  (final map)")
+    print(f"wrote {', '.join(p.name for p in written)} to {args.out}")
+    return 0
+
+
+def _add_reproduce(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="run the paper's evaluation (Tables IV-VII, Figs. 3-4) on held-out corridors")
+    p.add_argument("--out", type=Path, required=True, help="results folder (resumable: cached stages are reused)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="small renders and few sequences (minutes on 2 cores)")
+    size.add_argument("--tiny", action="store_true", help="smallest settings (the test's smoke run)")
+    p.add_argument("--cache", type=Path, default=None,
+                   help="folder of the stage caches (renders, per-sequence results); default OUT/cache")
+    p.add_argument("--config", type=Path, default=None, help="JSON/YAML file of ReproConfig fields to override")
+    p.add_argument("--reliability", choices=("drm", "oracle"), default=None,
+                   help="R source of DRM+RGF: DRM-Net weights (default) or the oracle soft target (development)")
+    p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: models/drm.safetensors)")
+    p.add_argument("--sequences", type=int, default=None, help="held-out sequences per glare level")
+    p.add_argument("--frames", type=int, default=None, help="frames per sequence")
+    p.add_argument("--resolution", default=None, help="sequence render size WxH, e.g. 212x120")
+    p.add_argument("--nav-trials", type=int, default=None, help="closed-loop start-goal pairs per level")
+    p.add_argument("--workers", type=int, default=None, help="render processes (0 = in this process)")
+    p.set_defaults(func=_cmd_reproduce)
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import shlex
+
+    from glaresim.errors import ConfigError
+
+    try:
+        import pipeline
+    except ImportError as err:
+        msg = f"the 'pipeline' package (repository top level) cannot be imported ({err}); run from the repository root"
+        raise ConfigError(msg, key="pipeline") from err
+    width = height = None
+    if args.resolution is not None:
+        try:
+            width, height = (int(v) for v in args.resolution.lower().split("x"))
+        except ValueError as err:
+            msg = f"--resolution must look like 212x120, got {args.resolution!r}"
+            raise ConfigError(msg, key="resolution") from err
+    preset = "tiny" if args.tiny else "quick" if args.quick else "full"
+    config = pipeline.load_config(
+        preset, args.config, reliability=args.reliability, model_path=str(args.model) if args.model else None,
+        sequences_per_level=args.sequences, frames_per_sequence=args.frames, width=width, height=height,
+        nav_trials_per_level=args.nav_trials, workers=args.workers)
+    words = ["glaresim", "reproduce", "--out", str(args.out)] + (["--tiny"] if args.tiny else []) + (
+        ["--quick"] if args.quick else [])
+    for flag in ("cache", "config", "reliability", "model", "sequences", "frames", "resolution", "nav_trials",
+                 "workers"):
+        if getattr(args, flag) is not None:
+            words += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
+    command = " ".join(shlex.quote(w) for w in words)
+    result = pipeline.reproduce(config, args.out, log=lambda line: print(line, file=sys.stderr, flush=True),
+                                command=command, cache=args.cache)
+    print((args.out / "tables.md").read_text())
+    print(f"wall time {result['meta']['wall_time_s']:.0f} s; wrote results.json, tables.md, figures and README.md "
+          f"to {args.out}")
+    return 0
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train DRM-Net on a rendered dataset folder, or plot a metrics log (--plot)")
+    p.add_argument("dataset", type=Path, nargs="?", help="dataset folder (glaresim.dataset)")
+    p.add_argument("--out", type=Path, default=Path("models/drm.safetensors"),
+                   help="weight file to write (default models/drm.safetensors)")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--lr", type=float, default=2e-3, help="peak AdamW learning rate")
+    p.add_argument("--target", choices=("soft", "binary"), default="soft",
+                   help="reliability target: soft (paper eq. 3) or binary (eq. 2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--val-fraction", type=float, default=0.2, help="share of scenes held out per glare level")
+    p.add_argument("--max-steps", type=int, default=None, help="stop after this many optimizer steps")
+    p.add_argument("--device", default="cpu", help="torch device (cpu is deterministic)")
+    p.add_argument("--log", type=Path, default=None, help="metrics log, JSON lines (default OUT.log.jsonl)")
+    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint in OUT.ckpt/")
+    p.add_argument("--plot", type=Path, default=None, metavar="LOG",
+                   help="instead of training: plot this metrics log to a PNG (--png, default LOG.png)")
+    p.add_argument("--png", type=Path, default=None, help="PNG written by --plot")
+    p.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import logging
+
+    from glaresim.drm.train import TrainConfig, plot_log, train_from_directory
+
+    if args.plot is not None:
+        png = plot_log(args.plot, args.png or args.plot.with_name(args.plot.name + ".png"))
+        print(f"wrote {png}")
+        return 0
+    if args.dataset is None:
+        print("glaresim train: give a DATASET folder (or --plot LOG)", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    config = TrainConfig(
+        epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, target=args.target, seed=args.seed,
+        val_fraction=args.val_fraction, max_steps=args.max_steps, device=args.device,
+    )
+    import datetime
+
+    result = train_from_directory(args.dataset, args.out, config, log_path=args.log, resume=not args.no_resume,
+                                  info={"trained_on": datetime.date.today().isoformat()})
+    last = result.history[-1] if result.history else {}
+    print(f"trained {result.steps} steps; last epoch: train loss {last.get('train_loss')}, "
+          f"val AUPRC {last.get('val_auprc')}, val F1 {last.get('val_f1')}; wrote {result.out_path}")
+    return 0
+
+
+def _add_drm(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("drm", help="DRM-Net weights: export to ONNX, evaluate on a dataset, show info")
+    dsub = p.add_subparsers(dest="drm_command", required=True, metavar="ACTION")
+    e = dsub.add_parser("export", help="write the ONNX graph of a weight file")
+    e.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
+    e.add_argument("--out", type=Path, required=True, help="ONNX file to write")
+    e.add_argument("--opset", type=int, default=17)
+    e.set_defaults(func=_cmd_drm_export)
+    v = dsub.add_parser("eval", help="AUPRC / F1 at tau per glare level against validity and variance baselines")
+    v.add_argument("dataset", type=Path, help="dataset folder (glaresim.dataset)")
+    v.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
+    v.add_argument("--scenes", default=None, help="comma-separated scene names to evaluate (default: all)")
+    v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
+    v.add_argument("--tau", type=float, default=0.3)
+    v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
+    v.set_defaults(func=_cmd_drm_eval)
+    i = dsub.add_parser("info", help="print a weight file's metadata and Table I parameter counts")
+    i.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
+    i.set_defaults(func=_cmd_drm_info)
+    c = dsub.add_parser("card", help="write the model card (MODEL_CARD.md) from weights and an eval report")
+    c.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
+    c.add_argument("--no-model", action="store_true", help="architecture-only card (no weights shipped yet)")
+    c.add_argument("--eval", type=Path, default=None, help="JSON report of `glaresim drm eval --out`")
+    c.add_argument("--out", type=Path, default=Path("models/MODEL_CARD.md"))
+    c.set_defaults(func=_cmd_drm_card)
+
+
+def _cmd_drm_export(args: argparse.Namespace) -> int:
+    from glaresim.drm.export import export_onnx
+    from glaresim.drm.weights import load_model
+
+    model, info = load_model(args.model)
+    out = export_onnx(model, args.out, opset=args.opset)
+    print(f"wrote {out} from {info.path} (sha256 {info.sha256[:16]}...)")
+    return 0
+
+
+def _cmd_drm_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from glaresim.drm.evaluate import evaluate_directory
+
+    scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
+    report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau)
+    methods = ("drm", "validity", "depth_variance")
+    print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
+        f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods))
+    for level, r in report.items():
+        if level.startswith("_"):
+            continue
+        cells = "  ".join(
+            f"{r[m]['auprc_valid']:>10.3f} {r[m]['auprc_all']:>11.3f} {r[m]['f1_valid']:>11.3f}" for m in methods)
+        print(f"{level:<6} {r['frames']:>6} {100 * r['unreliable_rate_valid']:>7.2f}  {cells}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_drm_card(args: argparse.Namespace) -> int:
+    import json
+
+    from glaresim.drm.card import write_model_card
+    from glaresim.drm.weights import default_model_path
+
+    report = json.loads(args.eval.read_text()) if args.eval is not None else None
+    model = None if args.no_model else (args.model or default_model_path())
+    print(f"wrote {write_model_card(args.out, model, report)}")
+    return 0
+
+
+def _cmd_drm_info(args: argparse.Namespace) -> int:
+    import json
+
+    from glaresim.drm.model import block_parameter_counts
+    from glaresim.drm.weights import load_model
+
+    model, info = load_model(args.model)
+    print(f"file: {info.path}\nsha256: {info.sha256}\nglaresim: {info.glaresim_version}")
+    print(f"config: {json.dumps(info.config.to_dict(), sort_keys=True)}")
+    for block, c in block_parameter_counts(model).items():
+        print(f"{block:<7} weights {c['weights']:>6}  deployed (BN folded) {c['deployed']:>6}")
+    for key in ("steps", "frames", "train_scenes", "val_scenes"):
+        if key in info.info:
+            print(f"{key}: {info.info[key]}")
+    return 0
+
+
+def _add_validate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("validate", help="sim-to-real report of real recordings: sensor figures beside the "
+                       "emulator's, DRM vs heuristics (AUPRC/F1), costmaps of every method (HTML + report.json)")
+    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="recording file or folder (format detected)")
+    p.add_argument("--out", type=Path, required=True, help="report folder (index.html, PNGs, report.json)")
+    p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: the shipped one)")
+    p.add_argument("--no-drm", action="store_true", help="score the heuristics only (no DRM model needed)")
+    p.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
+    p.add_argument("--camera-height", type=float, default=None, metavar="M",
+                   help="camera height above the floor for recordings without poses (with --pitch)")
+    p.add_argument("--pitch", type=float, default=None, metavar="DEG",
+                   help="downward pitch of recordings without poses (default: fit the floor plane)")
+    p.add_argument("--synthetic", default=None, metavar="SCENES",
+                   help="comma-separated emulator scenes beside the recordings (default "
+                   "builtin:glass_pane,builtin:mirror_floor,builtin:wall_1m)")
+    p.add_argument("--synthetic-frames", type=int, default=2, help="emulated frames per scene (default 2)")
+    p.add_argument("--synthetic-size", default="424x240", metavar="WxH", help="emulated resolution (default 424x240)")
+    p.add_argument("--methods", default=None, help="comma-separated costmap methods (default: all)")
+    p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
+    p.set_defaults(func=_cmd_validate)
+
+
+def _size(text: str) -> tuple[int, int]:
+    from glaresim.errors import ConfigError
+
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise ConfigError(f"size must be WxH, got {text!r}", key="size") from err
+    return w, h
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from glaresim.real.validate import (
+        PoseConvention,
+        SyntheticConfig,
+        ValidateConfig,
+        drm_source,
+        validate_recordings,
+    )
+
+    w, h = _size(args.synthetic_size)
+    synthetic = SyntheticConfig(frames=args.synthetic_frames, width=w, height=h)
+    if args.synthetic:
+        synthetic = SyntheticConfig(scenes=tuple(s for s in args.synthetic.split(",") if s),
+                                    frames=args.synthetic_frames, width=w, height=h)
+    config = ValidateConfig(synthetic=synthetic, pose=PoseConvention(args.camera_height, args.pitch),
+                            subsample=args.subsample)
+    if args.methods:
+        config = ValidateConfig(synthetic=synthetic, pose=config.pose, subsample=args.subsample,
+                                methods=tuple(m for m in args.methods.split(",") if m))
+    drm, info = (None, None) if args.no_drm else drm_source(args.model, args.backend)
+    report = validate_recordings(args.recordings, args.out, drm, config, model_info=info)
+    for name, rec in report["recordings"].items():
+        print(f"{name}: {rec['frames']} frames, AUPRC (unreliable, pixels with depth) "
+              + ", ".join(f"{m} {v:.3f}" for m, v in rec["auprc"].items())
+              + f"; base rate {rec['unreliable_rate']:.3f}")
+    print(f"wrote {args.out / 'index.html'} and {args.out / 'report.json'}")
+    return 0
+
+
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="fit emulator knobs (projector power, IR noise, matcher thresholds) to "
+                       "real recordings' hole/spike statistics; write the fitted EmulatorConfig JSON")
+    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="recording file or folder (format detected)")
+    p.add_argument("--scene", required=True, help="emulated scene comparable to the recordings (e.g. "
+                   "builtin:glass_pane for glass on a table)")
+    p.add_argument("--out", type=Path, required=True, help="folder for emulator_config.json and calibration.json")
+    p.add_argument("--knob", action="append", default=[], metavar="NAME=V1,V2,...",
+                   help="a knob and its candidate values, e.g. projector.power=0.25,0.5,1,2 (repeatable; "
+                   "default: projector.power, ir.read_noise_e, preset.second_peak_thresh)")
+    p.add_argument("--frames", type=int, default=2, help="emulated frames per configuration (default 2)")
+    p.add_argument("--size", default="424x240", metavar="WxH", help="emulated resolution (default 424x240)")
+    p.add_argument("--sweeps", type=int, default=2, help="most coordinate-descent sweeps (default 2)")
+    p.add_argument("--ambient-ir", type=float, default=0.01,
+                   help="ambient IR radiance during the fit (projector power is relative to it; default 0.01)")
+    p.add_argument("--weights", default="1,1,1", help="weights of HR, SR, median |e|/d (default 1,1,1)")
+    p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
+    p.set_defaults(func=_cmd_calibrate)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from glaresim.errors import ConfigError
+    from glaresim.real.calibrate import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
+
+    knobs = []
+    for text in args.knob:
+        name, _, values = text.partition("=")
+        try:
+            knobs.append(Knob(name.strip(), tuple(float(v) for v in values.split(",") if v.strip())))
+        except ValueError as err:
+            raise ConfigError(f"--knob needs NAME=V1,V2,..., got {text!r}", key="knob") from err
+    try:
+        weights = tuple(float(v) for v in args.weights.split(","))
+    except ValueError as err:
+        raise ConfigError(f"--weights needs three numbers, got {args.weights!r}", key="weights") from err
+    w, h = _size(args.size)
+    config = CalibrationConfig(knobs=tuple(knobs) or DEFAULT_KNOBS, frames=args.frames, width=w, height=h,
+                               sweeps=args.sweeps, ambient_ir_radiance=args.ambient_ir, weights=weights)
+    result, written = calibrate_recordings(args.recordings, args.scene, args.out, config, subsample=args.subsample)
+    for name in result.values_before:
+        print(f"{name}: {result.values_before[name]:g} -> {result.values_after[name]:g}")
+    print(f"distance on {', '.join(result.surfaces)}: {result.distance_before:.4f} -> {result.distance_after:.4f} "
+          f"({len(result.evaluations)} configurations emulated)")
+    print(f"wrote {', '.join(p.name for p in written)} to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (one subparser per command)."""
     parser = argparse.ArgumentParser(prog="glaresim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_doctor, _add_demo):
+    for add in (_add_doctor, _add_demo, _add_render, _add_dataset, _add_emulate, _add_scene, _add_fuse,
+                _add_train, _add_drm, _add_reproduce, _add_validate, _add_calibrate):
         add(sub)
     return parser
 
