@@ -55,12 +55,27 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed_list(text: str) -> list[int]:
+    """'3' -> [3]; '0-4' -> [0, 1, 2, 3, 4]; '0,4,7' -> [0, 4, 7]."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.partition("-")
+            seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected seeds like 3, 0-9 or 0,4,7, got {text!r}") from err
+    return seeds
+
+
 def _add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render frames of scene specs into a sharded dataset folder (resumable)")
     p.add_argument("specs", nargs="+", metavar="SPEC", help="shipped scene name or spec YAML path")
     p.add_argument("--frames", type=int, required=True, help="frames per spec (trajectory poses 0..N-1)")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (a rerun resumes it)")
-    p.add_argument("--seed", type=int, default=0, help="scene build seed; frame seeds derive from it (default 0)")
+    p.add_argument("--seed", type=_seed_list, default=[0],
+                   help="scene build seed(s): 3, 0-9 or 0,4,7; each (spec, seed) is one scene (default 0)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="trajectory pose stride between frames (default 1: consecutive 30 fps poses)")
     p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
     p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
@@ -87,7 +102,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = factory(args.width, args.height, args.spp)
     result = jobs.render_dataset(
-        args.specs, args.out, args.frames, config, seed=args.seed,
+        args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
+        stride=args.stride,
         shard_size=args.shard_size or jobs.DEFAULT_SHARD_SIZE, workers=args.workers, ray_address=args.ray,
         producer=args.producer or jobs.DEFAULT_PRODUCER, progress=args.progress,
     )

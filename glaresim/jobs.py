@@ -169,16 +169,19 @@ def render_frame(spec: str, seed: int, frame_index: int, config: Any) -> Frame:
     return dataclasses.replace(frame, meta=meta)
 
 
-def check_trajectories(specs: Sequence[str], frames: int, seed: int) -> None:
-    """Raise SceneError before any rendering when a spec's trajectory (built with ``seed``) has fewer than
-    ``frames`` poses (the default producer renders trajectory poses 0..frames-1)."""
+def check_trajectories(specs: Sequence[str], frames: int, seed: int | Sequence[int], stride: int = 1) -> None:
+    """Raise SceneError before any rendering when a spec's trajectory (built with each seed) has fewer than
+    the ``(frames - 1) * stride + 1`` poses the default producer renders."""
     scene_api = _scene_api()
+    seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
+    need = (frames - 1) * stride + 1
     for spec in specs:
-        n = len(scene_api.build(scene_api.load_spec(spec), int(seed)).trajectory)
-        if n < frames:
-            msg = (f"scene trajectory has {n} poses, fewer than --frames {frames} (render fewer frames or set "
-                   "camera.frames in the spec)")
-            raise SceneError(msg, key=spec)
+        for sd in seeds:
+            n = len(scene_api.build(scene_api.load_spec(spec), sd).trajectory)
+            if n < need:
+                msg = (f"scene trajectory (seed {sd}) has {n} poses, fewer than the {need} that --frames {frames} "
+                       f"--stride {stride} needs (render fewer frames, a smaller stride, or set camera.frames)")
+                raise SceneError(msg, key=spec)
 
 
 def emulator_config(width: int, height: int, spp: int | None = None) -> Any:
@@ -231,19 +234,32 @@ class Shard:
     seed: int
     """Job seed (scene build seed)."""
     start: int
-    """First frame index (inclusive)."""
+    """First frame (trajectory pose) index (inclusive)."""
     stop: int
     """Last frame index (exclusive)."""
+    step: int = 1
+    """Pose stride: the shard renders start, start + step, ... < stop."""
 
     @property
     def frame_indices(self) -> range:
-        """The frame indices of this shard."""
-        return range(self.start, self.stop)
+        """The frame (trajectory pose) indices of this shard."""
+        return range(self.start, self.stop, self.step)
 
 
-def plan_shards(specs: Sequence[str], frames: int, seed: int = 0, shard_size: int = DEFAULT_SHARD_SIZE,
-                ) -> list[Shard]:
-    """Cut ``frames`` frames of each spec into shards of at most ``shard_size`` consecutive frames."""
+def plan_shards(specs: Sequence[str], frames: int, seed: int | Sequence[int] = 0,
+                shard_size: int = DEFAULT_SHARD_SIZE, stride: int = 1) -> list[Shard]:
+    """Cut ``frames`` frames of each (spec, seed) into shards of at most ``shard_size`` frames.
+
+    Frame k of a spec is trajectory pose ``k * stride`` (a stride > 1 spreads few frames along the whole
+    trajectory: consecutive 30 fps poses are ~2 cm apart). ``seed`` is one scene seed or several.
+    """
+    seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
+    if not seeds or len(set(seeds)) != len(seeds):
+        msg = f"seeds must be distinct and at least one, got {seeds}"
+        raise ConfigError(msg, key="seeds")
+    if stride < 1:
+        msg = f"stride must be >= 1, got {stride}"
+        raise ConfigError(msg, key="stride")
     if frames < 1:
         msg = f"frames must be >= 1, got {frames}"
         raise ConfigError(msg, key="frames")
@@ -262,9 +278,10 @@ def plan_shards(specs: Sequence[str], frames: int, seed: int = 0, shard_size: in
         slugs[slug] = spec
     shards = []
     for slug, spec in slugs.items():
-        for start in range(0, frames, shard_size):
-            stop = min(start + shard_size, frames)
-            shards.append(Shard(f"{slug}_s{seed}_{start:06d}", spec, slug, int(seed), start, stop))
+        for sd in seeds:
+            for k in range(0, frames, shard_size):
+                start, stop = k * stride, min(k + shard_size, frames) * stride
+                shards.append(Shard(f"{slug}_s{sd}_{start:06d}", spec, slug, sd, start, stop, stride))
     return shards
 
 
@@ -457,8 +474,9 @@ class JobResult:
     """'inprocess', 'pool[N]' or 'ray'."""
 
 
-def _dataset_info(specs: Sequence[str], frames: int, seed: int, shard_size: int, config: Any, producer: str,
-                  shards: Iterable[Shard]) -> dict[str, Any]:
+def _dataset_info(specs: Sequence[str], frames: int, seed: int | Sequence[int], shard_size: int, config: Any,
+                  producer: str, shards: Iterable[Shard], stride: int = 1) -> dict[str, Any]:
+    seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -468,10 +486,12 @@ def _dataset_info(specs: Sequence[str], frames: int, seed: int, shard_size: int,
         "config_hash": _config_hash(config, producer),
         "specs": list(specs),
         "frames_per_spec": int(frames),
-        "seed": int(seed),
+        "seed": seeds[0],
+        "seeds": seeds,
+        "stride": int(stride),
         "shard_size": int(shard_size),
         "shards": [{"shard_id": s.shard_id, "spec": s.spec, "spec_slug": s.spec_slug, "seed": s.seed,
-                    "start": s.start, "stop": s.stop} for s in shards],
+                    "start": s.start, "stop": s.stop, "step": s.step} for s in shards],
     }
 
 
@@ -509,8 +529,9 @@ def render_dataset(
     frames: int,
     config: Any,
     *,
-    seed: int = 0,
+    seed: int | Sequence[int] = 0,
     shard_size: int = DEFAULT_SHARD_SIZE,
+    stride: int = 1,
     workers: int | None = None,
     ray_address: str | None = None,
     producer: str = DEFAULT_PRODUCER,
@@ -521,10 +542,12 @@ def render_dataset(
     Args:
         specs: scene spec names or paths (glaresim.scene.load_spec).
         out_dir: dataset folder; created if missing; a rerun of the same job resumes it.
-        frames: frames per spec (trajectory indices 0..frames-1).
+        frames: frames per (spec, seed): trajectory poses 0, stride, ..., (frames - 1) * stride.
         config: the producer's config (an EmulatorConfig for the default producer); must pickle.
-        seed: job seed: scene build seed; frame seeds are SeedSequence([seed, frame_index]).
+        seed: scene build seed, or several (each (spec, seed) is one scene); frame seeds are
+            SeedSequence([seed, frame_index]).
         shard_size: frames per shard.
+        stride: trajectory pose stride between consecutive frames.
         workers: 0 = in this process; N >= 1 = a spawn process pool of N workers; None = all cores.
         ray_address: run shards as Ray tasks instead: 'auto' (running cluster), 'local' (start one here) or
             a cluster address; if Ray is already initialised in this process, that connection is used.
@@ -532,14 +555,15 @@ def render_dataset(
         progress: 'auto' (bar on a terminal, log lines otherwise), 'bar', 'log' or 'off'.
     """
     out = Path(out_dir)
-    shards = plan_shards(specs, frames, seed, shard_size)
+    shards = plan_shards(specs, frames, seed, shard_size, stride)
     resolve_producer(producer)  # fail early on a bad reference, before any worker starts
     if producer == DEFAULT_PRODUCER:
-        check_trajectories(specs, frames, seed)
+        check_trajectories(specs, frames, seed, stride)
     out.mkdir(parents=True, exist_ok=True)
     (out / SHARDS_DIR).mkdir(exist_ok=True)
-    _write_or_check_dataset_json(out, _dataset_info(specs, frames, seed, shard_size, config, producer, shards))
-    total = len(specs) * frames
+    _write_or_check_dataset_json(out, _dataset_info(specs, frames, seed, shard_size, config, producer, shards,
+                                                    stride))
+    total = sum(len(s.frame_indices) for s in shards)
     done0 = _count_done(out, shards, _config_hash(config, producer))
     bar = _Progress(total, done0, progress)
     t0 = time.monotonic()

@@ -201,3 +201,27 @@ def test_cli_render_then_conflicting_rerun(tmp_path: Path, capsys: pytest.Captur
     assert "rendered 0 frames (3 already done) of 3" in capsys.readouterr().out
     assert main([*base, "--width", "32", "--height", "24"]) == 2
     assert "made with another job" in capsys.readouterr().err
+
+
+def test_several_seeds_and_a_pose_stride(tmp_path: Path) -> None:
+    """Each (spec, seed) is a scene; frame k is trajectory pose k * stride; verify expects exactly those."""
+    from glaresim.jobs import plan_shards
+
+    shards = plan_shards(["a", "b"], frames=5, seed=[3, 7], shard_size=2, stride=10)
+    assert [s.shard_id for s in shards if s.spec == "a"] == [
+        "a_s3_000000", "a_s3_000020", "a_s3_000040", "a_s7_000000", "a_s7_000020", "a_s7_000040"]
+    assert [list(s.frame_indices) for s in shards[:3]] == [[0, 10], [20, 30], [40]]
+    assert sum(len(s.frame_indices) for s in shards) == 2 * 2 * 5
+    with pytest.raises(ConfigError, match="seeds must be distinct"):
+        plan_shards(["a"], 2, seed=[1, 1])
+
+
+def test_render_with_seeds_and_stride_verifies_clean(tmp_path: Path) -> None:
+    cfg = PlaneConfig(width=16, height=12)
+    res = render_dataset(["plane"], tmp_path, 3, cfg, seed=[0, 1], shard_size=2, stride=4, workers=0,
+                         producer=PRODUCER, progress="off")
+    assert (res.rendered, res.frames_total) == (6, 6)
+    ds = open_dataset(tmp_path)
+    assert sorted(r.frame_id for r in ds.records) == [
+        f"plane_s{s}_{i:06d}" for s in (0, 1) for i in (0, 4, 8)]
+    assert verify_dataset(tmp_path).ok

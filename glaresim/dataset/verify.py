@@ -61,7 +61,7 @@ def verify_dataset(root: str | Path, *, decode: bool = False) -> VerifyReport:
     planned = {s["shard_id"]: s for s in info["shards"]}
     shards_root = root / SHARDS_DIR
     for shard_id, shard in planned.items():
-        expected = set(range(int(shard["start"]), int(shard["stop"])))
+        expected = set(range(int(shard["start"]), int(shard["stop"]), int(shard.get("step", 1))))
         report.frames_expected += len(expected)
         shard_dir = shards_root / shard_id
         rel = f"{SHARDS_DIR}/{shard_id}"
