@@ -7,7 +7,8 @@ built-in presets follow librealsense's advanced-mode tables (../shared/DESIGN.md
 - ``PRESETS["default"]``: the advanced-mode defaults (DefaultPreset_D435.json).
 - ``PRESETS["high_accuracy"]``: the High Accuracy DepthControl values (scoreThreshA 4, scoreThreshB 2893,
   deepSeaMedianThreshold 796, deepSeaSecondPeakThreshold 647, deepSeaNeighborThreshold 108,
-  lrAgreeThreshold 10, textureDifferenceThreshold 1722, Robbins-Monro +2/-25) on the default cost and
+  lrAgreeThreshold 10, textureDifferenceThreshold 1722 with textureCountThreshold 0, Robbins-Monro
+  +2/-25) on the default cost and
   penalties (lambdaCensus 26, lambdaAD 800, K1 60, K2 342), as librealsense's built-in preset table has it.
   Loading ``HighResHighAccuracyPreset.json`` instead gives that file's own cost/penalty values
   (lambdaCensus 6, lambdaAD 751, K1 155, K2 190), which differ from the built-in table.
@@ -33,6 +34,7 @@ from glaresim.errors import ConfigError
 __all__ = [
     "JSON_KEYS",
     "KNOWN_UNEMULATED_KEYS",
+    "MAX_PENALTY_ASIC",
     "PRESETS",
     "Preset",
     "get_preset",
@@ -46,7 +48,8 @@ class Preset:
     """D4 matcher and DepthControl settings, in the ASIC's register units (realsense-viewer's numbers).
 
     Cost-unit thresholds (score, second peak, neighbour, median, Robbins-Monro steps, K1/K2) are in ASIC
-    cost units; ``glaresim.stereo.matcher.ASIC_COST_UNIT`` converts them to the emulator's cost.
+    cost units; ``glaresim.stereo.matcher.ASIC_PENALTY_UNIT`` / ``ASIC_SCORE_UNIT`` convert them to the
+    emulator's cost.
     """
 
     name: str = "default"
@@ -68,8 +71,8 @@ class Preset:
     score_thresh_b: float = 2047.0
     """DepthControl scoreThreshB (param-maxscorethreshb): reject when the best score is above this."""
     second_peak_thresh: float = 325.0
-    """deepSeaSecondPeakThreshold (param-secondpeakdelta): the best score must beat every disparity outside
-    best +- 1 by at least this much."""
+    """deepSeaSecondPeakThreshold (param-secondpeakdelta): the best score must beat every other local
+    minimum of the score curve (farther than 1 px from the winner) by at least this much."""
     neighbor_thresh: float = 7.0
     """deepSeaNeighborThreshold (param-neighborthresh): the two neighbours of the best disparity must rise
     above it by at least this much together (curvature S(d-1) + S(d+1) - 2 S(d))."""
@@ -83,11 +86,12 @@ class Preset:
     lr_agree_thresh: float = 24.0
     """lrAgreeThreshold (param-leftrightthreshold): max |left - right| disparity, 1/32 px units."""
     texture_difference_thresh: float = 0.0
-    """textureDifferenceThreshold (param-texturedifferencethresh): minimum sum of |I(q) - I(p)| over the
-    census window, 10-bit grey levels (0 = off)."""
+    """textureDifferenceThreshold (param-texturedifferencethresh): a census-window pixel counts as texture
+    when it differs from the centre by more than this (``matcher.TEXTURE_UNITS_PER_10BIT`` per 10-bit
+    grey level)."""
     texture_count_thresh: float = 0.0
-    """textureCountThreshold (param-texturecountthresh): minimum number of census-window pixels that differ
-    from the centre by more than ``matcher.TEXTURE_LEVEL_10BIT`` (0 = off)."""
+    """textureCountThreshold (param-texturecountthresh): reject pixels with fewer texture pixels than this
+    in their census window (0 = off, whatever texture_difference_thresh says)."""
     disparity_shift: int = 0
     """STDepthTableControl disparityShift (aux-param-disparityshift): the window covers
     [shift, shift + num_disparities - 1] px."""
@@ -116,6 +120,9 @@ class Preset:
         if self.lambda_census <= 0 or self.lambda_ad <= 0:
             msg = f"Preset lambdas must be > 0, got {self.lambda_census}, {self.lambda_ad}"
             raise ValueError(msg)
+        if max(self.penalty_k1, self.penalty_k2) > MAX_PENALTY_ASIC:
+            msg = f"Preset penalties must be <= {MAX_PENALTY_ASIC}, got {self.penalty_k1}, {self.penalty_k2}"
+            raise ValueError(msg)
         if self.depth_units_um <= 0:
             msg = f"Preset.depth_units_um must be > 0, got {self.depth_units_um}"
             raise ValueError(msg)
@@ -126,6 +133,9 @@ class Preset:
         unit_m = self.depth_units_um * 1e-6
         return self.depth_clamp_min * unit_m, self.depth_clamp_max * unit_m
 
+
+MAX_PENALTY_ASIC = 16383
+"""Largest K1/K2 the emulator accepts (its int16 SGM paths; shipped presets use <= 507)."""
 
 _NONNEGATIVE = {
     "penalty_k1",

@@ -1,0 +1,415 @@
+"""Numba kernels of the D4-style matcher: census, cost volume, SGM paths, winner selection with rejection tests.
+
+Private: ``glaresim.stereo.matcher`` checks inputs and documents units. Layout: images (H, W) int32,
+cost volume (H, W, D) uint8 with D contiguous (index k = disparity - shift), aggregated scores (H, W, D)
+uint16. No Python loop runs per pixel; the kernels are ``@njit(parallel=True, cache=True)`` over rows or
+column chunks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange, types
+from numba.extending import intrinsic
+
+_BIG = 1 << 28
+"""Larger than any aggregated score (initial value of minimum searches)."""
+
+RM_SCALE = 16
+"""Fixed-point scale of the Robbins-Monro median (integer steps keep its loop short)."""
+
+_PAD16 = 16383
+"""Padding of the int16 SGM path buffers (above any path cost, and _PAD16 + MAX_PENALTY fits int16)."""
+
+MAX_PENALTY = 4096
+"""Largest SGM penalty (emulator units) the int16 paths and the uint16 path sum hold:
+4 paths * (255 + 4096) < 65536 and 2 * 4096 + 255 + _PAD16 < 32768."""
+
+INVALID_COST = 255
+"""Cost of a candidate whose match would fall outside the right image (never wins)."""
+
+# Reject codes, mirrored by matcher.RejectReason (numba cannot read an IntEnum).
+_ACCEPTED = 0
+_NO_CANDIDATE = 1
+_LOW_TEXTURE = 2
+_SCORE_MIN = 3
+_SCORE_MAX = 4
+_WINDOW_EDGE = 5
+_SECOND_PEAK = 6
+_NEIGHBOR = 7
+_MEDIAN = 8
+_LEFT_RIGHT = 9
+
+
+@intrinsic
+def _popcount64(typingctx, x):
+    """Number of set bits of a uint64 (LLVM ctpop: one POPCNT instruction)."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return sig, codegen
+
+
+@njit(parallel=True, cache=True)
+def census_transform(padded, half_w, half_h, texture_level, with_texture):
+    """Census descriptors and texture counts of an edge-padded int32 image.
+
+    ``padded`` is the (H, W) image padded by (half_h, half_w) with its edge values. Bit j of the descriptor
+    is 1 where neighbour j (raster order of the (2 half_h + 1) x (2 half_w + 1) window, centre skipped) is
+    brighter than the centre; bits 0..63 in ``lo``, 64..79 in ``hi``.
+
+    Returns:
+        lo, hi: (H, W) uint64 descriptor words.
+        tex_count: (H, W) int32, window pixels with |I(q) - I(p)| > texture_level (zeros unless with_texture).
+    """
+    h = padded.shape[0] - 2 * half_h
+    w = padded.shape[1] - 2 * half_w
+    lo = np.zeros((h, w), np.uint64)
+    hi = np.zeros((h, w), np.uint64)
+    tex_count = np.zeros((h, w), np.int32)
+    for y in prange(h):
+        centre = padded[y + half_h, half_w : half_w + w]
+        lo_row = lo[y]
+        hi_row = hi[y]
+        bit = 0
+        for dy in range(2 * half_h + 1):
+            for dx in range(2 * half_w + 1):
+                if dy == half_h and dx == half_w:
+                    continue
+                nb = padded[y + dy, dx : dx + w]
+                if bit < 64:
+                    sh = np.uint64(bit)
+                    for x in range(w):
+                        lo_row[x] |= np.uint64(nb[x] > centre[x]) << sh
+                else:
+                    sh = np.uint64(bit - 64)
+                    for x in range(w):
+                        hi_row[x] |= np.uint64(nb[x] > centre[x]) << sh
+                if with_texture:
+                    for x in range(w):
+                        tex_count[y, x] += np.int32(abs(nb[x] - centre[x]) > texture_level)
+                bit += 1
+    return lo, hi, tex_count
+
+
+@njit(parallel=True, cache=True)
+def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift, cost):
+    """Blended census/AD matching cost into ``cost`` (H, W, D) uint8; INVALID_COST where x - (shift + k) < 0.
+
+    cost = lut_census[Hamming(census_L(x), census_R(x - d))] + lut_ad[|I_L(x) - I_R(x - d)|].
+    """
+    h, w = img_l.shape
+    ndisp = cost.shape[2]
+    for y in prange(h):
+        lo_rr = lo_r[y]
+        hi_rr = hi_r[y]
+        img_rr = img_r[y]
+        for x in range(w):
+            a = lo_l[y, x]
+            b = hi_l[y, x]
+            il = img_l[y, x]
+            out = cost[y, x]
+            kmax = min(ndisp - 1, x - shift)
+            for k in range(kmax + 1):
+                xr = x - shift - k
+                ham = _popcount64(a ^ lo_rr[xr]) + _popcount64(b ^ hi_rr[xr])
+                out[k] = lut_census[ham] + lut_ad[abs(il - img_rr[xr])]
+            for k in range(max(kmax + 1, 0), ndisp):
+                out[k] = INVALID_COST
+
+
+@njit(cache=True, inline="always")
+def _path_step(cost_px, prev, cur, p1, p2, acc_px, first):
+    """One SGM recursion step (Hirschmüller 2008, eq. 13) at one pixel, in int16 (16 lanes per vector).
+
+    cur[k] = C[k] + min(prev[k], prev[k-1] + P1, prev[k+1] + P1, min(prev) + P2) - min(prev); prev/cur are
+    padded by one _PAD16 cell on each side. The result is added into acc_px (or written when ``first``).
+    Path costs stay below 255 + P2, so int16 holds them for P2 <= MAX_PENALTY.
+    """
+    nd = cost_px.shape[0]
+    minprev = np.int16(_PAD16)
+    for k in range(1, nd + 1):
+        minprev = min(minprev, prev[k])
+    jump = np.int16(minprev + p2)
+    if first:
+        for k in range(nd):
+            v = min(min(prev[k + 1], jump), np.int16(min(prev[k], prev[k + 2]) + p1))
+            c = np.int16(np.int16(cost_px[k]) + v - minprev)
+            cur[k + 1] = c
+            acc_px[k] = np.uint16(c)
+    else:
+        for k in range(nd):
+            v = min(min(prev[k + 1], jump), np.int16(min(prev[k], prev[k + 2]) + p1))
+            c = np.int16(np.int16(cost_px[k]) + v - minprev)
+            cur[k + 1] = c
+            acc_px[k] += np.uint16(c)
+
+
+@njit(parallel=True, cache=True)
+def aggregate_horizontal(cost, p1, p2, acc):
+    """Left-to-right and right-to-left SGM paths; writes their sum into acc (H, W, D) uint16.
+
+    p1, p2: int16 penalties (0 <= p1 <= p2 <= MAX_PENALTY).
+    """
+    h, w, nd = cost.shape
+    for y in prange(h):
+        prev = np.full(nd + 2, _PAD16, np.int16)
+        cur = np.full(nd + 2, _PAD16, np.int16)
+        for k in range(nd):
+            prev[k + 1] = 0
+        for x in range(w):
+            _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], True)
+            prev, cur = cur, prev
+        for k in range(nd):
+            prev[k + 1] = 0
+        for x in range(w - 1, -1, -1):
+            _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], False)
+            prev, cur = cur, prev
+
+
+@njit(parallel=True, cache=True)
+def aggregate_vertical(cost, p1, p2, acc):
+    """Top-to-bottom and bottom-to-top SGM paths; adds them into acc (H, W, D) uint16.
+
+    Columns are split into chunks, one task each, walked row by row so that memory is read in runs.
+    """
+    h, w, nd = cost.shape
+    chunk = 16
+    n_chunks = (w + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        x0 = c * chunk
+        nx = min(w, x0 + chunk) - x0
+        prev = np.full((nx, nd + 2), _PAD16, np.int16)
+        cur = np.full((nx, nd + 2), _PAD16, np.int16)
+        for direction in range(2):
+            for i in range(nx):
+                for k in range(nd):
+                    prev[i, k + 1] = 0
+            for step in range(h):
+                y = step if direction == 0 else h - 1 - step
+                for i in range(nx):
+                    _path_step(cost[y, x0 + i], prev[i], cur[i], p1, p2, acc[y, x0 + i], False)
+                prev, cur = cur, prev
+
+
+@njit(cache=True, inline="always")
+def _subpixel(sm, s0, sp):
+    """Sub-pixel offset in [-0.5, 0.5] of a minimum s0 between neighbours sm (d - 1) and sp (d + 1).
+
+    Equiangular (symmetric V) fit, suited to census/AD costs that grow linearly with the shift:
+    offset = (sm - sp) / (2 (max(sm, sp) - s0)).
+    """
+    den = 2.0 * (max(sm, sp) - s0)
+    if den <= 0.0:
+        return 0.0
+    return (sm - sp) / den
+
+
+@njit(cache=True, fastmath=True)
+def _refine(ref, other, grad, den_img, gref_img, y, x, d0, direction, half_w, half_h, iters):
+    """Inverse-compositional Lucas-Kanade refinement of the disparity d0 of reference pixel (y, x).
+
+    The match of reference column x sits at x - direction * d in ``other`` (+1: left reference, -1: right).
+    Minimises sum_window (ref(q + delta) - other(q - direction d))^2 over delta with the fixed reference
+    gradient ``grad`` (central differences) and linearly interpolated samples of ``other``; each iteration
+    sets d <- d + direction * delta. With one interpolation fraction f for the whole window, the update
+    needs only den = sum grad^2 and sum grad ref (window sums ``den_img``, ``gref_img``) and the
+    correlations X(s) = sum_q grad(q) other(q + s) at two consecutive integer shifts. Returns d0 unchanged when the
+    window leaves the image, has no gradient, or d moves more than 1 px.
+    """
+    h, w = ref.shape
+    n = 2 * half_w + 1
+    xa = x - half_w
+    if xa < 1 or x + half_w > w - 2:
+        return d0
+    den = den_img[y, x]
+    if den <= 1e-6:
+        return d0
+    g_ref = gref_img[y, x]
+    y0 = max(y - half_h, 0)
+    y1 = min(y + half_h, h - 1)
+    d = d0
+    s_cached = -(1 << 30)
+    x1 = x2 = np.float32(0.0)
+    for _ in range(iters):
+        pos = x - direction * d
+        i0 = int(np.floor(pos))
+        if i0 - half_w - 1 < 0 or i0 + half_w + 2 > w - 1:
+            return d0
+        shift = i0 - x
+        if shift != s_cached:
+            x1 = x2 = np.float32(0.0)
+            for yy in range(y0, y1 + 1):
+                rg = grad[yy]
+                ro = other[yy]
+                base = xa + shift
+                for i in range(n):
+                    g = rg[xa + i]
+                    x1 += g * ro[base + i]
+                    x2 += g * ro[base + i + 1]
+            s_cached = shift
+        f = pos - i0
+        num = (1.0 - f) * x1 + f * x2 - g_ref
+        d += direction * (num / den)
+        if abs(d - d0) > 1.0:
+            return d0
+    return d
+
+
+@njit(parallel=True, cache=True)
+def select(
+    acc,
+    shift,
+    ref_l,
+    ref_r,
+    grad_l,
+    grad_r,
+    den_l,
+    den_r,
+    gref_l,
+    gref_r,
+    tex_count,
+    tex_count_thr,
+    score_a,
+    score_b,
+    second_peak,
+    neighbor,
+    median_thr,
+    rm_inc,
+    rm_dec,
+    lr_max_px,
+    lk_half_w,
+    lk_half_h,
+    lk_iters,
+):
+    """Winners, DepthControl tests, sub-pixel refinement and the left-right check, one image row per task.
+
+    ``acc`` (H, W, D) holds the aggregated scores; thresholds are in acc units; ref_*/grad_* are (H, W)
+    float32 images and their x gradients, den_* and gref_* the Lucas-Kanade window sums of grad^2 and
+    grad * ref. The right-reference winner of right column xr is the min over k
+    of acc[y, xr + shift + k, k], gathered in the same pass.
+
+    Returns:
+        disparity: (H, W) float32 px, 0 where rejected.
+        reason: (H, W) uint8 reject codes (0 = accepted).
+        score: (H, W) float32 best aggregated score (acc units), 0 without candidates.
+    """
+    h, w, nd = acc.shape
+    disparity = np.zeros((h, w), np.float32)
+    reason = np.zeros((h, w), np.uint8)
+    score = np.zeros((h, w), np.float32)
+    rm_inc_q = np.int64(round(rm_inc * RM_SCALE))
+    rm_dec_q = np.int64(round(rm_dec * RM_SCALE))
+    for y in prange(h):
+        row = acc[y]
+        r_best = np.full(w, _BIG, np.int64)
+        r_k = np.full(w, -1, np.int64)
+        best_row = np.zeros(w, np.int64)
+        kbest_row = np.zeros(w, np.int64)
+        med_row = np.zeros(w, np.int64)
+        # Scan: winner, Robbins-Monro median (fixed point, RM_SCALE per acc unit, run over the disparity
+        # stream from m = S(first)) and the right-reference winners.
+        for x in range(w):
+            kmax = min(nd - 1, x - shift)
+            if kmax >= 0:
+                px = row[x]
+                best = np.int64(px[0])
+                kbest = 0
+                med = best * RM_SCALE
+                if best < r_best[x - shift]:
+                    r_best[x - shift] = best
+                    r_k[x - shift] = 0
+                for k in range(1, kmax + 1):
+                    v = np.int64(px[k])
+                    kbest = k if v < best else kbest
+                    best = min(v, best)
+                    med += rm_inc_q * (v * RM_SCALE > med) - rm_dec_q * (v * RM_SCALE < med)
+                    xr = x - shift - k
+                    c = v < r_best[xr]
+                    r_k[xr] = k if c else r_k[xr]
+                    r_best[xr] = v if c else r_best[xr]
+                best_row[x] = best
+                kbest_row[x] = kbest
+                med_row[x] = med
+        # The DepthControl tests, in order.
+        for x in range(w):
+            kmax = min(nd - 1, x - shift)
+            if kmax < 0:
+                reason[y, x] = _NO_CANDIDATE
+                continue
+            px = row[x]
+            best = best_row[x]
+            kbest = kbest_row[x]
+            med = med_row[x]
+            score[y, x] = best
+            if tex_count[y, x] < tex_count_thr:
+                reason[y, x] = _LOW_TEXTURE
+                continue
+            if best < score_a:
+                reason[y, x] = _SCORE_MIN
+                continue
+            if best > score_b:
+                reason[y, x] = _SCORE_MAX
+                continue
+            if kbest == 0 or kbest == kmax:
+                reason[y, x] = _WINDOW_EDGE
+                continue
+            # second peak: the lowest local minimum of S farther than 1 from the winner
+            second = np.int64(_BIG)
+            if kbest > 1 and px[0] <= px[1]:
+                second = np.int64(px[0])
+            if kbest < kmax - 1 and px[kmax] <= px[kmax - 1]:
+                second = min(second, np.int64(px[kmax]))
+            for k in range(1, kmax):
+                v = np.int64(px[k])
+                local_min = (v <= px[k - 1]) & (v <= px[k + 1]) & ((k < kbest - 1) | (k > kbest + 1))
+                second = min(second, v if local_min else np.int64(_BIG))
+            if second < _BIG and second - best < second_peak:
+                reason[y, x] = _SECOND_PEAK
+                continue
+            sm = np.float64(px[kbest - 1])
+            sp = np.float64(px[kbest + 1])
+            if sm + sp - 2.0 * best < neighbor:
+                reason[y, x] = _NEIGHBOR
+                continue
+            if med - best * RM_SCALE < median_thr * RM_SCALE:
+                reason[y, x] = _MEDIAN
+                continue
+            disparity[y, x] = shift + kbest + _subpixel(sm, np.float64(best), sp)
+        # right-reference sub-pixel disparities (equiangular now, refined on demand below)
+        d_right = np.full(w, -1.0, np.float64)
+        refined = np.zeros(w, np.bool_)
+        for xr in range(w):
+            k = r_k[xr]
+            if k < 0:
+                continue
+            kmax_r = min(nd - 1, w - 1 - xr - shift)
+            off = 0.0
+            if 0 < k < kmax_r:
+                sm = np.float64(row[xr + shift + k - 1, k - 1])
+                sp = np.float64(row[xr + shift + k + 1, k + 1])
+                off = _subpixel(sm, np.float64(r_best[xr]), sp)
+            d_right[xr] = shift + k + off
+        for x in range(w):
+            if reason[y, x] != _ACCEPTED:
+                continue
+            d0 = np.float64(disparity[y, x])
+            d = _refine(ref_l, ref_r, grad_l, den_l, gref_l, y, x, d0, 1, lk_half_w, lk_half_h, lk_iters)
+            xr = int(np.floor(x - d + 0.5))
+            if xr < 0 or xr >= w or d_right[xr] < 0.0:
+                reason[y, x] = _LEFT_RIGHT
+                disparity[y, x] = 0.0
+                continue
+            if not refined[xr]:
+                d_right[xr] = _refine(
+                    ref_r, ref_l, grad_r, den_r, gref_r, y, xr, d_right[xr], -1, lk_half_w, lk_half_h, lk_iters
+                )
+                refined[xr] = True
+            if abs(d - d_right[xr]) > lr_max_px:
+                reason[y, x] = _LEFT_RIGHT
+                disparity[y, x] = 0.0
+                continue
+            disparity[y, x] = d
+    return disparity, reason, score
