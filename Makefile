@@ -25,7 +25,7 @@ lint: setup
 	$(BIN)/ruff check glaresim tests benchmarks pipeline
 
 bench: setup
-	$(BIN)/python -m pytest -q benchmarks --benchmark-only
+	for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache
