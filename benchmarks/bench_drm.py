@@ -1,0 +1,121 @@
+"""DRM-Net per-frame latency on CPU: onnxruntime variants against eager PyTorch, in one run.
+
+    .venv/bin/python benchmarks/bench_drm.py [--threads 2] [--repeats 50] [--model models/drm.safetensors]
+
+Prints median and 90th-percentile latency of one 320x240 network pass (input prepared beforehand), per
+backend and onnxruntime setting (graph optimisation level, intra-op threads, opset), each as a ratio to
+eager torch measured in the same run, then the whole ``Reliability`` call on an 848x480 frame (prepare,
+network, bilinear upsampling, validity mask). Target: <= 5 ms per frame with onnxruntime on 2 cores (the
+paper: 6.5 ms on a Jetson Orin Nano GPU). Weights do not change the cost; without shipped weights a
+randomly initialised network is timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def _time(fn: Callable[[], object], repeats: int, warmup: int = 5) -> tuple[float, float]:
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append((time.perf_counter() - t0) * 1e3)
+    samples.sort()
+    return statistics.median(samples), samples[int(0.9 * (len(samples) - 1))]
+
+
+def main() -> None:
+    import onnxruntime as ort
+
+    from glaresim.drm import DRMNet, Reliability, load_model, onnx_bytes
+    from glaresim.drm.weights import default_model_path
+    from glaresim.frame import Frame, Intrinsics
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2, help="intra-op threads (default 2 cores)")
+    parser.add_argument("--repeats", type=int, default=50)
+    parser.add_argument("--model", type=Path, default=None, help="weight file (default: shipped, else random)")
+    args = parser.parse_args()
+
+    path = args.model or default_model_path()
+    if path.exists():
+        model, info = load_model(path)
+        source = f"{info.path} (sha256 {info.sha256[:12]})"
+    else:
+        torch.manual_seed(0)
+        model, source = DRMNet().eval(), "random initialisation (no weight file)"
+    torch.set_num_threads(args.threads)
+    x = torch.rand(1, 5, 240, 320)
+    xn = x.numpy()
+    print(f"DRM-Net latency, 1 x 5 x 240 x 320, {args.threads} threads, {args.repeats} repeats; weights: {source}")
+    import os
+
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"torch {torch.__version__}, onnxruntime {ort.__version__}, {os.cpu_count()} CPUs, load average {load}")
+
+    rows = []
+    with torch.inference_mode():
+        rows.append((f"torch eager threads {args.threads}", *_time(lambda: model(x), args.repeats)))
+        torch.set_num_threads(1)
+        rows.append(("torch eager threads 1", *_time(lambda: model(x), args.repeats)))
+        torch.set_num_threads(args.threads)
+    levels = {
+        "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+        "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+        "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+        "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+    }
+    for opset in (13, 17):
+        data = onnx_bytes(model, opset=opset)
+        for name, level in levels.items():
+            for threads, spin in sorted({(1, True), (args.threads, True), (args.threads, False)}):
+                so = ort.SessionOptions()
+                so.graph_optimization_level = level
+                so.intra_op_num_threads = threads
+                so.inter_op_num_threads = 1
+                so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+                if not spin:
+                    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+                sess = ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
+                label = f"ort opset {opset} opt {name:<8} threads {threads}{'' if spin else ' nospin'}"
+                rows.append((label, *_time(lambda s=sess: s.run(None, {"input": xn}), args.repeats)))
+    base = rows[0][1]
+    print(f"\n{'backend':<42} {'median ms':>10} {'p90 ms':>8} {'vs torch':>9}")
+    for name, med, p90 in rows:
+        print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / base:>8.2f}x")
+
+    h, w = 480, 848
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.3, 8.0, (h, w)).astype(np.float32)
+    depth[rng.random((h, w)) < 0.1] = 0.0
+    frame = Frame(depth_m=depth, intrinsics=Intrinsics.from_hfov(w, h, 89.0),
+                  rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8))
+    from glaresim.drm.infer import frame_input, native_reliability
+
+    print(f"\nwhole Reliability call on a {w}x{h} frame (prepare + network + upsample + mask):")
+    c = model.config
+    full = [
+        ("frame_input alone (NumPy/OpenCV)", *_time(lambda: frame_input(frame, frame, c.norm, c.input_hw),
+                                                    args.repeats)),
+        ("native_reliability alone", *_time(lambda: native_reliability(xn[0, 0], depth, c.norm), args.repeats)),
+    ]
+    for backend, threads in (("torch", args.threads), ("torch", 1), ("onnxruntime", args.threads),
+                             ("onnxruntime", 1)):
+        rel = Reliability(model=model, backend=backend, threads=threads)
+        full.append((f"{backend} threads {threads}", *_time(lambda r=rel: r(frame, frame), args.repeats)))
+    for name, med, p90 in full:
+        print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / full[2][1]:>8.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""The DRM-Net model card (models/MODEL_CARD.md), written from a weight file and an evaluation report.
+
+Every figure in the card comes from the files it is given: the architecture counts from the model,
+the MAC count from ``torch.utils.flop_counter`` at the model's input size, data and validation figures
+from the weight file's training metadata, held-out figures from an ``evaluate_directory`` report.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from glaresim.drm.model import DRMNet, block_parameter_counts
+from glaresim.drm.weights import load_model
+
+__all__ = ["TABLE_I", "measured_macs", "model_card", "write_model_card"]
+
+TABLE_I = {"Stem": 720, "Enc1-4": 22_864, "Dec0-3": 38_336, "Head": 16, "Total": 61_936, "GMAC": 0.344}
+"""The paper's Table I: parameters per block, total, and cost at 320x240 (0.69 GFLOPs = 0.344 GMAC)."""
+
+
+def measured_macs(model: DRMNet) -> float:
+    """Multiply-accumulates of one pass at the model's input size (FlopCounterMode FLOPs / 2)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    h, w = model.config.input_hw
+    with FlopCounterMode(display=False) as counter, torch.no_grad():
+        model.eval()(torch.zeros(1, 5, h, w))
+    return counter.get_total_flops() / 2
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    return "n/a" if v is None else (f"{v:.{digits}f}" if isinstance(v, float) else str(v))
+
+
+def _architecture(model: DRMNet) -> list[str]:
+    counts = block_parameter_counts(model)
+    n = model.config.norm
+    lines = [
+        "## Architecture (paper Table I)",
+        "",
+        "Stem conv3x3 5->16; Enc1-4: depthwise 3x3 stride 2 + pointwise 1x1, 16->32->64->96->128; Dec0-3: "
+        "bilinear x2 upsampling, concatenation with the encoder skip, depthwise 3x3 + pointwise 1x1, "
+        "(128+96)->96, (96+64)->64, (64+32)->32, (32+16)->16; head conv1x1 16->1 + sigmoid. Batch norm + "
+        "ReLU after the stem and every pointwise conv; batch norm is folded into the convs for inference "
+        "(ONNX), so the deployed network has one bias per such conv output.",
+        "",
+        "| block | Table I params | conv weights (ours) | deployed params (ours, BN folded) |",
+        "|---|---|---|---|",
+    ]
+    for block in ("Stem", "Enc1-4", "Dec0-3", "Head"):
+        lines.append(f"| {block} | {TABLE_I[block]:,} | {counts[block]['weights']:,} | "
+                     f"{counts[block]['deployed']:,} |")
+    tw = sum(c["weights"] for c in counts.values())
+    td = sum(c["deployed"] for c in counts.values())
+    macs = measured_macs(model)
+    h, w = model.config.input_hw
+    lines += [
+        f"| Total | {TABLE_I['Total']:,} | {tw:,} | {td:,} ({100 * (td / TABLE_I['Total'] - 1):+.1f} %) |",
+        "",
+        f"Cost at {w}x{h}: {macs / 1e9:.4f} GMAC measured with torch.utils.flop_counter "
+        f"(Table I: {TABLE_I['GMAC']} GMAC, {100 * (macs / 1e9 / TABLE_I['GMAC'] - 1):+.1f} %).",
+        "",
+        "Reading of Table I: the stem (5*16*9), Enc1-4 (16-32-64-96-128 without biases) and head (16) match "
+        "exactly. No decoder layout we tried gives both Table I's 38,336 and its 0.344 GMAC; the plain "
+        "U-Net decoder above gives 40,336 weights (2,000 more) and 0.3444 GMAC, i.e. the cost matches to "
+        "0.1 %, so we take it as the paper's layout and the 38,336 as a slip. Batch-norm parameters are "
+        "not counted in Table I's stem or head, so we compare conv weights block by block.",
+        "",
+        "## Input and output",
+        "",
+        f"Input (N, 5, {h}, {w}) from `glaresim.drm.prepare_input(rgb, depth_m, delta_depth_m)`; frames "
+        "are resized to the network input (RGB bilinear with antialiasing, depth and |delta depth| by "
+        "nearest sampling so no depth is invented across hole borders).",
+        "",
+        f"- RGB: (rgb - {n.rgb_mean}) / {n.rgb_std}, rgb in [0, 1]. A frame without RGB gets zeros (black).",
+        f"- Depth: 0 where invalid (0, or outside [{n.depth_min_m}, {n.depth_max_m}] m), else "
+        f"{n.valid_offset} + {1 - n.valid_offset:.1f} * depth / {n.depth_max_m} m. The validity cue lives in "
+        f"this channel: a valid pixel reads at least {n.valid_offset}, an invalid one exactly 0 "
+        "(Table I has exactly 5 input channels, so there is no separate mask channel).",
+        f"- |delta depth|: tanh(|D_t - D_(t-1)| / {n.delta_scale_m} m), 0 where either frame has no depth "
+        "or for the first frame.",
+        "",
+        "Output: R in [0, 1] at the network resolution, upsampled bilinearly to the native depth resolution; "
+        "R = 0 where the native depth is invalid (the target of eqs. 2-3 there). Unreliable = R <= tau_R "
+        "(0.3, Table II).",
+    ]
+    return lines
+
+
+def _training(info: Mapping[str, Any]) -> list[str]:
+    cfg = info.get("train_config", {})
+    hist = info.get("history", [])
+    lines = ["## Training", ""]
+    for key, label in (("dataset", "data set"), ("frames", "frames"), ("train_frames", "training frames"),
+                       ("val_frames", "validation frames"), ("train_scenes", "training scenes"),
+                       ("val_scenes", "validation scenes (held out by scene)"), ("item_size", "item size"),
+                       ("steps", "optimizer steps"), ("trained_on", "trained on")):
+        if key in info:
+            lines.append(f"- {label}: {info[key]}")
+    if cfg:
+        lines.append(f"- loss: L1 (eq. 4) on the {cfg.get('target')} target; AdamW lr {cfg.get('lr')} "
+                     f"(warm-up {cfg.get('warmup_steps')} steps, cosine decay), weight decay "
+                     f"{cfg.get('weight_decay')}, batch {cfg.get('batch_size')}, epochs {cfg.get('epochs')}, "
+                     f"seed {cfg.get('seed')}, device {cfg.get('device')}")
+        lines.append(f"- augmentation: horizontal flip p={cfg.get('hflip_p')} (RGB, depth, targets together), "
+                     f"RGB jitter brightness {cfg.get('brightness')}, contrast {cfg.get('contrast')}, gain "
+                     f"{cfg.get('gain')}, gamma {cfg.get('gamma')}; depth values never altered")
+    if hist:
+        last = hist[-1]
+        lines += ["", f"Validation at the last epoch ({last.get('epoch')}): loss {_fmt(last.get('val_loss'))}, "
+                  f"AUPRC (unreliable, valid pixels) {_fmt(last.get('val_auprc'))}, F1 at tau "
+                  f"{cfg.get('tau', 0.3)} {_fmt(last.get('val_f1'))}.", "",
+                  "| glare level | frames | val AUPRC | val F1 |", "|---|---|---|---|"]
+        for level, v in sorted((last.get("val_levels") or {}).items()):
+            lines.append(f"| {level} | {v.get('frames')} | {_fmt(v.get('auprc'))} | {_fmt(v.get('f1'))} |")
+    return lines
+
+
+def _evaluation(report: Mapping[str, Any]) -> list[str]:
+    meta = report.get("_meta", {})
+    lines = [
+        "## Held-out evaluation",
+        "",
+        f"Scenes: {meta.get('scenes')}; frames: {meta.get('frames')}; backend: {meta.get('backend')}; "
+        f"tau: {meta.get('tau')}. AUPRC for detecting UNRELIABLE pixels (binary target 0), among pixels "
+        "with depth (valid) and among all pixels; F1 of R <= tau. Baselines: validity only, local 5x5 "
+        "relative depth variance.",
+        "",
+        "| level | frames | unreliable % (valid) | DRM AUPRC valid / all | DRM F1 valid | validity AUPRC valid "
+        "/ all | variance AUPRC valid / all |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for level, r in report.items():
+        if level.startswith("_"):
+            continue
+        d, v, s = r["drm"], r["validity"], r["depth_variance"]
+        lines.append(
+            f"| {level} | {r['frames']} | {100 * r['unreliable_rate_valid']:.2f} | {_fmt(d['auprc_valid'])} / "
+            f"{_fmt(d['auprc_all'])} | {_fmt(d['f1_valid'])} | {_fmt(v['auprc_valid'])} / {_fmt(v['auprc_all'])} "
+            f"| {_fmt(s['auprc_valid'])} / {_fmt(s['auprc_all'])} |")
+    return lines
+
+
+def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | None = None) -> str:
+    """Markdown model card of a weight file (None: architecture only, no weights shipped)."""
+    import glaresim
+
+    lines = ["# DRM-Net model card", ""]
+    if model_path is None:
+        model = DRMNet()
+        lines += ["No trained weights are shipped yet (models/drm.safetensors is absent); "
+                  "`glaresim train DATASET --out models/drm.safetensors` makes them, and "
+                  "`glaresim drm card --model models/drm.safetensors --eval REPORT.json` rewrites this card.",
+                  "", f"glaresim {glaresim.__version__}; card written {_dt.date.today().isoformat()}.", ""]
+        return "\n".join(lines + _architecture(model)) + "\n"
+    model, winfo = load_model(model_path)
+    size = Path(winfo.path).stat().st_size
+    lines += [
+        f"- file: `{Path(winfo.path).name}` ({size:,} bytes), sha256 `{winfo.sha256}`",
+        f"- written by glaresim {winfo.glaresim_version}; card written {_dt.date.today().isoformat()} "
+        f"with glaresim {glaresim.__version__}",
+        "- format: safetensors (no pickle), config and a tensor checksum in the header; "
+        "`glaresim drm export --out drm.onnx` gives the ONNX graph",
+        "",
+    ]
+    lines += [*_architecture(model), "", *_training(winfo.info)]
+    if eval_report is not None:
+        lines += ["", *_evaluation(eval_report)]
+    lines += ["", "## Limitations", "",
+              "Trained on emulated D435 frames (glaresim's renderer and matcher); real-sensor quality is "
+              "not measured here. Isolated holes are handled by the native validity mask, not the network."]
+    return "\n".join(lines) + "\n"
+
+
+def write_model_card(out_path: str | Path, model_path: str | Path | None,
+                     eval_report: Mapping[str, Any] | None = None) -> Path:
+    """Write ``model_card(...)`` to ``out_path``; returns the path."""
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(model_card(model_path, eval_report))
+    return out_path

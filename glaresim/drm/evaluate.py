@@ -1,0 +1,249 @@
+"""How well a reliability map R finds unreliable depth: AUPRC and F1 per glare level, against baselines.
+
+Definitions (used by the trainer's validation log and by the model card):
+
+- positives are UNRELIABLE pixels, i.e. binary target R* = 0 (paper eq. 2: invalid depth, or
+  |D - D*| >= 0.02 D*); a method's score for "unreliable" is 1 - R;
+- ``auprc_valid``: average precision over the pixels that HAVE depth (``valid``), where the question is
+  whether the method finds the spikes and wrong depths the sensor did report; ``auprc_all``: over all
+  pixels (holes count as unreliable positives, which any validity test finds);
+- ``f1_valid`` / ``f1_all`` at tau: a pixel is predicted unreliable when R <= tau (the costmap gate,
+  tau_R = 0.3, Table II), counted exactly;
+- average precision is the step-wise sum_k (recall_k - recall_{k-1}) precision_k over score thresholds
+  (no interpolation; ``glaresim.metrics.auprc`` with ``positive='unreliable'``), computed here from
+  4096-bin score histograms so whole data sets stream in constant memory (scores quantised to 1/4096).
+
+Baselines: ``validity`` (R = 1 where depth is valid, else 0) and ``depth_variance`` (R from the local
+relative standard deviation of valid depth in a 5x5 window, ``local_depth_variance_reliability``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+__all__ = [
+    "BINS",
+    "PRHistogram",
+    "evaluate_directory",
+    "evaluate_reliability",
+    "local_depth_variance_reliability",
+]
+
+BINS = 4096
+"""Score histogram bins on [0, 1] (scores are quantised to 1/4096 for AUPRC)."""
+
+
+@dataclass
+class PRHistogram:
+    """Histograms of scores in [0, 1] for positives and negatives; AP and F1 from them."""
+
+    bins: int = BINS
+    """Number of bins on [0, 1]."""
+    pos: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(bins,) int64 counts of positive pixels per score bin."""
+    neg: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(bins,) int64 counts of negative pixels per score bin."""
+    tp: int = 0
+    """Exact true positives of the ``predicted`` masks passed to ``add``."""
+    fp: int = 0
+    """Exact false positives of the ``predicted`` masks."""
+    fn: int = 0
+    """Exact false negatives of the ``predicted`` masks."""
+
+    def __post_init__(self) -> None:
+        if self.pos is None:
+            self.pos = np.zeros(self.bins, dtype=np.int64)
+        if self.neg is None:
+            self.neg = np.zeros(self.bins, dtype=np.int64)
+
+    def add(self, scores: np.ndarray, positives: np.ndarray, predicted: np.ndarray | None = None) -> None:
+        """Count ``scores`` ((n,) in [0, 1], clipped) with their ``positives`` ((n,) bool) labels.
+
+        ``predicted`` ((n,) bool, optional) is a hard decision counted exactly for ``f1``.
+        """
+        idx = np.clip((np.asarray(scores, dtype=np.float64) * self.bins).astype(np.int64), 0, self.bins - 1)
+        positives = np.asarray(positives, dtype=bool)
+        self.pos += np.bincount(idx[positives], minlength=self.bins)
+        self.neg += np.bincount(idx[~positives], minlength=self.bins)
+        if predicted is not None:
+            predicted = np.asarray(predicted, dtype=bool)
+            self.tp += int(np.count_nonzero(predicted & positives))
+            self.fp += int(np.count_nonzero(predicted & ~positives))
+            self.fn += int(np.count_nonzero(~predicted & positives))
+
+    @property
+    def n(self) -> int:
+        """Pixels counted."""
+        return int(self.pos.sum() + self.neg.sum())
+
+    @property
+    def positive_rate(self) -> float:
+        """Share of positives (the AP of a constant score)."""
+        return float(self.pos.sum() / self.n) if self.n else float("nan")
+
+    def average_precision(self) -> float:
+        """Step-wise AP with one threshold per bin (bin scores descending); NaN without positives."""
+        n_pos = int(self.pos.sum())
+        if n_pos == 0:
+            return float("nan")
+        tp = np.cumsum(self.pos[::-1])
+        fp = np.cumsum(self.neg[::-1])
+        keep = (self.pos[::-1] + self.neg[::-1]) > 0
+        tp, fp = tp[keep], fp[keep]
+        recall = tp / n_pos
+        precision = tp / (tp + fp)
+        return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+
+    def f1(self) -> float:
+        """F1 = 2 TP / (2 TP + FP + FN) of the ``predicted`` masks; NaN when nothing was counted."""
+        denom = 2 * self.tp + self.fp + self.fn
+        return 2.0 * self.tp / denom if denom else float("nan")
+
+
+def local_depth_variance_reliability(
+    depth_m: torch.Tensor, window_px: int = 5, scale_rel: float = 0.02
+) -> torch.Tensor:
+    """Baseline R from local depth variance: 1 - s / (s + scale_rel), s = std / mean of valid depth nearby.
+
+    Args:
+        depth_m: (N, 1, H, W) z-depth, metres, 0 = invalid.
+        window_px: side of the square window (odd).
+        scale_rel: relative std that maps to R = 0.5 (2 %, the eq. 2 tolerance).
+    Returns:
+        (N, 1, H, W) float32 R in [0, 1]; 0 where depth is invalid.
+    """
+    if depth_m.ndim != 4 or depth_m.shape[1] != 1:
+        msg = f"depth_m must have shape (N, 1, H, W), got {tuple(depth_m.shape)}"
+        raise ValueError(msg)
+    d = depth_m.to(torch.float64)
+    v = (d > 0).to(torch.float64)
+    pad = window_px // 2
+    k = dict(kernel_size=window_px, stride=1, padding=pad, count_include_pad=False)
+    cnt = F.avg_pool2d(v, **k)
+    mean = F.avg_pool2d(d * v, **k) / cnt.clamp_min(1e-12)
+    mean_sq = F.avg_pool2d(d * d * v, **k) / cnt.clamp_min(1e-12)
+    std = (mean_sq - mean * mean).clamp_min(0.0).sqrt()
+    s = std / mean.clamp_min(1e-6)
+    r = 1.0 - s / (s + scale_rel)
+    return torch.where(v > 0, r, torch.zeros_like(r)).to(torch.float32)
+
+
+Predictor = Callable[[Mapping[str, torch.Tensor]], torch.Tensor]
+
+
+def _method_scores(item: Mapping, predict: Predictor) -> dict[str, torch.Tensor]:
+    depth = item["depth_m"][None].float()
+    return {
+        "drm": predict(item)[0, 0],
+        "validity": (item["valid"] > 0).float()[0],
+        "depth_variance": local_depth_variance_reliability(depth * (item["valid"][None] > 0))[0, 0],
+    }
+
+
+def evaluate_reliability(
+    items: Iterable[Mapping],
+    predict: Predictor,
+    tau: float = 0.3,
+    baselines: bool = True,
+) -> dict[str, dict]:
+    """AUPRC and F1 at ``tau`` of DRM (and baselines) per glare level and over all frames.
+
+    Args:
+        items: dataset items (``glaresim.dataset`` torch items: ``rgb`` (3, H, W), ``depth_m``,
+            ``delta_depth_m``, ``reliability_binary``, ``valid`` (1, H, W), ``glare_level``).
+        predict: item -> (1, 1, H, W) R in [0, 1] (e.g. ``lambda it: rel.predict(it['rgb'][None],
+            it['depth_m'][None], it['delta_depth_m'][None])`` with a ``Reliability``).
+        tau: gate threshold (Table II: 0.3); predicted unreliable when R <= tau.
+        baselines: also score ``validity`` and ``depth_variance``.
+    Returns:
+        {level or 'all': {'frames', 'pixels', 'valid_pixels', 'unreliable_rate_valid',
+        'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'}}}.
+    """
+    methods = ("drm", "validity", "depth_variance") if baselines else ("drm",)
+    hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
+    frames: dict[str, int] = {}
+    for item in items:
+        level = str(item.get("glare_level") or "unknown")
+        with torch.inference_mode():
+            scores = _method_scores(item, predict) if baselines else {"drm": predict(item)[0, 0]}
+        unreliable = (item["reliability_binary"][0] < 0.5).numpy().ravel()
+        valid = (item["valid"][0] > 0).numpy().ravel()
+        for key in (level, "all"):
+            frames[key] = frames.get(key, 0) + 1
+            per = hists.setdefault(key, {m: {"valid": PRHistogram(), "all": PRHistogram()} for m in methods})
+            for m in methods:
+                r = scores[m].numpy().ravel()
+                s = 1.0 - r.astype(np.float64)  # score for "unreliable"
+                gated = r <= tau  # the costmap gate: R <= tau_R gives no obstacle evidence
+                per[m]["all"].add(s, unreliable, gated)
+                per[m]["valid"].add(s[valid], unreliable[valid], gated[valid])
+    out: dict[str, dict] = {}
+    for key, per in sorted(hists.items()):
+        first = per["drm"]
+        res: dict = {
+            "frames": frames[key],
+            "pixels": first["all"].n,
+            "valid_pixels": first["valid"].n,
+            "unreliable_rate_valid": first["valid"].positive_rate,
+            "unreliable_rate_all": first["all"].positive_rate,
+        }
+        for m in methods:
+            res[m] = {
+                "auprc_valid": per[m]["valid"].average_precision(),
+                "auprc_all": per[m]["all"].average_precision(),
+                "f1_valid": per[m]["valid"].f1(),
+                "f1_all": per[m]["all"].f1(),
+            }
+        out[key] = res
+    return out
+
+
+def evaluate_directory(
+    dataset_dir: str | Path,
+    model_path: str | Path | None = None,
+    *,
+    scenes: Sequence[str] | None = None,
+    backend: str = "auto",
+    tau: float = 0.3,
+    size: tuple[int, int] | None = None,
+) -> dict[str, dict]:
+    """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.
+
+    Args:
+        dataset_dir: a folder readable by ``glaresim.dataset.DRMDataset``.
+        model_path: DRM weights (None: the shipped ones).
+        scenes: evaluate only frames of these scene names (the held-out scenes); None = all.
+        backend: ``Reliability`` backend.
+        size: (width, height) to read frames at; None = native (the model's output is upsampled to it).
+    Returns:
+        The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes).
+    """
+    from glaresim.dataset import DRMDataset
+    from glaresim.drm.infer import Reliability
+
+    rel = Reliability(model_path, backend=backend)
+    dataset = DRMDataset(dataset_dir, size=size)
+    records = dataset.reader.records
+    wanted = None if scenes is None else set(scenes)
+    indices = [i for i, r in enumerate(records) if wanted is None or r.scene in wanted]
+
+    def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None])
+
+    report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau)
+    report["_meta"] = {
+        "dataset": str(Path(dataset_dir).resolve()),
+        "model": str(rel.info.path) if rel.info else None,
+        "model_sha256": rel.info.sha256 if rel.info else None,
+        "backend": rel.backend,
+        "scenes": sorted({records[i].scene for i in indices}),
+        "frames": len(indices),
+        "tau": tau,
+    }
+    return report

@@ -1,0 +1,194 @@
+"""Per-frame DRM inference: ``Reliability`` turns a ``Frame`` into R_t in [0, 1] at native resolution.
+
+Algorithm 1, line 1 of the paper: R_t = DRM(I_t, D_t, |D_t - D_{t-1}|). Two backends run the same
+network: onnxruntime (the default on CPU when it is installed) and eager PyTorch (the fallback). Both
+get the same input (``frame_input``, NumPy/OpenCV, equal to ``prepare_input``) and the same output
+handling (``native_reliability``: bilinear to the native resolution, R = 0 where the depth is invalid,
+equal to ``to_native``), so they agree within float rounding.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from glaresim.dataset.torch_dataset import delta_depth_m
+from glaresim.drm.export import INPUT_NAME, onnx_bytes
+from glaresim.drm.model import DRMNet, InputNorm, prepare_input, to_native
+from glaresim.drm.weights import WeightInfo, load_model, state_sha256
+from glaresim.errors import ModelError
+from glaresim.frame import Frame
+
+__all__ = ["BACKENDS", "Reliability", "delta_depth_m", "frame_input", "frame_tensors", "native_reliability"]
+
+BACKENDS = ("auto", "onnxruntime", "torch")
+"""Accepted ``backend`` values: 'auto' = onnxruntime if importable, else torch."""
+
+
+def frame_tensors(frame: Frame, previous: Frame | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(rgb (1, 3, H, W) in [0, 1], depth_m (1, 1, H, W), delta_depth_m (1, 1, H, W)) of a frame.
+
+    A frame without RGB (some real recordings) gets a black image: the model then relies on the depth
+    channels alone (it was trained with RGB, so expect lower quality on such frames).
+    """
+    h, w = frame.shape
+    if frame.rgb is None:
+        rgb = torch.zeros(1, 3, h, w)
+    else:
+        rgb = torch.from_numpy(np.ascontiguousarray(frame.rgb.transpose(2, 0, 1))).float().div_(255.0)[None]
+    prev = None if previous is None else previous.depth_m
+    delta = delta_depth_m(frame.depth_m, prev)  # the dataset's definition: 0 where either is invalid
+    depth = torch.from_numpy(np.ascontiguousarray(frame.depth_m))[None, None]
+    return rgb, depth, torch.from_numpy(delta)[None, None]
+
+
+def frame_input(frame: Frame, previous: Frame | None, norm: InputNorm, input_hw: tuple[int, int]) -> np.ndarray:
+    """The (1, 5, h, w) float32 network input of a frame, with NumPy and OpenCV only (no torch threads).
+
+    The same numbers as ``prepare_input(*frame_tensors(frame, previous), norm, input_hw)`` (same
+    resizing as the dataset items, same channel formulas), computed without torch so the onnxruntime
+    path does not pay for torch's thread pool on a shared CPU.
+    """
+    import cv2
+
+    h, w = frame.shape
+    wh = (int(input_hw[1]), int(input_hw[0]))
+    if frame.rgb is None:
+        rgb = np.zeros((*wh[::-1], 3), np.float32)
+    else:
+        rgb = frame.rgb.astype(np.float32) / np.float32(255.0)
+        if (w, h) != wh:
+            shrink = wh[0] <= w and wh[1] <= h
+            rgb = cv2.resize(rgb, wh, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    prev = None if previous is None else previous.depth_m
+    delta = delta_depth_m(frame.depth_m, prev)
+    depth = frame.depth_m
+    if (w, h) != wh:
+        depth = cv2.resize(depth, wh, interpolation=cv2.INTER_NEAREST_EXACT)
+        delta = cv2.resize(delta, wh, interpolation=cv2.INTER_NEAREST_EXACT)
+    f32 = np.float32
+    valid = (depth >= f32(norm.depth_min_m)) & (depth <= f32(norm.depth_max_m))
+    x = np.zeros((1, 5, *wh[::-1]), np.float32)
+    x[0, :3] = ((np.clip(rgb, 0.0, 1.0) - f32(norm.rgb_mean)) / f32(norm.rgb_std)).transpose(2, 0, 1)
+    x[0, 3] = np.where(valid, f32(norm.valid_offset) + f32(1.0 - norm.valid_offset) * depth / f32(norm.depth_max_m),
+                       f32(0.0))
+    x[0, 4] = np.tanh(np.abs(delta) / f32(norm.delta_scale_m))
+    return x
+
+
+def native_reliability(r_small: np.ndarray, depth_m: np.ndarray, norm: InputNorm) -> np.ndarray:
+    """``to_native`` with OpenCV: (h, w) R -> (H, W) float32, bilinear (half-pixel), 0 where no depth."""
+    import cv2
+
+    h, w = depth_m.shape
+    r = r_small if r_small.shape == (h, w) else cv2.resize(r_small, (w, h), interpolation=cv2.INTER_LINEAR)
+    valid = (depth_m >= np.float32(norm.depth_min_m)) & (depth_m <= np.float32(norm.depth_max_m))
+    return np.where(valid, np.clip(r, 0.0, 1.0), np.float32(0.0)).astype(np.float32)
+
+
+class Reliability:
+    """The DRM reliability source: ``Reliability()(frame, previous=None) -> (H, W) float32 R in [0, 1]``.
+
+    Args:
+        model_path: a DRM weight file; None = the shipped ``models/drm.safetensors``.
+        backend: 'auto' (onnxruntime if installed, else torch), 'onnxruntime' or 'torch'.
+        threads: intra-op threads of the backend, None = 2 for onnxruntime (a 2-core budget, see
+            benchmarks/bench_drm.py) and torch's current setting; for torch a value is applied with
+            ``torch.set_num_threads`` (process-wide) before each pass.
+        model: an in-memory ``DRMNet`` to use instead of a file (tests, training-time evaluation); it is
+            put in eval mode.
+        onnx_path: an exported ONNX file to run instead of exporting in memory; it must come from the
+            same weights (checked by the checksum in its metadata).
+    Raises:
+        ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
+    """
+
+    def __init__(
+        self,
+        model_path: str | Path | None = None,
+        backend: str = "auto",
+        *,
+        threads: int | None = None,
+        model: DRMNet | None = None,
+        onnx_path: str | Path | None = None,
+    ) -> None:
+        if backend not in BACKENDS:
+            msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
+            raise ModelError(msg, key="backend")
+        if model is not None:
+            self.model = model.eval()
+            self.info: WeightInfo | None = None
+        else:
+            self.model, self.info = load_model(model_path)
+        if backend == "auto":
+            backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
+        self.backend = backend
+        self.threads = threads
+        self._session = None
+        if backend == "onnxruntime":
+            self._session = self._make_session(onnx_path)
+
+    def _make_session(self, onnx_path: str | Path | None):
+        try:
+            import onnxruntime as ort
+        except ImportError as err:
+            msg = "backend 'onnxruntime' requested but onnxruntime is not installed (pip install onnxruntime)"
+            raise ModelError(msg, key="backend") from err
+        if onnx_path is not None:
+            import onnx
+            from google.protobuf.message import DecodeError
+
+            onnx_path = Path(onnx_path)
+            try:
+                proto = onnx.load_from_string(onnx_path.read_bytes())
+            except (OSError, DecodeError) as err:
+                msg = f"cannot read the ONNX file ({err})"
+                raise ModelError(msg, path=onnx_path) from err
+            props = {p.key: p.value for p in proto.metadata_props}
+            want = state_sha256(self.model)
+            if props.get("weights_tensors_sha256") != want:
+                msg = "ONNX file was not exported from these weights (weights_tensors_sha256 differs)"
+                raise ModelError(msg, path=onnx_path, key="weights_tensors_sha256")
+            data = proto.SerializeToString()
+        else:
+            data = onnx_bytes(self.model)
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.intra_op_num_threads = self.threads if self.threads is not None else 2
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        # no busy-waiting between ops: on a CPU shared with the costmap and other nodes spinning threads
+        # cost more than they save (benchmarks/bench_drm.py measures both)
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        return ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
+
+    def predict_input(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, 5, 240, 320) prepared input -> (N, 1, 240, 320) float32 R at the network resolution."""
+        if self._session is not None:
+            out = self._session.run(None, {INPUT_NAME: x.numpy()})[0]
+            return torch.from_numpy(out)
+        with torch.inference_mode():
+            if self.threads is not None:
+                torch.set_num_threads(self.threads)
+            return self.model(x)
+
+    def predict(self, rgb: torch.Tensor, depth_m: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+        """Physical inputs (N, 3|1|1, H, W) -> (N, 1, H, W) R in [0, 1] at native resolution (0 = no depth)."""
+        x = prepare_input(rgb, depth_m, delta, self.model.config.norm, self.model.config.input_hw)
+        return to_native(self.predict_input(x), depth_m, self.model.config.norm)
+
+    def __call__(self, frame: Frame, previous: Frame | None = None) -> np.ndarray:
+        """R_t of ``frame`` ((H, W) float32 in [0, 1]); ``previous`` supplies |D_t - D_{t-1}| (else 0)."""
+        if previous is not None and previous.shape != frame.shape:
+            msg = f"previous frame has shape {previous.shape}, current {frame.shape}: cannot form |D_t - D_t-1|"
+            raise ValueError(msg)
+        c = self.model.config
+        x = frame_input(frame, previous, c.norm, c.input_hw)
+        if self._session is not None:
+            r = self._session.run(None, {INPUT_NAME: x})[0]
+        else:
+            r = self.predict_input(torch.from_numpy(x)).numpy()
+        return native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)

@@ -1,0 +1,214 @@
+"""DRM-Net weight files: safetensors (no pickle) with a config, provenance and a checksum in the header.
+
+A weight file holds the model's float32 state dict and string metadata:
+
+- ``format``: ``glaresim-drm-v1``;
+- ``config``: ``DRMConfig.to_dict()`` as JSON (architecture and input normalisation);
+- ``tensors_sha256``: SHA-256 over the tensors in key order (name, dtype, shape, bytes), checked on load,
+  so a flipped byte in the data section is reported instead of silently changing the output;
+- ``glaresim_version`` and ``info`` (JSON provenance: data, steps, metrics...).
+
+Training checkpoints use the same container with more tensors (optimizer state) and metadata.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from glaresim.drm.model import DRMConfig, DRMNet
+from glaresim.errors import ModelError
+
+__all__ = [
+    "FORMAT",
+    "WeightInfo",
+    "default_model_path",
+    "file_sha256",
+    "load_model",
+    "read_tensors",
+    "save_model",
+    "state_sha256",
+    "tensors_sha256",
+    "write_tensors",
+]
+
+FORMAT = "glaresim-drm-v1"
+"""Value of the ``format`` metadata key of a DRM weight file."""
+
+
+@dataclass(frozen=True)
+class WeightInfo:
+    """What a weight file says about itself."""
+
+    path: Path
+    """The file."""
+    config: DRMConfig
+    """Architecture and input normalisation."""
+    sha256: str
+    """SHA-256 of the whole file (hex)."""
+    glaresim_version: str
+    """glaresim version that wrote it."""
+    info: Mapping[str, Any] = field(default_factory=dict)
+    """Provenance written by the trainer (JSON)."""
+
+
+def default_model_path() -> Path:
+    """The shipped weights: ``<repo>/models/drm.safetensors`` (next to the ``glaresim`` package)."""
+    import glaresim
+
+    return Path(glaresim.__file__).resolve().parents[1] / "models" / "drm.safetensors"
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def tensors_sha256(tensors: Mapping[str, torch.Tensor]) -> str:
+    """SHA-256 (hex) over tensors in sorted key order: name, dtype, shape and raw bytes of each."""
+    h = hashlib.sha256()
+    for key in sorted(tensors):
+        t = tensors[key].detach().cpu().contiguous()
+        h.update(key.encode())
+        h.update(str(t.dtype).encode())
+        h.update(json.dumps(list(t.shape)).encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def state_sha256(model: torch.nn.Module) -> str:
+    """``tensors_sha256`` of a model's state dict (what a weight file's ``tensors_sha256`` holds)."""
+    return tensors_sha256(model.state_dict())
+
+
+def write_tensors(path: str | Path, tensors: Mapping[str, torch.Tensor], metadata: Mapping[str, str]) -> Path:
+    """Write tensors + metadata (with ``tensors_sha256`` added) atomically: a crash never leaves half a file."""
+    from safetensors.torch import save
+
+    path = Path(path)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+    meta = {**{k: str(v) for k, v in metadata.items()}, "tensors_sha256": tensors_sha256(tensors)}
+    data = save(tensors, metadata=meta)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def read_tensors(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    """Read a safetensors file and verify its checksum; raises ModelError naming the file and the problem."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load
+
+    path = Path(path)
+    if not path.is_file():
+        msg = "DRM weight file does not exist" if not path.exists() else "DRM weight path is not a file"
+        raise ModelError(msg, path=path)
+    raw = path.read_bytes()
+    if len(raw) < 8:
+        msg = f"not a safetensors file: only {len(raw)} bytes (truncated?)"
+        raise ModelError(msg, path=path)
+    header_len = int.from_bytes(raw[:8], "little")
+    if header_len > len(raw) - 8:
+        msg = f"truncated or not a safetensors file: header claims {header_len} bytes, file has {len(raw) - 8}"
+        raise ModelError(msg, path=path)
+    try:
+        header = json.loads(raw[8:8 + header_len].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        msg = f"corrupt safetensors header (not valid JSON: {err})"
+        raise ModelError(msg, path=path) from err
+    metadata = header.get("__metadata__") if isinstance(header, dict) else None
+    if not isinstance(metadata, dict):
+        msg = "safetensors header has no metadata: not a glaresim weight file"
+        raise ModelError(msg, path=path)
+    try:
+        tensors = load(raw)
+    except (SafetensorError, ValueError, RuntimeError) as err:
+        msg = f"corrupt safetensors file ({err})"
+        raise ModelError(msg, path=path) from err
+    expected = metadata.get("tensors_sha256")
+    if expected is None:
+        msg = "no tensors_sha256 in the metadata: not a glaresim weight file"
+        raise ModelError(msg, path=path, key="tensors_sha256")
+    if tensors_sha256(tensors) != expected:
+        msg = "tensor data does not match its checksum (tensors_sha256): the file is corrupt"
+        raise ModelError(msg, path=path, key="tensors_sha256")
+    return tensors, {str(k): str(v) for k, v in metadata.items()}
+
+
+def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None = None) -> Path:
+    """Write ``model``'s weights, config and provenance ``info`` (JSON-serialisable) to ``path``."""
+    import glaresim
+
+    state = dict(model.state_dict())
+    meta = {
+        "format": FORMAT,
+        "config": json.dumps(model.config.to_dict(), sort_keys=True),
+        "glaresim_version": glaresim.__version__,
+        "info": json.dumps(dict(info or {}), sort_keys=True),
+    }
+    return write_tensors(path, state, meta)
+
+
+def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
+    """Load a DRM weight file (``default_model_path()`` if None) into an eval-mode ``DRMNet``.
+
+    Raises:
+        ModelError: the file is missing, truncated, corrupt, not a DRM file, or does not fit the model.
+    """
+    path = Path(path) if path is not None else default_model_path()
+    if not path.exists() and path == default_model_path():
+        msg = ("no shipped DRM weights yet: train them with `glaresim train DATASET --out "
+               "models/drm.safetensors` or pass model_path")
+        raise ModelError(msg, path=path)
+    tensors, meta = read_tensors(path)
+    if meta.get("format") != FORMAT:
+        msg = f"format is {meta.get('format')!r}, expected {FORMAT!r}: not a DRM weight file"
+        raise ModelError(msg, path=path, key="format")
+    try:
+        config = DRMConfig.from_dict(json.loads(meta["config"]))
+        info = json.loads(meta.get("info", "{}"))
+    except (KeyError, TypeError, ValueError) as err:
+        msg = f"malformed model config in the metadata ({err!r})"
+        raise ModelError(msg, path=path, key="config") from err
+    model = DRMNet(config)
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    if missing or unexpected:
+        msg = f"weights do not fit DRMNet: missing {missing[:5]}, unexpected {unexpected[:5]}"
+        raise ModelError(msg, path=path)
+    for key, ref in expected.items():
+        if tuple(tensors[key].shape) != tuple(ref.shape):
+            msg = f"weights do not fit DRMNet: shape {tuple(tensors[key].shape)}, expected {tuple(ref.shape)}"
+            raise ModelError(msg, path=path, key=key)
+        if tensors[key].dtype != ref.dtype:
+            msg = f"weights do not fit DRMNet: dtype {tensors[key].dtype}, expected {ref.dtype}"
+            raise ModelError(msg, path=path, key=key)
+        if ref.is_floating_point() and not bool(torch.isfinite(tensors[key]).all()):
+            msg = "weights contain NaN or inf"
+            raise ModelError(msg, path=path, key=key)
+    model.load_state_dict(tensors)
+    model.eval()
+    winfo = WeightInfo(
+        path=path, config=config, sha256=file_sha256(path),
+        glaresim_version=meta.get("glaresim_version", "unknown"), info=info,
+    )
+    return model, winfo
+
+
