@@ -16,8 +16,31 @@ TARGET_S = 1.0
 """Issue 3's target: one full frame at 848x480 on 2 cores in at most 1 s."""
 
 
-def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None) -> dict:
-    """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part."""
+def _legacy_render(emulator):
+    """The old per-frame path as a baseline: switch the Mitsuba variant to the scene's and back around
+    each render (what ``_use_variant`` did every frame) and render RGB at the IR's spp."""
+    import glaresim.render.emulator as em_mod
+
+    inner = emulator._render
+
+    def render(loaded, sensor_index, spp, seed):
+        mode = "rgb" if loaded.sensor_keys == ("d435_rgb",) else "mono"
+        mi = em_mod._use_variant(mode)
+        try:
+            return inner(loaded, sensor_index, emulator.spp, seed)
+        finally:
+            if mode == "rgb":
+                mi.set_variant(em_mod._SETUPS["mono"].variant)
+    return render
+
+
+def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
+            legacy: bool = False, scene: str | None = None) -> dict:
+    """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
+
+    ``legacy``: the baseline (variant switch per frame, RGB at the IR spp); ``scene``: a shipped scene name
+    instead of the built-in mirror floor (poses along its trajectory).
+    """
     import dataclasses
 
     import glaresim.render.emulator as em_mod
@@ -28,8 +51,11 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp)
     t0 = time.perf_counter()
-    emulator = Emulator(mirror_floor_scene(), config)
-    emulator.frame(seed=0)  # loads both Mitsuba scenes, compiles kernels
+    emulator = Emulator(scene if scene else mirror_floor_scene(), config)
+    if legacy:
+        emulator._render = _legacy_render(emulator)
+    poses = list(emulator.source.trajectory) or [None]
+    emulator.frame(pose=poses[0], seed=0)  # loads both Mitsuba scenes, compiles kernels
     first_s = time.perf_counter() - t0
 
     parts: dict[str, float] = defaultdict(float)
@@ -51,7 +77,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     try:
         t = time.perf_counter()
         for i in range(frames):
-            emulator.frame(seed=i + 1, frame_index=i + 1)
+            emulator.frame(pose=poses[(3 * (i + 1)) % len(poses)], seed=i + 1, frame_index=i + 1)
         total = (time.perf_counter() - t) / frames
     finally:
         emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels = originals
@@ -77,14 +103,23 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=848)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--spp", type=int, default=None)
+    parser.add_argument("--scene", default=None, help="shipped scene name (default: built-in mirror floor)")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the legacy baseline run")
     args = parser.parse_args()
-    r = measure(args.frames, args.width, args.height, args.spp)
-    total = r["seconds_per_frame"]
-    print(f"{r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
-          f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
-    for key, value in r.items():
-        if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
-            print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
+    runs = [("current", False)] + ([] if args.no_baseline else [("baseline", True)])
+    results = {}
+    for name, legacy in runs:
+        r = measure(args.frames, args.width, args.height, args.spp, legacy=legacy, scene=args.scene)
+        results[name] = r
+        total = r["seconds_per_frame"]
+        print(f"[{name}] {r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
+              f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
+        for key, value in r.items():
+            if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
+                print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
+    if "baseline" in results:
+        ratio = results["baseline"]["seconds_per_frame"] / results["current"]["seconds_per_frame"]
+        print(f"speed-up current vs baseline (same run): {ratio:.2f} x")
 
 
 if __name__ == "__main__":

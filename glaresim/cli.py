@@ -557,7 +557,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (one subparser per command)."""
-    parser = argparse.ArgumentParser(prog="glaresim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="glaresim",
+        description="Glare-resilient depth for navigation costmaps: a RealSense D435 emulator, DRM-Net "
+        "reliability maps and reliability-guided costmap fusion.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_doctor, _add_demo, _add_render, _add_dataset, _add_emulate, _add_scene, _add_fuse,
                 _add_train, _add_drm, _add_reproduce, _add_validate, _add_calibrate):

@@ -203,6 +203,7 @@ def run_trial(
     t = 0.0
     stops = 0
     stopped_until = -1.0
+    halted = False
     no_path_steps = 0
     while t < config.time_limit_s:
         if math.hypot(goal_xy_m[0] - state.x_m, goal_xy_m[1] - state.y_m) <= config.goal_tolerance_m:
@@ -227,9 +228,15 @@ def run_trial(
         # Slow down for sharp turns so the robot follows the path it planned.
         v = config.speed_mps * max(0.0, math.cos(err)) if abs(err) < math.pi / 2 else 0.0
         if v > 0 and estop_triggered(costs, spec, state, config):
-            stops += 1
-            stopped_until = t + config.stop_wait_s
-            continue
+            # One stop per halt, not per control step; the robot may still turn in place towards its path
+            # (Nav2's collision monitor stops forward motion only), which lets it leave the blocked heading.
+            if not halted:
+                stops += 1
+                stopped_until = t + config.stop_wait_s
+            halted = True
+            v = 0.0
+        elif v > 0:
+            halted = False
         state.yaw_rad = _wrap(state.yaw_rad + turn * config.control_dt_s)
         state.x_m += v * math.cos(state.yaw_rad) * config.control_dt_s
         state.y_m += v * math.sin(state.yaw_rad) * config.control_dt_s

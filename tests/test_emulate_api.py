@@ -98,6 +98,8 @@ def test_auto_spp_keeps_samples_per_view():
     assert auto_spp(848, 480) == 4
     assert auto_spp(424, 240) == 16
     assert auto_spp(212, 120) == 64
+    with pytest.raises(ConfigError, match="image size must be positive"):
+        auto_spp(0, 120)
 
 
 def test_parse_pose():

@@ -83,3 +83,33 @@ def test_trial_times_out_when_blocked() -> None:
     res = run_trial(RobotState(0.0, 0.0, 0.0), (5.0, 0.0), _sense, _StaticMap(inflate(occ, 0.05)),
                     lambda x, y: False, NavConfig(time_limit_s=5.0))
     assert not res.success and res.reason == "timeout" and res.extra["no_path_steps"] > 0
+
+
+class _PhantomAhead:
+    """Empty corridor until the robot passes x = 0.4 m; then an obstacle appears 0.45 m ahead of it."""
+
+    def __init__(self) -> None:
+        self.empty = inflate(_corridor(), SPEC.resolution_m)
+        self.blocked = inflate(_corridor(0.95), SPEC.resolution_m)
+        self.seen = False
+
+    def update(self, frame: Frame) -> None:
+        self.seen |= frame.T_world_from_camera[0, 3] > 0.4
+
+    def costs(self) -> tuple[np.ndarray, GridSpec]:
+        return (self.blocked if self.seen else self.empty), SPEC
+
+
+def _sense_pose(state: RobotState) -> Frame:
+    T = np.eye(4)
+    T[:2, 3] = state.x_m, state.y_m
+    return Frame(np.zeros((2, 2), np.float32), Intrinsics.from_hfov(2, 2, 90.0), T_world_from_camera=T)
+
+
+def test_estop_counts_one_stop_per_halt_and_robot_turns_free() -> None:
+    """An obstacle appears inside the stopping distance: one halt, a turn in place, then a detour to the goal."""
+    res = run_trial(RobotState(0.0, 0.0, 0.0), (3.0, 0.0), _sense_pose, _PhantomAhead(), lambda x, y: False,
+                    NavConfig(time_limit_s=60.0))
+    assert res.success, res.reason
+    assert res.emergency_stops == 1
+    assert np.abs(res.path_xy_m[:, 1]).max() > 0.5  # went round the 1 m wide obstacle

@@ -130,7 +130,7 @@ def test_read_noise_on_a_dark_frame():
 
 
 def test_auto_exposure_and_blur():
-    cfg = IRSensorConfig(ae_percentile=100.0, ae_target=0.5, full_well_e=8000.0)
+    cfg = IRSensorConfig(ae_metering="percentile", ae_percentile=100.0, ae_target=0.5, full_well_e=8000.0)
     radiance = np.zeros((10, 10))
     radiance[3, 3] = 2.0
     assert exposure_e_per_radiance(radiance, cfg) == pytest.approx(2000.0)
@@ -138,5 +138,23 @@ def test_auto_exposure_and_blur():
     assert exposure_e_per_radiance(radiance, IRSensorConfig(auto_exposure=False)) == IRSensorConfig().exposure_e
     b = blur(radiance, 1.0)
     assert b.sum() == pytest.approx(2.0, rel=1e-3) and b[3, 3] < 2.0
+
+
+def test_mean_auto_exposure_settles_on_the_setpoint_with_clipping():
+    cfg = IRSensorConfig(ae_metering="mean", ae_mean_setpoint=0.4, full_well_e=8000.0)
+    flat = np.full((8, 8), 0.5)
+    assert exposure_e_per_radiance(flat, cfg) == pytest.approx(0.4 * 8000.0 / 0.5)  # mean 0.5 -> 3200 e
+    # A lamp covering 1/8 of the view at 1000x the room: a percentile meter would expose for the lamp;
+    # the mean meter exposes the room so that (7/8 room + 1/8 clipped lamp) averages to the setpoint.
+    scene = np.full((8, 8), 0.5)
+    scene[0] = 500.0
+    e = exposure_e_per_radiance(scene, cfg)
+    clipped_mean_e = np.minimum(scene * e, 8000.0).mean()
+    assert clipped_mean_e == pytest.approx(0.4 * 8000.0, rel=0.02)
+    assert 0.5 * e == pytest.approx((0.4 - 1 / 8) * 8000.0 / (7 / 8), rel=0.03)  # the room's electrons
+    pct = IRSensorConfig(ae_metering="percentile", ae_percentile=99.5, ae_target=0.6)
+    assert exposure_e_per_radiance(scene, pct) < e / 100
+    with pytest.raises(ConfigError, match="ae_metering must be"):
+        IRSensorConfig(ae_metering="spot")
     with pytest.raises(ConfigError, match="bits must be 8 or 10"):
         IRSensorConfig(bits=12)

@@ -34,10 +34,16 @@ from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, exposure_e
 from glaresim.render.pattern import PatternConfig, pattern_for
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
-__all__ = ["Emulator", "EmulatorConfig", "ProjectorConfig", "SceneSource", "auto_spp", "emulate", "resolve_scene"]
-
-_REFERENCE_PIXELS = 848 * 480
-
+__all__ = [
+    "DEFAULT_RGB_SPP",
+    "Emulator",
+    "EmulatorConfig",
+    "ProjectorConfig",
+    "SceneSource",
+    "auto_spp",
+    "emulate",
+    "resolve_scene",
+]
 
 @dataclass(frozen=True)
 class ProjectorConfig:
@@ -62,11 +68,14 @@ class EmulatorConfig:
     num_disparities: int = 126
     """Disparity search window of the matcher (126 on the ASIC)."""
     spp: int | None = None
-    """IR samples per pixel; None: 4 at 848x480, scaled to keep 4 * 848 * 480 samples per view (<= 64)."""
+    """IR samples per pixel; None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64)."""
     rgb_spp: int | None = None
-    """RGB samples per pixel; None: as ``spp``."""
+    """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
     max_depth: int = 5
     """Longest light path (Mitsuba max_depth): 3 already shows dots mirrored by a floor; 5 adds two more."""
+    psf_in_film: bool = False
+    """Apply the IR lens PSF as the film's reconstruction filter (samples splat into neighbours) instead of
+    blurring the rendered image afterwards."""
     projector: ProjectorConfig = field(default_factory=ProjectorConfig)
     """The dot projector."""
     ir: IRSensorConfig = field(default_factory=IRSensorConfig)
@@ -106,8 +115,20 @@ class EmulatorConfig:
         return PatternConfig(dots=self.sensor.projector_dots, fov_deg=tuple(self.sensor.projector_fov_deg))
 
 
+_REFERENCE_PIXELS = 848 * 480
+DEFAULT_RGB_SPP = 4
+"""RGB samples per pixel when ``EmulatorConfig.rgb_spp`` is None (the RGB only feeds DRM-Net's input)."""
+
+
 def auto_spp(width: int, height: int) -> int:
-    """Default samples per pixel: a square number near 4 * 848 * 480 / (width * height), in [4, 64]."""
+    """Default IR samples per pixel: a square number near 4 * 848 * 480 / (width * height), in [4, 64].
+
+    The projected dots are smaller than a pixel below 848x480 (sigma 0.12 deg = 0.65 px at 424x240), so
+    what sets the matcher's noise is the number of samples per *dot*, i.e. per view: with 4 spp at
+    424x240 a wall at 1 m gets 17 % holes instead of < 2 % (benchmarks/bench_emulate.py ``--spp``).
+    """
+    if width < 1 or height < 1:
+        raise ConfigError(f"image size must be positive, got {width}x{height}", key="sensor.width")
     target = 4.0 * _REFERENCE_PIXELS / float(width * height)
     side = max(2, min(8, round(math.sqrt(target))))
     return side * side
@@ -174,7 +195,11 @@ _SETUPS: dict[str, Any] = {}
 
 
 def _use_variant(mode: str) -> Any:
-    """Activate the 'mono' or 'rgb' Mitsuba variant (set up once per process); returns ``mi``."""
+    """Activate the 'mono' or 'rgb' Mitsuba variant (set up once per process); returns ``mi``.
+
+    Switching reloads Mitsuba's Python modules (~0.1-0.3 s), so frames switch only to load a scene; the
+    renders call the loaded scene's own integrator, which works whatever variant is active.
+    """
     setup = _SETUPS.get(mode)
     if setup is None:
         from glaresim.render.backend import setup_mitsuba
@@ -187,21 +212,42 @@ def _use_variant(mode: str) -> Any:
     return mi
 
 
+def _variant_module(mode: str) -> Any:
+    """The compiled module of the mode's variant (``mitsuba.llvm_ad_mono`` ...): its classes, no switch."""
+    setup = _SETUPS.get(mode)
+    if setup is None:
+        _use_variant(mode)
+        setup = _SETUPS[mode]
+    return getattr(setup.mi, setup.variant)
+
+
 def _translate(offset_m: Sequence[float]) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = offset_m
     return T
 
 
-def _sensor_dict(mi: Any, intr: Intrinsics, spp: int, pixel_format: str, offset_m: Sequence[float]) -> dict[str, Any]:
+def _sensor_dict(mi: Any, intr: Intrinsics, spp: int, pixel_format: str, offset_m: Sequence[float],
+                 psf_px: float = 0.0) -> dict[str, Any]:
     # Distinct start poses: Mitsuba merges plugins with identical properties into one object.
     return {
         "type": "perspective", "fov": intr.hfov_deg, "fov_axis": "x",
         "to_world": mi.ScalarTransform4f(mitsuba_to_world(_translate(offset_m))),
         "film": {"type": "hdrfilm", "width": intr.width, "height": intr.height, "pixel_format": pixel_format,
-                 "rfilter": {"type": "box"}},
+                 "rfilter": _rfilter(psf_px)},
         "sampler": {"type": "stratified", "sample_count": spp},
     }
+
+
+def _rfilter(psf_px: float) -> dict[str, Any]:
+    """Film reconstruction filter: the lens PSF convolved with the pixel's box (variance sigma^2 + 1/12 px^2).
+
+    Splatting each sample through the PSF lets a pixel average the samples of its neighbours too, which is
+    what keeps sub-pixel dots from turning into sampling noise at low spp; 0: a plain box (pixel area).
+    """
+    if psf_px <= 0:
+        return {"type": "box"}
+    return {"type": "gaussian", "stddev": math.sqrt(psf_px**2 + 1.0 / 12.0)}
 
 
 @dataclass
@@ -210,6 +256,8 @@ class _Loaded:
     params: Any
     sensor_keys: tuple[str, ...]
     projector_key: str | None
+    module: Any
+    """The variant's compiled module (ScalarTransform4f, UInt32 of the scene's variant)."""
 
 
 def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
@@ -232,18 +280,24 @@ class Emulator:
         self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
         self.rgb_intrinsics = Intrinsics.from_hfov(s.width, s.height, s.rgb_hfov_deg)
         self.spp = self.config.spp or auto_spp(s.width, s.height)
-        self.rgb_spp = self.config.rgb_spp or self.spp
+        self.rgb_spp = self.config.rgb_spp or DEFAULT_RGB_SPP
         from glaresim.stereo import get_preset
 
         self.preset = get_preset(self.config.preset)
         self._loaded: dict[str, _Loaded] = {}
 
+    def _film_psf_px(self) -> float:
+        """Lens PSF sigma in pixels when it is applied in the film (``psf_in_film``), else 0."""
+        if not self.config.psf_in_film:
+            return 0.0
+        return math.radians(self.config.ir.psf_sigma_deg) * self.intrinsics.fx_px
+
     # -- Mitsuba scenes -------------------------------------------------------------------------------------
     def _load(self, mode: str) -> tuple[Any, _Loaded]:
-        mi = _use_variant(mode)
         loaded = self._loaded.get(mode)
         if loaded is not None:
-            return mi, loaded
+            return _SETUPS[mode].mi, loaded
+        mi = _use_variant(mode)
         cfg = self.config
         source = self.source.ir_dict if mode == "mono" else self.source.rgb_dict
         scene_dict, thin_glass = clean_scene_dict(source, mi)
@@ -253,9 +307,10 @@ class Emulator:
         scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": cfg.max_depth}
         projector_key = None
         if mode == "mono":
-            scene_dict["d435_left"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance", (0.0, 0.0, 0.0))
+            psf = self._film_psf_px()
+            scene_dict["d435_left"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance", (0.0, 0.0, 0.0), psf)
             scene_dict["d435_right"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance",
-                                                    (self.config.sensor.baseline_m, 0.0, 0.0))
+                                                    (self.config.sensor.baseline_m, 0.0, 0.0), psf)
             sensor_keys: tuple[str, ...] = ("d435_left", "d435_right")
             if cfg.projector.enabled and cfg.projector.power > 0:
                 pattern, hfov = pattern_for(cfg.pattern_config())
@@ -278,18 +333,23 @@ class Emulator:
             mi_scene = mi.load_dict(scene_dict)
         except Exception as err:
             raise RenderError(f"Mitsuba could not load scene {self.source.name!r} ({mode}): {err}") from err
-        loaded = _Loaded(mi_scene, mi.traverse(mi_scene), sensor_keys, projector_key)
+        loaded = _Loaded(mi_scene, mi.traverse(mi_scene), sensor_keys, projector_key, _variant_module(mode))
         self._loaded[mode] = loaded
         return mi, loaded
 
-    def _place(self, mi: Any, loaded: _Loaded, poses: Mapping[str, np.ndarray]) -> None:
+    def _place(self, loaded: _Loaded, poses: Mapping[str, np.ndarray]) -> None:
         for key, T in poses.items():
-            loaded.params[f"{key}.to_world"] = mi.ScalarTransform4f(mitsuba_to_world(T))
+            loaded.params[f"{key}.to_world"] = loaded.module.ScalarTransform4f(mitsuba_to_world(T))
         loaded.params.update()
 
-    def _render(self, mi: Any, loaded: _Loaded, sensor_index: int, spp: int, seed: int) -> np.ndarray:
+    def _render(self, loaded: _Loaded, sensor_index: int, spp: int, seed: int) -> np.ndarray:
+        """(H, W, C) float32 image of one sensor; the seed goes in as an opaque UInt32 (no re-compile)."""
+        import drjit as dr
+
         sensor = loaded.scene.sensors()[sensor_index]
-        image = mi.render(loaded.scene, sensor=sensor, spp=spp, seed=seed)
+        seed_u32 = dr.opaque(loaded.module.UInt32, seed) if hasattr(loaded.module, "UInt32") else seed
+        image = loaded.scene.integrator().render(loaded.scene, sensor, seed=seed_u32, spp=spp, develop=True,
+                                                 evaluate=True)
         return np.array(image, dtype=np.float32)
 
     # -- one frame ------------------------------------------------------------------------------------------
@@ -317,27 +377,30 @@ class Emulator:
         poses = {"d435_left": T, "d435_right": T @ _translate((s.baseline_m, 0.0, 0.0))}
         seeds = _seeds(seed, frame_index, 4)
 
-        mi, mono = self._load("mono")
+        rgb_scene = self._load("rgb")[1] if cfg.render_rgb else None
+        self._load("mono")
+        _use_variant("mono")  # the exact pass builds rays with the active variant's types
+        mono = self._loaded["mono"]
         if mono.projector_key is not None:
             poses[mono.projector_key] = T @ _translate(s.projector_offset_m)
-        self._place(mi, mono, poses)
-        rad_left = self._render(mi, mono, 0, self.spp, seeds[0])[..., 0]
-        rad_right = self._render(mi, mono, 1, self.spp, seeds[1])[..., 0]
+        self._place(mono, poses)
+        rad_left = self._render(mono, 0, self.spp, seeds[0])[..., 0]
+        rad_right = self._render(mono, 1, self.spp, seeds[1])[..., 0]
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
 
-        psf_px = math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
-        rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
+        if not cfg.psf_in_film:
+            psf_px = math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
+            rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
         rng = np.random.default_rng(seeds[2])
         exposure = exposure_e_per_radiance(rad_left, cfg.ir)
         ir_left = digitize(rad_left, exposure, rng, cfg.ir)
         ir_right = digitize(rad_right, exposure, rng, cfg.ir)
 
         rgb = None
-        if cfg.render_rgb:
-            mi, rgb_scene = self._load("rgb")
-            self._place(mi, rgb_scene, {"d435_rgb": T @ _translate(s.rgb_offset_m)})
-            rgb_linear = self._render(mi, rgb_scene, 0, self.rgb_spp, seeds[3])
+        if rgb_scene is not None:
+            self._place(rgb_scene, {"d435_rgb": T @ _translate(s.rgb_offset_m)})
+            rgb_linear = self._render(rgb_scene, 0, self.rgb_spp, seeds[3])
             rgb = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
                              np.asarray(s.rgb_offset_m, dtype=np.float64))
 

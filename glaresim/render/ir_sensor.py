@@ -32,10 +32,17 @@ class IRSensorConfig:
     """Lens blur: Gaussian point-spread sigma in degrees (0.12 deg ~ 1.1 px at 848x480; 0 = none)."""
     auto_exposure: bool = True
     """Set the exposure from the left image (the D435 default) instead of ``exposure_e``."""
+    ae_metering: str = "percentile"
+    """'mean': bring the image's mean to ``ae_mean_setpoint`` (the D4 ASIC's AE, librealsense
+    ``aeControl.meanIntensitySetPoint``); 'percentile': bring ``ae_percentile`` to ``ae_target``. A percentile
+    near 100 meters lamps and their mirror images; 'mean' saturates the dots on near surfaces (corridor_L1
+    at 424x240: 49 % holes with 'mean', 35 % with 'percentile'), so 'percentile' is the default."""
+    ae_mean_setpoint: float = 400.0 / 1023.0
+    """Mean-metering target as a fraction of full scale (librealsense default setpoint 400 of 1023 counts)."""
     ae_percentile: float = 99.5
-    """Auto-exposure meters this percentile of the left image's radiance (the bright dots)."""
+    """Percentile metering: this percentile of the left image's radiance (the bright dots)..."""
     ae_target: float = 0.6
-    """... and brings it to this fraction of full well."""
+    """... is brought to this fraction of full well."""
     exposure_e: float = 20000.0
     """Electrons per unit of rendered radiance when auto-exposure is off (and the AE starting point)."""
     exposure_max_e: float = 2.0e6
@@ -51,6 +58,12 @@ class IRSensorConfig:
         if self.read_noise_e < 0:
             raise ConfigError(f"IRSensorConfig.read_noise_e must be >= 0, got {self.read_noise_e}",
                               key="ir.read_noise_e")
+        if self.ae_metering not in ("mean", "percentile"):
+            raise ConfigError(f"IRSensorConfig.ae_metering must be 'mean' or 'percentile', got {self.ae_metering!r}",
+                              key="ir.ae_metering")
+        if not 0.0 < self.ae_mean_setpoint <= 1.0:
+            raise ConfigError(f"IRSensorConfig.ae_mean_setpoint must be in (0, 1], got {self.ae_mean_setpoint}",
+                              key="ir.ae_mean_setpoint")
         if not 0.0 < self.ae_percentile <= 100.0 or not 0.0 < self.ae_target <= 1.0:
             raise ConfigError("IRSensorConfig needs 0 < ae_percentile <= 100 and 0 < ae_target <= 1",
                               key="ir.ae_target")
@@ -84,10 +97,30 @@ def exposure_e_per_radiance(radiance_left: np.ndarray, config: IRSensorConfig = 
     """
     if not config.auto_exposure:
         return float(config.exposure_e)
-    level = float(np.percentile(radiance_left, config.ae_percentile))
-    if level <= 0.0:
+    radiance = np.nan_to_num(np.asarray(radiance_left, dtype=np.float64), nan=0.0, posinf=0.0)
+    if config.ae_metering == "percentile":
+        level = float(np.percentile(radiance, config.ae_percentile))
+        target_e = config.ae_target * config.full_well_e
+        if level <= 0.0:
+            return float(config.exposure_max_e)
+        return float(min(target_e / level, config.exposure_max_e))
+    return _mean_exposure(radiance, config)
+
+
+def _mean_exposure(radiance: np.ndarray, config: IRSensorConfig, iterations: int = 8) -> float:
+    """Exposure whose *clipped* image mean is ``ae_mean_setpoint`` of full well (what a mean-seeking AE
+    loop settles at: saturated pixels count at full scale). Fixed-point iteration e <- e * target / mean."""
+    target_e = config.ae_mean_setpoint * config.full_well_e
+    mean_rad = float(radiance.mean())
+    if mean_rad <= 0.0:
         return float(config.exposure_max_e)
-    return float(min(config.ae_target * config.full_well_e / level, config.exposure_max_e))
+    exposure = min(target_e / mean_rad, config.exposure_max_e)
+    for _ in range(iterations):
+        mean_e = float(np.minimum(radiance * exposure, config.full_well_e).mean())
+        if mean_e <= 0.0 or abs(mean_e - target_e) <= 0.01 * target_e:
+            break
+        exposure = min(exposure * target_e / mean_e, config.exposure_max_e)
+    return float(exposure)
 
 
 def digitize(radiance: np.ndarray, exposure_e: float, rng: np.random.Generator,

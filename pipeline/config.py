@@ -1,0 +1,185 @@
+"""The reproduction's settings: one frozen dataclass, presets as data, overrides from a JSON/YAML file.
+
+Sizes (sequences, frames, resolutions, nav trials) are configurable because this evaluation runs on a
+2-core CPU: the ``full`` preset keeps the paper's N >= 20 sequences per glare level at a reduced
+resolution; ``quick`` and ``tiny`` shrink everything for smoke runs and tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from glaresim.errors import ConfigError
+
+__all__ = ["EVAL_SEED_BASE", "METHOD_LABELS", "METHOD_ORDER", "PRESETS", "TRAINING_SEEDS", "ReproConfig",
+           "load_config"]
+
+EVAL_SEED_BASE = 10000
+"""First scene seed of the held-out evaluation scenes. Training data is rendered with seeds 0..999
+(``TRAINING_SEEDS``); sequence k of every level uses scene seed EVAL_SEED_BASE + k, disjoint from those."""
+
+TRAINING_SEEDS = range(0, 1000)
+"""Scene seeds reserved for DRM training data; evaluation seeds must not fall in this range."""
+
+METHOD_ORDER = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
+"""Methods in table order (glaresim.costmap.METHODS)."""
+
+METHOD_LABELS = {"naive": "Naive fusion", "gating": "Validity/range gating", "median": "Spatial median",
+                 "temporal": "Temporal rejection", "rs-filters": "librealsense filters", "drm": "DRM+RGF"}
+"""Table labels of the methods."""
+
+
+@dataclass(frozen=True)
+class ReproConfig:
+    """Everything the reproduction run depends on (the stage hashes are computed from these fields)."""
+
+    levels: tuple[str, ...] = ("L0", "L1", "L2")
+    """Glare levels to evaluate; level L uses the shipped spec ``corridor_<L>``."""
+    sequences_per_level: int = 20
+    """Held-out sequences (scene seeds) per level for the sensor and costmap tables (paper: N >= 20)."""
+    frames_per_sequence: int = 20
+    """Frames fused per sequence; the map after the last frame is scored (measured: 0.6-2 s per 160x96
+    frame on this 2-core machine, so the full run's 1200 frames take 12-40 minutes)."""
+    pose_stride: int = 6
+    """Trajectory poses between consecutive frames of a sequence (the trajectory is at 30 fps and
+    0.5 m/s, so 6 = 0.1 m and 0.2 s between frames; 20 frames span 1.9 m)."""
+    width: int = 160
+    """Render width of the sequences, pixels (848 on the D435; reduced here for CPU time)."""
+    height: int = 96
+    """Render height of the sequences, pixels."""
+    spp: int = 4
+    """IR/RGB samples per pixel of the sequence renders."""
+    preset: str = "default"
+    """D4 matcher preset of every render: a name in glaresim.stereo.PRESETS or a preset JSON path (e.g. one
+    tuned for the reduced resolution)."""
+    methods: tuple[str, ...] = METHOD_ORDER
+    """Costmap methods to run (names from glaresim.costmap.METHODS)."""
+    reliability: str = "drm"
+    """Reliability source of 'drm': 'drm' (DRM-Net weights, ``model_path`` or the shipped file) or
+    'oracle' (R = the frame's soft target R* from the exact depth: an upper bound, for development)."""
+    model_path: str | None = None
+    """DRM weight file; None = the shipped models/drm.safetensors."""
+    costmap_stride: int = 1
+    """Pixel stride of the costmap projection (1 at reduced resolutions: every pixel counts)."""
+    nav_trials_per_level: int = 5
+    """Closed-loop start-goal pairs per level (one held-out corridor each, seeds EVAL_SEED_BASE + k); fewer
+    than the paper's N >= 20 because every step of every method renders a frame."""
+    nav_methods: tuple[str, ...] = METHOD_ORDER
+    """Methods driven in the closed-loop trials."""
+    nav_width: int = 106
+    """Render width of the closed-loop frames, pixels."""
+    nav_height: int = 60
+    """Render height of the closed-loop frames, pixels."""
+    nav_spp: int = 4
+    """Samples per pixel of the closed-loop renders."""
+    nav_goal_distance_m: float = 5.0
+    """Distance from start to goal along the corridor, metres (the goal must lie inside the 12 m map)."""
+    nav_start_x_m: float = 1.5
+    """Start position along the corridor, metres from its start wall."""
+    nav_control_dt_s: float = 0.4
+    """Control and sensing period of the robot, seconds (one render and one costmap update per step).
+    The D435 runs at 30 Hz; at 2.5 Hz eq. (1)'s lambda = 0.85 acts over 12x more time per frame (an
+    obstacle needs 8 frames, 3.2 s, to reach T_on), which the trial set-up tolerates because the camera
+    sees ~5 m ahead."""
+    nav_time_limit_s: float = 40.0
+    """A trial that has not reached the goal by then fails (timeout)."""
+    runtime_width: int = 848
+    """Resolution of the runtime measurement (Table VII analog: the D435's 848x480)."""
+    runtime_height: int = 480
+    """Height of the runtime measurement frame."""
+    runtime_spp: int = 1
+    """Samples per pixel of the runtime frame (only its depth statistics matter for the timing)."""
+    runtime_repeats: int = 10
+    """Timed repetitions of each runtime measurement (the median is reported)."""
+    seed_base: int = EVAL_SEED_BASE
+    """First held-out scene seed (see EVAL_SEED_BASE)."""
+    workers: int = 0
+    """Render processes: 0 = in this process, N = a pool of N (glaresim.jobs)."""
+
+    def __post_init__(self) -> None:
+        from glaresim.costmap import METHODS
+
+        for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
+                     "costmap_stride", "nav_width", "nav_height", "nav_spp", "runtime_width", "runtime_height",
+                     "runtime_spp", "runtime_repeats"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}", key=name)
+        if self.nav_trials_per_level < 0 or self.workers < 0:
+            raise ConfigError("nav_trials_per_level and workers must be >= 0", key="nav_trials_per_level")
+        for key in ("methods", "nav_methods"):
+            bad = [m for m in getattr(self, key) if m not in METHODS]
+            if bad:
+                raise ConfigError(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}", key=key)
+        bad_levels = [lv for lv in self.levels if lv not in ("L0", "L1", "L2")]
+        if bad_levels or not self.levels:
+            raise ConfigError(f"levels must be a non-empty subset of L0, L1, L2, got {list(self.levels)}",
+                              key="levels")
+        if self.reliability not in ("drm", "oracle"):
+            raise ConfigError(f"reliability must be 'drm' or 'oracle', got {self.reliability!r}", key="reliability")
+        if self.seed_base in TRAINING_SEEDS or self.seed_base + self.sequences_per_level - 1 in TRAINING_SEEDS:
+            raise ConfigError(f"seed_base {self.seed_base} overlaps the training seeds 0..999", key="seed_base")
+        if not 0.5 <= self.nav_goal_distance_m <= 5.5:
+            raise ConfigError("nav_goal_distance_m must be in [0.5, 5.5] m (the goal must stay inside the "
+                              f"robot's 12 m local map), got {self.nav_goal_distance_m}", key="nav_goal_distance_m")
+
+    def spec_of(self, level: str) -> str:
+        """The shipped scene spec of a glare level."""
+        return f"corridor_{level}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the fields (tuples as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+
+PRESETS: dict[str, ReproConfig] = {
+    "full": ReproConfig(),
+    "quick": ReproConfig(sequences_per_level=3, frames_per_sequence=8, width=128, height=72, spp=4,
+                         nav_trials_per_level=1, nav_width=80, nav_height=48, nav_goal_distance_m=3.0,
+                         nav_time_limit_s=30.0, runtime_width=424, runtime_height=240, runtime_repeats=5),
+    "tiny": ReproConfig(sequences_per_level=2, frames_per_sequence=2, width=48, height=32, spp=1,
+                        methods=("naive", "gating", "drm"), nav_trials_per_level=1, nav_methods=("naive", "drm"),
+                        nav_width=32, nav_height=24, nav_spp=1, nav_goal_distance_m=0.8, nav_control_dt_s=0.5,
+                        nav_time_limit_s=6.0, runtime_width=64, runtime_height=40, runtime_repeats=2),
+}
+"""Named configurations: 'full' (the committed run), 'quick' (minutes on 2 cores), 'tiny' (the test)."""
+
+
+def load_config(preset: str = "full", path: str | Path | None = None, **overrides: Any) -> ReproConfig:
+    """A preset, then the fields in a JSON or YAML file, then keyword overrides (None values ignored).
+
+    Raises:
+        ConfigError: unknown preset, unreadable file, unknown field or a bad value (naming the file).
+    """
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}", key="preset")
+    values: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text()
+            if p.suffix in (".yaml", ".yml"):
+                import yaml
+
+                data = yaml.safe_load(text)
+            else:
+                data = json.loads(text)
+        except (OSError, ValueError) as err:
+            raise ConfigError(f"cannot read the reproduction config ({err})", path=p) from err
+        if not isinstance(data, dict):
+            raise ConfigError("the reproduction config must be a mapping of field names to values", path=p)
+        values.update(data)
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    names = {f.name: f for f in dataclasses.fields(ReproConfig)}
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise ConfigError(f"unknown field(s) {unknown}; known: {', '.join(sorted(names))}",
+                          path=path, key=unknown[0])
+    fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return dataclasses.replace(PRESETS[preset], **fixed)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"bad reproduction config value ({err})", path=path) from err

@@ -1,0 +1,123 @@
+"""Costmap and sensor stage: every method over every held-out sequence, scored against exact geometry.
+
+Per sequence and method (one cached JSON per sequence):
+
+- map level (paper eqs. (5)-(6)): FOR and FSR of the map after the sequence's last frame, over the local
+  12 m window's cells in F_gt, where F_gt = cells of the scene's free space observed from the sequence's
+  poses, minus the inflated ground-truth obstacles (glaresim.scene.ground_truth, same grid and inflation
+  as the evaluated maps);
+- sensor level, per frame then averaged over the sequence's frames, against the exact rendered depth D*:
+  ``raw``: the sensor's depth as it left the emulated D435 (HR = invalid or out-of-range pixels / all; SR =
+  valid pixels with |D - D*| > delta_s(D*) / valid pixels; RMSE over valid pixels); ``evidence``: the depth
+  the method let into the map, its filtered depth with gated pixels (w <= tau_R) removed, a gated pixel
+  counting as a hole. Gating cannot fill holes: HR of the evidence is never below the raw HR of an
+  unfiltered method; only the raw figures describe the sensor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from glaresim.frame import Frame
+from pipeline.config import ReproConfig
+from pipeline.stages import Progress, cached_json, content_hash
+
+__all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "ground_truth_for", "reliability_source"]
+
+FUSE_METRICS = ("FOR", "FSR", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence", "RMSE_evidence_m")
+"""Per-sequence figures of each method."""
+
+_ROW_KEYS = {"HR_raw": "raw_hr", "SR_raw": "raw_sr", "RMSE_raw_m": "raw_rmse_m", "HR_evidence": "evidence_hr",
+             "SR_evidence": "evidence_sr", "RMSE_evidence_m": "evidence_rmse_m"}
+
+
+def _nanmean(values: list[float]) -> float:
+    """Mean of the finite values; NaN when there are none (a frame without valid pixels has no SR/RMSE)."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
+    """(R source for 'drm', description for the tables).
+
+    'oracle' is R = the frame's soft target R* (paper eq. (3), from the exact depth): an upper bound.
+    'drm' loads DRM-Net (``config.model_path`` or the shipped weights; ModelError if missing).
+    """
+    if config.reliability == "oracle":
+        def oracle(frame: Frame) -> np.ndarray:
+            if frame.labels is None:
+                from glaresim.errors import ConfigError
+
+                raise ConfigError("the oracle reliability needs frames with labels (R*)", key="reliability",
+                                  frame=frame.meta.get("frame_index"))
+            return np.asarray(frame.labels.reliability_soft, dtype=np.float32)
+
+        return oracle, "oracle: R = soft target R* from the exact rendered depth (paper eq. (3)); an upper bound"
+    from glaresim.drm import Reliability
+
+    source = Reliability(config.model_path)
+    info = getattr(source, "info", None)
+    where = config.model_path or "shipped models/drm.safetensors"
+    sha = getattr(info, "sha256", None) if info is not None else None
+    return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "")
+
+
+def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics) -> tuple[object, object]:
+    """(scene GroundTruthMap, costmap GroundTruthMap) of a scene seen from ``poses``."""
+    from glaresim.costmap import GroundTruthMap
+    from glaresim.scene import build, ground_truth, load_spec
+
+    scene = build(load_spec(spec), int(seed))
+    gt = ground_truth(scene, poses=poses, intrinsics=intrinsics)
+    return gt, GroundTruthMap(gt.grid, gt.occupied, gt.observed)
+
+
+def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[str, ...],
+                      reliability: Callable | None, stride: int = 1) -> dict:
+    """All methods over one sequence: {method: {metric: value}} (see the module docstring)."""
+    from glaresim.costmap import fuse_frames
+
+    _, gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
+    out: dict[str, dict[str, float]] = {}
+    for method in methods:
+        res = fuse_frames(frames, method, reliability=reliability if method == "drm" else None, gt=gt_map,
+                          stride=stride)
+        last = res.rows[-1]
+        row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "gt_free_cells": int(last["gt_free_cells"])}
+        for name, key in _ROW_KEYS.items():
+            row[name] = _nanmean([r[key] for r in res.rows])
+        row["update_ms"] = float(np.mean([r["update_ms"] + r["costs_ms"] for r in res.rows]))
+        row["filter_ms"] = float(np.mean([r["filter_ms"] + r["reliability_ms"] for r in res.rows]))
+        out[method] = row
+    return out
+
+
+def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,
+               reliability_key: str, log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
+    """Evaluate every (level, seed) sequence; returns {level: [per-sequence result]} (cached per sequence)."""
+    from pipeline.render import load_sequence, preset_fingerprint, render_config
+
+    results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
+    progress = Progress("costmap", len(config.levels) * len(folders), log)
+    rcfg = render_config(config)
+    for seed, folder in folders.items():
+        for level in config.levels:
+            spec = config.spec_of(level)
+            key = content_hash("fuse", rcfg, preset_fingerprint(config), spec, seed, list(config.methods),
+                               config.costmap_stride, reliability_key)
+            progress.start_item()
+
+            def compute(spec: str = spec, seed: int = seed, folder: Path = folder) -> dict:
+                frames = load_sequence(folder, spec)
+                return {"level": spec[-2:], "seed": seed, "frames": len(frames),
+                        "methods": evaluate_sequence(frames, spec, seed, config.methods, reliability,
+                                                     config.costmap_stride)}
+
+            res, reused = cached_json(out / "costmap" / f"{level}_s{seed}.json", key, compute)
+            results[level].append(res)
+            progress.finish_item(f"{level} seed {seed}", reused)
+    return results

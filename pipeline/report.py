@@ -1,0 +1,69 @@
+"""Provenance of a run: the command line, the git commit (read-only ``git rev-parse HEAD``), wall time
+and machine info, written as the results folder's README.md."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+from pathlib import Path
+
+__all__ = ["git_commit", "machine_info", "write_readme"]
+
+
+def git_commit(repo: Path | None = None) -> str | None:
+    """HEAD's commit of the repository holding this package (None when not a git checkout)."""
+    repo = repo or Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=10,
+                             check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def machine_info() -> dict:
+    """CPU, core count, OS and Python of this machine."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(), "python": platform.python_version()}
+
+
+def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
+    """README.md of a results folder: provenance, then the tables."""
+    m = meta
+    lines = [
+        "# glaresim reproduction of the paper's Tables IV-VII",
+        "",
+        "Synthetic held-out corridors (glaresim emulator), not the paper's real robot: compare trends and "
+        "ratios, not absolute figures.",
+        "",
+        f"- command: `{m.get('command', '?')}`",
+        f"- git commit: `{m.get('git_commit') or 'unknown'}`",
+        f"- wall time: {m.get('wall_time_s', float('nan')):.0f} s (stages: "
+        + ", ".join(f"{k} {v:.0f} s" for k, v in m.get('stage_seconds', {}).items()) + ")",
+        f"- machine: {m['machine']['cpu']}, {m['machine']['cores']} cores, {m['machine']['os']}, "
+        f"Python {m['machine']['python']}",
+        f"- reliability source of DRM+RGF: {m.get('reliability', '?')}",
+        f"- held-out scene seeds: {m['seeds'][0]}..{m['seeds'][-1]} (training uses 0..999)",
+        f"- sequences: {m['config']['sequences_per_level']} per level x {m['config']['frames_per_sequence']} "
+        f"frames (pose stride {m['config']['pose_stride']}) at {m['config']['width']}x{m['config']['height']}, "
+        f"{m['config']['spp']} spp",
+        f"- navigation: {m['config']['nav_trials_per_level']} start-goal pairs per level, "
+        f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "
+        f"control period {m['config']['nav_control_dt_s']} s",
+        "- files: `results.json` (results[level][method][metric], with `_ci95` and `_n`), `tables.md`, "
+        "`fig3.png`, `fig4.png`",
+        "",
+        tables_md,
+    ]
+    from glaresim.dataset.format import atomic_write_bytes
+
+    atomic_write_bytes(Path(path), "\n".join(lines).encode())
+    return Path(path)

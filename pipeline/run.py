@@ -1,0 +1,96 @@
+"""The stage chain: render held-out scenes -> every method -> metrics -> nav -> runtime -> tables, figures.
+
+``reproduce(config, out)`` runs it (resumable: each unit's output is cached under ``out`` with the hash of
+its inputs) and writes ``results.json``, ``tables.md``, ``fig3.png``, ``fig4.png`` and ``README.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from glaresim.dataset.format import atomic_write_bytes
+from pipeline.config import ReproConfig
+from pipeline.stages import write_json
+
+__all__ = ["reliability_key", "reproduce"]
+
+
+def reliability_key(config: ReproConfig) -> str:
+    """What identifies the reliability source in the cache keys: 'oracle' or the weight file's sha256."""
+    if config.reliability == "oracle":
+        return "oracle"
+    from glaresim.drm import default_model_path
+    from glaresim.drm.weights import file_sha256
+    from glaresim.errors import ModelError
+
+    path = Path(config.model_path) if config.model_path else default_model_path()
+    if not path.is_file():
+        raise ModelError("DRM weights not found (train and ship them, pass --model, or use --reliability oracle "
+                         "for development)", path=path)
+    return f"drm:{file_sha256(path)}"
+
+
+def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] | None = None,
+              command: str | None = None, cache: str | Path | None = None) -> dict:
+    """Run every stage into ``out``; returns the results dict written to ``out/results.json``.
+
+    Args:
+        config: sizes and settings.
+        out: results folder (results.json, tables.md, fig3.png, fig4.png, README.md).
+        cache: folder of the stage caches (renders/, costmap/, nav/, runtime/); default ``out/cache``.
+            Keep it outside a folder that is committed: the renders are large.
+        log: receives progress lines (stage, item, ETA); None = silent.
+        command: the command line, recorded in results.json and README.md.
+    """
+    from pipeline.figures import figure3, figure4
+    from pipeline.fuse import fuse_stage, reliability_source
+    from pipeline.nav import nav_stage
+    from pipeline.render import render_sequences
+    from pipeline.report import git_commit, machine_info, write_readme
+    from pipeline.runtime import runtime_stage
+    from pipeline.tables import aggregate, render_tables
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(cache) if cache is not None else out / "cache"
+    work.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    seconds: dict[str, float] = {}
+    rel_key = reliability_key(config)
+    source, source_text = reliability_source(config)
+
+    def timed(name: str, fn: Callable[[], object]) -> object:
+        t0 = time.perf_counter()
+        value = fn()
+        seconds[name] = time.perf_counter() - t0
+        if log is not None:
+            log(f"[{name}] done in {seconds[name]:.1f} s")
+        return value
+
+    folders = timed("render", lambda: render_sequences(config, work, log))
+    fuse = timed("costmap", lambda: fuse_stage(config, folders, work, source, rel_key, log))
+    nav = timed("nav", lambda: nav_stage(config, work, source, rel_key, log))
+    runtime = timed("runtime", lambda: runtime_stage(config, work, rel_key))
+
+    results = aggregate(fuse, nav)
+    meta = {
+        "command": command, "git_commit": git_commit(), "machine": machine_info(), "config": config.to_dict(),
+        "reliability": source_text, "reliability_key": rel_key, "runtime": runtime,
+        "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
+        "stage_seconds": seconds,
+    }
+    figures = {}
+    figures["fig3"] = str(figure3(results, out / "fig3.png").name)
+    l2 = nav.get("L2") or next((v for v in nav.values() if v), [])
+    if l2:
+        figures["fig4"] = str(figure4(l2[0], out / "fig4.png").name)
+    meta["figures"] = figures
+    meta["wall_time_s"] = time.perf_counter() - t_start
+    tables_md = render_tables(results, meta)
+    atomic_write_bytes(out / "tables.md", tables_md.encode())
+    payload = {**results, "meta": meta}
+    write_json(out / "results.json", payload)
+    write_readme(out / "README.md", meta, tables_md)
+    return payload

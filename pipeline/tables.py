@@ -1,0 +1,253 @@
+"""Aggregation and tables: per-sequence / per-trial figures -> results.json and Markdown Tables IV-VII.
+
+Confidence intervals (95 %): Student-t intervals over sequences (or trials) for means,
+mean +- t_{0.975, n-1} s / sqrt(n); Wilson score intervals for success and detour rates. With one sample
+an interval is undefined (null). The paper's figures (real robot, Jetson Orin Nano) sit beside ours.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from pipeline.config import METHOD_LABELS
+from pipeline.fuse import FUSE_METRICS
+
+__all__ = ["PAPER", "aggregate", "claims_check", "mean_ci", "render_tables", "wilson_ci"]
+
+PAPER: dict = {
+    "table4": {  # level -> row -> (HR %, SR %, RMSE m)
+        "L0": {"naive": (1.2, 0.5, 0.022), "drm": (1.1, 0.4, 0.021)},
+        "L1": {"naive": (18.5, 9.4, 0.185), "drm": (2.8, 1.2, 0.045)},
+        "L2": {"naive": (45.2, 27.6, 0.840), "drm": (5.4, 3.1, 0.082)},
+    },
+    "table5": {  # level -> method -> (FOR, FSR, stops / 10 m, success %)
+        "L0": {"naive": (0.009, 0.993, 0.12, 100.0), "gating": (0.008, 0.993, 0.12, 100.0),
+               "median": (0.008, 0.990, 0.11, 100.0), "temporal": (0.007, 0.991, 0.10, 100.0),
+               "drm": (0.008, 0.995, 0.10, 100.0)},
+        "L1": {"naive": (0.168, 0.792, 2.35, 81.5), "gating": (0.125, 0.840, 1.80, 88.0),
+               "median": (0.095, 0.890, 1.20, 92.5), "temporal": (0.080, 0.910, 0.95, 95.0),
+               "drm": (0.024, 0.968, 0.32, 98.2)},
+        "L2": {"naive": (0.432, 0.515, 6.84, 28.6), "gating": (0.350, 0.620, 5.10, 45.5),
+               "median": (0.310, 0.650, 4.50, 52.0), "temporal": (0.245, 0.710, 3.20, 68.5),
+               "drm": (0.056, 0.897, 0.85, 91.4)},
+    },
+    "table6": {  # level -> method -> (PLR mean, PLR sd, detour %, time to goal s)
+        "L0": {"naive": (1.01, 0.02, 0.0, 45.2), "drm": (1.01, 0.01, 0.0, 45.1)},
+        "L1": {"naive": (1.24, 0.15, 25.0, 58.4), "drm": (1.04, 0.03, 5.0, 47.3)},
+        "L2": {"naive": (2.84, 1.22, 85.0, 124.7), "drm": (1.08, 0.05, 12.0, 49.8)},
+    },
+    "table7": {"baseline_total_ms": 10.0, "baseline_fps": 100.0, "drm_ms": 6.5, "costmap_ms": 10.0,
+               "total_ms": 16.5, "fps": 60.6, "overhead": 0.65},
+}
+"""The paper's reported figures (paper.md Tables IV-VII)."""
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float, float, int]:
+    """(mean, low, high, n) of the finite values: 95 % Student-t interval (NaN bounds when n < 2)."""
+    from scipy import stats
+
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
+    n = int(v.size)
+    if n == 0:
+        return float("nan"), float("nan"), float("nan"), 0
+    m = float(v.mean())
+    if n < 2:
+        return m, float("nan"), float("nan"), n
+    half = float(stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n))
+    return m, m - half, m + half, n
+
+
+def wilson_ci(successes: int, n: int) -> tuple[float, float, float, int]:
+    """(rate, low, high, n): Wilson score 95 % interval of a proportion (NaN when n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan"), float("nan"), 0
+    z = 1.959963984540054
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return p, centre - half, centre + half, n
+
+
+_FRACTIONS = {"FOR", "FSR", "HR_raw", "SR_raw", "HR_evidence", "SR_evidence"}
+"""Metrics bounded to [0, 1]: their t-intervals are clipped to it."""
+
+
+def _put(row: dict, name: str, stat: tuple[float, float, float, int]) -> None:
+    lo, hi = stat[1], stat[2]
+    if name in _FRACTIONS:
+        lo, hi = max(lo, 0.0), min(hi, 1.0)  # NaN stays NaN (max/min with NaN first keep it)
+    row[name] = stat[0]
+    row[f"{name}_ci95"] = [lo, hi]
+    row[f"{name}_n"] = stat[3]
+
+
+def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[str, dict[str, dict]]:
+    """{level: {method: {metric: mean, metric_ci95: [lo, hi], metric_n: n}}} over sequences and trials."""
+    out: dict[str, dict[str, dict]] = {}
+    for level, seqs in fuse.items():
+        lv = out.setdefault(level, {})
+        methods = list(seqs[0]["methods"]) if seqs else []
+        for m in methods:
+            row = lv.setdefault(m, {})
+            for metric in FUSE_METRICS:
+                _put(row, metric, mean_ci([s["methods"][m][metric] for s in seqs]))
+    for level, trials in nav.items():
+        lv = out.setdefault(level, {})
+        methods = list(trials[0]["methods"]) if trials else []
+        for m in methods:
+            row = lv.setdefault(m, {})
+            runs = [t["methods"][m] for t in trials]
+            ok = [r for r in runs if r["success"]]
+            _put(row, "stops_per_10m", mean_ci([r["stops_per_10m"] for r in runs]))
+            _put(row, "success_rate", wilson_ci(len(ok), len(runs)))
+            _put(row, "PLR", mean_ci([r["PLR"] for r in ok]))
+            plr = [r["PLR"] for r in ok if r["PLR"] is not None and math.isfinite(r["PLR"])]
+            row["PLR_sd"] = float(np.std(plr, ddof=1)) if len(plr) > 1 else float("nan")
+            _put(row, "detour_rate", wilson_ci(sum(bool(r["detour"]) for r in ok), len(ok)))
+            _put(row, "time_to_goal_s", mean_ci([r["time_to_goal_s"] for r in ok]))
+            row["nav_trials"] = len(runs)
+    return out
+
+
+def _f(x: float | None, digits: int = 3, scale: float = 1.0) -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
+    return f"{x * scale:.{digits}f}"
+
+
+def _ci(row: dict, name: str, digits: int = 3, scale: float = 1.0) -> str:
+    if name not in row:
+        return "–"
+    lo, hi = row.get(f"{name}_ci95", [None, None])
+    s = _f(row[name], digits, scale)
+    if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi):
+        s += f" [{_f(lo, digits, scale)}, {_f(hi, digits, scale)}]"
+    return s
+
+
+def render_tables(results: dict, meta: dict) -> str:
+    """Markdown of Tables IV-VII (ours with 95 % CI, the paper's beside them) and the metric definitions."""
+    levels = [lv for lv in ("L0", "L1", "L2") if lv in results]
+    lines: list[str] = []
+    add = lines.append
+    add("## Table IV analog: sensor-level depth corruption")
+    add("")
+    add("Raw = the depth the emulated D435 produced (identical input for every method). Evidence = the depth "
+        "that reached the map after DRM+RGF's gate (pixels with R <= tau_R removed and counted as holes). "
+        "Gating cannot fill holes, so evidence HR is never a property of the sensor; the paper's Table IV "
+        "reports one 'DRM+RGF' row without saying which of the two it is.")
+    add("")
+    add("| Level | Row | HR (%) | SR (%) | RMSE (m) | paper HR / SR / RMSE |")
+    add("|---|---|---|---|---|---|")
+    for lv in levels:
+        for key, label, suffix, paper_key in (("naive", "raw sensor depth", "raw", "naive"),
+                                              ("drm", "evidence after DRM gating", "evidence", "drm")):
+            row = results[lv].get(key) or results[lv].get("naive")
+            if row is None or f"HR_{suffix}" not in row:
+                continue
+            p = PAPER["table4"][lv][paper_key]
+            add(f"| {lv} | {label} | {_ci(row, f'HR_{suffix}', 1, 100)} | {_ci(row, f'SR_{suffix}', 1, 100)} | "
+                f"{_ci(row, f'RMSE_{suffix}_m', 3)} | {p[0]} / {p[1]} / {p[2]:.3f} |")
+    add("")
+    add("## Table V analog: costmap correctness and navigation")
+    add("")
+    add("| Level | Method | FOR (↓) | paper | FSR (↑) | paper | stops / 10 m (↓) | paper | success (%) (↑) | paper |")
+    add("|---|---|---|---|---|---|---|---|---|---|")
+    for lv in levels:
+        for m, row in results[lv].items():
+            p = PAPER["table5"][lv].get(m, (None,) * 4)
+            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {_ci(row, 'FOR')} | {_f(p[0])} | {_ci(row, 'FSR')} | "
+                f"{_f(p[1])} | {_ci(row, 'stops_per_10m', 2)} | {_f(p[2], 2)} | {_ci(row, 'success_rate', 1, 100)} | "
+                f"{_f(p[3], 1)} |")
+    add("")
+    add("## Table VI analog: path efficiency (successful trials)")
+    add("")
+    add("| Level | Method | PLR (↓) | paper PLR | detour (%) (↓) | paper | time to goal (s) (↓) | paper |")
+    add("|---|---|---|---|---|---|---|---|")
+    for lv in levels:
+        for m, row in results[lv].items():
+            if "PLR" not in row:
+                continue
+            p = PAPER["table6"][lv].get(m)
+            pp = (f"{p[0]:.2f} ± {p[1]:.2f}", f"{p[2]:.0f}", f"{p[3]:.1f}") if p else ("–", "–", "–")
+            sd = row.get("PLR_sd")
+            plr = _f(row["PLR"], 2) + (f" ± {_f(sd, 2)}" if sd is not None and math.isfinite(sd) else "")
+            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {plr} | {pp[0]} | {_ci(row, 'detour_rate', 0, 100)} | {pp[1]} | "
+                f"{_ci(row, 'time_to_goal_s', 1)} | {pp[2]} |")
+    rt = meta.get("runtime")
+    if rt:
+        p = PAPER["table7"]
+        add("")
+        add(f"## Table VII analog: runtime per frame at {rt['resolution'][0]}x{rt['resolution'][1]} on this CPU")
+        add("")
+        add(f"DRM: {rt['drm_weights']} (backend {rt['drm_backend']}). Baseline = naive costmap update here, "
+            "nvblox TSDF on a Jetson Orin Nano in the paper. Costmap timed on the frame's "
+            f"{rt.get('costmap_depth', 'depth')}; median of {rt['repeats']} runs.")
+        add("")
+        add("| Figure | Baseline (ours) | DRM+RGF (ours) | Baseline (paper, TSDF) | DRM+RGF (paper) |")
+        add("|---|---|---|---|---|")
+        add(f"| DRM latency (ms) | – | {rt['drm_ms']:.1f} | – | {p['drm_ms']} |")
+        add(f"| Costmap update (ms) | {rt['baseline_costmap_ms']:.1f} | {rt['rgf_costmap_ms']:.1f} | "
+            f"{p['baseline_total_ms']} | {p['costmap_ms']} |")
+        add(f"| Total (ms) | {rt['baseline_total_ms']:.1f} | {rt['total_ms']:.1f} | {p['baseline_total_ms']} | "
+            f"{p['total_ms']} |")
+        add(f"| Throughput (FPS) | {rt['baseline_fps']:.1f} | {rt['fps']:.1f} | {p['baseline_fps']} | {p['fps']} |")
+        add(f"| Relative overhead | – | {100 * rt['overhead']:.1f} % | – | {100 * p['overhead']:.1f} % |")
+    add("")
+    add("## The paper's claims, checked on this run")
+    add("")
+    lines.extend(f"- {c}" for c in claims_check(results))
+    add("")
+    add("## Definitions")
+    add("")
+    add("- HR: fraction of pixels with invalid (0), missing or out-of-range depth. SR: fraction of valid pixels "
+        "with |D - D*| > delta_s(D*) (glaresim LabelConfig). RMSE: sqrt(mean (D - D*)^2) over valid pixels. D* = "
+        "the exact rendered z-depth. Averaged over the frames of a sequence, then over sequences.")
+    add("- FOR = |O_hat ∩ F_gt| / |F_gt|, FSR = |F_hat ∩ F_gt| / |F_gt| (paper eqs. (5)-(6)) of the map after "
+        "the sequence's last frame; O_hat = cost >= 253, F_hat = known cells below 253; F_gt = ground-truth free "
+        "cells (not within the inflated obstacles) observed from the sequence's poses, inside the 12 m window.")
+    add("- Stops / 10 m: emergency stops per 10 m driven; success: goal reached within the time limit without "
+        "collision; PLR: distance driven / A* path length on the ground-truth inflated map; detour: PLR > 1.2; "
+        "time to goal: simulated seconds. PLR, detour and time over successful trials only.")
+    add("- Brackets: 95 % confidence intervals over sequences / trials (Student-t for means, Wilson for rates).")
+    return "\n".join(lines) + "\n"
+
+
+def claims_check(results: dict) -> list[str]:
+    """One line per claim: DRM+RGF's L2 FOR <= 0.056 and FSR >= 0.897 (the paper's real-robot figures),
+    and, at every level, FOR below every baseline's with FSR no worse; each with the margins measured."""
+    out: list[str] = []
+    l2 = results.get("L2", {}).get("drm")
+    if l2 is not None:
+        f, r = l2.get("FOR", float("nan")), l2.get("FSR", float("nan"))
+        misses = []
+        if not f <= 0.056:
+            misses.append(f"FOR {_f(f - 0.056)} above 0.056")
+        if not r >= 0.897:
+            misses.append(f"FSR {_f(0.897 - r)} below 0.897")
+        out.append(f"L2 DRM+RGF FOR {_f(f)} (paper 0.056) and FSR {_f(r)} (paper 0.897): "
+                   + ("met" if not misses else f"NOT met ({'; '.join(misses)})"))
+    for lv in ("L0", "L1", "L2"):
+        rows = results.get(lv, {})
+        drm = rows.get("drm")
+        if drm is None or "FOR" not in drm:
+            continue
+        for m, row in rows.items():
+            if m == "drm" or "FOR" not in row:
+                continue
+            d_for, d_fsr = drm["FOR"] - row["FOR"], drm["FSR"] - row["FSR"]
+            if d_fsr < 0:
+                verdict = "does NOT beat it (FSR worse)"
+            elif d_for < 0:
+                verdict = "beats it"
+            elif d_for == 0:
+                verdict = "ties it on FOR (FSR no worse)"
+            else:
+                verdict = "does NOT beat it (FOR higher)"
+            out.append(f"{lv}: DRM+RGF vs {METHOD_LABELS.get(m, m)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
+                       f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}): {verdict}")
+    return out

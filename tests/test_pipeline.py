@@ -1,0 +1,183 @@
+"""Unit tests of the reproduction pipeline's parts (statistics, config, caching, sequences, nav adapter)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # until pyproject's package list includes pipeline*
+    sys.path.insert(0, str(REPO))
+
+from glaresim.errors import ConfigError, SceneError  # noqa: E402
+from pipeline.config import EVAL_SEED_BASE, TRAINING_SEEDS, load_config  # noqa: E402
+from pipeline.render import sequence_pose_indices  # noqa: E402
+from pipeline.stages import cached_json, content_hash  # noqa: E402
+from pipeline.tables import aggregate, mean_ci, render_tables, wilson_ci  # noqa: E402
+
+
+def test_mean_ci_matches_hand_computed_t_interval():
+    m, lo, hi, n = mean_ci([1.0, 2.0, 3.0, float("nan")])
+    # s = 1, n = 3, t_{0.975, 2} = 4.302652729749464
+    half = 4.302652729749464 / math.sqrt(3.0)
+    assert n == 3
+    np.testing.assert_allclose([m, lo, hi], [2.0, 2.0 - half, 2.0 + half], rtol=1e-10)
+    m1, lo1, hi1, n1 = mean_ci([0.5])
+    assert (m1, n1) == (0.5, 1) and math.isnan(lo1) and math.isnan(hi1)
+
+
+def test_wilson_interval_known_value():
+    # 8 of 10: Wilson 95 % interval (0.4902, 0.9433) (textbook value)
+    p, lo, hi, n = wilson_ci(8, 10)
+    assert (p, n) == (0.8, 10)
+    np.testing.assert_allclose([lo, hi], [0.4902, 0.9433], atol=5e-5)
+    assert wilson_ci(0, 0)[3] == 0
+
+
+def test_eval_seeds_are_disjoint_from_training_seeds():
+    cfg = load_config("full")
+    seeds = range(cfg.seed_base, cfg.seed_base + cfg.sequences_per_level)
+    assert cfg.seed_base == EVAL_SEED_BASE
+    assert not set(seeds) & set(TRAINING_SEEDS)
+    assert cfg.sequences_per_level >= 20  # the paper's N >= 20
+    with pytest.raises(ConfigError, match="overlaps the training seeds"):
+        load_config("full", seed_base=5)
+
+
+def test_config_file_errors_name_the_file(tmp_path):
+    good = tmp_path / "c.json"
+    good.write_text('{"sequences_per_level": 4, "levels": ["L2"]}')
+    cfg = load_config("quick", good, frames_per_sequence=5)
+    assert (cfg.sequences_per_level, cfg.levels, cfg.frames_per_sequence) == (4, ("L2",), 5)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"sequences_per_level": 4,')
+    with pytest.raises(ConfigError, match=r"bad\.json: cannot read the reproduction config"):
+        load_config("quick", bad)
+    unknown = tmp_path / "unknown.json"
+    unknown.write_text('{"sequence": 4}')
+    with pytest.raises(ConfigError, match=r"unknown\.json: key 'sequence': unknown field"):
+        load_config("quick", unknown)
+    with pytest.raises(ConfigError, match="unknown method"):
+        load_config("quick", methods=["naive", "tsdf"])
+
+
+def test_sequence_pose_indices_deterministic_and_in_range():
+    a = sequence_pose_indices(1000, 10003, 20, 6)
+    b = sequence_pose_indices(1000, 10003, 20, 6)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(np.diff(a), 6)
+    assert a[0] >= 0 and a[-1] < 1000
+    starts = {int(sequence_pose_indices(1000, s, 20, 6)[0]) for s in range(10000, 10020)}
+    assert len(starts) > 10  # sequences start at different places along the corridor
+    np.testing.assert_array_equal(sequence_pose_indices(58, 1, 20, 3), np.arange(20) * 3 + 0)  # span 57 fits
+    with pytest.raises(SceneError, match="too few for 20 frames"):
+        sequence_pose_indices(57, 1, 20, 3)
+
+
+def test_cached_json_reuses_only_matching_hash(tmp_path):
+    path = tmp_path / "x.json"
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"value": len(calls)}
+
+    key = content_hash("a", {"n": 1})
+    r1, reused1 = cached_json(path, key, compute)
+    r2, reused2 = cached_json(path, key, compute)
+    assert (r1["value"], reused1, r2["value"], reused2) == (1, False, 1, True)
+    r3, reused3 = cached_json(path, content_hash("a", {"n": 2}), compute)
+    assert (r3["value"], reused3) == (2, False)
+    path.write_bytes(path.read_bytes()[:-5])  # a truncated file is recomputed, not trusted
+    r4, reused4 = cached_json(path, content_hash("a", {"n": 2}), compute)
+    assert (r4["value"], reused4) == (3, False)
+
+
+def test_aggregate_and_tables_from_known_rows():
+    seq = [{"methods": {"naive": {"FOR": f, "FSR": 1 - f, "HR_raw": 0.1, "SR_raw": 0.05, "RMSE_raw_m": 0.2,
+                                  "HR_evidence": 0.1, "SR_evidence": 0.05, "RMSE_evidence_m": 0.2}}}
+           for f in (0.1, 0.3)]
+    runs = [{"methods": {"naive": {"success": s, "stops_per_10m": st, "PLR": plr, "detour": plr > 1.2,
+                                   "time_to_goal_s": t}}}
+            for s, st, plr, t in ((True, 2.0, 1.1, 10.0), (True, 4.0, 1.5, 14.0), (False, 6.0, float("nan"),
+                                                                                  float("nan")))]
+    res = aggregate({"L2": seq}, {"L2": runs})
+    row = res["L2"]["naive"]
+    assert row["FOR"] == pytest.approx(0.2) and row["FOR_n"] == 2
+    assert row["FOR_ci95"][0] == 0.0  # a rate's interval is clipped to [0, 1]
+    assert row["stops_per_10m"] == pytest.approx(4.0)
+    assert row["success_rate"] == pytest.approx(2 / 3)
+    assert row["PLR"] == pytest.approx(1.3) and row["PLR_n"] == 2  # successful trials only
+    assert row["detour_rate"] == pytest.approx(0.5)
+    assert row["time_to_goal_s"] == pytest.approx(12.0)
+    md = render_tables(res, {})
+    assert "| L2 | Naive fusion | 0.200" in md and "0.432" in md  # ours beside the paper's
+
+
+def test_nav_adapter_drives_around_a_known_box():
+    """The robot, sensing exact depth of an analytic corridor, reaches a goal behind a box without collision."""
+    from glaresim.costmap import Fuser
+    from glaresim.costmap.synthetic import CorridorSpec, corridor_depth, corridor_ground_truth
+    from glaresim.demo import robot_camera_pose
+    from glaresim.frame import Frame, Intrinsics
+    from glaresim.nav import RobotState, run_trial
+    from pipeline.nav import FuserCostmap, _collision_test
+
+    spec = CorridorSpec()
+    intr = Intrinsics.from_hfov(106, 60, 89.2)
+    grid, occupied, _ = corridor_ground_truth(spec)
+    collides = _collision_test(SimpleNamespace(grid=grid, occupied=occupied))
+
+    def sense(state):
+        T = robot_camera_pose(state.x_m, state.y_m, spec.camera_height_m, spec.pitch_down_deg,
+                              math.degrees(state.yaw_rad))
+        depth, _, _ = corridor_depth(intr, T, spec)
+        return Frame(depth_m=depth, intrinsics=intr, T_world_from_camera=T, timestamp_s=0.0)
+
+    from pipeline.config import load_config
+    from pipeline.nav import nav_config
+
+    ncfg = nav_config(load_config("full", nav_control_dt_s=0.2))
+    box_y = 0.5 * (spec.box_min_m[1] + spec.box_max_m[1])  # start and goal in line with the box
+    costmap = FuserCostmap(Fuser("naive", stride=1))
+    # start 3.6 m before the box: eq. (1) with lambda 0.85 needs 8 frames (1.6 s here) to insert it
+    res = run_trial(RobotState(1.0, box_y, 0.0), (6.0, box_y), sense, costmap, collides, ncfg)
+    assert res.success, res.reason
+    path = res.path_xy_m
+    # every driven point keeps the footprint (0.22 m) off the box's footprint
+    dx = np.maximum(np.maximum(spec.box_min_m[0] - path[:, 0], path[:, 0] - spec.box_max_m[0]), 0)
+    dy = np.maximum(np.maximum(spec.box_min_m[1] - path[:, 1], path[:, 1] - spec.box_max_m[1]), 0)
+    assert np.hypot(dx, dy).min() >= 0.22 - 0.05
+    assert res.distance_m > 5.0  # it went around, not through
+    assert len(costmap.update_ms) > 0
+    assert collides(4.8, box_y) and not collides(3.0, -0.3)  # the box itself; free floor 0.7 m off the wall
+
+
+def test_reference_length_stops_at_goal_tolerance():
+    from pipeline.nav import _length_to_tolerance
+
+    straight = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    assert _length_to_tolerance(straight, (3.0, 0.0), 0.3) == pytest.approx(2.7)
+    bent = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]])  # 3 m, then 4 m up to the goal
+    assert _length_to_tolerance(bent, (3.0, 4.0), 0.5) == pytest.approx(6.5)
+    assert _length_to_tolerance(straight, (3.0, 0.0), 5.0) == pytest.approx(3.0)  # starts inside: whole path
+
+
+def test_claims_check_reports_margins():
+    from pipeline.tables import claims_check
+
+    res = {"L2": {"naive": {"FOR": 0.2, "FSR": 0.8}, "drm": {"FOR": 0.05, "FSR": 0.9}},
+           "L1": {"median": {"FOR": 0.01, "FSR": 0.95}, "drm": {"FOR": 0.02, "FSR": 0.96}}}
+    lines = claims_check(res)
+    assert "FOR 0.050 (paper 0.056) and FSR 0.900 (paper 0.897): met" in lines[0]
+    assert any("L2: DRM+RGF vs Naive fusion" in c and "(-0.150)" in c and "beats it" in c for c in lines)
+    assert any("L1: DRM+RGF vs Spatial median" in c and "(+0.010)" in c and "NOT beat it (FOR higher)" in c
+               for c in lines)
+    worse = claims_check({"L2": {"drm": {"FOR": 0.1, "FSR": 0.5}, "naive": {"FOR": 0.1, "FSR": 0.4}}})
+    assert "NOT met (FOR 0.044 above 0.056; FSR 0.397 below 0.897)" in worse[0]
+    assert "ties it on FOR" in worse[1]

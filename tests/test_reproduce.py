@@ -1,0 +1,93 @@
+"""`glaresim reproduce --tiny`: the whole stage chain runs, its outputs parse, and reruns reuse the caches."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow
+
+METRICS = ("FOR", "FSR", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence", "RMSE_evidence_m")
+NAV_METRICS = ("stops_per_10m", "success_rate", "PLR", "detour_rate", "time_to_goal_s")
+
+
+def _run(argv: list[str], capsys) -> tuple[int, str, str]:
+    from glaresim.cli import main
+
+    rc = main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(REPO))  # until pyproject's package list includes pipeline*
+    out = tmp_path / "run"
+    rc, stdout, stderr = _run(["reproduce", "--out", str(out), "--tiny", "--reliability", "oracle"], capsys)
+    assert rc == 0, stderr
+    for name in ("results.json", "tables.md", "fig3.png", "fig4.png", "README.md"):
+        assert (out / name).is_file(), name
+    for png in ("fig3.png", "fig4.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    results = json.loads((out / "results.json").read_text())
+    for level in ("L0", "L1", "L2"):
+        for method in ("naive", "gating", "drm"):
+            row = results[level][method]
+            for m in METRICS:  # SR / RMSE are undefined (n < 2) where a tiny frame has no valid pixel
+                assert f"{m}_ci95" in row and 0 <= row[f"{m}_n"] <= 2, (level, method, m)
+            for m in ("FOR", "FSR", "HR_raw", "HR_evidence"):
+                assert row[f"{m}_n"] == 2, (level, method, m)
+            for key in ("FOR", "FSR", "HR_raw"):
+                assert 0.0 <= row[key] <= 1.0
+        for method in ("naive", "drm"):  # the driven methods
+            for m in NAV_METRICS:
+                assert m in results[level][method], (level, method, m)
+        # same raw input for every method; the evidence after the gate cannot have fewer holes than the input
+        assert results[level]["gating"]["HR_raw"] == results[level]["naive"]["HR_raw"]
+        assert results[level]["drm"]["HR_evidence"] >= results[level]["drm"]["HR_raw"] - 1e-12
+    meta = results["meta"]
+    assert meta["reliability"].startswith("oracle")
+    assert meta["seeds"] == [10000, 10001]
+    assert meta["runtime"]["resolution"] == [64, 40] and meta["runtime"]["total_ms"] > 0
+    assert math.isclose(meta["runtime"]["total_ms"], meta["runtime"]["drm_ms"] + meta["runtime"]["rgf_costmap_ms"])
+    tables = (out / "tables.md").read_text()
+    for title in ("Table IV analog", "Table V analog", "Table VI analog", "Table VII analog"):
+        assert title in tables
+    assert "evidence after DRM gating" in tables and "raw sensor depth" in tables
+    readme = (out / "README.md").read_text()
+    assert "glaresim reproduce --out" in readme and "--tiny" in readme and "wall time" in readme
+    assert "Table V analog" in stdout
+
+    # rerun: every stage is reused from the caches, the results are the same
+    rc, _, stderr2 = _run(["reproduce", "--out", str(out), "--tiny", "--reliability", "oracle"], capsys)
+    assert rc == 0
+    assert "0 frames rendered" in stderr2 and "cached" in stderr2
+    again = json.loads((out / "results.json").read_text())
+    assert again["L2"]["drm"] == results["L2"]["drm"]
+
+    # DRM-Net weights instead of the oracle: renders reused, the drm rows recomputed with the model
+    from glaresim.drm import DRMNet, save_model
+
+    weights = save_model(tmp_path / "drm.safetensors", DRMNet())
+    rc, _, stderr3 = _run(["reproduce", "--out", str(out), "--tiny", "--model", str(weights)], capsys)
+    assert rc == 0, stderr3
+    assert "0 frames rendered" in stderr3
+    model_run = json.loads((out / "results.json").read_text())
+    assert model_run["meta"]["reliability"].startswith("DRM-Net weights")
+    assert model_run["meta"]["reliability_key"].startswith("drm:")
+    assert model_run["L2"]["naive"]["FOR"] == results["L2"]["naive"]["FOR"]  # baselines do not depend on R
+
+
+def test_reproduce_errors(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(REPO))
+    missing = tmp_path / "none.safetensors"
+    rc, _, err = _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--model", str(missing)], capsys)
+    assert rc == 2 and "none.safetensors" in err and "DRM weights not found" in err
+    rc, _, err = _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--resolution", "64by40"], capsys)
+    assert rc == 2 and "--resolution must look like" in err
+    assert sys.modules.get("pipeline") is not None
