@@ -12,7 +12,6 @@ import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -22,6 +21,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from glaresim.errors import ReaderError
+from glaresim.real.base import OpenCloseSource
 
 __all__ = ["BagFile", "BagMessage"]
 
@@ -64,7 +64,7 @@ class BagMessage:
     msg: Any
 
 
-class BagFile:
+class BagFile(OpenCloseSource):
     """A ROS 1 or ROS 2 recording opened for streaming; a context manager.
 
     Args:
@@ -104,14 +104,6 @@ class BagFile:
             self._reader.close()
             self._reader = None
 
-    def __enter__(self) -> BagFile:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     @property
     def reader(self) -> AnyReader:

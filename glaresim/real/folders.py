@@ -21,8 +21,6 @@ from __future__ import annotations
 import bisect
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
-from typing import Any
 
 import cv2
 import numpy as np
@@ -32,6 +30,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from glaresim.errors import ReaderError
 from glaresim.frame import Frame, Intrinsics, sanitize_depth
+from glaresim.real.base import OpenCloseSource
 from glaresim.real.messages import matrix_from_transform
 
 __all__ = [
@@ -142,25 +141,10 @@ def _check_shape(image: np.ndarray, intrinsics: Intrinsics, path: Path, frame: i
         raise ReaderError(msg, path=path, frame=frame)
 
 
-class _FolderSource:
-    """Context-manager plumbing shared by the folder readers (they hold no open handles)."""
+class _FolderSource(OpenCloseSource):
+    """Plumbing shared by the folder readers (they hold no open handles: frames are read one at a time)."""
 
     path: Path
-
-    def __enter__(self) -> Any:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    def open(self) -> None:
-        """Read the folder's lists (subclasses)."""
-
-    def close(self) -> None:
-        """Nothing to release: frames are read one at a time."""
 
     def __iter__(self) -> Iterator[Frame]:
         return self.frames()  # type: ignore[attr-defined]

@@ -14,7 +14,6 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Literal
 
 import numpy as np
@@ -23,6 +22,7 @@ from glaresim.errors import ReaderError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.real.align import INTERPOLATIONS, align_color_to_depth
 from glaresim.real.bag import BagFile, BagMessage
+from glaresim.real.base import BagBackedSource
 from glaresim.real.messages import (
     check_size,
     decode_depth,
@@ -64,7 +64,7 @@ def camera_info_topic(image_topic: str) -> str:
     return image_topic.rsplit("/", 1)[0] + "/camera_info"
 
 
-class RosBagReader:
+class RosBagReader(BagBackedSource):
     """Frames of a ROS 1 or ROS 2 bag; a context manager that streams.
 
     Args:
@@ -130,28 +130,6 @@ class RosBagReader:
         self.T_color_from_depth: np.ndarray | None = None
         self.extrinsics_source: str | None = None
         """Where the extrinsics came from: 'option', the Extrinsics topic, 'tf_static' or 'aligned'."""
-
-    def __enter__(self) -> RosBagReader:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the bag."""
-        self._bag.close()
-
-    def open(self) -> None:
-        """Open the bag, pick the topics and read intrinsics and extrinsics."""
-        self._bag.open()
-        try:
-            self._read_static()
-        except BaseException:
-            self._bag.close()
-            raise
 
     def _pick(self, name: str, candidates: Sequence[str], topics: dict[str, str]) -> str | None:
         chosen = self._options[name]

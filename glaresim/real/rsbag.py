@@ -20,7 +20,6 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Literal
 
 import numpy as np
@@ -29,6 +28,7 @@ from glaresim.errors import ReaderError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.real.align import INTERPOLATIONS, align_color_to_depth
 from glaresim.real.bag import BagFile, BagMessage
+from glaresim.real.base import BagBackedSource
 from glaresim.real.messages import (
     check_size,
     decode_depth,
@@ -52,7 +52,7 @@ def is_realsense_bag(topics: dict[str, str]) -> bool:
     return "/file_version" in topics and any(_IMAGE_TOPIC.match(t) for t in topics)
 
 
-class RealSenseBagReader:
+class RealSenseBagReader(BagBackedSource):
     """Frames of a librealsense ``.bag`` recording; a context manager that streams.
 
     Args:
@@ -109,29 +109,6 @@ class RealSenseBagReader:
         self.T_color_from_depth: np.ndarray | None = None
         self.device_info: dict[str, str] = {}
         self.sync_tolerance_s = 0.0
-
-    # -- context manager -------------------------------------------------------------------------
-    def __enter__(self) -> RealSenseBagReader:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the bag."""
-        self._bag.close()
-
-    def open(self) -> None:
-        """Open the bag and read its static information (streams, intrinsics, units, extrinsics)."""
-        self._bag.open()
-        try:
-            self._read_static()
-        except BaseException:
-            self._bag.close()
-            raise
 
     def _read_static(self) -> None:
         topics = self._bag.topics
