@@ -64,5 +64,5 @@ def test_plane_scene_ground_truth_is_the_wall(tmp_path: Path) -> None:
     assert seen.mean() > 0.5
     np.testing.assert_allclose(frame.depth_gt_m[seen], t[seen], rtol=1e-4)
     assert frame.extras["normals_cam"].shape == (H, W, 3)
-    with pytest.raises(SceneError, match="scene trajectory has 1 poses, fewer than --frames 2"):
+    with pytest.raises(SceneError, match=r"scene trajectory \(seed 0\) has 1 poses, fewer than the 2 that --frames 2"):
         render_dataset(["plane"], tmp_path / "ds2", 2, emulator_config(W, H, SPP), workers=0, progress="off")

@@ -70,10 +70,12 @@ def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera
         o = mi.Point3f(*[np.full(n, v, dtype=np.float32) for v in origin])
         d = mi.Vector3f(*[dirs_world[:, c].astype(np.float32) for c in range(3)])
         si = mi_scene.ray_intersect(mi.Ray3f(o, d))
-        valid = np.array(si.is_valid(), dtype=bool)
+        valid_dr, ptr_dr = si.is_valid(), dr.reinterpret_array(mi.UInt32, si.shape)
+        dr.eval(si.t, si.n, valid_dr, ptr_dr)  # one kernel launch for every output
+        valid = np.array(valid_dr, dtype=bool)
         t = np.where(valid, np.array(si.t, dtype=np.float64), np.inf)
-        nrm = np.stack([np.array(si.n[c]) for c in range(3)], axis=1).astype(np.float64)
-        ptr = np.array(dr.reinterpret_array(mi.UInt32, si.shape))
+        nrm = np.array(si.n, dtype=np.float64).reshape(3, -1).T  # drjit gives (3, n)
+        ptr = np.array(ptr_dr)
         shapes = mi_scene.shapes()
         lut = {int(np.array(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)))[0]): i for i, s in enumerate(shapes)}
         idx = _map_ids(ptr, lut)
