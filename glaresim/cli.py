@@ -38,17 +38,22 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="render the built-in room, project its depth to a grid, write PNGs + summary")
+    p = sub.add_parser("demo", help="emulate a D435 in the L2 corridor, DRM reliability, naive vs RGF costmaps")
     p.add_argument("--out", type=Path, default=Path("demo-out"), help="output folder (default: demo-out)")
-    p.add_argument("--width", type=int, default=160)
-    p.add_argument("--height", type=int, default=96)
+    p.add_argument("--width", type=int, default=424)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--frames", type=int, default=8, help="frames along the trajectory (default 8)")
+    p.add_argument("--stride", type=int, default=12, help="trajectory pose stride between frames (default 12)")
+    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
+    p.add_argument("--model", type=Path, default=None, help="DRM weights (default: the shipped model)")
     p.set_defaults(func=_cmd_demo)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from glaresim.demo import run_demo
 
-    result = run_demo(args.out, width=args.width, height=args.height)
+    result = run_demo(args.out, width=args.width, height=args.height, frames=args.frames, stride=args.stride,
+                      spp=args.spp, model=args.model)
     for key, value in result.summary.items():
         print(f"{key}: {value}")
     print(f"wrote {', '.join(sorted(p.name for p in result.out_dir.iterdir()))} to {result.out_dir}")

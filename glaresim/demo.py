@@ -1,28 +1,28 @@
-"""The README's first job: one small frame of a built-in room, its depth and its occupancy grid.
+"""The README's first job, end to end on a shipped scene: emulate a D435 driving into the L2 corridor,
+estimate reliability with the shipped DRM-Net, and build costmaps with naive fusion and with DRM+RGF.
 
-The room (world frame, x forward, y left, z up, floor at z = 0): a floor, a wall 3 m ahead and a 0.4 m
-box 1.5 m ahead. Each step is the project's real one where it exists.
+Every step is the project's real one: ``glaresim.scene`` builds ``corridor_L2`` (seed 0), the emulator
+renders the IR pair and matches it, ``glaresim.drm.Reliability`` gives R, ``glaresim.costmap`` fuses the
+frames, and FOR/FSR are measured against the scene's geometry-based ground truth.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from glaresim.config import CostmapConfig
-from glaresim.frame import Frame, Intrinsics
-from glaresim.grid import GridSpec, inflate, occupancy_from_points
+from glaresim.frame import Frame
 
-__all__ = ["DemoResult", "demo_room", "robot_camera_pose", "run_demo"]
+__all__ = ["DemoResult", "robot_camera_pose", "run_demo"]
 
-WALL_X_M = 3.0
-BOX_CENTRE_M = (1.5, 0.0, 0.2)
-BOX_SIZE_M = 0.4
+DEMO_SCENE = "corridor_L2"
+DEMO_SEED = 0
 
 
 def robot_camera_pose(
@@ -45,99 +45,89 @@ def robot_camera_pose(
     return T
 
 
-def demo_room(mi: Any) -> dict:
-    """Mitsuba scene dict of the demo room (lit by a constant environment)."""
-    T = mi.ScalarTransform4f
-    matte = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.6]}}
-    return {
-        "type": "scene",
-        "integrator": {"type": "path", "max_depth": 4},
-        "floor": {
-            "type": "rectangle", "to_world": T().translate([2.0, 0.0, 0.0]).scale([4.0, 4.0, 1.0]), "bsdf": matte
-        },
-        "wall": {
-            "type": "rectangle",
-            "to_world": T().translate([WALL_X_M, 0.0, 1.5]).rotate([0, 1, 0], -90).scale([1.5, 4.0, 1.0]),
-            "bsdf": matte,
-        },
-        "box": {
-            "type": "cube",
-            "to_world": T().translate(list(BOX_CENTRE_M)).scale(BOX_SIZE_M / 2),
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8, 0.3, 0.2]}},
-        },
-        "light": {"type": "constant", "radiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}},
-    }
+def _finite(value: float | None) -> float | None:
+    """JSON has no NaN: figures with nothing to divide by become null."""
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def _mean(values: list[float]) -> float | None:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
 
 
 @dataclass(frozen=True)
 class DemoResult:
     """What the demo computed and where it wrote it."""
 
-    frame: Frame
-    occupied: np.ndarray
-    grid: GridSpec
+    frames: list[Frame]
     summary: dict
     out_dir: Path
 
 
-def run_demo(out_dir: Path, width: int = 160, height: int = 96, spp: int = 8) -> DemoResult:
-    """Render the demo room, build a Frame from its exact depth, project it to a grid and write outputs.
+def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8, stride: int = 12,
+             spp: int | None = None, model: str | Path | None = None) -> DemoResult:
+    """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them.
 
-    Writes ``image.png`` (the rendered view), ``depth.png``, ``occupancy.png`` and ``summary.json``.
+    Writes ``side_by_side.png`` (IR | measured depth | exact depth | error of the last frame),
+    ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist), ``scene.png`` (top view with the
+    ground truth) and ``summary.json``.
     """
     import cv2
 
-    from glaresim.render.backend import setup_mitsuba
-    from glaresim.render.gt import cast_ground_truth
+    from glaresim.costmap import costs_picture, fuse_frames
+    from glaresim.costmap.inputs import scene_ground_truth
+    from glaresim.errors import ModelError
+    from glaresim.metrics import hole_rate, rmse_m, spike_rate
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+    from glaresim.render.outputs import side_by_side
+    from glaresim.scene import build, load_spec
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    setup = setup_mitsuba("rgb")
-    mi = setup.mi
-    scene_dict = demo_room(mi)
-    intr = Intrinsics.from_hfov(width, height, 87.0)
-    T = robot_camera_pose(0.0, 0.0, 0.35, 10.0)
-    # Mitsuba's camera looks along +z with +x to the left; the optical frame has +x to the right.
-    to_world = mi.ScalarTransform4f(T @ np.diag([-1.0, -1.0, 1.0, 1.0]))
-    scene_dict["sensor"] = {
-        "type": "perspective", "fov": intr.hfov_deg, "fov_axis": "x", "to_world": to_world,
-        "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb"},
-        "sampler": {"type": "independent", "sample_count": spp, "seed": 0},
-    }
-    scene = mi.load_dict(scene_dict)
-    image = np.clip(np.array(mi.render(scene, seed=0)), 0.0, 1.0)
-    gt = cast_ground_truth(scene, intr, T)
-    frame = Frame(depth_m=gt.depth_m, intrinsics=intr, T_world_from_camera=T, depth_gt_m=gt.depth_m,
-                  rgb=(image * 255 + 0.5).astype(np.uint8), meta={"scene": "demo_room", "variant": setup.variant})
+    t0 = time.perf_counter()
+    scene = build(load_spec(DEMO_SCENE), DEMO_SEED)
+    config = with_resolution(EmulatorConfig(), width, height)
+    if spp is not None:
+        config = replace(config, spp=spp)
+    emulator = Emulator(scene, config, scene_seed=DEMO_SEED)
+    poses = [k * stride for k in range(frames)]
+    seq = [emulator.frame(scene.trajectory[i], seed=DEMO_SEED, frame_index=i, timestamp_s=scene.timestamps_s[i])
+           for i in poses]
+    render_s = time.perf_counter() - t0
 
-    config = CostmapConfig()
-    grid = GridSpec.centred((T[0, 3], T[1, 3]), config)
-    pts = frame.points_world()[frame.valid]
-    occupied = occupancy_from_points(pts, grid, config)
-    costs = inflate(occupied, grid.resolution_m, config)
-
-    cv2.imwrite(str(out_dir / "image.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-    depth_vis = (np.clip(frame.depth_m / 5.0, 0, 1) * 255).astype(np.uint8)
-    cv2.imwrite(str(out_dir / "depth.png"), cv2.applyColorMap(depth_vis, cv2.COLORMAP_TURBO))
-    # Top-down as seen from above: world x up the image, world y to the left.
-    top = costs[::-1, ::-1]
-    big = cv2.resize(255 - top, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
-    cv2.imwrite(str(out_dir / "occupancy.png"), big)
-    occ_ij = np.argwhere(occupied)
-    xs, _ = grid.centres_xy_m()
-    summary = {
-        "scene": "demo_room",
-        "mitsuba_variant": setup.variant,
-        "llvm": setup.llvm.describe(),
-        "width": width,
-        "height": height,
-        "depth_at_centre_m": float(frame.depth_m[height // 2, width // 2]),
-        "valid_fraction": float(frame.valid.mean()),
-        "occupied_cells": int(occupied.sum()),
-        "nearest_occupied_x_m": float(xs[occ_ij[:, 0]].min()) if len(occ_ij) else None,
-        "lethal_cells": int((costs == 254).sum()),
-        "grid_cells": list(grid.shape),
-        "resolution_m": grid.resolution_m,
+    cmap = CostmapConfig()
+    gt = scene_ground_truth(seq, cmap)
+    summary: dict = {
+        "scene": DEMO_SCENE, "seed": DEMO_SEED, "glare_level": scene.glare_level, "width": width,
+        "height": height, "frames": frames, "trajectory_poses": poses, "render_seconds": round(render_s, 2),
+        "emulator": {k: seq[0].meta[k] for k in ("variant", "spp", "preset") if k in seq[0].meta},
+        # Raw sensor figures of the emulated depth against the exact depth (paper Sec. IV metrics).
+        "hole_rate": _mean([hole_rate(f.depth_m) for f in seq]),
+        "spike_rate": _mean([spike_rate(f.depth_m, f.depth_gt_m) for f in seq]),
+        "rmse_m": _mean([rmse_m(f.depth_m, f.depth_gt_m) for f in seq]),
+        "methods": {},
     }
+    try:
+        from glaresim.drm import Reliability
+
+        reliability = Reliability(model)
+    except ModelError as err:
+        reliability = None
+        summary["drm"] = f"skipped: {err}"
+    methods = ["naive", "gating"] + (["drm"] if reliability is not None else [])
+    for method in methods:
+        result = fuse_frames(seq, method, cmap, reliability=reliability if method == "drm" else None, gt=gt)
+        last = result.rows[-1]
+        summary["methods"][method] = {"FOR": _finite(last.get("for")), "FSR": _finite(last.get("fsr")),
+                                      "lethal_cells": int((result.costs == 254).sum())}
+        cv2.imwrite(str(out_dir / f"costmap_{method}.png"), costs_picture(result.costs, scale=2))
+    cv2.imwrite(str(out_dir / "side_by_side.png"), side_by_side(seq[-1]))
+    try:
+        from glaresim.scene.topdown import render_topdown
+
+        render_topdown(scene, out_dir / "scene.png")
+    except ImportError:  # matplotlib is a dependency; keep the demo going without the picture if it breaks
+        pass
+    summary["seconds"] = round(time.perf_counter() - t0, 2)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return DemoResult(frame, occupied, grid, summary, out_dir)
+    return DemoResult(seq, summary, out_dir)
