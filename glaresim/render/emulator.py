@@ -30,7 +30,7 @@ from glaresim.config import SensorConfig
 from glaresim.errors import ConfigError, RenderError, SceneError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import LabelConfig, compute_labels
-from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, exposure_e_per_radiance
+from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
 from glaresim.render.pattern import PatternConfig, pattern_for
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
@@ -389,11 +389,13 @@ class Emulator:
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
 
-        if not cfg.psf_in_film:
-            psf_px = math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
+        psf_px = 0.0 if cfg.psf_in_film else math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
+        # the AE meters the left view without Monte Carlo fireflies (IRSensorConfig.ae_despeckle)
+        metered = blur(despeckle(rad_left), psf_px) if cfg.ir.ae_despeckle else None
+        if psf_px > 0:
             rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
         rng = np.random.default_rng(seeds[2])
-        exposure = exposure_e_per_radiance(rad_left, cfg.ir)
+        exposure = exposure_e_per_radiance(rad_left if metered is None else metered, cfg.ir)
         ir_left = digitize(rad_left, exposure, rng, cfg.ir)
         ir_right = digitize(rad_right, exposure, rng, cfg.ir)
 

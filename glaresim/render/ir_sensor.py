@@ -13,7 +13,7 @@ import numpy as np
 
 from glaresim.errors import ConfigError
 
-__all__ = ["IRSensorConfig", "blur", "digitize", "exposure_e_per_radiance"]
+__all__ = ["IRSensorConfig", "blur", "despeckle", "digitize", "exposure_e_per_radiance"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,10 @@ class IRSensorConfig:
     at 424x240: 49 % holes with 'mean', 35 % with 'percentile'), so 'percentile' is the default."""
     ae_mean_setpoint: float = 400.0 / 1023.0
     """Mean-metering target as a fraction of full scale (librealsense default setpoint 400 of 1023 counts)."""
+    ae_despeckle: bool = True
+    """Meter on the image with single-pixel outliers clipped (:func:`despeckle`): Monte Carlo fireflies are
+    rendering noise, not light a real AE would see (at 4 spp they drove the 99.5th percentile up and the
+    corridor image to a mean of 5.6/255)."""
     ae_percentile: float = 99.5
     """Percentile metering: this percentile of the left image's radiance (the bright dots)..."""
     ae_target: float = 0.6
@@ -87,6 +91,22 @@ def blur(radiance: np.ndarray, sigma_px: float) -> np.ndarray:
 
     return cv2.GaussianBlur(np.asarray(radiance, dtype=np.float32), (0, 0), sigmaX=sigma_px, sigmaY=sigma_px,
                             borderType=cv2.BORDER_REPLICATE)
+
+
+def despeckle(radiance: np.ndarray) -> np.ndarray:
+    """(H, W) radiance with each pixel clipped to the largest of its 8 neighbours.
+
+    A Monte Carlo firefly is one pixel far above all its neighbours and is brought down to them; anything
+    covering two or more adjacent pixels (a dot, a lamp, a highlight) keeps its level. Apply before the lens
+    blur, which would spread a firefly onto its neighbours.
+    """
+    import cv2
+
+    x = np.asarray(radiance, dtype=np.float32)
+    ring = np.ones((3, 3), np.uint8)
+    ring[1, 1] = 0
+    neighbours_max = cv2.dilate(x, ring, borderType=cv2.BORDER_REPLICATE)
+    return np.minimum(x, neighbours_max)
 
 
 def exposure_e_per_radiance(radiance_left: np.ndarray, config: IRSensorConfig = IRSensorConfig()) -> float:

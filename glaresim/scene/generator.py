@@ -30,10 +30,12 @@ from glaresim.scene.spec import (
     SurfaceSpec,
     load_spec,
 )
+from glaresim.scene.texture import TextureSpec
 
 __all__ = [
     "MATERIAL_CLASSES",
     "MIRROR_ROUGHNESS_MAX",
+    "TEXTURE_DEFAULTS",
     "Light",
     "Material",
     "Scene",
@@ -55,7 +57,24 @@ _KIND_NAMES = {"box": "box", "cylinder": "pillar", "chair": "chair"}
 """Shape-id prefix of each obstacle type (ids are ``<prefix>_<index>``, the index counting all obstacles)."""
 
 _STREAMS = {"dims": 0, "materials": 1, "path": 2, "glass": 3, "obstacles": 4, "lamps": 5, "sun": 6, "jitter": 7,
-            "openings": 8, "camera": 9}
+            "openings": 8, "camera": 9, "texture": 10}
+
+TEXTURE_DEFAULTS: dict[str, dict[str, dict[str, tuple[float, float] | str | float]]] = {
+    "L0": {"floor": {"kind": "tiles", "contrast": (0.25, 0.4), "tile_m": (0.3, 0.6)},
+           "walls": {"kind": "grain", "contrast": (0.15, 0.3)},
+           "obstacle": {"kind": "grain", "contrast": (0.2, 0.35)}},
+    "L1": {"floor": {"kind": "tiles", "contrast": (0.2, 0.35), "tile_m": (0.3, 0.6)},
+           "walls": {"kind": "grain", "contrast": (0.15, 0.3)},
+           "obstacle": {"kind": "grain", "contrast": (0.2, 0.35)}},
+    "L2": {"floor": {"kind": "tiles", "contrast": (0.15, 0.3), "tile_m": (0.4, 0.8)},
+           "walls": {"kind": "grain", "contrast": (0.15, 0.3)},
+           "obstacle": {"kind": "grain", "contrast": (0.2, 0.35)}},
+}
+"""Procedural textures of the corridor scenes per glare level and role ('floor', 'walls' also for the
+ceiling, 'obstacle'): kind and [lo, hi] ranges drawn per seed (glaresim.scene.texture). Real floors show
+tiles, grout and grain (polished L2 floors a little less: the coat hides part of the base), walls paint or
+plaster grain."""
+
 
 
 @dataclass(frozen=True)
@@ -82,6 +101,8 @@ class Material:
     """Emitted visible radiance (emitters)."""
     radiance_ir: float = 0.0
     """Emitted 850 nm radiance (emitters)."""
+    texture: TextureSpec = field(default_factory=TextureSpec)
+    """Procedural albedo texture multiplied onto the diffuse base (both IR and RGB); kind 'none' = uniform."""
 
     @property
     def class_name(self) -> str:
@@ -212,11 +233,23 @@ def _concat(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.asarray(out.vertices, np.float64), np.asarray(out.faces, np.int64), process=False)
 
 
-def _material(name: str, s: SurfaceSpec, rng: np.random.Generator) -> Material:
+def _material(name: str, s: SurfaceSpec, rng: np.random.Generator,
+              texture: TextureSpec = TextureSpec()) -> Material:
     spec_w = s.specular.sample(rng)
     rough = s.roughness.sample(rng)
     ir = s.ir_reflectance.sample(rng) if s.ir_reflectance is not None else float(np.mean(s.base_color))
-    return Material(name, "surface", tuple(s.base_color), ir, spec_w, rough)
+    return Material(name, "surface", tuple(s.base_color), ir, spec_w, rough, texture=texture)
+
+
+def _texture(level: str | None, role: str, rng: np.random.Generator) -> TextureSpec:
+    """The texture of a corridor surface (TEXTURE_DEFAULTS; uniform for an unknown level)."""
+    table = TEXTURE_DEFAULTS.get(level or "", {}).get(role)
+    if table is None:
+        return TextureSpec()
+    kw: dict[str, Any] = {"seed": int(rng.integers(2**31))}
+    for key, value in table.items():
+        kw[key] = float(rng.uniform(*value)) if isinstance(value, tuple) else value
+    return TextureSpec(**kw)
 
 
 def _wall_with_holes(name: str, along: str, fixed_lo: float, fixed_hi: float, start: float, stop: float,
@@ -477,12 +510,17 @@ def _build_corridor(spec: SceneSpec, seed: int) -> Scene:
     t = c.wall_thickness_m
     hw = width / 2
     rm = _rng(seed, "materials")
-    floor_mat = _material("floor", spec.floor, rm)
-    wall_mat = _material("walls", spec.walls, rm)
-    ceil_mat = _material("ceiling", spec.ceiling, rm)
+    rt = _rng(seed, "texture")
+    lvl = spec.glare_level
+    floor_mat = _material("floor", spec.floor, rm, _texture(lvl, "floor", rt))
+    wall_mat = _material("walls", spec.walls, rm, _texture(lvl, "walls", rt))
+    ceil_mat = _material("ceiling", spec.ceiling, rm, _texture(lvl, "walls", rt))
     params: dict[str, Any] = {"length_m": length, "width_m": width, "height_m": height,
                               "floor": {"specular": floor_mat.specular, "roughness": floor_mat.roughness,
-                                        "ir_reflectance": floor_mat.ir_reflectance}}
+                                        "ir_reflectance": floor_mat.ir_reflectance},
+                              "textures": {m.name: {"kind": m.texture.kind, "contrast": m.texture.contrast,
+                                                    "tile_m": m.texture.tile_m}
+                                           for m in (floor_mat, wall_mat, ceil_mat)}}
     meshes: list[SceneMesh] = []
     x_lo, x_hi, y_lo, y_hi = -t, length + t, -hw - t, hw + t
     floor_corners = np.array([[x_lo, y_lo, 0], [x_hi, y_lo, 0], [x_hi, y_hi, 0], [x_lo, y_hi, 0]])
@@ -568,7 +606,7 @@ def _build_corridor(spec: SceneSpec, seed: int) -> Scene:
     rob = _rng(seed, "obstacles")
     for i, o in enumerate(spec.obstacles):
         name = f"{_KIND_NAMES[o.type]}_{i}"
-        mat = _material(name, o.surface, rob)
+        mat = _material(name, o.surface, rob, _texture(lvl, "obstacle", rt))
         mesh = _obstacle_mesh(o, name, rob, height)
         meshes.append(SceneMesh(name, mesh, mat))
         placer.take(mesh, 0.05)
@@ -596,7 +634,8 @@ def _build_corridor(spec: SceneSpec, seed: int) -> Scene:
                 colour = tuple(float(v) for v in rob.uniform(0.1, 0.6, 3))
             if placer.fits(mesh, 0.05, 0.02, width):
                 gloss = float(rob.uniform(0.0, 0.6))
-                mat = Material(name, "surface", colour, float(np.mean(colour)), gloss, float(rob.uniform(0.1, 0.6)))
+                mat = Material(name, "surface", colour, float(np.mean(colour)), gloss, float(rob.uniform(0.1, 0.6)),
+                               texture=_texture(lvl, "obstacle", rt))
                 meshes.append(SceneMesh(name, mesh, mat))
                 placer.take(mesh, 0.05)
                 placed += 1

@@ -24,11 +24,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from glaresim.errors import RenderError
+from glaresim.scene.texture import albedo_modulation
 
 if TYPE_CHECKING:
     from glaresim.scene.generator import Light, Material, Scene
 
-__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_mesh", "scene_to_mitsuba"]
+__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_mesh", "planar_texcoords",
+           "scene_to_mitsuba"]
 
 GLASS_MODES = ("thin", "solid")
 """How glass slabs are exported (see the module docstring)."""
@@ -54,13 +56,50 @@ def _spectrum(mode: str, rgb: tuple[float, float, float], ir: float) -> dict:
     return {"type": "rgb", "value": [float(v) for v in rgb]}
 
 
-def bsdf_dict(material: Material, mode: str, glass: str = "thin") -> dict:
-    """The Mitsuba BSDF dict of a material in 'mono' (850 nm) or 'rgb' mode."""
+def _albedo(mode: str, material: Material, mi: Any) -> dict:
+    """The diffuse albedo: uniform, or a repeating bitmap of albedo x texture modulation (metric UVs)."""
+    if mi is None or not material.texture.enabled:
+        return _spectrum(mode, material.base_color, material.ir_reflectance)
+    m = albedo_modulation(material.texture)
+    if mode == "mono":
+        data = np.clip(m * np.float32(material.ir_reflectance), 0.0, 1.0)[..., None]
+    else:
+        data = np.clip(m[..., None] * np.asarray(material.base_color, np.float32), 0.0, 1.0)
+    return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, dtype=np.float32)), "raw": True,
+            "wrap_mode": "repeat", "filter_type": "bilinear"}
+
+
+def planar_texcoords(vertices_m: np.ndarray, faces: np.ndarray, period_m: float) -> tuple[np.ndarray, np.ndarray,
+                                                                                             np.ndarray]:
+    """Unshared vertices, faces and metric UVs: each face projected on the world plane it faces most.
+
+    A face whose normal is mostly along z takes (u, v) = (x, y) / period, along x (y, z), along y (x, z),
+    so one texel is the same number of millimetres on every surface (box mapping).
+
+    Returns:
+        ((3F, 3) vertices, (F, 3) faces = arange, (3F, 2) float32 UVs).
+    """
+    v = np.asarray(vertices_m, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]  # (F, 3, 3)
+    n = np.abs(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]))
+    axis = np.argmax(n, axis=1)  # 0: faces x, 1: faces y, 2: faces z
+    uv_axes = np.array([[1, 2], [0, 2], [0, 1]])[axis]  # (F, 2)
+    uv = np.take_along_axis(v, np.repeat(uv_axes[:, None, :], 3, axis=1), axis=2) / period_m  # (F, 3, 2)
+    nf = len(v)
+    return v.reshape(-1, 3), np.arange(3 * nf).reshape(nf, 3), uv.reshape(-1, 2).astype(np.float32)
+
+
+def bsdf_dict(material: Material, mode: str, glass: str = "thin", mi: Any = None) -> dict:
+    """The Mitsuba BSDF dict of a material in 'mono' (850 nm) or 'rgb' mode.
+
+    With ``mi`` (the mitsuba module, variant set), a textured material's diffuse albedo is a bitmap (the
+    mesh then needs metric UVs, :func:`planar_texcoords`); without it, the uniform mean albedo.
+    """
     if material.kind == "glass":
         if glass == "thin":
             return {"type": "thindielectric", "int_ior": effective_sheet_ior(material.ior), "ext_ior": 1.0}
         return {"type": "dielectric", "int_ior": float(material.ior), "ext_ior": 1.0}
-    diffuse = _spectrum(mode, material.base_color, material.ir_reflectance)
+    diffuse = _albedo(mode, material, mi) if material.kind != "emitter" else _spectrum(
+        mode, material.base_color, material.ir_reflectance)
     if material.kind == "emitter" or material.specular <= 0.0:
         return {"type": "diffuse", "reflectance": diffuse}
     spec = {"type": "uniform", "value": float(material.specular)}
@@ -83,12 +122,13 @@ def emitter_dict(light: Light, mode: str) -> dict:
 
 
 def mitsuba_mesh(mi: Any, name: str, vertices_m: np.ndarray, faces: np.ndarray, bsdf: Any = None,
-                 emitter: Any = None) -> Any:
+                 emitter: Any = None, texcoords: np.ndarray | None = None) -> Any:
     """An in-memory ``mi.Mesh`` from (V, 3) float vertices and (F, 3) int faces (flat shading).
 
     Args:
         mi: the mitsuba module with a variant set.
         bsdf, emitter: loaded Mitsuba objects (or dicts) attached to the mesh.
+        texcoords: optional (V, 2) UVs per vertex.
     """
     v = np.ascontiguousarray(vertices_m, dtype=np.float32)
     f = np.ascontiguousarray(faces, dtype=np.uint32)
@@ -103,9 +143,15 @@ def mitsuba_mesh(mi: Any, name: str, vertices_m: np.ndarray, faces: np.ndarray, 
         props["bsdf"] = mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf
     if emitter is not None:
         props["emitter"] = mi.load_dict(emitter) if isinstance(emitter, dict) else emitter
-    mesh = mi.Mesh(name, len(v), len(f), props=props, has_vertex_normals=False, has_vertex_texcoords=False)
+    uv = None if texcoords is None else np.ascontiguousarray(texcoords, dtype=np.float32)
+    if uv is not None and uv.shape != (len(v), 2):
+        msg = f"mesh {name!r}: texcoords must be ({len(v)}, 2), got {uv.shape}"
+        raise RenderError(msg, key=name)
+    mesh = mi.Mesh(name, len(v), len(f), props=props, has_vertex_normals=False, has_vertex_texcoords=uv is not None)
     params = mi.traverse(mesh)
     params["vertex_positions"] = mi.Float(v.ravel())
+    if uv is not None:
+        params["vertex_texcoords"] = mi.Float(uv.ravel())
     params["faces"] = mi.UInt32(f.ravel())
     params.update()
     return mesh
@@ -137,8 +183,12 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
                 cached[m.name] = {"type": "cube", "to_world": mi.ScalarTransform4f(np.asarray(cube, np.float64)),
                                   "bsdf": bsdf_dict(mat, mode, glass)}
                 continue
-            bsdf = bsdf_dict(mat, mode, glass)
-            cached[m.name] = mitsuba_mesh(mi, m.name, m.mesh.vertices, m.mesh.faces, bsdf, emitter)
+            bsdf = bsdf_dict(mat, mode, glass, mi)
+            if mat.kind == "surface" and mat.texture.enabled:
+                verts, faces, uv = planar_texcoords(m.mesh.vertices, m.mesh.faces, mat.texture.effective_period_m)
+                cached[m.name] = mitsuba_mesh(mi, m.name, verts, faces, bsdf, emitter, uv)
+            else:
+                cached[m.name] = mitsuba_mesh(mi, m.name, m.mesh.vertices, m.mesh.faces, bsdf, emitter)
         for light in scene.lights:
             if light.kind != "area":
                 cached[light.name] = emitter_dict(light, mode)
