@@ -126,6 +126,25 @@ def test_split_by_scene_never_shares_a_scene() -> None:
         split_by_scene(ToyGlareDataset(3, 8, 8, n_scenes=1), 0.2)
 
 
+def test_split_of_a_rendered_dataset_is_by_scene_instance() -> None:
+    """Seeds of one spec are different scenes: each level keeps training scenes and gives validation ones."""
+    from types import SimpleNamespace
+
+    records = [SimpleNamespace(scene=f"corridor_{lv}", seed=sd, glare_level=lv)
+               for lv in ("L0", "L1", "L2") for sd in range(4) for _ in range(5)]
+    class _Data(torch.utils.data.Dataset):
+        reader = SimpleNamespace(records=records)
+
+        def __len__(self) -> int:
+            return len(records)
+
+    train_set, val_set = split_by_scene(_Data(), val_fraction=0.25, seed=0)
+    key = [(r.scene, r.seed) for r in records]
+    tr, va = {key[i] for i in train_set.indices}, {key[i] for i in val_set.indices}
+    assert not tr & va and len(va) == 3  # one seed per level held out
+    assert {s for s, _ in tr} == {s for s, _ in va} == {"corridor_L0", "corridor_L1", "corridor_L2"}
+
+
 def test_flip_keeps_pixels_paired_and_fixes_intrinsics() -> None:
     item = ToyGlareDataset(1, 20, 30, n_scenes=1, seed=0)[0]
     item["intrinsics"] = Intrinsics(100.0, 100.0, 10.0, 9.5, 30, 20)

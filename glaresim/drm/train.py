@@ -154,7 +154,8 @@ def _scenes_and_levels(dataset: Dataset) -> tuple[list[str], list[str]]:
         return [str(s) for s in scenes], [str(lv) for lv in levels]
     records = getattr(getattr(dataset, "reader", None), "records", None)
     if records is not None and len(records) == n:
-        return [str(r.scene) for r in records], [str(r.glare_level or "") for r in records]
+        # A scene is one generated instance: the spec's layout family built with one seed.
+        return [f"{r.scene}/seed{r.seed}" for r in records], [str(r.glare_level or "") for r in records]
     items = [dataset[i] for i in range(n)]
     return [str(it["scene"]) for it in items], [str(it.get("glare_level") or "") for it in items]
 
@@ -165,9 +166,11 @@ def split_by_scene(
 ) -> tuple[Subset, Subset]:
     """Split item indices so that no scene is in both parts (validation never shares a scene).
 
-    A "scene" is the item's ``scene`` name, so every seed and frame of one scene layout stays on one
-    side. Scenes are grouped by glare level; within each level ``round(val_fraction * n)`` scenes, at
-    least one when the level has two or more, go to validation, chosen with ``seed``.
+    A "scene" is one generated scene instance: for a rendered data set the spec built with one seed
+    (``corridor_L2/seed3``), so every frame of that instance stays on one side while other seeds of the
+    same spec (different layouts, materials and lights) may sit on the other. Scenes are grouped by glare
+    level; within each level ``round(val_fraction * n)`` scenes, at least one when the level has two or
+    more, go to validation, chosen with ``seed``.
 
     Args:
         dataset: items with ``scene`` and ``glare_level`` keys.
