@@ -301,11 +301,10 @@ def test_validate_cli_missing_model_names_the_file(tmp_path: Path, capsys: pytes
     assert str(missing) in capsys.readouterr().err
 
 
-def test_shipped_model_absent_is_a_clear_model_error() -> None:
-    from glaresim.drm.weights import default_model_path
+def test_shipped_model_absent_is_a_clear_model_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import glaresim.drm.weights as weights
 
-    if default_model_path().exists():
-        pytest.skip("shipped weights exist: nothing to report as missing")
+    monkeypatch.setattr(weights, "default_model_path", lambda: tmp_path / "models" / "drm.safetensors")
     with pytest.raises(ModelError, match="no shipped DRM weights"):
         drm_source(None)
 

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from types import TracebackType
 from typing import TYPE_CHECKING, TypeVar
 
+from glaresim.real.messages import stamp_ns
+
 if TYPE_CHECKING:
-    from glaresim.real.bag import BagFile
+    from glaresim.frame import Frame
+    from glaresim.real.bag import BagFile, BagMessage
 
 __all__ = ["BagBackedSource", "OpenCloseSource"]
 
@@ -33,9 +37,14 @@ class OpenCloseSource:
 
 
 class BagBackedSource(OpenCloseSource):
-    """A reader over ``self._bag`` (a BagFile) that reads the recording's static information on open."""
+    """A reader over ``self._bag`` (a BagFile) that reads the recording's static information on open.
+
+    Subclasses set ``stamp`` ('header': message header stamps, falling back to the bag's receive time;
+    anything else: receive time) and implement ``frames()`` and ``_read_static()``.
+    """
 
     _bag: BagFile
+    stamp: str
 
     def open(self) -> None:
         """Open the bag and read its static information; the bag is closed again if that fails."""
@@ -52,3 +61,18 @@ class BagBackedSource(OpenCloseSource):
 
     def _read_static(self) -> None:
         raise NotImplementedError
+
+    def frames(self) -> Iterator[Frame]:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[Frame]:
+        return self.frames()
+
+    def _stamp_ns(self, message: BagMessage) -> int:
+        """Integer-ns timestamp of a message (see ``stamp``)."""
+        header = getattr(message.msg, "header", None)
+        if self.stamp == "header" and header is not None:
+            ns = stamp_ns(header.stamp)
+            if ns > 0:
+                return ns
+        return message.time_ns

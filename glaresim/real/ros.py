@@ -29,7 +29,6 @@ from glaresim.real.messages import (
     decode_rgb,
     intrinsics_from_camera_info,
     matrix_from_transform,
-    stamp_ns,
 )
 from glaresim.real.sync import Stamped, pair_nearest
 
@@ -215,17 +214,6 @@ class RosBagReader(BagBackedSource):
     def __len__(self) -> int:
         """Number of depth frames in the recording."""
         return self._bag.message_count(self.depth_topic)
-
-    def __iter__(self) -> Iterator[Frame]:
-        return self.frames()
-
-    def _stamp_ns(self, message: BagMessage) -> int:
-        header = getattr(message.msg, "header", None)
-        if self.stamp == "header" and header is not None:
-            ns = stamp_ns(header.stamp)
-            if ns > 0:
-                return ns
-        return message.time_ns
 
     def frames(self) -> Iterator[Frame]:
         """Depth frames in order, each with the nearest colour frame within the tolerance (streaming).

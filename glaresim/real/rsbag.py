@@ -36,7 +36,6 @@ from glaresim.real.messages import (
     decode_rgb,
     intrinsics_from_camera_info,
     matrix_from_transform,
-    stamp_ns,
 )
 from glaresim.real.sync import Stamped, pair_nearest
 
@@ -191,21 +190,10 @@ class RealSenseBagReader(BagBackedSource):
         """Number of depth frames in the recording."""
         return self._bag.message_count(self.streams["depth"])
 
-    def __iter__(self) -> Iterator[Frame]:
-        return self.frames()
-
     def _stamped(self) -> Iterator[Stamped]:
         role_of = {topic: role for role, topic in self.streams.items()}
         for message in self._bag.messages(self.streams.values()):
             yield Stamped(role_of[message.topic], self._stamp_ns(message), message)
-
-    def _stamp_ns(self, message: BagMessage) -> int:
-        header = getattr(message.msg, "header", None)
-        if self.stamp == "header" and header is not None:
-            ns = stamp_ns(header.stamp)
-            if ns > 0:
-                return ns
-        return message.time_ns
 
     def frames(self) -> Iterator[Frame]:
         """Depth frames in order, each with its nearest colour/IR frames (streaming).
