@@ -172,7 +172,7 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
                      "--max-steps", "1", "--val-fraction", "0.5"]) == 0
     _, info = load_model(out)
     assert len(info.info["train_scenes"]) == 1 and len(info.info["val_scenes"]) == 1
-    assert set(info.info["train_scenes"]) | set(info.info["val_scenes"]) == {"plane", "gloss"}
+    assert set(info.info["train_scenes"]) | set(info.info["val_scenes"]) == {"plane/seed0", "gloss/seed0"}
     assert info.info["frames"] == 8 and info.info["steps"] == 1
     report_path = tmp_path / "eval.json"
     assert cli.main(["drm", "eval", str(data), "--model", str(out), "--scenes", "gloss",
