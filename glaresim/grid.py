@@ -25,6 +25,7 @@ __all__ = [
     "inflate",
     "inflation_cost",
     "occupancy_from_points",
+    "take_window",
 ]
 
 FREE = 0
@@ -93,6 +94,24 @@ class GridSpec:
         """Whole-cell index offset of ``other``'s origin relative to this grid's (same lattice)."""
         d = (np.asarray(other.origin_xy_m) - np.asarray(self.origin_xy_m)) / self.resolution_m
         return round(float(d[0])), round(float(d[1]))
+
+
+def take_window(a: np.ndarray, di: int, dj: int, shape: tuple[int, int], fill: float | bool = 0) -> np.ndarray:
+    """``out[i, j] = a[i + di, j + dj]`` where that index exists in ``a``, else ``fill``.
+
+    Moves a grid onto a window of the same lattice (``GridSpec.offset_to`` gives (di, dj)): scrolling a
+    local map, cropping ground truth to it.
+
+    Args:
+        a: (X, Y[, ...]) array on the source grid.
+        shape: (X', Y') of the window.
+    """
+    out = np.full((*shape, *a.shape[2:]), fill, dtype=a.dtype)
+    i0, j0 = max(di, 0), max(dj, 0)
+    i1, j1 = min(di + shape[0], a.shape[0]), min(dj + shape[1], a.shape[1])
+    if i0 < i1 and j0 < j1:
+        out[i0 - di:i1 - di, j0 - dj:j1 - dj] = a[i0:i1, j0:j1]
+    return out
 
 
 def occupancy_from_points(

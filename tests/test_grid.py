@@ -71,3 +71,13 @@ def test_inflate_keeps_unknown() -> None:
     cost = inflate(occ, 0.05, unknown=unknown)
     assert cost[2, 1] == INSCRIBED  # within reach of the obstacle: cost wins over unknown
     assert (cost[:, 20:] == UNKNOWN).all()
+
+
+def test_take_window_moves_cells_by_the_lattice_offset() -> None:
+    from glaresim.grid import take_window
+
+    a = np.arange(12).reshape(3, 4)
+    np.testing.assert_array_equal(take_window(a, 1, 2, (3, 3), fill=-1),
+                                  [[6, 7, -1], [10, 11, -1], [-1, -1, -1]])
+    np.testing.assert_array_equal(take_window(a, -1, 0, (2, 4), fill=0), [[0, 0, 0, 0], [0, 1, 2, 3]])
+    assert not take_window(a > 5, 5, 5, (2, 2), fill=False).any()

@@ -27,7 +27,7 @@ from glaresim.costmap.filters import RealSenseFilters, median_depth, validity_we
 from glaresim.costmap.layer import LocalCostmap
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
-from glaresim.grid import INSCRIBED, GridSpec, inflate
+from glaresim.grid import INSCRIBED, GridSpec, inflate, take_window
 
 __all__ = ["METHODS", "BaselineConfig", "FuseResult", "Fuser", "GroundTruthMap", "fuse_frames", "map_sets"]
 
@@ -86,18 +86,10 @@ class GroundTruthMap:
             region = np.ones(self.spec.shape, bool) if self.region is None else np.asarray(self.region, bool)
             cache[key] = (occ_g, region & ~occ_g)
         occ_g, free_g = cache[key]
-        return _crop(occ_g, self.spec, local), _crop(free_g, self.spec, local)
+        di, dj = self.spec.offset_to(local)
+        return (take_window(occ_g, di, dj, local.shape, False), take_window(free_g, di, dj, local.shape, False))
 
 
-def _crop(a: np.ndarray, spec: GridSpec, local: GridSpec) -> np.ndarray:
-    """``a`` (on ``spec``) resampled onto ``local`` (same lattice); False outside ``spec``."""
-    di, dj = spec.offset_to(local)
-    out = np.zeros(local.shape, dtype=a.dtype)
-    i0, j0 = max(di, 0), max(dj, 0)
-    i1, j1 = min(di + local.shape[0], spec.shape[0]), min(dj + local.shape[1], spec.shape[1])
-    if i0 < i1 and j0 < j1:
-        out[i0 - di:i1 - di, j0 - dj:j1 - dj] = a[i0:i1, j0:j1]
-    return out
 
 
 def map_sets(costs: np.ndarray, occupied_cost: int = INSCRIBED) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ import numpy as np
 from glaresim.config import CostmapConfig
 from glaresim.costmap import kernels
 from glaresim.frame import Frame, Intrinsics, check_pose
-from glaresim.grid import FREE, UNKNOWN, GridSpec, inflate
+from glaresim.grid import FREE, UNKNOWN, GridSpec, inflate, take_window
 
 __all__ = ["FrameEvidence", "LocalCostmap", "frame_arrays", "inflate_cropped"]
 
@@ -100,7 +100,7 @@ class LocalCostmap:
         di, dj = self.spec.offset_to(new)
         if di or dj:
             for name in ("prob", "known", "occupied", "streak"):
-                setattr(self, name, _shifted(getattr(self, name), di, dj))
+                setattr(self, name, take_window(getattr(self, name), di, dj, getattr(self, name).shape))
         self.spec = new
         return new
 
@@ -170,12 +170,3 @@ def inflate_cropped(occupied: np.ndarray, known: np.ndarray, config: CostmapConf
     return cost
 
 
-def _shifted(a: np.ndarray, di: int, dj: int) -> np.ndarray:
-    """``out[i, j] = a[i + di, j + dj]`` where that index exists, else 0/False."""
-    out = np.zeros_like(a)
-    nx, ny = a.shape
-    si0, si1 = max(di, 0), min(nx + di, nx)
-    sj0, sj1 = max(dj, 0), min(ny + dj, ny)
-    if si0 < si1 and sj0 < sj1:
-        out[si0 - di:si1 - di, sj0 - dj:sj1 - dj] = a[si0:si1, sj0:sj1]
-    return out

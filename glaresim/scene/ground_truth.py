@@ -28,7 +28,7 @@ from scipy import ndimage
 
 from glaresim.config import CostmapConfig, SensorConfig
 from glaresim.frame import Intrinsics, check_pose
-from glaresim.grid import GridSpec, inflate
+from glaresim.grid import GridSpec, inflate, take_window
 
 __all__ = [
     "TOUCH_M",
@@ -389,12 +389,7 @@ class GroundTruthMap:
         di, dj = self.grid.offset_to(window)
 
         def take(a: np.ndarray, fill: int | bool) -> np.ndarray:
-            out = np.full(window.shape, fill, dtype=a.dtype)
-            i0, j0 = max(di, 0), max(dj, 0)
-            i1, j1 = min(di + window.shape[0], a.shape[0]), min(dj + window.shape[1], a.shape[1])
-            if i0 < i1 and j0 < j1:
-                out[i0 - di:i1 - di, j0 - dj:j1 - dj] = a[i0:i1, j0:j1]
-            return out
+            return take_window(a, di, dj, window.shape, fill)
 
         return GroundTruthMap(window, take(self.occupied, False), take(self.free, False), take(self.observed, False),
                               take(self.costs, 0))
