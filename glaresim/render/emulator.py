@@ -32,6 +32,7 @@ from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import LabelConfig, compute_labels
 from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
 from glaresim.render.pattern import PatternConfig, pattern_for
+from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
 __all__ = [
@@ -55,6 +56,18 @@ class ProjectorConfig:
     """Peak irradiance of a dot on a surface 1 m away facing the projector, rendered units (falls as 1/z^2)."""
     pattern: PatternConfig | None = None
     """The dot pattern; None: generated with the sensor's ``projector_dots`` and ``projector_fov_deg``."""
+    mode: str = "analytic"
+    """'analytic': the deterministic projector pass (``glaresim.render.projector_pass``: fixed sub-pixel
+    samples, no Monte Carlo noise on the dots; ambient light still path traced); 'path': Mitsuba's
+    ``projector`` emitter inside the path tracer (noisy at low spp, but includes the projector's light
+    after diffuse bounces and mirror caustics)."""
+    sampling: ProjectorPassConfig = field(default_factory=ProjectorPassConfig)
+    """Sub-pixel and lobe samples of the analytic pass."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("analytic", "path"):
+            raise ConfigError(f"ProjectorConfig.mode must be 'analytic' or 'path', got {self.mode!r}",
+                              key="projector.mode")
 
 
 @dataclass(frozen=True)
@@ -258,6 +271,8 @@ class _Loaded:
     projector_key: str | None
     module: Any
     """The variant's compiled module (ScalarTransform4f, UInt32 of the scene's variant)."""
+    has_emitters: bool = True
+    """The scene holds emitters (lamps, sun, ambient, the path-traced projector): render the path tracer."""
 
 
 def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
@@ -285,6 +300,7 @@ class Emulator:
 
         self.preset = get_preset(self.config.preset)
         self._loaded: dict[str, _Loaded] = {}
+        self._pattern_cache: tuple[np.ndarray, float] | None = None
 
     def _film_psf_px(self) -> float:
         """Lens PSF sigma in pixels when it is applied in the film (``psf_in_film``), else 0."""
@@ -312,7 +328,7 @@ class Emulator:
             scene_dict["d435_right"] = _sensor_dict(mi, self.intrinsics, self.spp, "luminance",
                                                     (self.config.sensor.baseline_m, 0.0, 0.0), psf)
             sensor_keys: tuple[str, ...] = ("d435_left", "d435_right")
-            if cfg.projector.enabled and cfg.projector.power > 0:
+            if cfg.projector.enabled and cfg.projector.power > 0 and not self._analytic_projector():
                 pattern, hfov = pattern_for(cfg.pattern_config())
                 projector_key = "d435_projector"
                 scene_dict[projector_key] = {
@@ -333,7 +349,8 @@ class Emulator:
             mi_scene = mi.load_dict(scene_dict)
         except Exception as err:
             raise RenderError(f"Mitsuba could not load scene {self.source.name!r} ({mode}): {err}") from err
-        loaded = _Loaded(mi_scene, mi.traverse(mi_scene), sensor_keys, projector_key, _variant_module(mode))
+        loaded = _Loaded(mi_scene, mi.traverse(mi_scene), sensor_keys, projector_key, _variant_module(mode),
+                         len(mi_scene.emitters()) > 0)
         self._loaded[mode] = loaded
         return mi, loaded
 
@@ -351,6 +368,36 @@ class Emulator:
         image = loaded.scene.integrator().render(loaded.scene, sensor, seed=seed_u32, spp=spp, develop=True,
                                                  evaluate=True)
         return np.array(image, dtype=np.float32)
+
+    def _analytic_projector(self) -> bool:
+        """Dots from the analytic pass: asked for, and a vectorised variant (the pass needs one)."""
+        p = self.config.projector
+        if not (p.enabled and p.power > 0 and p.mode == "analytic"):
+            return False
+        setup = _SETUPS.get("mono")
+        return setup is None or not setup.variant.startswith("scalar")
+
+    def _ir_radiance(self, mono: _Loaded, T: np.ndarray, seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) float32 radiance of the left and right IR views: path-traced emitters + analytic dots."""
+        cfg, s = self.config, self.config.sensor
+        views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
+        out = []
+        for i, T_view in enumerate(views):
+            rad = (self._render(mono, i, self.spp, seeds[i])[..., 0] if mono.has_emitters
+                   else np.zeros(self.intrinsics.shape, np.float32))
+            if self._analytic_projector():
+                pattern, hfov = self._pattern()
+                dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
+                rad = rad + projector_radiance(mono.scene, self.intrinsics, T_view,
+                                               T @ _translate(s.projector_offset_m), pattern, hfov,
+                                               cfg.projector.power, cfg.projector.sampling, dot_px)
+            out.append(rad.astype(np.float32))
+        return out[0], out[1]
+
+    def _pattern(self) -> tuple[np.ndarray, float]:
+        if self._pattern_cache is None:
+            self._pattern_cache = pattern_for(self.config.pattern_config())
+        return self._pattern_cache
 
     # -- one frame ------------------------------------------------------------------------------------------
     def default_pose(self) -> np.ndarray:
@@ -384,8 +431,7 @@ class Emulator:
         if mono.projector_key is not None:
             poses[mono.projector_key] = T @ _translate(s.projector_offset_m)
         self._place(mono, poses)
-        rad_left = self._render(mono, 0, self.spp, seeds[0])[..., 0]
-        rad_right = self._render(mono, 1, self.spp, seeds[1])[..., 0]
+        rad_left, rad_right = self._ir_radiance(mono, T, seeds)
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
 
