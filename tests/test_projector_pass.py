@@ -77,7 +77,7 @@ def test_deterministic_and_shifted_by_the_disparity():
 
 
 def test_subpixel_side():
-    assert subpixel_side(1.17) == 1  # 848x480
-    assert subpixel_side(0.58) == 2  # 424x240
-    assert subpixel_side(0.29) == 4  # 212x120
+    assert subpixel_side(0.90) == 1  # 848x480: 0.12 deg dots, fx 430 px
+    assert subpixel_side(0.45) == 2  # 424x240
+    assert subpixel_side(0.225) == 4  # 212x120
     assert subpixel_side(0.05) == 4 and subpixel_side(0.0) == 1

@@ -1,9 +1,12 @@
 """The D435 emulator: scene + pose -> the Frame a RealSense D435 would give (paper Sec. IV-C physics).
 
 One frame is made the way the camera makes it:
-1. Mitsuba renders the left and right IR views (a rectified pair, right camera at +baseline along the left
-   camera's x axis) of the scene lit by the dot projector (a ``projector`` emitter carrying the pattern)
-   and any ambient IR; one scene, two sensors, seeded.
+1. The left and right IR views (a rectified pair, right camera at +baseline along the left camera's x
+   axis): the projector's dots from the deterministic pass (``glaresim.render.projector_pass``: fixed
+   sub-pixel rays, Mitsuba's ray tracer and BSDFs, the pattern looked up exactly, mirror and glass paths
+   followed; ``ProjectorConfig.mode='path'`` puts Mitsuba's ``projector`` emitter in the path tracer
+   instead), plus the scene's own emitters (lamps, windows, ambient IR) path traced by Mitsuba at ``spp``;
+   one scene, two sensors, seeded.
 2. The IR imagers turn radiance into 10-bit counts (auto-exposure from the left view, shot and read noise,
    saturation): ``glaresim.render.ir_sensor``.
 3. The D4 matcher (``glaresim.stereo.match``) computes disparity from that pair; depth = fx B / d, rounded
@@ -81,7 +84,9 @@ class EmulatorConfig:
     num_disparities: int = 126
     """Disparity search window of the matcher (126 on the ASIC)."""
     spp: int | None = None
-    """IR samples per pixel; None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64)."""
+    """IR samples per pixel of the path-traced light (the scene's emitters; with ``projector.mode='path'``
+    the dots too); None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64).
+    Scenes without emitters skip the path tracer in the default analytic mode."""
     rgb_spp: int | None = None
     """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
     max_depth: int = 5
@@ -136,9 +141,11 @@ DEFAULT_RGB_SPP = 4
 def auto_spp(width: int, height: int) -> int:
     """Default IR samples per pixel: a square number near 4 * 848 * 480 / (width * height), in [4, 64].
 
-    The projected dots are smaller than a pixel below 848x480 (sigma 0.12 deg = 0.65 px at 424x240), so
-    what sets the matcher's noise is the number of samples per *dot*, i.e. per view: with 4 spp at
-    424x240 a wall at 1 m gets 17 % holes instead of < 2 % (benchmarks/bench_emulate.py ``--spp``).
+    The same samples per view at every size. Path-traced dots (``ProjectorConfig.mode='path'``) are smaller
+    than a pixel below 848x480 (sigma 0.12 deg = 0.45 px at 424x240), so their noise is set by samples per
+    *dot*: with 4 spp at 424x240 a wall at 1 m got 17 % holes instead of < 2 %. The analytic pass has no
+    such noise; the lamps' and windows' light still does (corridor_L0 at 848x480, < 4 m: 12 % holes
+    without the lamps' light, 18 % with it at 4 spp).
     """
     if width < 1 or height < 1:
         raise ConfigError(f"image size must be positive, got {width}x{height}", key="sensor.width")

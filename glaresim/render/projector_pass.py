@@ -39,7 +39,7 @@ class ProjectorPassConfig:
     """Sampling of the deterministic projector pass."""
 
     subpixel: int | None = None
-    """Camera rays per pixel along each axis; None: ``subpixel_side`` (sample spacing <= 0.9 dot sigma)."""
+    """Camera rays per pixel along each axis; None: ``subpixel_side`` (sample spacing <= 1.2 dot sigma)."""
     glossy_samples: int = 4
     """Lobe samples per continuation on a rough (glossy) surface; delta lobes take one."""
     max_bounces: int = 3
@@ -49,14 +49,14 @@ class ProjectorPassConfig:
 
 
 def subpixel_side(dot_sigma_px: float) -> int:
-    """Sub-pixel grid side so that samples are <= 0.9 dot sigma apart (1 at 848x480, 2 at 424x240, <= 4).
+    """Sub-pixel grid side so that samples are <= 1.2 dot sigma apart (1 at 848x480, 2 at 424x240, <= 4).
 
-    A Gaussian sampled at spacing s <= sigma keeps its sum and centroid to ~exp(-2 pi^2 sigma^2 / s^2)
-    (Poisson summation): 2e-8 at s = 0.9 sigma, so denser grids buy nothing the matcher could see.
+    A Gaussian sampled at spacing s keeps its sum and centroid to ~exp(-2 pi^2 sigma^2 / s^2) (Poisson
+    summation): 1e-6 at s = 1.2 sigma, so denser grids buy nothing the matcher could see.
     """
     if dot_sigma_px <= 0:
         return 1
-    return int(min(4, max(1, math.ceil(1.0 / (0.9 * dot_sigma_px) - 1e-9))))
+    return int(min(4, max(1, math.ceil(1.0 / (1.2 * dot_sigma_px) - 1e-9))))
 
 
 def _hash01(index: np.ndarray, salt: int) -> np.ndarray:
@@ -70,42 +70,106 @@ def _hash01(index: np.ndarray, salt: int) -> np.ndarray:
     return (x.astype(np.float64) / 4294967296.0).astype(np.float32)
 
 
-def _pattern_lookup(pattern: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear pattern value at pattern pixel coordinates (u, v) (pixel centres at +0.5); 0 outside."""
-    h, w = pattern.shape
-    x = np.nan_to_num(u - 0.5, nan=-2.0, posinf=-2.0, neginf=-2.0)
-    y = np.nan_to_num(v - 0.5, nan=-2.0, posinf=-2.0, neginf=-2.0)
-    inside = (x > -1) & (x < w) & (y > -1) & (y < h)
-    x0 = np.floor(np.where(inside, x, 0)).astype(np.int64)
-    y0 = np.floor(np.where(inside, y, 0)).astype(np.int64)
-    fx = (np.where(inside, x, 0) - x0).astype(np.float32)
-    fy = (np.where(inside, y, 0) - y0).astype(np.float32)
-    padded = np.pad(pattern, 1)  # zero border: the pattern fades to 0 outside its field
-    x0p, y0p = x0 + 1, y0 + 1
-    top = padded[y0p, x0p] * (1 - fx) + padded[y0p, x0p + 1] * fx
-    bottom = padded[y0p + 1, x0p] * (1 - fx) + padded[y0p + 1, x0p + 1] * fx
-    return np.where(inside, top * (1 - fy) + bottom * fy, 0.0).astype(np.float32)
-
-
 class _Tracer:
-    """Batches of rays through one loaded Mitsuba scene (vectorised variant), numpy in and out."""
+    """Batches of rays through one loaded Mitsuba scene (vectorised variant): numpy arrays in, drjit inside.
 
-    def __init__(self, mi_scene: Any) -> None:
+    Everything between two intersections is traced lazily by drjit into one fused, multi-threaded kernel;
+    numpy only keeps the batches (which rays continue where).
+    """
+
+    def __init__(self, mi_scene: Any, pattern: np.ndarray, pattern_hfov_deg: float, p_proj_m: np.ndarray,
+                 R_proj: np.ndarray, power: float) -> None:
         import drjit as dr
         import mitsuba as mi
 
         self.dr, self.mi, self.scene = dr, mi, mi_scene
+        hp, wp = pattern.shape
+        # Mitsuba's projector samples its irradiance texture at uv = (u_px / W, v_px / H), texel centres at
+        # (i + 0.5) / W: the same bilinear lookup as dr.Texture2f with clamped edges
+        self.texture = mi.Texture2f(mi.TensorXf(np.ascontiguousarray(pattern, np.float32)[..., None]),
+                                    filter_mode=dr.FilterMode.Linear, wrap_mode=dr.WrapMode.Clamp)
+        # Opaque values, not literals: drjit would otherwise bake each pose into the kernel and compile it
+        # anew for every view of every frame (seconds each). Python floats first: a numpy scalar times a
+        # drjit array would pull the array into numpy.
+        def opaque(value: float) -> Any:
+            return dr.opaque(mi.Float, float(value))
 
-    def _vec(self, cls: Any, a: np.ndarray) -> Any:
+        fp_u = 0.5 / math.tan(math.radians(pattern_hfov_deg) / 2.0)  # focal length / width
+        self.fp_u = opaque(fp_u)
+        self.fp_v = opaque(fp_u * wp / hp)
+        self.p_proj = [opaque(v) for v in p_proj_m]
+        self.R = [[opaque(v) for v in row] for row in np.asarray(R_proj, dtype=np.float64)]
+        self.power = opaque(math.pi * power)
+
+    def vec(self, cls: Any, a: np.ndarray) -> Any:
         return cls(*[np.ascontiguousarray(a[:, c], dtype=np.float32) for c in range(3)])
 
     def intersect(self, o: np.ndarray, d: np.ndarray) -> Any:
         """The evaluated SurfaceInteraction of rays (N, 3) origins/directions (one kernel, not one per field:
         drjit is lazy, and every later use of an unevaluated field would trace the rays again)."""
         mi = self.mi
-        si = self.scene.ray_intersect(mi.Ray3f(self._vec(mi.Point3f, o), self._vec(mi.Vector3f, d)))
+        si = self.scene.ray_intersect(mi.Ray3f(self.vec(mi.Point3f, o), self.vec(mi.Vector3f, d)))
         self.dr.eval(si)
         return si
+
+    def direct(self, si: Any, weight: Any, max_glass: int = 3) -> Any:
+        """Projector light leaving each hit towards the ray's origin, times ``weight`` (lazy Float).
+
+        Radiant intensity pi * power * E(u, v) / cos^3 (Mitsuba projector.cpp: pi * scale * E / (z^2 cos)
+        at the hit), 1 / r^2, the BSDF (cosine included) and the shadow ray's transmittance: 0 behind an
+        opaque occluder, the null transmission of each thin-glass pane crossed (at most ``max_glass``).
+        """
+        dr, mi = self.dr, self.mi
+        valid = si.is_valid()
+        P = mi.Point3f(*self.p_proj)
+        to_proj = P - si.p
+        dist2 = dr.squared_norm(to_proj)
+        wi = to_proj * dr.rsqrt(dist2)
+        R = self.R
+        # the hit in the projector's optical frame: R^T (p - p_proj), as a direction
+        lx = -(R[0][0] * wi.x + R[1][0] * wi.y + R[2][0] * wi.z)
+        ly = -(R[0][1] * wi.x + R[1][1] * wi.y + R[2][1] * wi.z)
+        lz = -(R[0][2] * wi.x + R[1][2] * wi.y + R[2][2] * wi.z)
+        front = lz > 1e-6
+        u = self.fp_u * lx / lz + 0.5
+        v = self.fp_v * ly / lz + 0.5
+        lit = valid & front & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
+        e_plane = self.texture.eval(mi.Point2f(u, v), active=lit)[0]
+        intensity = dr.select(lit, self.power * e_plane / (lz * lz * lz), 0.0)
+        f = si.bsdf().eval(mi.BSDFContext(), si, si.to_local(wi), lit)
+        f = f[0] if dr.size_v(f) != 0 and not isinstance(f, mi.Float) else f
+        active = lit & (intensity > 0)
+        ray = si.spawn_ray_to(P)
+        s2 = self.scene.ray_intersect(ray, active)
+        hit = active & s2.is_valid()
+        glass = hit & mi.has_flag(s2.bsdf().flags(), mi.BSDFFlags.Null)
+        trans = dr.select(hit & ~glass, 0.0, 1.0)
+        trans = self._through_glass(s2, glass, trans, P, max_glass)
+        return dr.select(lit, weight * f * intensity / dist2 * trans, 0.0)
+
+    def _through_glass(self, s2: Any, glass: Any, trans: Any, P: Any, max_glass: int) -> Any:
+        """Shadow rays that met thin glass: times its null transmission, then on towards the projector.
+
+        Only those lanes (compacted: usually a small share) are traced again, at most ``max_glass`` panes.
+        """
+        dr, mi = self.dr, self.mi
+        dr.eval(trans, glass)
+        idx = dr.compress(glass)  # lanes of the full batch still crossing glass
+        sg = dr.gather(type(s2), s2, idx)  # their glass hits
+        for _ in range(max_glass):
+            if dr.width(idx) == 0:
+                break
+            t_null = sg.bsdf().eval_null_transmission(sg, True)
+            t_null = t_null[0] if not isinstance(t_null, mi.Float) else t_null
+            s3 = self.scene.ray_intersect(sg.spawn_ray_to(P))
+            hit = s3.is_valid()
+            more = hit & mi.has_flag(s3.bsdf().flags(), mi.BSDFFlags.Null)
+            factor = dr.select(hit & ~more, 0.0, t_null)
+            dr.scatter(trans, dr.gather(mi.Float, trans, idx) * factor, idx)
+            dr.eval(trans, more, s3)
+            keep = dr.compress(more)
+            idx, sg = dr.gather(mi.UInt32, idx, keep), dr.gather(type(s3), s3, keep)
+        return trans
 
 
 def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
@@ -131,8 +195,6 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
     Tp = check_pose(T_world_from_projector, "T_world_from_projector")
     pattern = np.ascontiguousarray(pattern, dtype=np.float32)
-    wp = pattern.shape[1]
-    fp = (wp / 2.0) / math.tan(math.radians(pattern_hfov_deg) / 2.0)  # projector focal length, pattern px
     h, w = intrinsics.shape
     n = config.subpixel or subpixel_side(dot_sigma_px)
 
@@ -149,94 +211,66 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
     d_world /= np.linalg.norm(d_world, axis=1, keepdims=True)
     o_world = np.broadcast_to(Tc[:3, 3], d_world.shape).copy()
     weight = np.ones(len(pix), dtype=np.float32)
-    # each ray also carries a lobe-sample stratum (its sub-pixel index) for glossy continuations
     radiance = np.zeros(h * w, dtype=np.float64)
-    tracer = _Tracer(mi_scene)
-    p_proj = Tp[:3, 3]
-    R_proj = Tp[:3, :3]
+    tracer = _Tracer(mi_scene, pattern, pattern_hfov_deg, Tp[:3, 3], Tp[:3, :3], power)
     for bounce in range(config.max_bounces + 1):
         if len(pix) == 0:
             break
-        contrib, cont = _shade(tracer, o_world, d_world, weight, pix, sub, n * n, p_proj, R_proj, pattern, fp,
-                               power, config, bounce, last=bounce == config.max_bounces)
-        np.add.at(radiance, contrib[0], contrib[1])
+        contrib, cont = _shade(tracer, o_world, d_world, weight, pix, sub, n * n, config, bounce,
+                               last=bounce == config.max_bounces)
+        radiance += np.bincount(pix, weights=contrib, minlength=h * w)
         o_world, d_world, weight, pix, sub = cont
     return (radiance / (n * n)).reshape(h, w).astype(np.float32)
 
 
 def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: np.ndarray, sub: np.ndarray,
-           strata: int, p_proj: np.ndarray, R_proj: np.ndarray, pattern: np.ndarray, fp: float, power: float,
-           config: ProjectorPassConfig, bounce: int, last: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple]:
-    """Direct projector light at the rays' hits and the continued rays (mirror/glossy lobes, glass)."""
+           strata: int, config: ProjectorPassConfig, bounce: int, last: bool) -> tuple[np.ndarray, tuple]:
+    """Direct projector light at the rays' hits (per ray) and the continued rays (mirror/glossy lobes, glass)."""
     dr, mi = tr.dr, tr.mi
     si = tr.intersect(o, d)
-    valid = si.is_valid()
-    bsdf = si.bsdf()
-    ctx = mi.BSDFContext()
-    p = si.p
-    p_np = np.array(p, dtype=np.float64).reshape(3, -1).T
-    valid_np = np.array(valid, dtype=bool)
-
-    # --- next-event estimation towards the projector
-    to_proj = p_proj[None, :] - p_np
-    dist = np.linalg.norm(to_proj, axis=1)
-    dist = np.where(dist > 0, dist, 1.0)
-    wi = to_proj / dist[:, None]
-    local = (-wi) @ R_proj  # projector optical frame: R^T (p - p_proj) / r
-    front = local[:, 2] > 1e-6
-    z = np.where(front, local[:, 2], 1.0)
-    hp, wp = pattern.shape
-    u = fp * local[:, 0] / z + wp / 2.0
-    v = fp * local[:, 1] / z + hp / 2.0
-    e_plane = _pattern_lookup(pattern, u, v)
-    # Mitsuba projector.cpp: pi * scale * E / (z^2 cos) at the hit, i.e. intensity pi * scale * E / cos^3
-    intensity = np.where(front & valid_np, math.pi * power * e_plane / z**3, 0.0)
-    lit = intensity > 0
-    wo_local = si.to_local(tr._vec(mi.Vector3f, wi))
-    f = bsdf.eval(ctx, si, wo_local, valid)
-    f_np = np.array(f, dtype=np.float64).reshape(-1)
-    vis = _transmittance(tr, si, p_np, p_proj, dist, lit)
-    direct = weight * f_np * intensity / dist**2 * vis
-    keep = direct > 0
-    contrib = (pix[keep], direct[keep])
+    direct = tr.direct(si, mi.Float(weight))
     if last:
-        return contrib, _empty()
+        dr.eval(direct)
+        return np.array(direct, dtype=np.float64), _empty()
+    bsdf = si.bsdf()
+    valid = si.is_valid()
+    flags_dr = bsdf.flags()
+    t_null_dr = bsdf.eval_null_transmission(si, valid)
+    t_null_dr = t_null_dr[0] if not isinstance(t_null_dr, mi.Float) else t_null_dr
+    dr.eval(direct, flags_dr, t_null_dr)
+    contrib = np.array(direct, dtype=np.float64)
+    valid_np = np.array(valid, dtype=bool)
+    flags = np.array(flags_dr, dtype=np.uint32)
+    t_null = np.array(t_null_dr, dtype=np.float64)
 
-    # --- continuations: thin glass (mask) transmission, specular/glossy reflection
-    flags = np.array(bsdf.flags(), dtype=np.uint32)
+    # --- continuations: thin glass (mask) transmission and mirror, specular/glossy reflection
     null_flag = int(mi.BSDFFlags.Null)
     delta_r = int(mi.BSDFFlags.DeltaReflection)
     glossy_r = int(mi.BSDFFlags.GlossyReflection)
     is_glass = valid_np & ((flags & null_flag) != 0)
-    t_null = np.array(bsdf.eval_null_transmission(si, valid), dtype=np.float64).reshape(-1)
     out_o, out_d, out_w, out_p, out_s = [], [], [], [], []
-    tw = weight * np.where(is_glass, t_null, 0.0)
-    go = is_glass & (tw > config.min_weight)
-    if go.any():
-        out_o.append(p_np[go] + 1e-4 * d[go])
-        out_d.append(d[go])
-        out_w.append(tw[go])
-        out_p.append(pix[go])
-        out_s.append(sub[go])
-    # thin glass mirrors (1 - null transmission) of the light; its nested conductor is a perfect mirror
-    rw_glass = weight * np.where(is_glass, 1.0 - t_null, 0.0)
-    gr = is_glass & (rw_glass > config.min_weight)
-    if gr.any():
-        n_np = np.array(si.n, dtype=np.float64).reshape(3, -1).T[gr]
-        dg = d[gr]
-        refl = dg - 2.0 * np.sum(dg * n_np, axis=1, keepdims=True) * n_np
-        out_o.append(p_np[gr] + 1e-4 * refl)
-        out_d.append(refl)
-        out_w.append(rw_glass[gr])
-        out_p.append(pix[gr])
-        out_s.append(sub[gr])
+    if is_glass.any():
+        gi = np.nonzero(is_glass)[0]
+        p_g = np.array(si.p, dtype=np.float64).reshape(3, -1).T[gi]
+        n_g = np.array(si.n, dtype=np.float64).reshape(3, -1).T[gi]
+        dg = d[gi]
+        for wgt, direction in ((weight[gi] * t_null[gi], dg),  # straight through
+                               # the nested conductor is a perfect mirror: 1 - null transmission is reflected
+                               (weight[gi] * (1.0 - t_null[gi]), dg - 2.0 * np.sum(dg * n_g, axis=1,
+                                                                                    keepdims=True) * n_g)):
+            keep = wgt > config.min_weight
+            out_o.append(p_g[keep] + 1e-4 * direction[keep])
+            out_d.append(direction[keep])
+            out_w.append(wgt[keep].astype(np.float32))
+            out_p.append(pix[gi][keep])
+            out_s.append(sub[gi][keep])
     spec = valid_np & ~is_glass & ((flags & (delta_r | glossy_r)) != 0)
     if spec.any():
         idx = np.nonzero(spec)[0]
         rough = (flags[idx] & glossy_r) != 0
         reps = np.where(rough, config.glossy_samples, 1)
         ridx = np.repeat(idx, reps)
-        k = np.concatenate([np.arange(r) for r in reps]) if len(reps) else np.zeros(0, int)
+        k = np.arange(len(ridx)) - np.repeat(np.cumsum(reps) - reps, reps)  # lobe index within each ray
         m = np.repeat(reps, reps)
         # stratified lobe samples: stratum = (sub-pixel index, lobe index), rotated per pixel and bounce
         total = strata * m
@@ -245,22 +279,22 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
         rot_v = _hash01(pix[ridx], 2 * bounce + 2)
         side = np.ceil(np.sqrt(total))
         s2u = np.mod((np.mod(stratum, side) + 0.5) / side + rot_u, 1.0)
-        s2v = np.mod((np.floor(stratum / side) + 0.5) / side + rot_v, 1.0)
-        s2v = np.minimum(s2v, 1.0 - 1e-6)
+        s2v = np.minimum(np.mod((np.floor(stratum / side) + 0.5) / side + rot_v, 1.0), 1.0 - 1e-6)
         sctx = mi.BSDFContext()
         sctx.type_mask = int(mi.BSDFFlags.DeltaReflection | mi.BSDFFlags.GlossyReflection)
         si_r = dr.gather(type(si), si, mi.UInt32(ridx.astype(np.uint32)))
-        bsdf_r = si_r.bsdf()
-        bs, bw = bsdf_r.sample(sctx, si_r, mi.Float(np.full(len(ridx), 0.5, np.float32)),
-                               mi.Point2f(s2u.astype(np.float32), s2v.astype(np.float32)))
+        bs, bw = si_r.bsdf().sample(sctx, si_r, mi.Float(np.full(len(ridx), 0.5, np.float32)),
+                                    mi.Point2f(s2u.astype(np.float32), s2v.astype(np.float32)))
         wo_world = si_r.to_world(bs.wo)
-        dr.eval(wo_world, bw)
-        bw_np = np.array(bw, dtype=np.float64).reshape(-1)
+        bw = bw[0] if not isinstance(bw, mi.Float) else bw
+        dr.eval(wo_world, bw, si_r.p)
+        bw_np = np.array(bw, dtype=np.float64)
         wo_np = np.array(wo_world, dtype=np.float64).reshape(3, -1).T
+        p_r = np.array(si_r.p, dtype=np.float64).reshape(3, -1).T
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
         if ok.any():
-            out_o.append(p_np[ridx[ok]] + 1e-4 * wo_np[ok])
+            out_o.append(p_r[ok] + 1e-4 * wo_np[ok])
             out_d.append(wo_np[ok])
             out_w.append(rw[ok].astype(np.float32))
             out_p.append(pix[ridx[ok]])
@@ -274,42 +308,3 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
 def _empty() -> tuple:
     z3 = np.zeros((0, 3))
     return z3, z3, np.zeros(0, np.float32), np.zeros(0, np.int64), np.zeros(0, np.int64)
-
-
-def _transmittance(tr: _Tracer, si: Any, p_np: np.ndarray, p_proj: np.ndarray, dist: np.ndarray,
-                   active: np.ndarray, max_glass: int = 3) -> np.ndarray:
-    """Fraction of the projector's light that reaches each hit: 0 behind an opaque occluder, times the null
-    transmission of each thin-glass pane crossed (at most ``max_glass``)."""
-    mi = tr.mi
-    vis = np.zeros(len(p_np), dtype=np.float64)
-    idx = np.nonzero(active)[0]
-    if len(idx) == 0:
-        return vis
-    origin = p_np[idx]
-    target = np.broadcast_to(p_proj, origin.shape)
-    trans = np.ones(len(idx))
-    eps = 1e-4
-    for _ in range(max_glass + 1):
-        seg = target - origin
-        length = np.linalg.norm(seg, axis=1)
-        dirs = seg / np.maximum(length, 1e-12)[:, None]
-        si_s = tr.intersect(origin + eps * dirs, dirs)
-        t = np.array(si_s.t, dtype=np.float64)
-        hit = np.array(si_s.is_valid(), dtype=bool) & (t < length - 2 * eps)
-        if not hit.any():
-            vis[idx] = trans
-            return vis
-        flags = np.array(si_s.bsdf().flags(), dtype=np.uint32)
-        glass = hit & ((flags & int(mi.BSDFFlags.Null)) != 0)
-        t_null = np.array(si_s.bsdf().eval_null_transmission(si_s, si_s.is_valid()), dtype=np.float64).reshape(-1)
-        done = ~hit
-        vis[idx[done]] = trans[done]
-        cont = glass
-        trans = trans * np.where(cont, t_null, 0.0)
-        keep = cont & (trans > 1e-4)
-        idx, trans = idx[keep], trans[keep]
-        origin = (origin + eps * dirs + t[:, None] * dirs)[keep]
-        target = target[keep]
-        if len(idx) == 0:
-            return vis
-    return vis
