@@ -18,6 +18,9 @@ _BIG = 1 << 28
 RM_SCALE = 16
 """Fixed-point scale of the Robbins-Monro median (integer steps keep its loop short)."""
 
+_BLOCK = 16
+"""Pixels per block of ``select``'s transposed scans (one int32 vector lane each)."""
+
 _PAD16 = 16383
 """Padding of the int16 SGM path buffers (above any path cost, and _PAD16 + MAX_PENALTY fits int16)."""
 
@@ -95,102 +98,130 @@ def census_transform(padded, half_w, half_h, texture_level, with_texture):
 
 
 @njit(parallel=True, cache=True)
-def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift, cost):
-    """Blended census/AD matching cost into ``cost`` (H, W, D) uint8; INVALID_COST where x - (shift + k) < 0.
+def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift, nd, cost):
+    """Blended census/AD matching cost into ``cost`` (H, W, ndp) uint8 for k < nd; INVALID_COST where
+    x - (shift + k) < 0 and in the padding cells k >= nd.
 
-    cost = lut_census[Hamming(census_L(x), census_R(x - d))] + lut_ad[|I_L(x) - I_R(x - d)|].
+    cost = lut_census[Hamming(census_L(x), census_R(x - d))] + lut_ad[|I_L(x) - I_R(x - d)|]. The right
+    row is read reversed (index w - 1 - xr rises with k) so that the disparity loop runs over contiguous
+    memory and vectorises (vector popcount, gathers from the int32 LUTs).
     """
     h, w = img_l.shape
-    ndisp = cost.shape[2]
+    ndp = cost.shape[2]
     for y in prange(h):
-        lo_rr = lo_r[y]
-        hi_rr = hi_r[y]
-        img_rr = img_r[y]
+        rev_lo = lo_r[y, ::-1].copy()
+        rev_hi = hi_r[y, ::-1].copy()
+        rev_img = img_r[y, ::-1].copy()
+        ham = np.zeros(ndp, np.uint32)
+        ad = np.zeros(ndp, np.uint32)
         for x in range(w):
             a = lo_l[y, x]
             b = hi_l[y, x]
             il = img_l[y, x]
             out = cost[y, x]
-            kmax = min(ndisp - 1, x - shift)
+            kmax = min(nd - 1, x - shift)
+            # Views starting at xr = x - shift, reversed: element k is xr - k. Indexing them with the loop
+            # variable alone (no wrap-around test on a negative index) lets the first loop vectorise
+            # (vector popcount); the LUT gathers of the second stay scalar, with unsigned indices.
+            j0 = w - 1 - x + shift
+            seg_lo = rev_lo[j0 : j0 + kmax + 1]
+            seg_hi = rev_hi[j0 : j0 + kmax + 1]
+            seg_img = rev_img[j0 : j0 + kmax + 1]
             for k in range(kmax + 1):
-                xr = x - shift - k
-                ham = _popcount64(a ^ lo_rr[xr]) + _popcount64(b ^ hi_rr[xr])
-                out[k] = lut_census[ham] + lut_ad[abs(il - img_rr[xr])]
-            for k in range(max(kmax + 1, 0), ndisp):
+                ham[k] = np.uint32(_popcount64(a ^ seg_lo[k]) + _popcount64(b ^ seg_hi[k]))
+                ad[k] = np.uint32(abs(il - seg_img[k]))
+            for k in range(kmax + 1):
+                out[k] = np.uint8(lut_census[ham[k]] + lut_ad[ad[k]])
+            for k in range(max(kmax + 1, 0), ndp):
                 out[k] = INVALID_COST
 
 
 @njit(cache=True, inline="always")
-def _path_step(cost_px, prev, cur, p1, p2, acc_px, first):
+def _path_step(cost_px, prev, cur, p1, p2, acc_px, first, minprev, nd):
     """One SGM recursion step (Hirschmüller 2008, eq. 13) at one pixel, in int16 (16 lanes per vector).
 
     cur[k] = C[k] + min(prev[k], prev[k-1] + P1, prev[k+1] + P1, min(prev) + P2) - min(prev); prev/cur are
-    padded by one _PAD16 cell on each side. The result is added into acc_px (or written when ``first``).
-    Path costs stay below 255 + P2, so int16 holds them for P2 <= MAX_PENALTY.
+    padded by one _PAD16 cell on each side of the nd valid cells, ``minprev`` = min(prev) over them. The
+    result is added into acc_px (or written when ``first``); returns min(cur) over the valid cells, the next
+    step's ``minprev`` (fused here: no separate pass over prev).
+
+    The loop runs over the padded depth ndp = cost_px.shape[0] >= nd (a multiple of 16, so it has no
+    scalar remainder); cells nd..ndp-1 are scratch: their cost is INVALID_COST, their cur values are
+    excluded from the min and reset to _PAD16 afterwards, so the valid cells see exactly the unpadded
+    recursion. Path costs stay below 255 + P2, so int16 holds them for P2 <= MAX_PENALTY.
     """
-    nd = cost_px.shape[0]
-    minprev = np.int16(_PAD16)
-    for k in range(1, nd + 1):
-        minprev = min(minprev, prev[k])
+    ndp = cost_px.shape[0]
     jump = np.int16(minprev + p2)
+    mn = np.int16(_PAD16)
     if first:
-        for k in range(nd):
+        for k in range(ndp):
             v = min(min(prev[k + 1], jump), np.int16(min(prev[k], prev[k + 2]) + p1))
             c = np.int16(np.int16(cost_px[k]) + v - minprev)
             cur[k + 1] = c
             acc_px[k] = np.uint16(c)
+            mn = min(mn, c if k < nd else np.int16(_PAD16))
     else:
-        for k in range(nd):
+        for k in range(ndp):
             v = min(min(prev[k + 1], jump), np.int16(min(prev[k], prev[k + 2]) + p1))
             c = np.int16(np.int16(cost_px[k]) + v - minprev)
             cur[k + 1] = c
             acc_px[k] += np.uint16(c)
+            mn = min(mn, c if k < nd else np.int16(_PAD16))
+    for k in range(nd + 1, ndp + 1):
+        cur[k] = _PAD16
+    return mn
 
 
 @njit(parallel=True, cache=True)
-def aggregate_horizontal(cost, p1, p2, acc):
-    """Left-to-right and right-to-left SGM paths; writes their sum into acc (H, W, D) uint16.
+def aggregate_horizontal(cost, p1, p2, acc, nd):
+    """Left-to-right and right-to-left SGM paths; writes their sum into acc (H, W, ndp) uint16.
 
-    p1, p2: int16 penalties (0 <= p1 <= p2 <= MAX_PENALTY).
+    p1, p2: int16 penalties (0 <= p1 <= p2 <= MAX_PENALTY); nd: valid disparities (<= ndp, see _path_step).
     """
-    h, w, nd = cost.shape
+    h, w, ndp = cost.shape
     for y in prange(h):
-        prev = np.full(nd + 2, _PAD16, np.int16)
-        cur = np.full(nd + 2, _PAD16, np.int16)
+        prev = np.full(ndp + 2, _PAD16, np.int16)
+        cur = np.full(ndp + 2, _PAD16, np.int16)
         for k in range(nd):
             prev[k + 1] = 0
+        minprev = np.int16(0)
         for x in range(w):
-            _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], True)
+            minprev = _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], True, minprev, nd)
             prev, cur = cur, prev
         for k in range(nd):
             prev[k + 1] = 0
+        minprev = np.int16(0)
         for x in range(w - 1, -1, -1):
-            _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], False)
+            minprev = _path_step(cost[y, x], prev, cur, p1, p2, acc[y, x], False, minprev, nd)
             prev, cur = cur, prev
 
 
 @njit(parallel=True, cache=True)
-def aggregate_vertical(cost, p1, p2, acc):
-    """Top-to-bottom and bottom-to-top SGM paths; adds them into acc (H, W, D) uint16.
+def aggregate_vertical(cost, p1, p2, acc, nd):
+    """Top-to-bottom and bottom-to-top SGM paths; adds them into acc (H, W, ndp) uint16.
 
     Columns are split into chunks, one task each, walked row by row so that memory is read in runs.
     """
-    h, w, nd = cost.shape
+    h, w, ndp = cost.shape
     chunk = 16
     n_chunks = (w + chunk - 1) // chunk
     for c in prange(n_chunks):
         x0 = c * chunk
         nx = min(w, x0 + chunk) - x0
-        prev = np.full((nx, nd + 2), _PAD16, np.int16)
-        cur = np.full((nx, nd + 2), _PAD16, np.int16)
+        prev = np.full((nx, ndp + 2), _PAD16, np.int16)
+        cur = np.full((nx, ndp + 2), _PAD16, np.int16)
+        minprev = np.zeros(nx, np.int16)
         for direction in range(2):
             for i in range(nx):
                 for k in range(nd):
                     prev[i, k + 1] = 0
+                minprev[i] = 0
             for step in range(h):
                 y = step if direction == 0 else h - 1 - step
                 for i in range(nx):
-                    _path_step(cost[y, x0 + i], prev[i], cur[i], p1, p2, acc[y, x0 + i], False)
+                    minprev[i] = _path_step(
+                        cost[y, x0 + i], prev[i], cur[i], p1, p2, acc[y, x0 + i], False, minprev[i], nd
+                    )
                 prev, cur = cur, prev
 
 
@@ -261,6 +292,7 @@ def _refine(ref, other, grad, den_img, gref_img, y, x, d0, direction, half_w, ha
 @njit(parallel=True, cache=True)
 def select(
     acc,
+    nd,
     shift,
     ref_l,
     ref_r,
@@ -286,60 +318,116 @@ def select(
 ):
     """Winners, DepthControl tests, sub-pixel refinement and the left-right check, one image row per task.
 
-    ``acc`` (H, W, D) holds the aggregated scores; thresholds are in acc units; ref_*/grad_* are (H, W)
-    float32 images and their x gradients, den_* and gref_* the Lucas-Kanade window sums of grad^2 and
-    grad * ref. The right-reference winner of right column xr is the min over k
-    of acc[y, xr + shift + k, k], gathered in the same pass.
+    ``acc`` (H, W, ndp) holds the aggregated scores of the nd <= ndp disparities; thresholds are in acc
+    units; ref_*/grad_* are (H, W) float32 images and their x gradients, den_* and gref_* the Lucas-Kanade
+    window sums of grad^2 and grad * ref. The right-reference winner of right column xr is the min over k
+    of acc[y, xr + shift + k, k], gathered in the same blocks.
 
     Returns:
         disparity: (H, W) float32 px, 0 where rejected.
         reason: (H, W) uint8 reject codes (0 = accepted).
         score: (H, W) float32 best aggregated score (acc units), 0 without candidates.
     """
-    h, w, nd = acc.shape
+    h, w = acc.shape[0], acc.shape[1]
     disparity = np.zeros((h, w), np.float32)
     reason = np.zeros((h, w), np.uint8)
     score = np.zeros((h, w), np.float32)
-    rm_inc_q = np.int64(round(rm_inc * RM_SCALE))
-    rm_dec_q = np.int64(round(rm_dec * RM_SCALE))
+    # int32 throughout: scores are uint16; the median stays within [-rm_dec_q, 65535 * RM_SCALE + rm_inc_q]
+    rm_inc_q = np.int32(round(rm_inc * RM_SCALE))
+    rm_dec_q = np.int32(round(rm_dec * RM_SCALE))
+    big = np.int32(_BIG)
+    nb_max = _BLOCK
     for y in prange(h):
         row = acc[y]
-        r_best = np.full(w, _BIG, np.int64)
-        r_k = np.full(w, -1, np.int64)
-        best_row = np.zeros(w, np.int64)
-        kbest_row = np.zeros(w, np.int64)
-        med_row = np.zeros(w, np.int64)
-        # Scan: winner, Robbins-Monro median (fixed point, RM_SCALE per acc unit, run over the disparity
-        # stream from m = S(first)) and the right-reference winners.
-        for x in range(w):
-            kmax = min(nd - 1, x - shift)
-            if kmax >= 0:
-                px = row[x]
-                best = np.int64(px[0])
-                kbest = 0
-                med = best * RM_SCALE
-                if best < r_best[x - shift]:
-                    r_best[x - shift] = best
-                    r_k[x - shift] = 0
-                for k in range(1, kmax + 1):
-                    v = np.int64(px[k])
-                    kbest = k if v < best else kbest
-                    best = min(v, best)
-                    med += rm_inc_q * (v * RM_SCALE > med) - rm_dec_q * (v * RM_SCALE < med)
-                    xr = x - shift - k
-                    c = v < r_best[xr]
-                    r_k[xr] = k if c else r_k[xr]
-                    r_best[xr] = v if c else r_best[xr]
-                best_row[x] = best
-                kbest_row[x] = kbest
-                med_row[x] = med
+        # right-reference winners, indexed by right column (nb_max spare cells for the last block's lanes)
+        r_key = np.full(w + nb_max, np.int64(_BIG) << 16, np.int64)
+        best_row = np.zeros(w, np.int32)
+        kbest_row = np.zeros(w, np.int32)
+        med_row = np.zeros(w, np.int32)
+        second_row = np.zeros(w, np.int32)
+        sm_row = np.zeros(w, np.int32)
+        sp_row = np.zeros(w, np.int32)
+        blk = np.zeros((nd + 1, nb_max), np.int32)
+        # per-lane state in one 1-D array at constant offsets (best, winner k, median, kmax, second peak):
+        # separate arrays would need run-time alias checks that stop LLVM from vectorising the lane loops
+        st = np.zeros(5 * nb_max, np.int32)
+        o_k, o_med, o_kmax, o_sec = nb_max, 2 * nb_max, 3 * nb_max, 4 * nb_max
+        # Blocks of _BLOCK pixels, their scores transposed to (disparity, pixel) so that every scan below
+        # runs across pixels (vector lanes) with the disparity loop outside: the Robbins-Monro median is a
+        # serial chain along d, which per pixel would be latency-bound.
+        for x0 in range(0, w, nb_max):
+            nb = min(nb_max, w - x0)
+            for k in range(nd):
+                bk = blk[k]
+                for j in range(nb):
+                    bk[j] = row[x0 + j, k]
+                for j in range(nb, nb_max):
+                    bk[j] = big
+            for j in range(nb_max):
+                blk[nd, j] = big
+                st[o_kmax + j] = min(nd - 1, x0 + j - shift)
+                st[j] = blk[0, j]
+                st[o_k + j] = 0
+                st[o_med + j] = blk[0, j] * RM_SCALE
+            # Scan: winner (first minimum), Robbins-Monro median (fixed point, RM_SCALE per acc unit, run
+            # over the disparity stream k = 0..kmax from m = S(0)) and the right-reference winners.
+            for k in range(1, nd):
+                brow = blk[k]
+                for j in range(nb_max):
+                    v = brow[j]
+                    ok = k <= st[o_kmax + j]
+                    bb = st[j]
+                    better = ok & (v < bb)
+                    st[o_k + j] = k if better else st[o_k + j]
+                    st[j] = v if better else bb
+                    m = st[o_med + j]
+                    step = rm_inc_q * np.int32(v * RM_SCALE > m) - rm_dec_q * np.int32(v * RM_SCALE < m)
+                    st[o_med + j] = m + step if ok else m
+            # Right column xr = x - shift - k: for fixed k contiguous in the pixel lane. The key (S << 16) | k
+            # makes one min() keep the lowest score and, on ties, the smallest k, as a scan in x order does
+            # (k < 2^16; S << 16 < 2^45).
+            for k in range(nd):
+                brow = blk[k]
+                base = x0 - shift - k
+                if base >= 0:
+                    rk = r_key[base : base + nb_max]
+                    for j in range(nb_max):
+                        rk[j] = min(rk[j], (np.int64(brow[j]) << 16) | k)
+                else:
+                    for j in range(-base, nb_max):
+                        r_key[base + j] = min(r_key[base + j], (np.int64(blk[k, j]) << 16) | k)
+            # second peak: the lowest local minimum of S farther than 1 px from the winner (window ends
+            # count when they are below their one neighbour)
+            for j in range(nb_max):
+                lm0 = (st[o_k + j] > 1) & (blk[0, j] <= blk[1, j])
+                st[o_sec + j] = blk[0, j] if lm0 else big
+            for k in range(1, nd):
+                brow = blk[k]
+                blo = blk[k - 1]
+                bhi = blk[k + 1]
+                for j in range(nb_max):
+                    v = brow[j]
+                    km = st[o_kmax + j]
+                    b = st[o_k + j]
+                    lm = (v <= blo[j]) & (((k < km) & (v <= bhi[j])) | (k == km))
+                    cand = lm & (k <= km) & ((k < b - 1) | (k > b + 1))
+                    st[o_sec + j] = min(st[o_sec + j], v if cand else big)
+            for j in range(nb):
+                x = x0 + j
+                b = st[o_k + j]
+                best_row[x] = st[j]
+                kbest_row[x] = b
+                med_row[x] = st[o_med + j]
+                second_row[x] = st[o_sec + j]
+                if 0 < b < st[o_kmax + j]:
+                    sm_row[x] = blk[b - 1, j]
+                    sp_row[x] = blk[b + 1, j]
         # The DepthControl tests, in order.
         for x in range(w):
             kmax = min(nd - 1, x - shift)
             if kmax < 0:
                 reason[y, x] = _NO_CANDIDATE
                 continue
-            px = row[x]
             best = best_row[x]
             kbest = kbest_row[x]
             med = med_row[x]
@@ -356,21 +444,12 @@ def select(
             if kbest == 0 or kbest == kmax:
                 reason[y, x] = _WINDOW_EDGE
                 continue
-            # second peak: the lowest local minimum of S farther than 1 from the winner
-            second = np.int64(_BIG)
-            if kbest > 1 and px[0] <= px[1]:
-                second = np.int64(px[0])
-            if kbest < kmax - 1 and px[kmax] <= px[kmax - 1]:
-                second = min(second, np.int64(px[kmax]))
-            for k in range(1, kmax):
-                v = np.int64(px[k])
-                local_min = (v <= px[k - 1]) & (v <= px[k + 1]) & ((k < kbest - 1) | (k > kbest + 1))
-                second = min(second, v if local_min else np.int64(_BIG))
-            if second < _BIG and second - best < second_peak:
+            second = second_row[x]
+            if second < big and second - best < second_peak:
                 reason[y, x] = _SECOND_PEAK
                 continue
-            sm = np.float64(px[kbest - 1])
-            sp = np.float64(px[kbest + 1])
+            sm = np.float64(sm_row[x])
+            sp = np.float64(sp_row[x])
             if sm + sp - 2.0 * best < neighbor:
                 reason[y, x] = _NEIGHBOR
                 continue
@@ -382,15 +461,17 @@ def select(
         d_right = np.full(w, -1.0, np.float64)
         refined = np.zeros(w, np.bool_)
         for xr in range(w):
-            k = r_k[xr]
-            if k < 0:
+            key = r_key[xr]
+            if key >= np.int64(_BIG) << 16:
                 continue
+            k = key & 0xFFFF
+            r_best = key >> 16
             kmax_r = min(nd - 1, w - 1 - xr - shift)
             off = 0.0
             if 0 < k < kmax_r:
                 sm = np.float64(row[xr + shift + k - 1, k - 1])
                 sp = np.float64(row[xr + shift + k + 1, k + 1])
-                off = _subpixel(sm, np.float64(r_best[xr]), sp)
+                off = _subpixel(sm, np.float64(r_best), sp)
             d_right[xr] = shift + k + off
         for x in range(w):
             if reason[y, x] != _ACCEPTED:

@@ -233,11 +233,11 @@ def match(
         ``MatchResult`` with ``disparity_px`` (H, W) float32 (0 = rejected) and ``reject_reason`` (H, W) uint8.
 
     Raises:
-        ValueError: for mismatched shapes or dtypes, uint16 values above 1023, num_disparities < 3, or
-            penalties beyond the emulator's int16 paths.
+        ValueError: for mismatched shapes or dtypes, uint16 values above 1023, num_disparities outside
+            3..4096, or penalties beyond the emulator's int16 paths.
 
-    The (H, W, D) cost and score volumes (uint8 + uint16: 154 MB at 848x480x126) are kept per thread and
-    reused by the next call of the same size; ``release_workspace()`` frees them.
+    The (H, W, D) cost and score volumes (D padded to a multiple of 16; uint8 + uint16: 156 MB at 848x480x126)
+    are kept per thread and reused by the next call of the same size; ``release_workspace()`` frees them.
     """
     left = np.asarray(ir_left)
     right = np.asarray(ir_right)
@@ -247,8 +247,8 @@ def match(
     if left.dtype != right.dtype:
         msg = f"ir_left and ir_right must share a dtype, got {left.dtype} and {right.dtype}"
         raise ValueError(msg)
-    if int(num_disparities) != num_disparities or num_disparities < 3:
-        msg = f"num_disparities must be an integer >= 3, got {num_disparities}"
+    if int(num_disparities) != num_disparities or not 3 <= num_disparities <= 4096:
+        msg = f"num_disparities must be an integer in 3..4096, got {num_disparities}"
         raise ValueError(msg)
     num_disparities = int(num_disparities)
     img_l = _as_10bit(left, "ir_left")
@@ -266,9 +266,11 @@ def match(
     )
     lo_r, hi_r, _ = _kernels.census_transform(np.pad(img_r, pad, mode="edge"), half_w, half_h, 0.0, False)
     lut_census, lut_ad = cost_luts(preset, census_bits)
-    volume_shape = (*left.shape, num_disparities)
+    # the volumes' disparity axis is padded to a multiple of 16 (the kernels' vector width: no scalar
+    # remainder loops); the padding cells are scratch, never a candidate
+    volume_shape = (*left.shape, -(-num_disparities // 16) * 16)
     cost = _workspace("cost", volume_shape, np.uint8)
-    _kernels.cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift, cost)
+    _kernels.cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift, num_disparities, cost)
 
     p1 = round(preset.penalty_k1 * ASIC_PENALTY_UNIT)
     p2 = max(p1, round(preset.penalty_k2 * ASIC_PENALTY_UNIT))
@@ -276,8 +278,8 @@ def match(
         msg = f"SGM penalties K1 {preset.penalty_k1}, K2 {preset.penalty_k2} exceed the emulator's limit"
         raise ValueError(msg)
     acc = _workspace("acc", volume_shape, np.uint16)
-    _kernels.aggregate_horizontal(cost, np.int16(p1), np.int16(p2), acc)  # writes every cell
-    _kernels.aggregate_vertical(cost, np.int16(p1), np.int16(p2), acc)
+    _kernels.aggregate_horizontal(cost, np.int16(p1), np.int16(p2), acc, num_disparities)  # writes every cell
+    _kernels.aggregate_vertical(cost, np.int16(p1), np.int16(p2), acc, num_disparities)
 
     ref_l = img_l.astype(np.float32)
     ref_r = img_r.astype(np.float32)
@@ -288,6 +290,7 @@ def match(
     lk_half_w, lk_half_h = SUBPIXEL_HALF_WINDOW
     disparity, reason, score = _kernels.select(
         acc,
+        num_disparities,
         shift,
         ref_l,
         ref_r,
