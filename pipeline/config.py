@@ -41,18 +41,20 @@ class ReproConfig:
     """Glare levels to evaluate; level L uses the shipped spec ``corridor_<L>``."""
     sequences_per_level: int = 20
     """Held-out sequences (scene seeds) per level for the sensor and costmap tables (paper: N >= 20)."""
-    frames_per_sequence: int = 20
-    """Frames fused per sequence; the map after the last frame is scored (measured: 0.6-2 s per 160x96
-    frame on this 2-core machine, so the full run's 1200 frames take 12-40 minutes)."""
+    frames_per_sequence: int = 10
+    """Frames fused per sequence; the map after the last frame is scored (10 frames at 424x240 and 16 spp
+    take ~3 s each on a 2-core machine: the full run's 600 frames ~30 minutes)."""
     pose_stride: int = 6
     """Trajectory poses between consecutive frames of a sequence (the trajectory is at 30 fps and
-    0.5 m/s, so 6 = 0.1 m and 0.2 s between frames; 20 frames span 1.9 m)."""
-    width: int = 160
-    """Render width of the sequences, pixels (848 on the D435; reduced here for CPU time)."""
-    height: int = 96
+    0.5 m/s, so 6 = 0.1 m and 0.2 s between frames; 10 frames span 0.9 m)."""
+    width: int = 424
+    """Render width of the sequences, pixels (848 on the D435; the shipped DRM-Net's training frames are
+    424x240: the same size keeps the evaluation in its domain)."""
+    height: int = 240
     """Render height of the sequences, pixels."""
-    spp: int = 4
-    """IR/RGB samples per pixel of the sequence renders."""
+    spp: int = 16
+    """Samples per pixel of the path-traced light of the sequence renders (the emulator's default at 424x240;
+    the projector's dots are deterministic)."""
     preset: str = "default"
     """D4 matcher preset of every render: a name in glaresim.stereo.PRESETS or a preset JSON path (e.g. one
     tuned for the reduced resolution)."""
@@ -65,14 +67,14 @@ class ReproConfig:
     """DRM weight file; None = the shipped models/drm.safetensors."""
     costmap_stride: int = 1
     """Pixel stride of the costmap projection (1 at reduced resolutions: every pixel counts)."""
-    nav_trials_per_level: int = 5
+    nav_trials_per_level: int = 4
     """Closed-loop start-goal pairs per level (one held-out corridor each, seeds EVAL_SEED_BASE + k); fewer
     than the paper's N >= 20 because every step of every method renders a frame."""
     nav_methods: tuple[str, ...] = METHOD_ORDER
     """Methods driven in the closed-loop trials."""
-    nav_width: int = 106
+    nav_width: int = 160
     """Render width of the closed-loop frames, pixels."""
-    nav_height: int = 60
+    nav_height: int = 96
     """Render height of the closed-loop frames, pixels."""
     nav_spp: int = 4
     """Samples per pixel of the closed-loop renders."""

@@ -81,3 +81,22 @@ def test_subpixel_side():
     assert subpixel_side(0.45) == 2  # 424x240
     assert subpixel_side(0.225) == 4  # 212x120
     assert subpixel_side(0.05) == 4 and subpixel_side(0.0) == 1
+
+
+@pytest.mark.parametrize("mode", ["analytic", "path"])
+def test_both_projector_modes_measure_the_wall(mode: str):
+    cfg = EmulatorConfig(sensor=replace(SensorConfig(), width=212, height=120), spp=16, render_rgb=False,
+                         projector=ProjectorConfig(mode=mode))
+    frame = Emulator("builtin:wall", cfg).frame(seed=3)
+    h, w = frame.depth_m.shape
+    centre = frame.depth_m[h // 10 : -h // 10, w // 5 : -w // 10]  # right of the left invalid band
+    valid = centre > 0
+    assert valid.mean() > 0.9
+    assert np.median(centre[valid]) == pytest.approx(2.0, rel=0.02)
+
+
+def test_unknown_projector_mode_is_an_error():
+    from glaresim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="'analytic' or 'path'"):
+        ProjectorConfig(mode="raytraced")
