@@ -16,30 +16,13 @@ TARGET_S = 1.0
 """Issue 3's target: one full frame at 848x480 on 2 cores in at most 1 s."""
 
 
-def _legacy_render(emulator):
-    """The old per-frame path as a baseline: switch the Mitsuba variant to the scene's and back around
-    each render (what ``_use_variant`` did every frame) and render RGB at the IR's spp."""
-    import glaresim.render.emulator as em_mod
-
-    inner = emulator._render
-
-    def render(loaded, sensor_index, spp, seed):
-        mode = "rgb" if loaded.sensor_keys == ("d435_rgb",) else "mono"
-        mi = em_mod._use_variant(mode)
-        try:
-            return inner(loaded, sensor_index, emulator.spp, seed)
-        finally:
-            if mode == "rgb":
-                mi.set_variant(em_mod._SETUPS["mono"].variant)
-    return render
-
-
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
-            legacy: bool = False, scene: str | None = None) -> dict:
+            projector_mode: str = "analytic", scene: str | None = None) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
-    ``legacy``: the baseline (variant switch per frame, RGB at the IR spp); ``scene``: a shipped scene name
-    instead of the built-in mirror floor (poses along its trajectory).
+    ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
+    projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
+    floor (poses along its trajectory).
     """
     import dataclasses
 
@@ -47,13 +30,12 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     import glaresim.render.gt as gt_mod
     import glaresim.stereo as stereo_mod
     from glaresim.render.builtin_scenes import mirror_floor_scene
-    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
 
-    config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp)
+    config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp,
+                                 projector=ProjectorConfig(mode=projector_mode))
     t0 = time.perf_counter()
     emulator = Emulator(scene if scene else mirror_floor_scene(), config)
-    if legacy:
-        emulator._render = _legacy_render(emulator)
     poses = list(emulator.source.trajectory) or [None]
     emulator.frame(pose=poses[0], seed=0)  # loads both Mitsuba scenes, compiles kernels
     first_s = time.perf_counter() - t0
@@ -69,8 +51,10 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
                 parts[name] += time.perf_counter() - t
         return wrapper
 
-    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels)
-    emulator._render = timed("render (IR pair + RGB)", emulator._render)
+    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
+                 em_mod.projector_radiance)
+    emulator._render = timed("path tracer (IR + RGB)", emulator._render)
+    em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
     gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
     stereo_mod.match = timed("matching", stereo_mod.match)
     em_mod.compute_labels = timed("labels", em_mod.compute_labels)
@@ -80,7 +64,8 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
             emulator.frame(pose=poses[(3 * (i + 1)) % len(poses)], seed=i + 1, frame_index=i + 1)
         total = (time.perf_counter() - t) / frames
     finally:
-        emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels = originals
+        (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
+         em_mod.projector_radiance) = originals
     out = {"seconds_per_frame": total, "first_frame_s": first_s, "spp": emulator.spp,
            "width": width, "height": height}
     out.update({k: v / frames for k, v in parts.items()})
@@ -104,12 +89,13 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--spp", type=int, default=None)
     parser.add_argument("--scene", default=None, help="shipped scene name (default: built-in mirror floor)")
-    parser.add_argument("--no-baseline", action="store_true", help="skip the legacy baseline run")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the baseline run (path-traced dots: Mitsuba's projector emitter, same spp)")
     args = parser.parse_args()
-    runs = [("current", False)] + ([] if args.no_baseline else [("baseline", True)])
+    runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}
-    for name, legacy in runs:
-        r = measure(args.frames, args.width, args.height, args.spp, legacy=legacy, scene=args.scene)
+    for name, mode in runs:
+        r = measure(args.frames, args.width, args.height, args.spp, projector_mode=mode, scene=args.scene)
         results[name] = r
         total = r["seconds_per_frame"]
         print(f"[{name}] {r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
@@ -117,9 +103,9 @@ def main() -> None:
         for key, value in r.items():
             if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
                 print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
-    if "baseline" in results:
-        ratio = results["baseline"]["seconds_per_frame"] / results["current"]["seconds_per_frame"]
-        print(f"speed-up current vs baseline (same run): {ratio:.2f} x")
+    if len(results) == 2:
+        ratio = results["analytic dots"]["seconds_per_frame"] / results["path-traced dots"]["seconds_per_frame"]
+        print(f"analytic / path-traced time per frame (same run, same spp): {ratio:.2f} x")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ function that runs it; errors of type GlaresimError become one line on stderr an
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -326,6 +327,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    help="reliability target: soft (paper eq. 3) or binary (eq. 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.2, help="share of scenes held out per glare level")
+    p.add_argument("--no-temporal", action="store_true",
+                   help="train without the |delta depth| channel (always 0; for datasets without consecutive frames)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many optimizer steps")
     p.add_argument("--device", default="cpu", help="torch device (cpu is deterministic)")
     p.add_argument("--log", type=Path, default=None, help="metrics log, JSON lines (default OUT.log.jsonl)")
@@ -353,6 +356,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, target=args.target, seed=args.seed,
         val_fraction=args.val_fraction, max_steps=args.max_steps, device=args.device,
     )
+    if args.no_temporal:
+        from glaresim.drm.model import DRMConfig, InputNorm
+
+        config = dataclasses.replace(config, model=DRMConfig(norm=InputNorm(temporal=False)))
     import datetime
 
     result = train_from_directory(args.dataset, args.out, config, log_path=args.log, resume=not args.no_resume,

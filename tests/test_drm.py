@@ -370,3 +370,22 @@ def test_numpy_frame_path_equals_the_torch_functions() -> None:
     # OpenCV's float bilinear weights are a little coarser than torch's: agree to 5e-5 (R is in [0, 1])
     np.testing.assert_allclose(native_reliability(r[0, 0].numpy(), frame.depth_m, norm),
                                to_native(r, d, norm)[0, 0].numpy(), atol=5e-5, rtol=0)
+
+
+def test_model_without_temporal_input_sees_zero_difference(tmp_path) -> None:
+    from glaresim.drm.infer import frame_input, frame_tensors
+
+    norm = InputNorm(temporal=False)
+    frame, prev = _frame(240, 320, seed=3), _frame(240, 320, seed=4)
+    prev = Frame(depth_m=prev.depth_m + np.float32(0.3) * (prev.depth_m > 0), intrinsics=prev.intrinsics)
+    assert np.all(frame_input(frame, prev, norm, (240, 320))[0, 4] == 0.0)
+    x_t = prepare_input(*frame_tensors(frame, prev), norm)
+    assert torch.all(x_t[0, 4] == 0.0)
+    assert float(prepare_input(*frame_tensors(frame, prev), InputNorm())[0, 4].max()) > 0.1
+    # the switch travels with the weights; files without it (v0) read as temporal=True
+    model = DRMNet(DRMConfig(norm=norm))
+    path = save_model(tmp_path / "m.safetensors", model)
+    assert load_model(path)[0].config.norm.temporal is False
+    d = DRMConfig().to_dict()
+    d["norm"].pop("temporal")
+    assert DRMConfig.from_dict(d).norm.temporal is True

@@ -82,8 +82,10 @@ def _architecture(model: DRMNet) -> list[str]:
         f"{n.valid_offset} + {1 - n.valid_offset:.1f} * depth / {n.depth_max_m} m. The validity cue lives in "
         f"this channel: a valid pixel reads at least {n.valid_offset}, an invalid one exactly 0 "
         "(Table I has exactly 5 input channels, so there is no separate mask channel).",
-        f"- |delta depth|: tanh(|D_t - D_(t-1)| / {n.delta_scale_m} m), 0 where either frame has no depth "
-        "or for the first frame.",
+        (f"- |delta depth|: tanh(|D_t - D_(t-1)| / {n.delta_scale_m} m), 0 where either frame has no depth "
+         "or for the first frame." if n.temporal else
+         "- |delta depth|: not used by this model (InputNorm.temporal = False: trained on frames without "
+         "predecessors, so the channel is always 0)."),
         "",
         "Output: R in [0, 1] at the network resolution, upsampled bilinearly to the native depth resolution; "
         "R = 0 where the native depth is invalid (the target of eqs. 2-3 there). Unreliable = R <= tau_R "

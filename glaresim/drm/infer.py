@@ -75,7 +75,8 @@ def frame_input(frame: Frame, previous: Frame | None, norm: InputNorm, input_hw:
     x[0, :3] = ((np.clip(rgb, 0.0, 1.0) - f32(norm.rgb_mean)) / f32(norm.rgb_std)).transpose(2, 0, 1)
     x[0, 3] = np.where(valid, f32(norm.valid_offset) + f32(1.0 - norm.valid_offset) * depth / f32(norm.depth_max_m),
                        f32(0.0))
-    x[0, 4] = np.tanh(np.abs(delta) / f32(norm.delta_scale_m))
+    if norm.temporal:
+        x[0, 4] = np.tanh(np.abs(delta) / f32(norm.delta_scale_m))
     return x
 
 

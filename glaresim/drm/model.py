@@ -69,6 +69,10 @@ class InputNorm:
     """Depth-channel value of a valid pixel at 0 m: the gap between invalid (0) and any valid reading."""
     delta_scale_m: float = 0.5
     """Scale of the temporal-difference channel, metres (tanh(|dD| / scale))."""
+    temporal: bool = True
+    """Feed the temporal-difference channel (the paper's optional input); False: channel 4 is always 0,
+    for a model trained on frames without predecessors (a dataset rendered with a pose stride has no
+    consecutive frames, so it never saw a nonzero difference and must not be shown one)."""
     rgb_mean: float = 0.5
     """Subtracted from RGB in [0, 1]."""
     rgb_std: float = 0.25
@@ -335,7 +339,7 @@ def prepare_input(
     depth_ch = torch.where(
         valid, norm.valid_offset + (1.0 - norm.valid_offset) * d / norm.depth_max_m, torch.zeros_like(d)
     )
-    delta_ch = torch.tanh(dd / norm.delta_scale_m)
+    delta_ch = torch.tanh(dd / norm.delta_scale_m) if norm.temporal else torch.zeros_like(dd)
     rgb_ch = (rgb_t.clamp(0.0, 1.0) - norm.rgb_mean) / norm.rgb_std
     return torch.cat([rgb_ch, depth_ch, delta_ch], dim=1).contiguous()
 
