@@ -170,6 +170,8 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spp", type=int, default=None, help="IR samples per pixel (default: 4 at 848x480)")
     p.add_argument("--seed", type=int, default=0, help="render/noise seed and scene build seed (default 0)")
     p.add_argument("--no-projector", action="store_true", help="switch the dot projector off")
+    p.add_argument("--projector-mode", choices=("analytic", "path"), default="analytic",
+                   help="dots from the deterministic pass (default) or Mitsuba's projector emitter in the path tracer")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -180,7 +182,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     from glaresim.render.outputs import parse_pose, write_frame_outputs
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
-                                 spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector))
+                                 spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
+                                                                           mode=args.projector_mode))
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)
