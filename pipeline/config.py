@@ -67,7 +67,7 @@ class ReproConfig:
     """DRM weight file; None = the shipped models/drm.safetensors."""
     costmap_stride: int = 1
     """Pixel stride of the costmap projection (1 at reduced resolutions: every pixel counts)."""
-    nav_trials_per_level: int = 4
+    nav_trials_per_level: int = 3
     """Closed-loop start-goal pairs per level (one held-out corridor each, seeds EVAL_SEED_BASE + k); fewer
     than the paper's N >= 20 because every step of every method renders a frame."""
     nav_methods: tuple[str, ...] = METHOD_ORDER
