@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics, check_pose
 
 __all__ = ["ProjectorPassConfig", "projector_radiance", "subpixel_side"]
@@ -180,7 +181,7 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
 
     Args:
         mi_scene: a loaded ``mitsuba.Scene`` of a vectorised variant (llvm/cuda), without the projector.
-        intrinsics: the camera's pinhole intrinsics (pixel centres at +0.5).
+        intrinsics: the camera's pinhole intrinsics (pixel centres at integer coordinates, as everywhere).
         T_world_from_camera, T_world_from_projector: (4, 4) optical-frame poses.
         pattern: (Hp, Wp) float32 irradiance on the projector's plane z = 1, row 0 at the top.
         pattern_hfov_deg: horizontal field of the pattern image across its width.
@@ -190,8 +191,9 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
     import mitsuba as mi
 
     if mi.variant().startswith("scalar"):
-        msg = "the deterministic projector pass needs a vectorised Mitsuba variant (llvm_*), not scalar"
-        raise RuntimeError(msg)
+        msg = (f"the deterministic projector pass needs a vectorised Mitsuba variant (llvm_*), not {mi.variant()}; "
+               "use ProjectorConfig(mode='path')")
+        raise RenderError(msg)
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
     Tp = check_pose(T_world_from_projector, "T_world_from_projector")
     pattern = np.ascontiguousarray(pattern, dtype=np.float32)
