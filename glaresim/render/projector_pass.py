@@ -71,6 +71,13 @@ def _hash01(index: np.ndarray, salt: int) -> np.ndarray:
     return (x.astype(np.float64) / 4294967296.0).astype(np.float32)
 
 
+def _channel0(value: Any) -> Any:
+    """The one channel of a mono variant's spectrum (Color1f) as a Float; a Float passes through."""
+    import mitsuba as mi
+
+    return value if isinstance(value, mi.Float) else value[0]
+
+
 class _Tracer:
     """Batches of rays through one loaded Mitsuba scene (vectorised variant): numpy arrays in, drjit inside.
 
@@ -138,7 +145,7 @@ class _Tracer:
         e_plane = self.texture.eval(mi.Point2f(u, v), active=lit)[0]
         intensity = dr.select(lit, self.power * e_plane / (lz * lz * lz), 0.0)
         f = si.bsdf().eval(mi.BSDFContext(), si, si.to_local(wi), lit)
-        f = f[0] if dr.size_v(f) != 0 and not isinstance(f, mi.Float) else f
+        f = _channel0(f)
         active = lit & (intensity > 0)
         ray = si.spawn_ray_to(P)
         s2 = self.scene.ray_intersect(ray, active)
@@ -161,7 +168,7 @@ class _Tracer:
             if dr.width(idx) == 0:
                 break
             t_null = sg.bsdf().eval_null_transmission(sg, True)
-            t_null = t_null[0] if not isinstance(t_null, mi.Float) else t_null
+            t_null = _channel0(t_null)
             s3 = self.scene.ray_intersect(sg.spawn_ray_to(P))
             hit = s3.is_valid()
             more = hit & mi.has_flag(s3.bsdf().flags(), mi.BSDFFlags.Null)
@@ -238,7 +245,7 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
     valid = si.is_valid()
     flags_dr = bsdf.flags()
     t_null_dr = bsdf.eval_null_transmission(si, valid)
-    t_null_dr = t_null_dr[0] if not isinstance(t_null_dr, mi.Float) else t_null_dr
+    t_null_dr = _channel0(t_null_dr)
     dr.eval(direct, flags_dr, t_null_dr)
     contrib = np.array(direct, dtype=np.float64)
     valid_np = np.array(valid, dtype=bool)
@@ -288,7 +295,7 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
         bs, bw = si_r.bsdf().sample(sctx, si_r, mi.Float(np.full(len(ridx), 0.5, np.float32)),
                                     mi.Point2f(s2u.astype(np.float32), s2v.astype(np.float32)))
         wo_world = si_r.to_world(bs.wo)
-        bw = bw[0] if not isinstance(bw, mi.Float) else bw
+        bw = _channel0(bw)
         dr.eval(wo_world, bw, si_r.p)
         bw_np = np.array(bw, dtype=np.float64)
         wo_np = np.array(wo_world, dtype=np.float64).reshape(3, -1).T
