@@ -320,7 +320,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train DRM-Net on a rendered dataset folder, or plot a metrics log (--plot)")
-    p.add_argument("dataset", type=Path, nargs="?", help="dataset folder (glaresim.dataset)")
+    p.add_argument("dataset", type=Path, nargs="*",
+                   help="dataset folder(s) (glaresim.dataset); several are pooled and split by scene")
     p.add_argument("--out", type=Path, default=Path("models/drm.safetensors"),
                    help="weight file to write (default models/drm.safetensors)")
     p.add_argument("--epochs", type=int, default=30)
@@ -336,6 +337,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu is deterministic)")
     p.add_argument("--log", type=Path, default=None, help="metrics log, JSON lines (default OUT.log.jsonl)")
     p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint in OUT.ckpt/")
+    p.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
+                   help="start from these DRM weights (fine-tuning) instead of a random initialisation")
+    p.add_argument("--cache", action="store_true",
+                   help="keep decoded items in memory (~2.5 MB per frame at 320x240): later epochs skip EXR decoding")
     p.add_argument("--plot", type=Path, default=None, metavar="LOG",
                    help="instead of training: plot this metrics log to a PNG (--png, default LOG.png)")
     p.add_argument("--png", type=Path, default=None, help="PNG written by --plot")
@@ -351,7 +356,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         png = plot_log(args.plot, args.png or args.plot.with_name(args.plot.name + ".png"))
         print(f"wrote {png}")
         return 0
-    if args.dataset is None:
+    if not args.dataset:
         print("glaresim train: give a DATASET folder (or --plot LOG)", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -366,6 +371,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     import datetime
 
     result = train_from_directory(args.dataset, args.out, config, log_path=args.log, resume=not args.no_resume,
+                                  cache=args.cache, init_path=args.init,
                                   info={"trained_on": datetime.date.today().isoformat()})
     last = result.history[-1] if result.history else {}
     print(f"trained {result.steps} steps; last epoch: train loss {last.get('train_loss')}, "

@@ -189,3 +189,54 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     text = card.read_text()
     assert f"sha256 `{info.sha256}`" in text and "| Enc1-4 | 22,864 | 22,864 | 23,184 |" in text
     assert "validation scenes (held out by scene)" in text and "| L1 | 4 |" in text
+
+
+def test_two_dataset_folders_pool_and_init_fine_tunes_from_weights(tmp_path, capsys) -> None:
+    """``glaresim train A B --init W``: frames of both folders, split by scene; lr 0 keeps W's weights
+    (the learnt parameters; batch-norm running statistics still move in training mode)."""
+    from jobs_helpers import PlaneConfig
+
+    from glaresim.jobs import render_dataset
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    render_dataset(["plane"], a, 2, PlaneConfig(width=64, height=48), workers=0,
+                   producer="jobs_helpers:plane_frame", progress="off")
+    render_dataset(["gloss"], b, 2, PlaneConfig(width=64, height=48), workers=0,
+                   producer="jobs_helpers:plane_frame", progress="off")
+    first = tmp_path / "first.safetensors"
+    assert cli.main(["train", str(a), str(b), "--out", str(first), "--epochs", "1", "--batch-size", "2",
+                     "--max-steps", "1", "--val-fraction", "0.5", "--cache"]) == 0
+    first_model, first_info = load_model(first)
+    assert first_info.info["frames"] == 4 and len(first_info.info["dataset"]) == 2
+    assert set(first_info.info["train_scenes"]) | set(first_info.info["val_scenes"]) == {"plane/seed0", "gloss/seed0"}
+    tuned = tmp_path / "tuned.safetensors"
+    assert cli.main(["train", str(a), str(b), "--out", str(tuned), "--epochs", "1", "--batch-size", "2",
+                     "--max-steps", "1", "--val-fraction", "0.5", "--lr", "0", "--init", str(first)]) == 0
+    tuned_model, tuned_info = load_model(tuned)
+    assert tuned_info.info["init_weights"]["sha256"] == first_info.sha256
+    tuned_params = dict(tuned_model.named_parameters())
+    for key, ref in first_model.named_parameters():
+        assert torch.equal(tuned_params[key], ref), key
+    capsys.readouterr()
+    assert cli.main(["train", str(a), "--out", str(tmp_path / "x.safetensors"), "--max-steps", "1",
+                     "--val-fraction", "0", "--no-temporal", "--init", str(first)]) == 2
+    err = capsys.readouterr().err
+    assert "another model config" in err and str(first) in err
+
+
+def test_cached_items_are_read_once_and_equal_fresh_reads(tmp_path) -> None:
+    from jobs_helpers import PlaneConfig
+
+    from glaresim.dataset import DRMDataset
+    from glaresim.jobs import render_dataset
+
+    render_dataset(["plane"], tmp_path / "d", 2, PlaneConfig(width=64, height=48), workers=0,
+                   producer="jobs_helpers:plane_frame", progress="off")
+    cached, fresh = DRMDataset(tmp_path / "d", cache=True), DRMDataset(tmp_path / "d")
+    first = cached[1]
+    assert cached[1] is first and fresh[1] is not fresh[1]
+    for key in ("rgb", "depth_m", "reliability_soft", "valid"):
+        assert torch.equal(first[key], fresh[1][key])
+    augmented = augment_item(first, TrainConfig(hflip_p=1.0), torch.Generator().manual_seed(0))
+    assert not torch.equal(augmented["depth_m"], first["depth_m"])  # flipped copy, cache untouched
+    assert torch.equal(cached[1]["depth_m"], fresh[1]["depth_m"])

@@ -68,22 +68,34 @@ class DRMDataset(Dataset):
         source: a dataset folder or an open ``DatasetReader``.
         size: (width, height) of the items; None keeps the native resolution.
         check_checksums: verify each file's sha256 before decoding (DatasetError on damage).
+        cache: keep every decoded item in memory after its first read (about 2.5 MB per item at
+            320x240), so later epochs skip the EXR decode; items are shared, callers must not modify them
+            in place (``glaresim.drm.train`` builds new tensors).
     """
 
     def __init__(self, source: str | Path | DatasetReader, size: tuple[int, int] | None = DRM_INPUT_SIZE, *,
-                 check_checksums: bool = True) -> None:
+                 check_checksums: bool = True, cache: bool = False) -> None:
         self.reader = source if isinstance(source, DatasetReader) else DatasetReader(
             source, check_checksums=check_checksums)
         if size is not None and (len(size) != 2 or min(size) < 1):
             msg = f"size must be (width, height) with positive entries, got {size}"
             raise ValueError(msg)
         self.size = None if size is None else (int(size[0]), int(size[1]))
+        self._cache: dict[int, dict[str, Any]] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.reader)
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        rec = self.reader.record(int(index))
+        if self._cache is not None and int(index) in self._cache:
+            return self._cache[int(index)]
+        item = self._read(int(index))
+        if self._cache is not None:
+            self._cache[int(index)] = item
+        return item
+
+    def _read(self, index: int) -> dict[str, Any]:
+        rec = self.reader.record(index)
         frame = self.reader.frame(rec.frame_id)
         prev_id = self.reader.previous(rec.frame_id)
         prev = self.reader.frame(prev_id).depth_m if prev_id is not None else None

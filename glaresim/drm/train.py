@@ -373,6 +373,7 @@ def train(
     progress: str = "auto",
     info: Mapping[str, Any] | None = None,
     on_epoch: Callable[[dict], None] | None = None,
+    init_path: str | Path | None = None,
 ) -> TrainResult:
     """Train DRM-Net on ``train_set`` (validating on ``val_set`` each epoch) and write the weights.
 
@@ -388,6 +389,12 @@ def train(
         progress: 'auto' (tqdm on a TTY, log lines otherwise), 'tqdm', 'log' or 'none'.
         info: extra provenance stored in the weight file (data set path, git state...).
         on_epoch: called with each epoch's metrics record.
+        init_path: a DRM weight file to start from instead of a random initialisation (fine-tuning; its
+            architecture and input normalisation must equal ``config.model``); ignored when resuming,
+            since the checkpoint holds the weights. Its path and sha256 go into the metadata.
+    Raises:
+        ConfigError: empty training split; ``init_path`` with another architecture or normalisation.
+        ModelError: ``init_path`` missing or corrupt.
     """
     out_path = Path(out_path)
     log_path = Path(log_path) if log_path is not None else out_path.with_name(out_path.name + ".log.jsonl")
@@ -408,6 +415,9 @@ def train(
         if config.max_steps is not None:
             total = min(total, config.max_steps)
         start_epoch, step, history = 0, 0, []
+        init_info = _init_weights(model, init_path, config) if init_path is not None else None
+        if init_info is not None:
+            info = {**dict(info or {}), "init_weights": init_info}
         if resume and ckpt.exists():
             start_epoch, step, history = _load_checkpoint(ckpt, model, opt, config)
             log.info("resumed from %s at epoch %d, step %d", ckpt, start_epoch, step)
@@ -462,31 +472,59 @@ def train(
         torch.use_deterministic_algorithms(prev_det)
 
 
+def _init_weights(model: DRMNet, init_path: str | Path, config: TrainConfig) -> dict[str, str]:
+    """Copy the weights of ``init_path`` into ``model``; returns their path and sha256 for the metadata."""
+    from glaresim.drm.weights import load_model
+
+    init_model, init_info = load_model(init_path)
+    if init_info.config != config.model:
+        msg = (f"--init weights {init_info.path} have another model config ({init_info.config}) than the one "
+               f"being trained ({config.model}); pass matching flags (e.g. --no-temporal)")
+        raise ConfigError(msg, key="init")
+    model.load_state_dict(init_model.state_dict())
+    return {"path": str(init_info.path.resolve()), "sha256": init_info.sha256}
+
+
 def train_from_directory(
-    dataset_dir: str | Path,
+    dataset_dir: str | Path | Sequence[str | Path],
     out_path: str | Path,
     config: TrainConfig,
     *,
     size: tuple[int, int] | None = (320, 240),
+    cache: bool = False,
     **kwargs: Any,
 ) -> TrainResult:
-    """Train on a rendered data set folder (``glaresim.dataset``), validating on held-out scenes.
+    """Train on rendered data set folders (``glaresim.dataset``), validating on held-out scenes.
 
     Args:
-        dataset_dir: a folder readable by ``glaresim.dataset.DRMDataset``.
+        dataset_dir: a folder readable by ``glaresim.dataset.DRMDataset``, or several; their frames are
+            pooled and split by scene instance (``spec/seedN``) across all of them.
         out_path: weight file to write.
         config: hyper-parameters (``val_fraction`` and ``seed`` drive ``split_by_scene``).
         size: (width, height) the items are read at (default the DRM input, 320x240; the loss is taken at
             that resolution); None = native.
-        kwargs: passed to ``train`` (log_path, checkpoint_dir, resume, progress, on_epoch).
+        cache: keep decoded items in memory (``DRMDataset(cache=True)``).
+        kwargs: passed to ``train`` (log_path, checkpoint_dir, resume, progress, on_epoch, init_path).
     """
+    from torch.utils.data import ConcatDataset
+
     from glaresim.dataset import DRMDataset
 
-    dataset = DRMDataset(dataset_dir, size=size)
-    train_set, val_set = split_by_scene(dataset, config.val_fraction, config.seed)
-    scenes, _ = _scenes_and_levels(dataset)
+    dirs = [dataset_dir] if isinstance(dataset_dir, (str, Path)) else list(dataset_dir)
+    if not dirs:
+        msg = "no dataset folder given"
+        raise ConfigError(msg, key="dataset")
+    parts = [DRMDataset(d, size=size, cache=cache) for d in dirs]
+    scenes, levels = [], []
+    for part in parts:
+        s, lv = _scenes_and_levels(part)
+        scenes += s
+        levels += lv
+    dataset = parts[0] if len(parts) == 1 else ConcatDataset(parts)
+    train_set, val_set = split_by_scene(dataset, config.val_fraction, config.seed, scenes=scenes, levels=levels)
+    resolved = [str(Path(d).resolve()) for d in dirs]
     info = {
-        "dataset": str(Path(dataset_dir).resolve()),
+        "dataset": resolved[0] if len(resolved) == 1 else resolved,
         "frames": len(dataset),
         "train_frames": len(train_set),
         "val_frames": len(val_set),
