@@ -389,3 +389,29 @@ def test_model_without_temporal_input_sees_zero_difference(tmp_path) -> None:
     d = DRMConfig().to_dict()
     d["norm"].pop("temporal")
     assert DRMConfig.from_dict(d).norm.temporal is True
+
+
+def test_evaluate_by_depth_band_separates_range_from_what_a_score_finds() -> None:
+    """Near pixels 10 % unreliable, far ones 90 %: a score that only knows depth ranks well over all ranges
+    but has the band's base rate as AP within each band; an oracle has 1 in every band."""
+    rng = np.random.default_rng(0)
+    h, w = 40, 50
+    depth = np.where(np.arange(w)[None, :] < w // 2, 1.5, 5.0).repeat(h, 0).astype(np.float32)
+    bad = np.where(depth < 2, rng.random((h, w)) < 0.1, rng.random((h, w)) < 0.9)
+    item = {
+        "depth_m": torch.from_numpy(depth)[None], "valid": torch.ones(1, h, w),
+        "reliability_binary": torch.from_numpy((~bad).astype(np.float32))[None],
+        "rgb": torch.zeros(3, h, w), "delta_depth_m": torch.zeros(1, h, w), "glare_level": "L1",
+    }
+    by_range = evaluate_reliability([item], lambda it: (1.0 - it["depth_m"] / 10.0)[None], baselines=False)
+    oracle = evaluate_reliability([item], lambda it: it["reliability_binary"][None], baselines=False)
+    bands = by_range["L1"]["by_depth"]
+    assert set(bands) == {"0-2m", "4-6m"}  # bands without pixels are left out
+    assert bands["0-2m"]["valid_pixels"] == h * w // 2
+    assert bands["0-2m"]["unreliable_rate_valid"] == pytest.approx(bad[depth < 2].mean())
+    for name, band in bands.items():
+        assert band["drm"]["auprc_valid"] == pytest.approx(band["unreliable_rate_valid"]), name
+        assert oracle["L1"]["by_depth"][name]["drm"]["auprc_valid"] == pytest.approx(1.0)
+    assert by_range["L1"]["drm"]["auprc_valid"] > 0.8  # ranking by range alone scores high over all bands
+    with pytest.raises(ValueError, match="increase"):
+        evaluate_reliability([item], lambda it: it["valid"][None], depth_bands_m=(0.0, 3.0, 2.0))

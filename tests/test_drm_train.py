@@ -189,6 +189,8 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     text = card.read_text()
     assert f"sha256 `{info.sha256}`" in text and "| Enc1-4 | 22,864 | 22,864 | 23,184 |" in text
     assert "validation scenes (held out by scene)" in text and "| L1 | 4 |" in text
+    assert "| level | depth band | pixels |" in text and set(report["L1"]["by_depth"]) <= {
+        "0-2m", "2-3m", "3-4m", "4-6m", ">=6m"}
 
 
 def test_two_dataset_folders_pool_and_init_fine_tunes_from_weights(tmp_path, capsys) -> None:

@@ -145,6 +145,18 @@ def _evaluation(report: Mapping[str, Any]) -> list[str]:
             f"| {level} | {r['frames']} | {100 * r['unreliable_rate_valid']:.2f} | {_fmt(d['auprc_valid'])} / "
             f"{_fmt(d['auprc_all'])} | {_fmt(d['f1_valid'])} | {_fmt(v['auprc_valid'])} / {_fmt(v['auprc_all'])} "
             f"| {_fmt(s['auprc_valid'])} / {_fmt(s['auprc_all'])} |")
+    banded = [(lv, r) for lv, r in report.items() if not lv.startswith("_") and lv != "all" and r.get("by_depth")]
+    if banded:
+        lines += ["", "Within bands of measured depth (valid pixels): the unreliable share grows with range, so "
+                  "the all-range AUPRC partly rewards knowing the depth; within a band, an AUPRC near the band's "
+                  "unreliable share means the method finds nothing beyond range.", "",
+                  "| level | depth band | pixels | unreliable % | DRM AUPRC | variance AUPRC |",
+                  "|---|---|---|---|---|---|"]
+        for level, r in banded:
+            for band, b in r["by_depth"].items():
+                var = b.get("depth_variance", {}).get("auprc_valid", float("nan"))
+                lines.append(f"| {level} | {band} | {b['valid_pixels']} | {100 * b['unreliable_rate_valid']:.1f} | "
+                             f"{_fmt(b['drm']['auprc_valid'])} | {_fmt(var)} |")
     return lines
 
 

@@ -15,10 +15,17 @@ Definitions (used by the trainer's validation log and by the model card):
 
 Baselines: ``validity`` (R = 1 where depth is valid, else 0) and ``depth_variance`` (R from the local
 relative standard deviation of valid depth in a 5x5 window, ``local_depth_variance_reliability``).
+
+By depth band (``by_depth``): the same valid-pixel AUPRC within bands of *measured* depth. The share of
+unreliable pixels grows steeply with range (a 2 % depth error is a 2 % disparity error, a fraction of a
+pixel far away), so a score that only knows the depth already earns much of the all-range AUPRC; within a
+band the AUPRC against the band's own unreliable rate shows what a method finds beyond range.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +36,7 @@ import torch.nn.functional as F
 
 __all__ = [
     "BINS",
+    "DEPTH_BANDS_M",
     "PRHistogram",
     "evaluate_directory",
     "evaluate_reliability",
@@ -37,6 +45,12 @@ __all__ = [
 
 BINS = 4096
 """Score histogram bins on [0, 1] (scores are quantised to 1/4096 for AUPRC)."""
+DEPTH_BANDS_M = (0.0, 2.0, 3.0, 4.0, 6.0, math.inf)
+"""Edges of the measured-depth bands of ``by_depth``, metres."""
+
+
+def _band_name(lo: float, hi: float) -> str:
+    return f"{lo:g}-{hi:g}m" if math.isfinite(hi) else f">={lo:g}m"
 
 
 @dataclass
@@ -151,6 +165,7 @@ def evaluate_reliability(
     predict: Predictor,
     tau: float = 0.3,
     baselines: bool = True,
+    depth_bands_m: Sequence[float] | None = DEPTH_BANDS_M,
 ) -> dict[str, dict]:
     """AUPRC and F1 at ``tau`` of DRM (and baselines) per glare level and over all frames.
 
@@ -161,10 +176,19 @@ def evaluate_reliability(
             it['depth_m'][None], it['delta_depth_m'][None])`` with a ``Reliability``).
         tau: gate threshold (Table II: 0.3); predicted unreliable when R <= tau.
         baselines: also score ``validity`` and ``depth_variance``.
+        depth_bands_m: increasing edges of measured-depth bands (metres) for ``by_depth``; None: no bands.
     Returns:
         {level or 'all': {'frames', 'pixels', 'valid_pixels', 'unreliable_rate_valid',
-        'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'}}}.
+        'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'},
+        'by_depth': {band name ('0-2m', ..., '>=6m'): {'valid_pixels', 'unreliable_rate_valid',
+        method: {'auprc_valid', 'f1_valid'}}}}}; bands without pixels are left out.
     """
+    edges = [] if depth_bands_m is None else [float(e) for e in depth_bands_m]
+    if any(b <= a for a, b in itertools.pairwise(edges)):
+        msg = f"depth_bands_m must increase, got {depth_bands_m}"
+        raise ValueError(msg)
+    bands = list(itertools.pairwise(edges))
+    band_hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
     methods = ("drm", "validity", "depth_variance") if baselines else ("drm",)
     hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
     frames: dict[str, int] = {}
@@ -174,7 +198,15 @@ def evaluate_reliability(
             scores = _method_scores(item, predict) if baselines else {"drm": predict(item)[0, 0]}
         unreliable = (item["reliability_binary"][0] < 0.5).numpy().ravel()
         valid = (item["valid"][0] > 0).numpy().ravel()
+        depth = item["depth_m"][0].numpy().ravel()
+        in_band = [valid & (depth >= lo) & (depth < hi) for lo, hi in bands]
         for key in (level, "all"):
+            per_band = band_hists.setdefault(key, {})
+            for (lo, hi), mask in zip(bands, in_band, strict=True):
+                hist = per_band.setdefault(_band_name(lo, hi), {m: PRHistogram() for m in methods})
+                for m in methods:
+                    r = scores[m].numpy().ravel()[mask]
+                    hist[m].add(1.0 - r.astype(np.float64), unreliable[mask], r <= tau)
             frames[key] = frames.get(key, 0) + 1
             per = hists.setdefault(key, {m: {"valid": PRHistogram(), "all": PRHistogram()} for m in methods})
             for m in methods:
@@ -199,6 +231,12 @@ def evaluate_reliability(
                 "auprc_all": per[m]["all"].average_precision(),
                 "f1_valid": per[m]["valid"].f1(),
                 "f1_all": per[m]["all"].f1(),
+            }
+        if bands:
+            res["by_depth"] = {
+                name: {"valid_pixels": h["drm"].n, "unreliable_rate_valid": h["drm"].positive_rate,
+                       **{m: {"auprc_valid": h[m].average_precision(), "f1_valid": h[m].f1()} for m in methods}}
+                for name, h in band_hists[key].items() if h["drm"].n > 0
             }
         out[key] = res
     return out
