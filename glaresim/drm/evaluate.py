@@ -200,21 +200,20 @@ def evaluate_reliability(
         valid = (item["valid"][0] > 0).numpy().ravel()
         depth = item["depth_m"][0].numpy().ravel()
         in_band = [valid & (depth >= lo) & (depth < hi) for lo, hi in bands]
+        r_flat = {m: scores[m].numpy().ravel() for m in methods}
+        s_flat = {m: 1.0 - r.astype(np.float64) for m, r in r_flat.items()}  # score for "unreliable"
+        gated = {m: r <= tau for m, r in r_flat.items()}  # the costmap gate: R <= tau_R, no obstacle evidence
         for key in (level, "all"):
+            frames[key] = frames.get(key, 0) + 1
+            per = hists.setdefault(key, {m: {"valid": PRHistogram(), "all": PRHistogram()} for m in methods})
+            for m in methods:
+                per[m]["all"].add(s_flat[m], unreliable, gated[m])
+                per[m]["valid"].add(s_flat[m][valid], unreliable[valid], gated[m][valid])
             per_band = band_hists.setdefault(key, {})
             for (lo, hi), mask in zip(bands, in_band, strict=True):
                 hist = per_band.setdefault(_band_name(lo, hi), {m: PRHistogram() for m in methods})
                 for m in methods:
-                    r = scores[m].numpy().ravel()[mask]
-                    hist[m].add(1.0 - r.astype(np.float64), unreliable[mask], r <= tau)
-            frames[key] = frames.get(key, 0) + 1
-            per = hists.setdefault(key, {m: {"valid": PRHistogram(), "all": PRHistogram()} for m in methods})
-            for m in methods:
-                r = scores[m].numpy().ravel()
-                s = 1.0 - r.astype(np.float64)  # score for "unreliable"
-                gated = r <= tau  # the costmap gate: R <= tau_R gives no obstacle evidence
-                per[m]["all"].add(s, unreliable, gated)
-                per[m]["valid"].add(s[valid], unreliable[valid], gated[valid])
+                    hist[m].add(s_flat[m][mask], unreliable[mask], gated[m][mask])
     out: dict[str, dict] = {}
     for key, per in sorted(hists.items()):
         first = per["drm"]
