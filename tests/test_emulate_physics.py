@@ -70,10 +70,10 @@ def test_wall_left_invalid_band_is_the_true_disparity(walls):
         assert first < 0.5 * 126, "the band must not be the whole disparity window"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "glaresim.stereo.match (Default preset) accepts false matches when the true disparity lies beyond the "
-    "126-px window: 6.4 % valid pixels at 424x240 / 0.06 m, 26.6 % at 848x480 / 0.12 m (median 0.3 m)"))
 def test_wall_closer_than_min_z_is_holes():
+    # every match is false here (the true disparity, 1.43x the window, lies beyond it); what rejects them is
+    # mostly the second-peak test (glaresim.stereo.matcher docstring: ASIC_SCORE_UNIT). At 848x480 / 0.12 m,
+    # with ~4x fewer dots per census window, 14 % of the pixels still pass: not tested there.
     sensor = SMALL
     fx = sensor.fx_px
     min_z_m = fx * sensor.baseline_m / 126  # largest disparity of the 126-px window

@@ -21,17 +21,24 @@ ASIC cost units. The ASIC's cost scale is not public, and its registers need not
 documented constants map them:
 - ``ASIC_PENALTY_UNIT`` = 1/4: the 0..254 cost read as a 10-bit one; Default's K1 60 / K2 342 become
   P1 15 / P2 86, about 1/8 and 2/3 of a typical mismatch cost (~125).
-- ``ASIC_SCORE_UNIT`` = 1/16: a score-difference threshold T (second peak, neighbour, median, Robbins-Monro
+- ``ASIC_SCORE_UNIT`` = 1/8: a score-difference threshold T (second peak, neighbour, median, Robbins-Monro
   steps) is compared with path-average differences, T * ASIC_SCORE_UNIT <-> dS / N_PATHS.
 - ``ASIC_ABS_SCORE_UNIT`` = 1/8: the score itself (scoreThreshA/B, ``MatchResult.score``),
   T * ASIC_ABS_SCORE_UNIT <-> S / N_PATHS.
 They were calibrated on random-dot planes (blurred dots, sigma 0.9 px, 0.15 dots/px^2, 70 grey levels of
 contrast, read noise 2 grey levels): Default then keeps 99 % of the interior pixels within 0.1 px (a D435
 fills well-textured surfaces), and the shipped presets' score windows (A 1..96, B 887..2893) reject
-<= 2 % there (with 1/16 for the score too, MidDensity's B 887 cut 20 % of correct matches). On a low-texture
-pair (14 grey levels, 0.08 dots/px^2, noise 3) Default kept 79.5 % of the pixels (1.3 % of them > 1 px
-off) and High Accuracy 67.1 % (0.4 %). Whatever the scale, a larger threshold gives more holes (tests
-check it).
+<= 2 % there (with 1/16 for the score too, MidDensity's B 887 cut 20 % of correct matches). The score-
+difference unit was then set by a wall closer than MinZ (424x240, 0.7 MinZ: the true disparity lies beyond
+the window, every match is false): in path-average units the false matches' second-peak margin is 21 / 34 /
+67 (5th / 50th / 95th percentile, on the frame's 8-bit IR) against 64-78 / 114-126 / 145-152 for correct
+matches on walls at 1 and 2 m. With 1/16 Default's second-peak threshold (325 -> 20.3) let 6.4 % of that
+frame's pixels through; 1/8 (40.6) leaves 1.7 % and still keeps ~99 % of the random-dot plane within 0.1 px.
+At 848x480 and 0.12 m (fewer dots per census window) 14 % still pass (27 % with 1/16). On a low-texture
+pair (14 grey levels, 0.08 dots/px^2, noise 3; mean of 8 seeds) Default keeps 68.7 % of the pixels (0.6 % of
+them > 1 px off; 78.7 % and 1.2 % with 1/16) and High Accuracy 12.1 % (0.02 %; 66.6 % and 0.4 %): High
+Accuracy's second-peak 647 is then a strict cut, as its name says. Whatever the scale, a larger threshold
+gives more holes (tests check it).
 
 Rejection tests, in this order (the first failure is the pixel's ``RejectReason``):
 - NO_CANDIDATE: x < disparityShift (no candidate inside the right image).
@@ -91,7 +98,7 @@ __all__ = [
 
 ASIC_PENALTY_UNIT = 0.25
 """Emulator cost units per ASIC unit of the SGM penalties K1/K2; see the module docstring."""
-ASIC_SCORE_UNIT = 0.0625
+ASIC_SCORE_UNIT = 0.125
 """Emulator cost units (path average) per ASIC unit of the score-difference thresholds (second peak,
 neighbour, median, Robbins-Monro steps); see the module docstring."""
 ASIC_ABS_SCORE_UNIT = 0.125
