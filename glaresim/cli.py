@@ -76,12 +76,16 @@ def _seed_list(text: str) -> list[int]:
 def _add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render frames of scene specs into a sharded dataset folder (resumable)")
     p.add_argument("specs", nargs="+", metavar="SPEC", help="shipped scene name or spec YAML path")
-    p.add_argument("--frames", type=int, required=True, help="frames per spec (trajectory poses 0..N-1)")
+    p.add_argument("--frames", type=int, required=True,
+                   help="sampled poses per spec: trajectory poses 0, S, ..., (N-1) S for --stride S")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (a rerun resumes it)")
     p.add_argument("--seed", type=_seed_list, default=[0],
                    help="scene build seed(s): 3, 0-9 or 0,4,7; each (spec, seed) is one scene (default 0)")
     p.add_argument("--stride", type=int, default=1,
                    help="trajectory pose stride between frames (default 1: consecutive 30 fps poses)")
+    p.add_argument("--burst", type=int, default=1, metavar="N",
+                   help="render N consecutive 30 fps poses at each sampled pose (1..stride; 2 gives every second "
+                        "frame its previous one, for DRM-Net's |delta depth| input; default 1)")
     p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
     p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
@@ -109,7 +113,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     config = factory(args.width, args.height, args.spp)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
-        stride=args.stride,
+        stride=args.stride, burst=args.burst,
         shard_size=args.shard_size or jobs.DEFAULT_SHARD_SIZE, workers=args.workers, ray_address=args.ray,
         producer=args.producer or jobs.DEFAULT_PRODUCER, progress=args.progress,
     )

@@ -46,6 +46,7 @@ from glaresim.dataset.format import (
     frame_id_for,
     is_tmp_name,
     jsonable,
+    planned_frame_indices,
     read_manifest,
     slugify,
     write_frame_exr,
@@ -169,18 +170,20 @@ def render_frame(spec: str, seed: int, frame_index: int, config: Any) -> Frame:
     return dataclasses.replace(frame, meta=meta)
 
 
-def check_trajectories(specs: Sequence[str], frames: int, seed: int | Sequence[int], stride: int = 1) -> None:
+def check_trajectories(specs: Sequence[str], frames: int, seed: int | Sequence[int], stride: int = 1,
+                       burst: int = 1) -> None:
     """Raise SceneError before any rendering when a spec's trajectory (built with each seed) has fewer than
-    the ``(frames - 1) * stride + 1`` poses the default producer renders."""
+    the ``(frames - 1) * stride + burst`` poses the default producer renders."""
     scene_api = _scene_api()
     seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
-    need = (frames - 1) * stride + 1
+    need = (frames - 1) * stride + burst
     for spec in specs:
         for sd in seeds:
             n = len(scene_api.build(scene_api.load_spec(spec), sd).trajectory)
             if n < need:
-                msg = (f"scene trajectory (seed {sd}) has {n} poses, fewer than the {need} that --frames {frames} "
-                       f"--stride {stride} needs (render fewer frames, a smaller stride, or set camera.frames)")
+                flags = f"--frames {frames} --stride {stride}" + (f" --burst {burst}" if burst > 1 else "")
+                msg = (f"scene trajectory (seed {sd}) has {n} poses, fewer than the {need} that {flags} needs "
+                       "(render fewer frames, a smaller stride, or set camera.frames)")
                 raise SceneError(msg, key=spec)
 
 
@@ -239,19 +242,23 @@ class Shard:
     """Last frame index (exclusive)."""
     step: int = 1
     """Pose stride: the shard renders start, start + step, ... < stop."""
+    burst: int = 1
+    """Consecutive 30 fps poses rendered at each of those (2: every second frame has its previous one)."""
 
     @property
-    def frame_indices(self) -> range:
-        """The frame (trajectory pose) indices of this shard."""
-        return range(self.start, self.stop, self.step)
+    def frame_indices(self) -> tuple[int, ...]:
+        """The frame (trajectory pose) indices of this shard, ascending."""
+        return planned_frame_indices(self.start, self.stop, self.step, self.burst)
 
 
 def plan_shards(specs: Sequence[str], frames: int, seed: int | Sequence[int] = 0,
-                shard_size: int = DEFAULT_SHARD_SIZE, stride: int = 1) -> list[Shard]:
-    """Cut ``frames`` frames of each (spec, seed) into shards of at most ``shard_size`` frames.
+                shard_size: int = DEFAULT_SHARD_SIZE, stride: int = 1, burst: int = 1) -> list[Shard]:
+    """Cut ``frames`` sampled poses of each (spec, seed) into shards of at most ``shard_size`` of them.
 
-    Frame k of a spec is trajectory pose ``k * stride`` (a stride > 1 spreads few frames along the whole
-    trajectory: consecutive 30 fps poses are ~2 cm apart). ``seed`` is one scene seed or several.
+    Sample k of a spec is trajectory pose ``k * stride`` (a stride > 1 spreads few frames along the whole
+    trajectory: consecutive 30 fps poses are ~2 cm apart); each sample renders ``burst`` consecutive poses
+    (k * stride, k * stride + 1, ...), so a spec gets ``frames * burst`` frames. ``seed`` is one scene seed
+    or several.
     """
     seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
     if not seeds or len(set(seeds)) != len(seeds):
@@ -260,6 +267,9 @@ def plan_shards(specs: Sequence[str], frames: int, seed: int | Sequence[int] = 0
     if stride < 1:
         msg = f"stride must be >= 1, got {stride}"
         raise ConfigError(msg, key="stride")
+    if not 1 <= burst <= stride:
+        msg = f"burst must be in 1..stride ({stride}) so that bursts do not overlap, got {burst}"
+        raise ConfigError(msg, key="burst")
     if frames < 1:
         msg = f"frames must be >= 1, got {frames}"
         raise ConfigError(msg, key="frames")
@@ -281,7 +291,7 @@ def plan_shards(specs: Sequence[str], frames: int, seed: int | Sequence[int] = 0
         for sd in seeds:
             for k in range(0, frames, shard_size):
                 start, stop = k * stride, min(k + shard_size, frames) * stride
-                shards.append(Shard(f"{slug}_s{sd}_{start:06d}", spec, slug, sd, start, stop, stride))
+                shards.append(Shard(f"{slug}_s{sd}_{start:06d}", spec, slug, sd, start, stop, stride, burst))
     return shards
 
 
@@ -475,9 +485,16 @@ class JobResult:
 
 
 def _dataset_info(specs: Sequence[str], frames: int, seed: int | Sequence[int], shard_size: int, config: Any,
-                  producer: str, shards: Iterable[Shard], stride: int = 1) -> dict[str, Any]:
+                  producer: str, shards: Iterable[Shard], stride: int = 1, burst: int = 1) -> dict[str, Any]:
     seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
-    return {
+
+    def plan(s: Shard) -> dict[str, Any]:
+        entry = {"shard_id": s.shard_id, "spec": s.spec, "spec_slug": s.spec_slug, "seed": s.seed,
+                 "start": s.start, "stop": s.stop, "step": s.step}
+        # burst only when used: a job without it writes the same dataset.json as before (and resumes it)
+        return {**entry, "burst": s.burst} if s.burst > 1 else entry
+
+    info = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
         "glaresim_version": glaresim.__version__,
@@ -490,9 +507,9 @@ def _dataset_info(specs: Sequence[str], frames: int, seed: int | Sequence[int], 
         "seeds": seeds,
         "stride": int(stride),
         "shard_size": int(shard_size),
-        "shards": [{"shard_id": s.shard_id, "spec": s.spec, "spec_slug": s.spec_slug, "seed": s.seed,
-                    "start": s.start, "stop": s.stop, "step": s.step} for s in shards],
+        "shards": [plan(s) for s in shards],
     }
+    return {**info, "burst": int(burst)} if burst > 1 else info
 
 
 def _write_or_check_dataset_json(out: Path, info: dict[str, Any]) -> None:
@@ -532,6 +549,7 @@ def render_dataset(
     seed: int | Sequence[int] = 0,
     shard_size: int = DEFAULT_SHARD_SIZE,
     stride: int = 1,
+    burst: int = 1,
     workers: int | None = None,
     ray_address: str | None = None,
     producer: str = DEFAULT_PRODUCER,
@@ -548,6 +566,8 @@ def render_dataset(
             SeedSequence([seed, frame_index]).
         shard_size: frames per shard.
         stride: trajectory pose stride between consecutive frames.
+        burst: consecutive 30 fps poses rendered at each sampled pose (1..stride); 2 gives every second frame
+            its previous frame (DRM-Net's |delta depth| input), at twice the frames.
         workers: 0 = in this process; N >= 1 = a spawn process pool of N workers; None = all cores.
         ray_address: run shards as Ray tasks instead: 'auto' (running cluster), 'local' (start one here) or
             a cluster address; if Ray is already initialised in this process, that connection is used.
@@ -555,14 +575,14 @@ def render_dataset(
         progress: 'auto' (bar on a terminal, log lines otherwise), 'bar', 'log' or 'off'.
     """
     out = Path(out_dir)
-    shards = plan_shards(specs, frames, seed, shard_size, stride)
+    shards = plan_shards(specs, frames, seed, shard_size, stride, burst)
     resolve_producer(producer)  # fail early on a bad reference, before any worker starts
     if producer == DEFAULT_PRODUCER:
-        check_trajectories(specs, frames, seed, stride)
+        check_trajectories(specs, frames, seed, stride, burst)
     out.mkdir(parents=True, exist_ok=True)
     (out / SHARDS_DIR).mkdir(exist_ok=True)
     _write_or_check_dataset_json(out, _dataset_info(specs, frames, seed, shard_size, config, producer, shards,
-                                                    stride))
+                                                    stride, burst))
     total = sum(len(s.frame_indices) for s in shards)
     done0 = _count_done(out, shards, _config_hash(config, producer))
     bar = _Progress(total, done0, progress)

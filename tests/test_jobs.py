@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from jobs_helpers import PlaneConfig, plane_depth_m
+from jobs_helpers import PLANE_STEP_M, PlaneConfig, plane_depth_m
 
 from glaresim.dataset import open_dataset, verify_dataset
 from glaresim.dataset.format import MANIFEST_FILE, SHARDS_DIR, file_sha256, read_manifest
@@ -225,3 +225,43 @@ def test_render_with_seeds_and_stride_verifies_clean(tmp_path: Path) -> None:
     assert sorted(r.frame_id for r in ds.records) == [
         f"plane_s{s}_{i:06d}" for s in (0, 1) for i in (0, 4, 8)]
     assert verify_dataset(tmp_path).ok
+
+
+def test_burst_renders_consecutive_pairs_with_a_previous_frame(tmp_path: Path) -> None:
+    """--burst 2: each sampled pose k * stride also renders pose k * stride + 1, whose previous frame is then
+    in the dataset (DRM-Net's |delta depth| input); the plan, verify and a resume all know the extra frames."""
+    from glaresim.dataset.torch_dataset import DRMDataset
+
+    shards = plan_shards(["a"], frames=3, seed=0, shard_size=2, stride=4, burst=2)
+    assert [list(s.frame_indices) for s in shards] == [[0, 1, 4, 5], [8, 9]]
+    with pytest.raises(ConfigError, match=r"burst must be in 1..stride \(4\)"):
+        plan_shards(["a"], frames=3, stride=4, burst=5)
+    with pytest.raises(ConfigError, match="burst must be in"):
+        plan_shards(["a"], frames=3, burst=2)  # stride 1: bursts would overlap
+
+    cfg = PlaneConfig(width=16, height=12)
+    res = render_dataset(["plane"], tmp_path / "b", 3, cfg, shard_size=2, stride=4, burst=2, workers=0,
+                         producer=PRODUCER, progress="off")
+    assert (res.rendered, res.frames_total) == (6, 6)
+    ds = open_dataset(tmp_path / "b")
+    assert [ds.record(f).frame_index for f in ds.frame_ids] == [0, 1, 4, 5, 8, 9]
+    assert ds.previous("plane_s0_000005") == "plane_s0_000004"
+    assert ds.previous("plane_s0_000004") is None
+    assert verify_dataset(tmp_path / "b").ok
+    info = (tmp_path / "b" / "dataset.json").read_text()
+    assert '"burst":2' in info
+    # the second frame of a pair sees the wall move by the producer's step between consecutive poses
+    items = DRMDataset(ds, size=None)
+    second = items[ds.frame_ids.index("plane_s0_000005")]
+    delta = second["delta_depth_m"][second["delta_depth_m"] > 0]
+    assert delta.numel() > 0.5 * second["depth_m"].numel()
+    assert float(delta.median()) == pytest.approx(PLANE_STEP_M, abs=0.004)  # |noise difference| ~ 0.0057 m
+    first = items[ds.frame_ids.index("plane_s0_000004")]
+    assert float(first["delta_depth_m"].abs().max()) == 0.0
+    again = render_dataset(["plane"], tmp_path / "b", 3, cfg, shard_size=2, stride=4, burst=2, workers=0,
+                           producer=PRODUCER, progress="off")
+    assert (again.rendered, again.skipped) == (0, 6)
+
+    # without --burst the dataset.json has no burst key (older folders resume unchanged)
+    render_dataset(["plane"], tmp_path / "s", 1, cfg, stride=4, workers=0, producer=PRODUCER, progress="off")
+    assert "burst" not in (tmp_path / "s" / "dataset.json").read_text()

@@ -53,6 +53,7 @@ __all__ = [
     "frame_id_for",
     "is_tmp_name",
     "jsonable",
+    "planned_frame_indices",
     "read_dataset_json",
     "read_frame_exr",
     "read_manifest",
@@ -111,6 +112,12 @@ def slugify(text: str) -> str:
 def frame_id_for(spec_slug: str, seed: int, frame_index: int) -> str:
     """Frame id (also the EXR file stem): ``<spec slug>_s<seed>_<frame index, 6 digits>``."""
     return f"{spec_slug}_s{seed}_{frame_index:06d}"
+
+
+def planned_frame_indices(start: int, stop: int, step: int = 1, burst: int = 1) -> tuple[int, ...]:
+    """Trajectory pose indices of one shard plan entry: ``burst`` consecutive poses at each of start,
+    start + step, ... < stop (burst <= step, so bursts never overlap), ascending."""
+    return tuple(i + b for i in range(start, stop, step) for b in range(burst))
 
 
 def jsonable(value: Any) -> Any:

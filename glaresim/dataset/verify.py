@@ -9,6 +9,7 @@ from glaresim.dataset.format import (
     DATASET_FILE,
     MANIFEST_FILE,
     SHARDS_DIR,
+    planned_frame_indices,
     read_dataset_json,
     read_frame_exr,
     read_manifest,
@@ -61,7 +62,8 @@ def verify_dataset(root: str | Path, *, decode: bool = False) -> VerifyReport:
     planned = {s["shard_id"]: s for s in info["shards"]}
     shards_root = root / SHARDS_DIR
     for shard_id, shard in planned.items():
-        expected = set(range(int(shard["start"]), int(shard["stop"]), int(shard.get("step", 1))))
+        expected = set(planned_frame_indices(int(shard["start"]), int(shard["stop"]), int(shard.get("step", 1)),
+                                             int(shard.get("burst", 1))))
         report.frames_expected += len(expected)
         shard_dir = shards_root / shard_id
         rel = f"{SHARDS_DIR}/{shard_id}"
