@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -194,6 +195,19 @@ def test_reliability_uses_previous_frame_and_handles_missing_rgb() -> None:
     np.testing.assert_array_equal(rel(no_rgb), rel(black))
     with pytest.raises(ValueError, match="previous frame has shape"):
         rel(frame, previous=_frame(480, 848))
+
+
+def test_reliability_ignores_a_previous_frame_from_too_long_ago() -> None:
+    rel = Reliability(model=_randomised_model(), backend="torch")  # max_previous_gap_s 0.07 by default
+    frame = dataclasses.replace(_frame(240, 320), timestamp_s=10.0)
+    shifted = frame.depth_m + np.where(frame.valid, 0.5, 0.0).astype(np.float32)
+    alone = rel(frame)
+    for stamp, used in ((10.0 - 1 / 30, True), (10.0 - 2 / 30, True), (10.0 - 12 / 30, False), (10.5, False)):
+        prev = dataclasses.replace(frame, depth_m=shifted, timestamp_s=stamp)
+        assert np.allclose(rel(frame, previous=prev), alone) != used, stamp
+    always = Reliability(model=_randomised_model(), backend="torch", max_previous_gap_s=None)
+    prev = dataclasses.replace(frame, depth_m=shifted, timestamp_s=0.0)
+    assert not np.allclose(always(frame, previous=prev), alone)
 
 
 def test_onnxruntime_matches_torch_within_1e4() -> None:

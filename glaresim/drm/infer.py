@@ -103,6 +103,10 @@ class Reliability:
             put in eval mode.
         onnx_path: an exported ONNX file to run instead of exporting in memory; it must come from the
             same weights (checked by the checksum in its metadata).
+        max_previous_gap_s: a ``previous`` frame more than this many seconds older than the current one (or
+            newer) is ignored, as if there were none: |D_t - D_{t-1}| is learnt from consecutive
+            30 fps frames (``glaresim render --burst 2``), and a gap of several frames (a costmap fed every
+            12th frame, a subsampled recording) shows motion the model never saw. None: always use it.
     Raises:
         ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
     """
@@ -115,6 +119,7 @@ class Reliability:
         threads: int | None = None,
         model: DRMNet | None = None,
         onnx_path: str | Path | None = None,
+        max_previous_gap_s: float | None = 0.07,
     ) -> None:
         if backend not in BACKENDS:
             msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
@@ -128,6 +133,7 @@ class Reliability:
             backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
         self.threads = threads
+        self.max_previous_gap_s = max_previous_gap_s
         self._session = None
         if backend == "onnxruntime":
             self._session = self._make_session(onnx_path)
@@ -182,10 +188,15 @@ class Reliability:
         return to_native(self.predict_input(x), depth_m, self.model.config.norm)
 
     def __call__(self, frame: Frame, previous: Frame | None = None) -> np.ndarray:
-        """R_t of ``frame`` ((H, W) float32 in [0, 1]); ``previous`` supplies |D_t - D_{t-1}| (else 0)."""
+        """R_t of ``frame`` ((H, W) float32 in [0, 1]); ``previous`` supplies |D_t - D_{t-1}| (else 0; also
+        when it is more than ``max_previous_gap_s`` older)."""
         if previous is not None and previous.shape != frame.shape:
             msg = f"previous frame has shape {previous.shape}, current {frame.shape}: cannot form |D_t - D_t-1|"
             raise ValueError(msg)
+        if previous is not None and self.max_previous_gap_s is not None:
+            gap_s = float(frame.timestamp_s) - float(previous.timestamp_s)
+            if not 0.0 <= gap_s <= self.max_previous_gap_s:  # equal stamps: frames without times, kept
+                previous = None
         c = self.model.config
         x = frame_input(frame, previous, c.norm, c.input_hw)
         if self._session is not None:
