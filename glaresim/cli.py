@@ -9,8 +9,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from glaresim.errors import GlaresimError
 
@@ -406,6 +407,8 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     c.add_argument("--no-model", action="store_true", help="architecture-only card (no weights shipped yet)")
     c.add_argument("--eval", type=Path, default=None, help="JSON report of `glaresim drm eval --out`")
+    c.add_argument("--notes", type=Path, default=None,
+                   help="Markdown file appended to the card (how the data was made, status against targets)")
     c.add_argument("--out", type=Path, default=Path("models/MODEL_CARD.md"))
     c.set_defaults(func=_cmd_drm_card)
 
@@ -448,10 +451,19 @@ def _cmd_drm_card(args: argparse.Namespace) -> int:
 
     from glaresim.drm.card import write_model_card
     from glaresim.drm.weights import default_model_path
+    from glaresim.errors import ConfigError
 
-    report = json.loads(args.eval.read_text()) if args.eval is not None else None
+    def read(path: Path | None, parse: Callable[[str], Any]) -> Any:
+        try:
+            return None if path is None else parse(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            msg = f"cannot read {path.name} ({err})"
+            raise ConfigError(msg, path=path) from err
+
+    report = read(args.eval, json.loads)
+    notes = read(args.notes, str)
     model = None if args.no_model else (args.model or default_model_path())
-    print(f"wrote {write_model_card(args.out, model, report)}")
+    print(f"wrote {write_model_card(args.out, model, report, notes)}")
     return 0
 
 

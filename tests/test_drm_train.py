@@ -185,8 +185,15 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     assert cli.main(["drm", "info", "--model", str(out)]) == 0
     assert "Enc1-4  weights  22864" in capsys.readouterr().out
     card = tmp_path / "MODEL_CARD.md"
-    assert cli.main(["drm", "card", "--model", str(out), "--eval", str(report_path), "--out", str(card)]) == 0
+    notes = tmp_path / "notes.md"
+    notes.write_text("## How this version was made\n\nglaresim render plane gloss ...\n")
+    assert cli.main(["drm", "card", "--model", str(out), "--eval", str(report_path), "--notes", str(notes),
+                     "--out", str(card)]) == 0
     text = card.read_text()
+    assert text.endswith("## How this version was made\n\nglaresim render plane gloss ...\n")
+    assert cli.main(["drm", "card", "--model", str(out), "--notes", str(tmp_path / "none.md"), "--out",
+                     str(card)]) == 2
+    assert "none.md: cannot read none.md" in capsys.readouterr().err
     assert f"sha256 `{info.sha256}`" in text and "| Enc1-4 | 22,864 | 22,864 | 23,184 |" in text
     assert "validation scenes (held out by scene)" in text and "| L1 | 4 |" in text
     assert "| level | depth band | pixels |" in text and set(report["L1"]["by_depth"]) <= {

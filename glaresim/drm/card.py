@@ -160,8 +160,10 @@ def _evaluation(report: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | None = None) -> str:
-    """Markdown model card of a weight file (None: architecture only, no weights shipped)."""
+def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | None = None,
+               notes: str | None = None) -> str:
+    """Markdown model card of a weight file (None: architecture only, no weights shipped); ``notes``
+    (Markdown: how the data was rendered, status against targets) is appended as written."""
     import glaresim
 
     lines = ["# DRM-Net model card", ""]
@@ -188,13 +190,15 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
     lines += ["", "## Limitations", "",
               "Trained on emulated D435 frames (glaresim's renderer and matcher); real-sensor quality is "
               "not measured here. Isolated holes are handled by the native validity mask, not the network."]
+    if notes:
+        lines += ["", notes.strip()]
     return "\n".join(lines) + "\n"
 
 
 def write_model_card(out_path: str | Path, model_path: str | Path | None,
-                     eval_report: Mapping[str, Any] | None = None) -> Path:
+                     eval_report: Mapping[str, Any] | None = None, notes: str | None = None) -> Path:
     """Write ``model_card(...)`` to ``out_path``; returns the path."""
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(model_card(model_path, eval_report))
+    out_path.write_text(model_card(model_path, eval_report, notes))
     return out_path
