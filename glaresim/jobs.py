@@ -58,6 +58,7 @@ from glaresim.frame import Frame
 __all__ = [
     "DEFAULT_PRODUCER",
     "DEFAULT_SHARD_SIZE",
+    "EMULATOR_REVISION",
     "FrameProducer",
     "JobResult",
     "Shard",
@@ -80,6 +81,11 @@ DEFAULT_SHARD_SIZE = 16
 """Frames per shard: small enough to balance over workers, large enough to amortise a scene build."""
 DEFAULT_PRODUCER = "glaresim.jobs:render_frame"
 """The frame producer a job uses unless told otherwise (scene build + emulator)."""
+EMULATOR_REVISION = 2
+"""Revision of what the emulator makes of a given (scene, pose, config); bumped by any change that alters
+frames (renderer physics, matcher calibration). It is part of every job's config hash, so a resumed job
+or a cache never mixes frames of two revisions. 1: up to the score-difference unit 1/16; 2: 1/8
+(glaresim.stereo.matcher.ASIC_SCORE_UNIT)."""
 
 
 class FrameProducer(Protocol):
@@ -383,13 +389,14 @@ def _make_record(shard: Shard, i: int, frame_id: str, file: str, sha: str, size:
         intrinsics={"fx_px": intr.fx_px, "fy_px": intr.fy_px, "cx_px": intr.cx_px, "cy_px": intr.cy_px,
                     "width": intr.width, "height": intr.height},
         T_world_from_camera=frame.T_world_from_camera.tolist(), config_hash=config_hash,
-        emulator=f"{emulator} {meta.get('emulator_version', glaresim.__version__)}",
+        emulator=f"{emulator} {meta.get('emulator_version', glaresim.__version__)} r{EMULATOR_REVISION}",
         glaresim_version=glaresim.__version__,
     )
 
 
 def _config_hash(config: Any, producer_ref: str) -> str:
-    return hashlib.sha256(canonical_json({"config": config, "producer": producer_ref}).encode()).hexdigest()
+    payload = {"config": config, "producer": producer_ref, "emulator_revision": EMULATOR_REVISION}
+    return hashlib.sha256(canonical_json(payload).encode()).hexdigest()
 
 
 # ------------------------------------------------------------------------------------------- workers

@@ -114,9 +114,11 @@ def eval_frame(spec: str, seed: int, frame_index: int, config: EvalRenderConfig)
 
 
 def _dataset_dir(out: Path, config: ReproConfig, seed: int) -> Path:
-    # the renders depend on the producer config and specs only (not on PIPELINE_VERSION)
+    # the renders depend on the producer config, specs and emulator revision only (not on PIPELINE_VERSION)
+    from glaresim.jobs import EMULATOR_REVISION
+
     blob = canonical_json(["render", render_config(config), [config.spec_of(lv) for lv in config.levels],
-                           preset_fingerprint(config)])
+                           preset_fingerprint(config), EMULATOR_REVISION])
     key = hashlib.sha256(blob.encode()).hexdigest()[:10]
     return out / "renders" / f"s{seed}_{key}"
 

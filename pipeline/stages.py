@@ -26,8 +26,11 @@ PIPELINE_VERSION = 2
 
 
 def content_hash(*parts: Any) -> str:
-    """sha256 hex of the canonical JSON of ``parts`` (configs, seeds, input hashes) and PIPELINE_VERSION."""
-    return hashlib.sha256(canonical_json([PIPELINE_VERSION, *parts]).encode()).hexdigest()
+    """sha256 hex of the canonical JSON of ``parts`` (configs, seeds, input hashes), PIPELINE_VERSION and
+    glaresim's EMULATOR_REVISION (every stage's result depends on the emulated frames)."""
+    from glaresim.jobs import EMULATOR_REVISION
+
+    return hashlib.sha256(canonical_json([PIPELINE_VERSION, EMULATOR_REVISION, *parts]).encode()).hexdigest()
 
 
 def _clean(value: Any) -> Any:

@@ -265,3 +265,16 @@ def test_burst_renders_consecutive_pairs_with_a_previous_frame(tmp_path: Path) -
     # without --burst the dataset.json has no burst key (older folders resume unchanged)
     render_dataset(["plane"], tmp_path / "s", 1, cfg, stride=4, workers=0, producer=PRODUCER, progress="off")
     assert "burst" not in (tmp_path / "s" / "dataset.json").read_text()
+
+
+def test_emulator_revision_is_part_of_the_job(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Frames of another emulator revision (e.g. before a matcher recalibration) are never resumed into."""
+    from glaresim import jobs
+
+    cfg = PlaneConfig(width=16, height=12)
+    render_dataset(["plane"], tmp_path, 2, cfg, workers=0, producer=PRODUCER, progress="off")
+    rec = open_dataset(tmp_path).records[0]
+    assert rec.emulator.endswith(f" r{jobs.EMULATOR_REVISION}")
+    monkeypatch.setattr(jobs, "EMULATOR_REVISION", jobs.EMULATOR_REVISION + 1)
+    with pytest.raises(DatasetError, match="made with another job"):
+        render_dataset(["plane"], tmp_path, 2, cfg, workers=0, producer=PRODUCER, progress="off")
