@@ -498,7 +498,7 @@ def _dataset_info(specs: Sequence[str], frames: int, seed: int | Sequence[int], 
     def plan(s: Shard) -> dict[str, Any]:
         entry = {"shard_id": s.shard_id, "spec": s.spec, "spec_slug": s.spec_slug, "seed": s.seed,
                  "start": s.start, "stop": s.stop, "step": s.step}
-        # burst only when used: a job without it writes the same dataset.json as before (and resumes it)
+        # burst only when used: jobs without it keep the plan format readers and older tools know
         return {**entry, "burst": s.burst} if s.burst > 1 else entry
 
     info = {
