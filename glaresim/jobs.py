@@ -345,9 +345,10 @@ def run_shard(out_dir: str | Path, shard: Shard, config: Any, producer: str | Fr
     except DatasetError as err:  # a manifest is replaced atomically, so this is outside damage: redo all
         log.warning("%s; re-rendering shard %s", err, shard.shard_id)
         old = []
+    planned = set(shard.frame_indices)
     records: dict[int, FrameRecord] = {}
     for rec in old:
-        if rec.frame_index in shard.frame_indices and rec.frame_index not in records and _record_ok(
+        if rec.frame_index in planned and rec.frame_index not in records and _record_ok(
                 shard_dir, rec, config_hash):
             records[rec.frame_index] = rec
     skipped = len(records)
@@ -543,7 +544,8 @@ def _count_done(out: Path, shards: Sequence[Shard], config_hash: str) -> int:
             recs = read_manifest(out / SHARDS_DIR / s.shard_id / MANIFEST_FILE)
         except DatasetError:
             continue
-        done += len({r.frame_index for r in recs if r.config_hash == config_hash and r.frame_index in s.frame_indices})
+        planned = set(s.frame_indices)
+        done += len({r.frame_index for r in recs if r.config_hash == config_hash and r.frame_index in planned})
     return done
 
 
