@@ -392,14 +392,30 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     e.add_argument("--opset", type=int, default=17)
     e.set_defaults(func=_cmd_drm_export)
-    v = dsub.add_parser("eval", help="AUPRC / F1 at tau per glare level against validity and variance baselines")
+    v = dsub.add_parser("eval", help="AUPRC / F1 at tau per glare level against validity, variance and residual "
+                        "baselines")
     v.add_argument("dataset", type=Path, help="dataset folder (glaresim.dataset)")
     v.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     v.add_argument("--scenes", default=None, help="comma-separated scene names to evaluate (default: all)")
     v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
     v.add_argument("--tau", type=float, default=0.3)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
+    v.add_argument("--no-refine", action="store_true",
+                   help="score the network's R alone, without the weight file's native refinement")
     v.set_defaults(func=_cmd_drm_eval)
+    r = dsub.add_parser("refine", help="fit the native-resolution refinement (DRM R fused with log-depth "
+                        "residuals) on training frames and store it in the weight file")
+    r.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
+                   help="dataset folder(s) of TRAINING frames at the native resolution (never the held-out ones)")
+    r.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
+    r.add_argument("--out", type=Path, default=None, help="write a copy with the refinement (default: in place)")
+    r.add_argument("--windows", default="5,11,21", help="residual window sides in native pixels (odd)")
+    r.add_argument("--pixels-per-frame", type=int, default=20000, help="valid pixels sampled per frame")
+    r.add_argument("--every", type=int, default=1, help="use every k-th frame")
+    r.add_argument("--target", choices=("soft", "binary"), default="soft")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--remove", action="store_true", help="remove the refinement from the weight file instead")
+    r.set_defaults(func=_cmd_drm_refine)
     i = dsub.add_parser("info", help="print a weight file's metadata and Table I parameter counts")
     i.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     i.set_defaults(func=_cmd_drm_info)
@@ -429,8 +445,10 @@ def _cmd_drm_eval(args: argparse.Namespace) -> int:
     from glaresim.drm.evaluate import evaluate_directory
 
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
-    report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau)
-    methods = ("drm", "validity", "depth_variance")
+    report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau,
+                                refine=not args.no_refine)
+    methods = tuple(m for m in ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
+                    if m in report.get("all", {}))
     print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
         f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods))
     for level, r in report.items():
@@ -443,6 +461,46 @@ def _cmd_drm_eval(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
         print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_drm_refine(args: argparse.Namespace) -> int:
+    from glaresim.dataset import DRMDataset
+    from glaresim.drm.infer import Reliability
+    from glaresim.drm.refine import fit_refinement
+    from glaresim.drm.weights import default_model_path, set_refinement
+    from glaresim.errors import ConfigError
+
+    model_path = args.model or default_model_path()
+    if args.remove:
+        print(f"wrote {set_refinement(model_path, None, args.out)} (no refinement)")
+        return 0
+    try:
+        windows = tuple(int(w) for w in args.windows.split(",") if w.strip())
+    except ValueError as err:
+        msg = f"--windows must be comma-separated odd integers, got {args.windows!r}"
+        raise ConfigError(msg, key="windows") from err
+    if args.every < 1 or args.pixels_per_frame < 1:
+        msg = "--every and --pixels-per-frame must be >= 1"
+        raise ConfigError(msg, key="every")
+    rel = Reliability(model_path, refine=False)
+    sets = [DRMDataset(d, size=None) for d in args.datasets]
+    items = (ds[i] for ds in sets for i in range(0, len(ds), args.every))
+
+    def predict(it: Any) -> Any:
+        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
+
+    try:
+        ref = fit_refinement(items, predict, windows, pixels_per_frame=args.pixels_per_frame, target=args.target,
+                             seed=args.seed, provenance={
+                                 "datasets": [str(d.resolve()) for d in args.datasets], "every": args.every})
+    except ValueError as err:
+        raise ConfigError(str(err), key="windows" if "window" in str(err) else "datasets") from err
+    out = set_refinement(model_path, ref, args.out)
+    print(f"fitted on {ref.fit['frames']} frames, {ref.fit['pixels']} pixels: bias {ref.bias:+.3f}, "
+          f"drm {ref.drm_weight:+.3f}, residuals {', '.join(f'{w:+.3f}' for w in ref.residual_weights)} "
+          f"(windows {list(ref.windows_px)} px), log depth {ref.log_depth_weight:+.3f}")
+    print(f"wrote {out}")
     return 0
 
 

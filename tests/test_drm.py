@@ -20,6 +20,7 @@ from glaresim.drm import (
     evaluate_reliability,
     export_onnx,
     load_model,
+    local_depth_residual_reliability,
     local_depth_variance_reliability,
     onnx_bytes,
     prepare_input,
@@ -328,6 +329,31 @@ def test_local_depth_variance_baseline_on_a_plane_with_a_spike() -> None:
     std = math.sqrt((24 * 4.0 + 9.0) / 25 - mean**2)
     s = std / mean
     assert float(r[0, 0, 10, 10]) == pytest.approx(1 - s / (s + 0.02), rel=1e-5)
+
+
+def test_local_depth_residual_baseline_on_planes_with_a_spike() -> None:
+    depth = torch.full((1, 1, 30, 30), 2.0)
+    depth[..., 15, 15] = 3.0  # a spike, 50 % too far
+    depth[..., 0, 0] = 0.0  # a hole
+    r = local_depth_residual_reliability(depth)
+    assert float(r[0, 0, 0, 0]) == 0.0
+    assert float(r[0, 0, 25, 3]) == pytest.approx(1.0)  # flat window, spike out of reach
+    res = math.log(1.5)  # the spike's own residual: its 120 neighbours all read 2 m
+    assert float(r[0, 0, 15, 15]) == pytest.approx(1 - res / (res + 0.02), rel=1e-5)
+    near = math.log(1.5) / 120  # a neighbour's reference holds the spike once among 120 pixels
+    assert float(r[0, 0, 15, 16]) == pytest.approx(1 - near / (near + 0.02), rel=1e-5)
+    # a tilted plane (depth rising 1 % per column) is not penalised, the spike on it is
+    cols = torch.arange(30, dtype=torch.float32)
+    tilted = (2.0 * 1.01**cols).expand(1, 1, 30, 30).clone()
+    tilted[..., 15, 15] *= 1.05
+    rt = local_depth_residual_reliability(tilted)
+    assert float(rt[0, 0, 5:25, 5:10].min()) > 0.99
+    assert float(rt[0, 0, 15, 15]) < 0.35
+    lone = torch.zeros((1, 1, 12, 12))
+    lone[..., 6, 6] = 1.0  # valid, with no valid neighbour to compare with
+    assert float(local_depth_residual_reliability(lone)[0, 0, 6, 6]) == 1.0
+    with pytest.raises(ValueError, match="odd"):
+        local_depth_residual_reliability(depth, window_px=4)
 
 
 def test_evaluate_reliability_oracle_and_baselines() -> None:

@@ -180,8 +180,20 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     report = json.loads(report_path.read_text())
     assert report["_meta"]["scenes"] == ["gloss"] and report["all"]["frames"] == 4
     assert set(report) == {"L1", "all", "_meta"}
-    for method in ("drm", "validity", "depth_variance"):
+    for method in ("drm", "validity", "depth_variance", "depth_residual"):
         assert 0.0 <= report["all"][method]["auprc_valid"] <= 1.0
+    assert "drm_network" not in report["all"] and report["_meta"]["refinement"] is None
+    refined = tmp_path / "wr.safetensors"
+    assert cli.main(["drm", "refine", str(data), "--model", str(out), "--out", str(refined), "--windows", "5,11",
+                     "--pixels-per-frame", "500"]) == 0
+    assert "fitted on 8 frames, 4000 pixels" in capsys.readouterr().out
+    assert load_model(refined)[1].refinement.windows_px == (5, 11) and load_model(out)[1].refinement is None
+    assert cli.main(["drm", "eval", str(data), "--model", str(refined), "--out", str(tmp_path / "r.json")]) == 0
+    refined_report = json.loads((tmp_path / "r.json").read_text())
+    assert 0.0 <= refined_report["all"]["drm_network"]["auprc_valid"] <= 1.0
+    assert refined_report["_meta"]["refinement"]["windows_px"] == [5, 11]
+    assert cli.main(["drm", "refine", str(data), "--model", str(out), "--windows", "4"]) == 2
+    assert "window_px must be an odd number" in capsys.readouterr().err
     assert cli.main(["drm", "info", "--model", str(out)]) == 0
     assert "Enc1-4  weights  22864" in capsys.readouterr().out
     card = tmp_path / "MODEL_CARD.md"

@@ -4,10 +4,16 @@
 - ``train`` / ``TrainConfig``: L1 training (eq. 4) on any torch Dataset of ``glaresim.dataset``-style items;
 - ``Reliability``: the costmap's reliability source, Frame -> (H, W) R in [0, 1] (onnxruntime or torch);
 - ``load_model`` / ``save_model``: safetensors weight files with a checksum; ``export_onnx``;
-- ``evaluate_reliability``: AUPRC / F1 at tau per glare level against validity and depth-variance baselines.
+- ``evaluate_reliability``: AUPRC / F1 at tau per glare level against validity, depth-variance
+  and depth-residual baselines.
 """
 
-from glaresim.drm.evaluate import evaluate_directory, evaluate_reliability, local_depth_variance_reliability
+from glaresim.drm.evaluate import (
+    evaluate_directory,
+    evaluate_reliability,
+    local_depth_residual_reliability,
+    local_depth_variance_reliability,
+)
 from glaresim.drm.export import export_onnx, onnx_bytes
 from glaresim.drm.infer import Reliability, delta_depth_m
 from glaresim.drm.model import INPUT_HW, DRMConfig, DRMNet, InputNorm, prepare_input, to_native
@@ -27,6 +33,7 @@ __all__ = [
     "evaluate_reliability",
     "export_onnx",
     "load_model",
+    "local_depth_residual_reliability",
     "local_depth_variance_reliability",
     "onnx_bytes",
     "plot_log",

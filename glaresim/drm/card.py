@@ -15,6 +15,7 @@ from typing import Any
 import torch
 
 from glaresim.drm.model import DRMNet, block_parameter_counts
+from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
 
 __all__ = ["TABLE_I", "measured_macs", "model_card", "write_model_card"]
@@ -123,40 +124,75 @@ def _training(info: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _refinement(ref: NativeRefinement | None) -> list[str]:
+    if ref is None:
+        return []
+    terms = " ".join(f"{w:+.3f} ln(r{k} / 0.02 + 1e-4)" for k, w in zip(ref.windows_px, ref.residual_weights,
+                                                                          strict=True))
+    fit = dict(ref.fit)
+    return [
+        "## Native refinement", "",
+        "`Reliability` applies, after the upsampling, the fitted fusion stored in this file (`glaresim.drm.refine`; "
+        "`refine=False` skips it): R = sigmoid("
+        f"{ref.bias:+.3f} {ref.drm_weight:+.3f} logit(R_net) {terms} {ref.log_depth_weight:+.3f} ln max(D, 0.1 m)), "
+        "r_k = |ln D - mean ln D of the other valid pixels in a k x k native window|; R = 0 where depth is "
+        f"invalid. Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, native size "
+        f"{fit.get('native_size')}, {fit.get('target')} target) of {fit.get('datasets')}.", "",
+    ]
+
+
 def _evaluation(report: Mapping[str, Any]) -> list[str]:
     meta = report.get("_meta", {})
+    levels = [(lv, r) for lv, r in report.items() if not lv.startswith("_")]
+    network = any("drm_network" in r for _, r in levels)  # R was refined: the network alone is scored too
+    ref = meta.get("refinement")
     lines = [
         "## Held-out evaluation",
         "",
         f"Scenes: {meta.get('scenes')}; frames: {meta.get('frames')}; backend: {meta.get('backend')}; "
         f"tau: {meta.get('tau')}. AUPRC for detecting UNRELIABLE pixels (binary target 0), among pixels "
         "with depth (valid) and among all pixels; F1 of R <= tau. Baselines: validity only, local 5x5 "
-        "relative depth variance.",
-        "",
-        "| level | frames | unreliable % (valid) | DRM AUPRC valid / all | DRM F1 valid | validity AUPRC valid "
-        "/ all | variance AUPRC valid / all |",
-        "|---|---|---|---|---|---|---|",
+        "relative depth variance, and the residual of a pixel's log depth against its 11x11 neighbours at "
+        "the native resolution (DRM-Net sees a 320x240 copy).",
     ]
-    for level, r in report.items():
-        if level.startswith("_"):
-            continue
+    if network and ref:
+        lines += ["", f"DRM = the network's upsampled R refined at the native resolution with log-depth residuals "
+                  f"(windows {ref.get('windows_px')} px; `glaresim.drm.refine`, fitted on "
+                  f"{ref.get('fit', {}).get('frames')} training frames, {ref.get('fit', {}).get('target')} target); "
+                  "'network alone' = the same weights without it."]
+    net_hdr = " network alone AUPRC valid / F1 valid |" if network else ""
+    lines += [
+        "",
+        "| level | frames | unreliable % (valid) | DRM AUPRC valid / all | DRM F1 valid |" + net_hdr
+        + " validity AUPRC valid / all | variance AUPRC valid / all | residual AUPRC valid / all |",
+        "|---|---|---|---|---|" + ("---|" if network else "") + "---|---|---|",
+    ]
+    for level, r in levels:
         d, v, s = r["drm"], r["validity"], r["depth_variance"]
+        res = r.get("depth_residual", {})  # reports written before this baseline existed lack it
+        n = r.get("drm_network", {})
+        net = f" {_fmt(n.get('auprc_valid'))} / {_fmt(n.get('f1_valid'))} |" if network else ""
         lines.append(
             f"| {level} | {r['frames']} | {100 * r['unreliable_rate_valid']:.2f} | {_fmt(d['auprc_valid'])} / "
-            f"{_fmt(d['auprc_all'])} | {_fmt(d['f1_valid'])} | {_fmt(v['auprc_valid'])} / {_fmt(v['auprc_all'])} "
-            f"| {_fmt(s['auprc_valid'])} / {_fmt(s['auprc_all'])} |")
-    banded = [(lv, r) for lv, r in report.items() if not lv.startswith("_") and lv != "all" and r.get("by_depth")]
+            f"{_fmt(d['auprc_all'])} | {_fmt(d['f1_valid'])} |{net} {_fmt(v['auprc_valid'])} / "
+            f"{_fmt(v['auprc_all'])} | {_fmt(s['auprc_valid'])} / {_fmt(s['auprc_all'])} "
+            f"| {_fmt(res.get('auprc_valid'))} / {_fmt(res.get('auprc_all'))} |")
+    banded = [(lv, r) for lv, r in levels if lv != "all" and r.get("by_depth")]
     if banded:
         lines += ["", "Within bands of measured depth (valid pixels): the unreliable share grows with range, so "
                   "the all-range AUPRC partly rewards knowing the depth; within a band, an AUPRC near the band's "
                   "unreliable share means the method finds nothing beyond range.", "",
-                  "| level | depth band | pixels | unreliable % | DRM AUPRC | variance AUPRC |",
-                  "|---|---|---|---|---|---|"]
+                  "| level | depth band | pixels | unreliable % | DRM AUPRC |" + (" network alone |" if network else "")
+                  + " variance AUPRC | residual AUPRC |",
+                  "|---|---|---|---|---|" + ("---|" if network else "") + "---|---|"]
         for level, r in banded:
             for band, b in r["by_depth"].items():
                 var = b.get("depth_variance", {}).get("auprc_valid", float("nan"))
+                res = b.get("depth_residual", {}).get("auprc_valid", float("nan"))
+                net = (f" {_fmt(b.get('drm_network', {}).get('auprc_valid', float('nan')))} |"
+                       if network else "")
                 lines.append(f"| {level} | {band} | {b['valid_pixels']} | {100 * b['unreliable_rate_valid']:.1f} | "
-                             f"{_fmt(b['drm']['auprc_valid'])} | {_fmt(var)} |")
+                             f"{_fmt(b['drm']['auprc_valid'])} |{net} {_fmt(var)} | {_fmt(res)} |")
     return lines
 
 
@@ -184,7 +220,7 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
         "`glaresim drm export --out drm.onnx` gives the ONNX graph",
         "",
     ]
-    lines += [*_architecture(model), "", *_training(winfo.info)]
+    lines += [*_architecture(model), "", *_refinement(winfo.refinement), *_training(winfo.info)]
     if eval_report is not None:
         lines += ["", *_evaluation(eval_report)]
     lines += ["", "## Limitations", "",

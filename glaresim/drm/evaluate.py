@@ -13,8 +13,11 @@ Definitions (used by the trainer's validation log and by the model card):
   (no interpolation; ``glaresim.metrics.auprc`` with ``positive='unreliable'``), computed here from
   4096-bin score histograms so whole data sets stream in constant memory (scores quantised to 1/4096).
 
-Baselines: ``validity`` (R = 1 where depth is valid, else 0) and ``depth_variance`` (R from the local
-relative standard deviation of valid depth in a 5x5 window, ``local_depth_variance_reliability``).
+Baselines: ``validity`` (R = 1 where depth is valid, else 0), ``depth_variance`` (R from the local
+relative standard deviation of valid depth in a 5x5 window, ``local_depth_variance_reliability``) and
+``depth_residual`` (R from how far a pixel's log depth lies from the mean of its valid neighbours in an
+11x11 window, ``local_depth_residual_reliability``). The residual score works at the native resolution,
+where DRM-Net sees a 320x240 copy: it measures what the paper's fixed input size costs.
 
 By depth band (``by_depth``): the same valid-pixel AUPRC within bands of *measured* depth. The share of
 unreliable pixels grows steeply with range (a 2 % depth error is a 2 % disparity error, a fraction of a
@@ -40,6 +43,7 @@ __all__ = [
     "PRHistogram",
     "evaluate_directory",
     "evaluate_reliability",
+    "local_depth_residual_reliability",
     "local_depth_variance_reliability",
 ]
 
@@ -148,15 +152,53 @@ def local_depth_variance_reliability(
     return torch.where(v > 0, r, torch.zeros_like(r)).to(torch.float32)
 
 
+def local_depth_residual_reliability(
+    depth_m: torch.Tensor, window_px: int = 11, scale_rel: float = 0.02
+) -> torch.Tensor:
+    """Baseline R from a pixel's own deviation: 1 - r / (r + scale_rel), r = |ln D - mean of ln D nearby|.
+
+    The mean runs over the *other* valid pixels of the window, so an isolated wrong depth does not pull
+    its own reference; in log depth r is a relative error (r ~ |D - D_ref| / D_ref), the quantity eq. (2)
+    thresholds. A planar surface gives r ~ 0 (exactly 0 for a fronto-parallel one). The 11x11 window was
+    picked on training frames (train-v3: 5-15 px tried), not on held-out ones.
+
+    Args:
+        depth_m: (N, 1, H, W) z-depth, metres, 0 = invalid.
+        window_px: side of the square window (odd).
+        scale_rel: relative residual that maps to R = 0.5 (2 %, the eq. 2 tolerance).
+    Returns:
+        (N, 1, H, W) float32 R in [0, 1]; 0 where depth is invalid, 1 where a valid pixel has no valid
+        neighbour in the window (nothing to compare with).
+    """
+    if depth_m.ndim != 4 or depth_m.shape[1] != 1:
+        msg = f"depth_m must have shape (N, 1, H, W), got {tuple(depth_m.shape)}"
+        raise ValueError(msg)
+    if window_px < 3 or window_px % 2 == 0:
+        msg = f"window_px must be an odd number >= 3, got {window_px}"
+        raise ValueError(msg)
+    d = depth_m.to(torch.float64)
+    v = (d > 0).to(torch.float64)
+    log_d = torch.where(v > 0, torch.log(d.clamp_min(1e-6)), torch.zeros_like(d))
+    ones = torch.ones((1, 1, window_px, window_px), dtype=torch.float64)
+    pad = window_px // 2
+    n_others = F.conv2d(v, ones, padding=pad) - v
+    sum_others = F.conv2d(log_d, ones, padding=pad) - log_d
+    r = (log_d - sum_others / n_others.clamp_min(1.0)).abs()
+    rel = torch.where(n_others > 0.5, 1.0 - r / (r + scale_rel), torch.ones_like(r))
+    return torch.where(v > 0, rel, torch.zeros_like(rel)).to(torch.float32)
+
+
 Predictor = Callable[[Mapping[str, torch.Tensor]], torch.Tensor]
 
 
-def _method_scores(item: Mapping, predict: Predictor) -> dict[str, torch.Tensor]:
+def _method_scores(item: Mapping, predict: Predictor, extra: Mapping[str, Predictor]) -> dict[str, torch.Tensor]:
     depth = item["depth_m"][None].float()
     return {
         "drm": predict(item)[0, 0],
+        **{name: fn(item)[0, 0] for name, fn in extra.items()},
         "validity": (item["valid"] > 0).float()[0],
         "depth_variance": local_depth_variance_reliability(depth * (item["valid"][None] > 0))[0, 0],
+        "depth_residual": local_depth_residual_reliability(depth * (item["valid"][None] > 0))[0, 0],
     }
 
 
@@ -166,6 +208,7 @@ def evaluate_reliability(
     tau: float = 0.3,
     baselines: bool = True,
     depth_bands_m: Sequence[float] | None = DEPTH_BANDS_M,
+    extra_methods: Mapping[str, Predictor] | None = None,
 ) -> dict[str, dict]:
     """AUPRC and F1 at ``tau`` of DRM (and baselines) per glare level and over all frames.
 
@@ -175,8 +218,10 @@ def evaluate_reliability(
         predict: item -> (1, 1, H, W) R in [0, 1] (e.g. ``lambda it: rel.predict(it['rgb'][None],
             it['depth_m'][None], it['delta_depth_m'][None])`` with a ``Reliability``).
         tau: gate threshold (Table II: 0.3); predicted unreliable when R <= tau.
-        baselines: also score ``validity`` and ``depth_variance``.
+        baselines: also score ``validity``, ``depth_variance`` and ``depth_residual``.
         depth_bands_m: increasing edges of measured-depth bands (metres) for ``by_depth``; None: no bands.
+        extra_methods: more predictors scored beside ``drm`` under their names (e.g. ``drm_network``:
+            the network without its native refinement).
     Returns:
         {level or 'all': {'frames', 'pixels', 'valid_pixels', 'unreliable_rate_valid',
         'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'},
@@ -189,13 +234,15 @@ def evaluate_reliability(
         raise ValueError(msg)
     bands = list(itertools.pairwise(edges))
     band_hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
-    methods = ("drm", "validity", "depth_variance") if baselines else ("drm",)
+    extra = dict(extra_methods or {})
+    methods = ("drm", *extra, *(("validity", "depth_variance", "depth_residual") if baselines else ()))
     hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
     frames: dict[str, int] = {}
     for item in items:
         level = str(item.get("glare_level") or "unknown")
         with torch.inference_mode():
-            scores = _method_scores(item, predict) if baselines else {"drm": predict(item)[0, 0]}
+            scores = (_method_scores(item, predict, extra) if baselines else
+                      {"drm": predict(item)[0, 0], **{n: fn(item)[0, 0] for n, fn in extra.items()}})
         unreliable = (item["reliability_binary"][0] < 0.5).numpy().ravel()
         valid = (item["valid"][0] > 0).numpy().ravel()
         depth = item["depth_m"][0].numpy().ravel()
@@ -249,6 +296,7 @@ def evaluate_directory(
     backend: str = "auto",
     tau: float = 0.3,
     size: tuple[int, int] | None = None,
+    refine: bool = True,
 ) -> dict[str, dict]:
     """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.
 
@@ -258,13 +306,16 @@ def evaluate_directory(
         scenes: evaluate only frames of these scene names (the held-out scenes); None = all.
         backend: ``Reliability`` backend.
         size: (width, height) to read frames at; None = native (the model's output is upsampled to it).
+        refine: apply the weight file's native refinement (if it has one) to ``drm``; the network's R
+            alone is then also scored, as ``drm_network``.
     Returns:
-        The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes).
+        The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes,
+        refinement).
     """
     from glaresim.dataset import DRMDataset
     from glaresim.drm.infer import Reliability
 
-    rel = Reliability(model_path, backend=backend)
+    rel = Reliability(model_path, backend=backend, refine=refine)
     dataset = DRMDataset(dataset_dir, size=size)
     records = dataset.reader.records
     wanted = None if scenes is None else set(scenes)
@@ -273,7 +324,11 @@ def evaluate_directory(
     def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
         return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None])
 
-    report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau)
+    def predict_network(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
+
+    extra = {"drm_network": predict_network} if rel.refinement is not None else None
+    report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau, extra_methods=extra)
     report["_meta"] = {
         "dataset": str(Path(dataset_dir).resolve()),
         "model": str(rel.info.path) if rel.info else None,
@@ -282,5 +337,6 @@ def evaluate_directory(
         "scenes": sorted({records[i].scene for i in indices}),
         "frames": len(indices),
         "tau": tau,
+        "refinement": rel.refinement.to_dict() if rel.refinement is not None else None,
     }
     return report

@@ -4,7 +4,8 @@ Algorithm 1, line 1 of the paper: R_t = DRM(I_t, D_t, |D_t - D_{t-1}|). Two back
 network: onnxruntime (the default on CPU when it is installed) and eager PyTorch (the fallback). Both
 get the same input (``frame_input``, NumPy/OpenCV, equal to ``prepare_input``) and the same output
 handling (``native_reliability``: bilinear to the native resolution, R = 0 where the depth is invalid,
-equal to ``to_native``), so they agree within float rounding.
+equal to ``to_native``), so they agree within float rounding. A weight file may carry a fitted
+``NativeRefinement`` (``glaresim.drm.refine``), applied after that on both backends alike.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 from glaresim.dataset.torch_dataset import delta_depth_m
 from glaresim.drm.export import INPUT_NAME, onnx_bytes
 from glaresim.drm.model import DRMNet, InputNorm, prepare_input, to_native
+from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import WeightInfo, load_model, state_sha256
 from glaresim.errors import ModelError
 from glaresim.frame import Frame
@@ -107,6 +109,9 @@ class Reliability:
             newer) is ignored, as if there were none: |D_t - D_{t-1}| is learnt from consecutive
             30 fps frames (``glaresim render --burst 2``), and a gap of several frames (a costmap fed every
             12th frame, a subsampled recording) shows motion the model never saw. None: always use it.
+        refine: True = apply the weight file's ``NativeRefinement`` if it has one (fusion with native
+            log-depth residuals, ``glaresim.drm.refine``); False = the network's upsampled R alone; a
+            ``NativeRefinement`` = apply that one.
     Raises:
         ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
     """
@@ -120,6 +125,7 @@ class Reliability:
         model: DRMNet | None = None,
         onnx_path: str | Path | None = None,
         max_previous_gap_s: float | None = 0.07,
+        refine: bool | NativeRefinement = True,
     ) -> None:
         if backend not in BACKENDS:
             msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
@@ -132,6 +138,10 @@ class Reliability:
         if backend == "auto":
             backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
+        if isinstance(refine, NativeRefinement):
+            self.refinement: NativeRefinement | None = refine
+        else:
+            self.refinement = self.info.refinement if refine and self.info is not None else None
         self.threads = threads
         self.max_previous_gap_s = max_previous_gap_s
         self._session = None
@@ -182,10 +192,24 @@ class Reliability:
                 torch.set_num_threads(self.threads)
             return self.model(x)
 
-    def predict(self, rgb: torch.Tensor, depth_m: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
-        """Physical inputs (N, 3|1|1, H, W) -> (N, 1, H, W) R in [0, 1] at native resolution (0 = no depth)."""
-        x = prepare_input(rgb, depth_m, delta, self.model.config.norm, self.model.config.input_hw)
-        return to_native(self.predict_input(x), depth_m, self.model.config.norm)
+    def predict(self, rgb: torch.Tensor, depth_m: torch.Tensor, delta: torch.Tensor, *,
+                refine: bool = True) -> torch.Tensor:
+        """Physical inputs (N, 3|1|1, H, W) -> (N, 1, H, W) R in [0, 1] at native resolution (0 = no depth);
+        ``refine=False`` skips this source's ``refinement``."""
+        norm = self.model.config.norm
+        x = prepare_input(rgb, depth_m, delta, norm, self.model.config.input_hw)
+        r = to_native(self.predict_input(x), depth_m, norm)
+        if not refine or self.refinement is None:
+            return r
+        d = torch.nan_to_num(torch.as_tensor(depth_m).reshape(r.shape), nan=0.0, posinf=0.0, neginf=0.0)
+        out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]
+        return torch.from_numpy(np.stack(out))[:, None]
+
+    def _refined(self, r_native: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
+        norm = self.model.config.norm
+        d = np.nan_to_num(depth_m.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        valid = (d >= np.float32(norm.depth_min_m)) & (d <= np.float32(norm.depth_max_m))
+        return self.refinement.apply(r_native, d, valid)
 
     def __call__(self, frame: Frame, previous: Frame | None = None) -> np.ndarray:
         """R_t of ``frame`` ((H, W) float32 in [0, 1]); ``previous`` supplies |D_t - D_{t-1}| (else 0; also
@@ -203,4 +227,5 @@ class Reliability:
             r = self._session.run(None, {INPUT_NAME: x})[0]
         else:
             r = self.predict_input(torch.from_numpy(x)).numpy()
-        return native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)
+        r_native = native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)
+        return r_native if self.refinement is None else self._refined(r_native, frame.depth_m)

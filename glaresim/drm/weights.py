@@ -6,7 +6,10 @@ A weight file holds the model's float32 state dict and string metadata:
 - ``config``: ``DRMConfig.to_dict()`` as JSON (architecture and input normalisation);
 - ``tensors_sha256``: SHA-256 over the tensors in key order (name, dtype, shape, bytes), checked on load,
   so a flipped byte in the data section is reported instead of silently changing the output;
-- ``glaresim_version`` and ``info`` (JSON provenance: data, steps, metrics...).
+- ``glaresim_version`` and ``info`` (JSON provenance: data, steps, metrics...);
+- optionally ``refinement``: a fitted ``glaresim.drm.refine.NativeRefinement`` (JSON) that ``Reliability``
+  applies after the network; written by ``set_refinement`` (``glaresim drm refine``) without touching the
+  tensors, so ``tensors_sha256`` (and an exported ONNX graph) stay valid.
 
 Training checkpoints use the same container with more tensors (optimizer state) and metadata.
 """
@@ -24,6 +27,7 @@ from typing import Any
 import torch
 
 from glaresim.drm.model import DRMConfig, DRMNet
+from glaresim.drm.refine import NativeRefinement
 from glaresim.errors import ModelError
 
 __all__ = [
@@ -34,6 +38,7 @@ __all__ = [
     "load_model",
     "read_tensors",
     "save_model",
+    "set_refinement",
     "state_sha256",
     "tensors_sha256",
     "write_tensors",
@@ -57,6 +62,8 @@ class WeightInfo:
     """glaresim version that wrote it."""
     info: Mapping[str, Any] = field(default_factory=dict)
     """Provenance written by the trainer (JSON)."""
+    refinement: NativeRefinement | None = None
+    """Native-resolution refinement fitted for these weights (None: R is the network's alone)."""
 
 
 def default_model_path() -> Path:
@@ -151,8 +158,10 @@ def read_tensors(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, s
     return tensors, {str(k): str(v) for k, v in metadata.items()}
 
 
-def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None = None) -> Path:
-    """Write ``model``'s weights, config and provenance ``info`` (JSON-serialisable) to ``path``."""
+def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None = None,
+               refinement: NativeRefinement | None = None) -> Path:
+    """Write ``model``'s weights, config, provenance ``info`` (JSON-serialisable) and an optional
+    ``refinement`` to ``path``."""
     import glaresim
 
     state = dict(model.state_dict())
@@ -162,7 +171,24 @@ def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None =
         "glaresim_version": glaresim.__version__,
         "info": json.dumps(dict(info or {}), sort_keys=True),
     }
+    if refinement is not None:
+        meta["refinement"] = json.dumps(refinement.to_dict(), sort_keys=True)
     return write_tensors(path, state, meta)
+
+
+def set_refinement(path: str | Path, refinement: NativeRefinement | None,
+                   out_path: str | Path | None = None) -> Path:
+    """Store ``refinement`` (None: remove it) in the weight file ``path`` (or a copy at ``out_path``).
+
+    Only the metadata changes: tensors, their checksum and the trainer's ``info`` are kept. Raises
+    ModelError as ``load_model`` does for a bad file.
+    """
+    load_model(path)  # a DRM weight file, intact
+    tensors, meta = read_tensors(path)
+    meta = {k: v for k, v in meta.items() if k not in ("tensors_sha256", "refinement")}
+    if refinement is not None:
+        meta["refinement"] = json.dumps(refinement.to_dict(), sort_keys=True)
+    return write_tensors(out_path if out_path is not None else path, tensors, meta)
 
 
 def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
@@ -186,6 +212,13 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
     except (KeyError, TypeError, ValueError) as err:
         msg = f"malformed model config in the metadata ({err!r})"
         raise ModelError(msg, path=path, key="config") from err
+    refinement = None
+    if "refinement" in meta:
+        try:
+            refinement = NativeRefinement.from_dict(json.loads(meta["refinement"]))
+        except (KeyError, TypeError, ValueError) as err:
+            msg = f"malformed native refinement in the metadata ({err!r})"
+            raise ModelError(msg, path=path, key="refinement") from err
     model = DRMNet(config)
     expected = model.state_dict()
     missing = sorted(set(expected) - set(tensors))
@@ -207,7 +240,7 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
     model.eval()
     winfo = WeightInfo(
         path=path, config=config, sha256=file_sha256(path),
-        glaresim_version=meta.get("glaresim_version", "unknown"), info=info,
+        glaresim_version=meta.get("glaresim_version", "unknown"), info=info, refinement=refinement,
     )
     return model, winfo
 

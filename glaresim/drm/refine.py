@@ -1,0 +1,227 @@
+"""Native-resolution refinement of DRM's R: a logistic fusion with the depth map's own local residuals.
+
+DRM-Net sees a 320x240 copy of the frame and its R is upsampled bilinearly (paper Sec. III-B), so a single
+pixel whose depth is off by a few per cent, the commonest unreliable pixel away from mirrors, is blurred
+away. The depth map shows such pixels itself: its log depth departs from that of its neighbours. On the
+revision-2 held-out corridors that residual alone (an 11x11 window, ``local_depth_residual_reliability``)
+scores a higher AUPRC than DRM-Net, while DRM-Net knows what the residual cannot (mirror and glass regions,
+range, holes nearby); the two are complementary, so the refinement fuses them:
+
+    R = sigmoid(bias + drm_weight * logit(R_drm) + sum_k residual_weights[k] * ln(r_k / 0.02 + 1e-4)
+                + log_depth_weight * ln(max(D, 0.1 m)))
+
+with r_k = |ln D - mean ln D of the other valid pixels in a window_k x window_k window| (a relative error)
+at the native resolution, and R = 0 where the depth is invalid. The six numbers are fitted by logistic
+regression on the soft target (eq. 3) of training frames (``fit_refinement``; ``glaresim drm refine``), so
+R keeps the meaning DRM-Net was trained for, and are stored in the weight file next to the network.
+Windows are in native pixels (the matcher's noise is correlated over its census window, a fixed pixel
+size): refit at another depth resolution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refinement_features"]
+
+RESIDUAL_SCALE = 0.02
+"""Relative residual the features are measured in (the eq. 2 tolerance, 2 %)."""
+_EPS_LOGIT = 1e-4
+_EPS_RES = 1e-4
+_DEPTH_FLOOR_M = 0.1
+
+
+def local_log_residual(depth_m: np.ndarray, window_px: int) -> np.ndarray:
+    """|ln D - mean ln D over the other valid pixels of the window| per pixel, (H, W) float64.
+
+    Args:
+        depth_m: (H, W) z-depth, metres, 0 (or non-finite) = invalid.
+        window_px: odd window side, native pixels.
+    Returns:
+        (H, W) float64 relative residual; 0 where the depth is invalid or no other pixel of the window
+        is valid. Equals ``glaresim.drm.evaluate.local_depth_residual_reliability``'s r (zero padding).
+    """
+    import cv2
+
+    if window_px < 3 or window_px % 2 == 0:
+        msg = f"window_px must be an odd number >= 3, got {window_px}"
+        raise ValueError(msg)
+    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    v = (d > 0).astype(np.float64)
+    log_d = np.where(v > 0, np.log(np.maximum(d, 1e-6)), 0.0)
+    box = {"ddepth": -1, "ksize": (window_px, window_px), "normalize": False, "borderType": cv2.BORDER_CONSTANT}
+    others = cv2.boxFilter(v, **box) - v
+    sum_others = cv2.boxFilter(log_d, **box) - log_d
+    r = np.abs(log_d - sum_others / np.maximum(others, 1.0))
+    return np.where((v > 0) & (others > 0.5), r, 0.0)
+
+
+def refinement_features(r_drm: np.ndarray, depth_m: np.ndarray, windows_px: Sequence[int]) -> np.ndarray:
+    """(H, W, 2 + len(windows_px)) float64 features: logit R_drm, ln(r_k / 0.02 + 1e-4) per window, ln D."""
+    r = np.clip(np.asarray(r_drm, dtype=np.float64), 0.0, 1.0)
+    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    cols = [np.log((r + _EPS_LOGIT) / (1.0 - r + _EPS_LOGIT))]
+    cols += [np.log(local_log_residual(d, w) / RESIDUAL_SCALE + _EPS_RES) for w in windows_px]
+    cols.append(np.log(np.maximum(d, _DEPTH_FLOOR_M)))
+    return np.stack(cols, axis=-1)
+
+
+@dataclass(frozen=True)
+class NativeRefinement:
+    """Fitted fusion of DRM's upsampled R with native log-depth residuals (module docstring)."""
+
+    windows_px: tuple[int, ...] = (5, 11, 21)
+    """Residual window sides, native pixels (odd)."""
+    bias: float = 0.0
+    """Logit offset."""
+    drm_weight: float = 1.0
+    """Weight of logit(R_drm) (1 and nothing else: R = R_drm)."""
+    residual_weights: tuple[float, ...] = (0.0, 0.0, 0.0)
+    """Weight of ln(r_k / 0.02 + 1e-4) per window (negative: a larger residual, a lower R)."""
+    log_depth_weight: float = 0.0
+    """Weight of ln(max(D, 0.1 m))."""
+    fit: Mapping[str, Any] = field(default_factory=dict)
+    """Provenance of the fit: data, frames, pixels, target, native size."""
+
+    def __post_init__(self) -> None:
+        if not self.windows_px or any(int(w) < 3 or int(w) % 2 == 0 for w in self.windows_px):
+            msg = f"NativeRefinement.windows_px must be odd sizes >= 3, got {self.windows_px}"
+            raise ValueError(msg)
+        if len(self.residual_weights) != len(self.windows_px):
+            msg = (f"NativeRefinement needs one residual weight per window, got {len(self.residual_weights)} "
+                   f"for {len(self.windows_px)} windows")
+            raise ValueError(msg)
+        values = [self.bias, self.drm_weight, self.log_depth_weight, *self.residual_weights]
+        if not all(np.isfinite(float(x)) for x in values):
+            msg = f"NativeRefinement weights must be finite, got {values}"
+            raise ValueError(msg)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Feature weights in ``refinement_features`` order (without the bias)."""
+        return np.array([self.drm_weight, *self.residual_weights, self.log_depth_weight], dtype=np.float64)
+
+    def apply(self, r_drm: np.ndarray, depth_m: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        """Refined (H, W) float32 R in [0, 1] from DRM's native R and the native depth; 0 where invalid.
+
+        Args:
+            r_drm: (H, W) DRM R at the native resolution (``native_reliability``'s output).
+            depth_m: (H, W) z-depth, metres, 0 = invalid.
+            valid: (H, W) bool validity (default: depth > 0 and R_drm > 0, the pixels DRM kept).
+        """
+        r_drm = np.asarray(r_drm)
+        depth_m = np.asarray(depth_m)
+        if r_drm.shape != depth_m.shape or r_drm.ndim != 2:
+            msg = f"r_drm and depth_m must be (H, W) of one shape, got {r_drm.shape} and {depth_m.shape}"
+            raise ValueError(msg)
+        if valid is None:
+            valid = (np.nan_to_num(depth_m) > 0) & (r_drm > 0)
+        d = np.where(valid, depth_m, 0.0)
+        z = self.bias + refinement_features(r_drm, d, self.windows_px) @ self.weights
+        r = 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0)))
+        return np.where(valid, r, 0.0).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form (stored in a weight file's ``refinement`` metadata)."""
+        d = asdict(self)
+        d["windows_px"] = [int(w) for w in self.windows_px]
+        d["residual_weights"] = [float(w) for w in self.residual_weights]
+        d["fit"] = dict(self.fit)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> NativeRefinement:
+        """Inverse of ``to_dict``; raises KeyError/TypeError/ValueError on a malformed dict."""
+        return cls(
+            windows_px=tuple(int(w) for w in d["windows_px"]),
+            bias=float(d["bias"]),
+            drm_weight=float(d["drm_weight"]),
+            residual_weights=tuple(float(w) for w in d["residual_weights"]),
+            log_depth_weight=float(d["log_depth_weight"]),
+            fit=dict(d.get("fit") or {}),
+        )
+
+
+def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6, iters: int = 100) -> np.ndarray:
+    """Newton-Raphson (IRLS) for sigmoid(w0 + x w) ~ y with y in [0, 1] (cross-entropy); returns w."""
+    mu, sd = x.mean(0), x.std(0)
+    sd = np.where(sd > 0, sd, 1.0)
+    a = np.c_[np.ones(len(x)), (x - mu) / sd]
+    w = np.zeros(a.shape[1])
+    for _ in range(iters):
+        p = 1.0 / (1.0 + np.exp(-np.clip(a @ w, -60.0, 60.0)))
+        grad = a.T @ (p - y)
+        hess = (a * (p * (1.0 - p))[:, None]).T @ a + ridge * len(x) * np.eye(len(w))
+        step = np.linalg.solve(hess, grad)
+        w -= step
+        if np.abs(step).max() < 1e-9:
+            break
+    coef = w[1:] / sd
+    return np.r_[w[0] - float(coef @ mu), coef]
+
+
+def fit_refinement(
+    items: Iterable[Mapping[str, Any]],
+    predict: Callable[[Mapping[str, Any]], torch.Tensor],
+    windows_px: Sequence[int] = (5, 11, 21),
+    *,
+    pixels_per_frame: int = 20000,
+    target: str = "soft",
+    seed: int = 0,
+    provenance: Mapping[str, Any] | None = None,
+) -> NativeRefinement:
+    """Fit a ``NativeRefinement`` on dataset items at their native resolution.
+
+    Args:
+        items: ``glaresim.dataset`` torch items at native size (``rgb``, ``depth_m``, ``valid``,
+            ``reliability_soft``, ``reliability_binary``), never the frames it will be judged on.
+        predict: item -> (1, 1, H, W) DRM R at native resolution, unrefined.
+        windows_px: residual windows (odd, native pixels).
+        pixels_per_frame: valid pixels sampled per frame (uniformly, seeded).
+        target: 'soft' (eq. 3, default: R keeps DRM-Net's meaning) or 'binary' (eq. 2).
+        seed: pixel sampling seed.
+        provenance: extra fields for ``fit`` (data set paths...).
+    Raises:
+        ValueError: no valid pixels, or an unknown target.
+    """
+    if target not in ("soft", "binary"):
+        msg = f"target must be 'soft' or 'binary', got {target!r}"
+        raise ValueError(msg)
+    rng = np.random.default_rng(seed)
+    xs, ys = [], []
+    frames, size = 0, None
+    for item in items:
+        with torch.inference_mode():
+            r = predict(item)[0, 0].numpy()
+        depth = item["depth_m"][0].numpy()
+        valid = (item["valid"][0].numpy() > 0) & (r > 0)
+        key = "reliability_soft" if target == "soft" else "reliability_binary"
+        y = item[key][0].numpy()[valid].astype(np.float64)
+        if y.size == 0:
+            continue
+        feats = refinement_features(r, np.where(valid, depth, 0.0), windows_px)[valid]
+        pick = rng.choice(y.size, size=min(y.size, pixels_per_frame), replace=False)
+        xs.append(feats[pick])
+        ys.append(y[pick])
+        frames += 1
+        size = [int(depth.shape[1]), int(depth.shape[0])]
+    if not xs:
+        msg = "fit_refinement got no valid pixels"
+        raise ValueError(msg)
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    w = _logistic_fit(x, y)
+    n = len(windows_px)
+    return NativeRefinement(
+        windows_px=tuple(int(k) for k in windows_px),
+        bias=float(w[0]),
+        drm_weight=float(w[1]),
+        residual_weights=tuple(float(v) for v in w[2:2 + n]),
+        log_depth_weight=float(w[2 + n]),
+        fit={"frames": frames, "pixels": len(y), "target": target, "native_size": size, "seed": seed,
+             **dict(provenance or {})},
+    )

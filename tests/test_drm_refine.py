@@ -1,0 +1,146 @@
+"""Native refinement of DRM's R (glaresim.drm.refine): residual maths, the fit, weight files, Reliability."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from glaresim.drm import DRMNet, Reliability, load_model, local_depth_residual_reliability, save_model
+from glaresim.drm.evaluate import PRHistogram, evaluate_reliability
+from glaresim.drm.refine import NativeRefinement, fit_refinement, local_log_residual, refinement_features
+from glaresim.drm.weights import read_tensors, set_refinement, write_tensors
+from glaresim.errors import ModelError
+from glaresim.frame import Frame, Intrinsics
+
+
+def _noisy_plane(seed: int, h: int = 48, w: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """A slanted wall, 1.5 m at the left edge to 3 m at the right, with 0.2 % noise, 4 % holes and 5 % of
+    pixels 6 % too far (so depth alone cannot tell them); returns depth, is_off."""
+    rng = np.random.default_rng(seed)
+    depth = np.linspace(1.5, 3.0, w)[None, :] * (1.0 + 0.002 * rng.standard_normal((h, w)))
+    off = rng.random((h, w)) < 0.05
+    depth[off] *= 1.06
+    depth[rng.random((h, w)) < 0.04] = 0.0
+    return depth.astype(np.float32), off & (depth > 0)
+
+
+def test_native_residual_equals_the_torch_baseline() -> None:
+    depth, _ = _noisy_plane(0)
+    for window in (5, 11):
+        r = local_log_residual(depth, window)
+        rel = local_depth_residual_reliability(torch.from_numpy(depth)[None, None], window_px=window)[0, 0].numpy()
+        v = depth > 0
+        expected = np.where(v, 1.0 - r / (r + 0.02), 0.0)
+        np.testing.assert_allclose(rel, expected, atol=1e-6)
+    plane = np.full((20, 20), 3.0, np.float32)
+    assert float(np.abs(local_log_residual(plane, 5)).max()) < 1e-12  # exactly flat: nothing to see
+    plane[10, 10] = 3.3
+    assert local_log_residual(plane, 5)[10, 10] == pytest.approx(math.log(1.1))
+    with pytest.raises(ValueError, match="odd"):
+        local_log_residual(plane, 6)
+
+
+def test_identity_refinement_keeps_r_and_zeroes_holes() -> None:
+    depth, _ = _noisy_plane(1)
+    r = np.random.default_rng(1).uniform(0.05, 0.95, depth.shape).astype(np.float32)
+    r[depth == 0] = 0.0
+    ident = NativeRefinement(windows_px=(5,), bias=0.0, drm_weight=1.0, residual_weights=(0.0,))
+    out = ident.apply(r, depth)
+    assert out.dtype == np.float32 and out.shape == depth.shape
+    np.testing.assert_allclose(out[depth > 0], r[depth > 0], atol=2e-4)  # logit epsilon only
+    assert (out[depth == 0] == 0).all()
+    feats = refinement_features(r, depth, (5, 11))
+    assert feats.shape == (*depth.shape, 4) and np.isfinite(feats).all()
+    with pytest.raises(ValueError, match="one residual weight per window"):
+        NativeRefinement(windows_px=(5, 11), residual_weights=(0.0,))
+    with pytest.raises(ValueError, match="finite"):
+        NativeRefinement(windows_px=(5,), residual_weights=(float("nan"),))
+    with pytest.raises(ValueError, match="of one shape"):
+        ident.apply(r[:10], depth)
+
+
+def _items(seeds: range) -> list[dict]:
+    items = []
+    for s in seeds:
+        depth, off = _noisy_plane(s)
+        valid = depth > 0
+        soft = np.where(valid, np.where(off, 0.05, 0.9), 0.0).astype(np.float32)
+        items.append({
+            "rgb": torch.zeros(3, *depth.shape), "depth_m": torch.from_numpy(depth)[None],
+            "delta_depth_m": torch.zeros(1, *depth.shape), "valid": torch.from_numpy(valid.astype(np.float32))[None],
+            "reliability_soft": torch.from_numpy(soft)[None],
+            "reliability_binary": torch.from_numpy((valid & ~off).astype(np.float32))[None], "glare_level": "L1",
+        })
+    return items
+
+
+def test_fit_learns_that_a_pixel_off_its_neighbours_is_unreliable() -> None:
+    """DRM here knows nothing (R = 0.5 everywhere); the fit must find the residual and recover the spikes."""
+    def blind(it: dict) -> torch.Tensor:
+        return 0.5 * it["valid"][None]
+
+    ref = fit_refinement(_items(range(6)), blind, (5, 11), pixels_per_frame=2000, provenance={"data": "toy"})
+    assert ref.fit["frames"] == 6 and ref.fit["pixels"] == 6 * 2000 and ref.fit["data"] == "toy"
+    assert ref.residual_weights[0] + ref.residual_weights[1] < -0.5  # larger residual -> lower R
+    test = _items(range(100, 103))
+    report = evaluate_reliability(
+        test, lambda it: torch.from_numpy(ref.apply(blind(it)[0, 0].numpy(), it["depth_m"][0].numpy()))[None, None],
+        baselines=False)
+    assert report["L1"]["drm"]["auprc_valid"] > 0.95
+    r = ref.apply(blind(test[0])[0, 0].numpy(), test[0]["depth_m"][0].numpy())
+    off = (test[0]["reliability_binary"][0] < 0.5).numpy() & (r > 0)
+    assert np.median(r[off]) < 0.5 < np.median(r[~off & (r > 0)])  # R itself moves, not only its ranking
+    hist = PRHistogram()
+    for it in test:
+        hist.add(np.full(int(it["valid"].sum()), 0.5), (it["reliability_binary"][0] < 0.5).numpy()[
+            it["valid"][0].numpy() > 0], np.zeros(int(it["valid"].sum()), bool))
+    assert hist.average_precision() < 0.1  # the blind score is at the 5 % base rate
+    with pytest.raises(ValueError, match="soft"):
+        fit_refinement(_items(range(1)), blind, target="hard")
+
+
+def test_refinement_lives_in_the_weight_file_without_touching_the_tensors(tmp_path) -> None:
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {"steps": 3})
+    _, before = load_model(path)
+    assert before.refinement is None
+    ref = NativeRefinement(windows_px=(5, 11), bias=0.5, drm_weight=0.3, residual_weights=(-0.1, -0.2),
+                           log_depth_weight=-0.1, fit={"frames": 2})
+    set_refinement(path, ref)
+    _, after = load_model(path)
+    assert after.refinement == ref and after.info == {"steps": 3}
+    tensors_before = read_tensors(path)[1]["tensors_sha256"]
+    assert tensors_before == read_tensors(set_refinement(path, None, tmp_path / "plain.safetensors"))[1][
+        "tensors_sha256"]
+    assert load_model(tmp_path / "plain.safetensors")[1].refinement is None
+    tensors, meta = read_tensors(path)
+    meta = {k: v for k, v in meta.items() if k != "tensors_sha256"}
+    write_tensors(tmp_path / "bad.safetensors", tensors, {**meta, "refinement": json.dumps({"bias": 1.0})})
+    with pytest.raises(ModelError, match=r"bad\.safetensors.*malformed native refinement"):
+        load_model(tmp_path / "bad.safetensors")
+
+
+def test_reliability_applies_the_refinement_on_both_backends(tmp_path) -> None:
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {})
+    ref = NativeRefinement(windows_px=(5,), bias=0.2, drm_weight=0.5, residual_weights=(-0.4,), log_depth_weight=0.1)
+    set_refinement(path, ref)
+    depth, _ = _noisy_plane(3, 96, 128)
+    frame = Frame(depth_m=depth, intrinsics=Intrinsics(100.0, 100.0, 63.5, 47.5, 128, 96),
+                  rgb=np.full((96, 128, 3), 128, np.uint8))
+    plain = Reliability(path, backend="torch", refine=False)(frame)
+    refined = Reliability(path, backend="torch")(frame)
+    np.testing.assert_allclose(refined, ref.apply(plain, depth, depth > 0), atol=1e-6)
+    assert not np.allclose(refined, plain) and (refined[depth == 0] == 0).all()
+    rel = Reliability(path, backend="torch")
+    batch = rel.predict(torch.full((1, 3, 96, 128), 128 / 255), torch.from_numpy(depth)[None, None],
+                        torch.zeros(1, 1, 96, 128))
+    np.testing.assert_allclose(batch[0, 0].numpy(), refined, atol=1e-5)
+    custom = NativeRefinement(windows_px=(5,), bias=0.0, drm_weight=1.0, residual_weights=(0.0,))
+    np.testing.assert_allclose(Reliability(path, backend="torch", refine=custom)(frame), plain, atol=2e-4)
+    pytest.importorskip("onnxruntime")
+    np.testing.assert_allclose(Reliability(path, backend="onnxruntime")(frame), refined, atol=1e-4)
