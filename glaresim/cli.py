@@ -384,6 +384,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+_REFINE = {"auto": "auto", "always": True, "never": False}
+"""``--refine`` choices -> ``glaresim.drm.Reliability(refine=...)``."""
+
+
 def _add_drm(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("drm", help="DRM-Net weights: export to ONNX, evaluate on a dataset, show info")
     dsub = p.add_subparsers(dest="drm_command", required=True, metavar="ACTION")
@@ -400,8 +404,8 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
     v.add_argument("--tau", type=float, default=0.3)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
-    v.add_argument("--no-refine", action="store_true",
-                   help="score the network's R alone, without the weight file's native refinement")
+    v.add_argument("--refine", choices=("auto", "always", "never"), default="auto",
+                   help="the weight file's native refinement: on frames of its fit size (auto), always, never")
     v.set_defaults(func=_cmd_drm_eval)
     r = dsub.add_parser("refine", help="fit the native-resolution refinement (DRM R fused with log-depth "
                         "residuals) on training frames and store it in the weight file")
@@ -446,7 +450,7 @@ def _cmd_drm_eval(args: argparse.Namespace) -> int:
 
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
     report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau,
-                                refine=not args.no_refine)
+                                refine=_REFINE[args.refine])
     methods = tuple(m for m in ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
                     if m in report.get("all", {}))
     print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
@@ -549,6 +553,8 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="report folder (index.html, PNGs, report.json)")
     p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: the shipped one)")
     p.add_argument("--no-drm", action="store_true", help="score the heuristics only (no DRM model needed)")
+    p.add_argument("--refine", choices=("auto", "always", "never"), default="auto",
+                   help="DRM's native refinement: on frames of its fit size (auto), always, never")
     p.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
     p.add_argument("--camera-height", type=float, default=None, metavar="M",
                    help="camera height above the floor for recordings without poses (with --pitch)")
@@ -593,7 +599,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if args.methods:
         config = ValidateConfig(synthetic=synthetic, pose=config.pose, subsample=args.subsample,
                                 methods=tuple(m for m in args.methods.split(",") if m))
-    drm, info = (None, None) if args.no_drm else drm_source(args.model, args.backend)
+    drm, info = (None, None) if args.no_drm else drm_source(args.model, args.backend, refine=_REFINE[args.refine])
     report = validate_recordings(args.recordings, args.out, drm, config, model_info=info)
     for name, rec in report["recordings"].items():
         print(f"{name}: {rec['frames']} frames, AUPRC (unreliable, pixels with depth) "

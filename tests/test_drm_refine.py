@@ -144,3 +144,24 @@ def test_reliability_applies_the_refinement_on_both_backends(tmp_path) -> None:
     np.testing.assert_allclose(Reliability(path, backend="torch", refine=custom)(frame), plain, atol=2e-4)
     pytest.importorskip("onnxruntime")
     np.testing.assert_allclose(Reliability(path, backend="onnxruntime")(frame), refined, atol=1e-4)
+
+
+def test_auto_refines_only_frames_of_the_size_it_was_fitted_at(tmp_path) -> None:
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {})
+    ref = NativeRefinement(windows_px=(5,), bias=0.2, drm_weight=0.5, residual_weights=(-0.4,),
+                           fit={"native_size": [128, 96]})
+    set_refinement(path, ref)
+
+    def frame(w: int, h: int) -> Frame:
+        depth, _ = _noisy_plane(4, h, w)
+        return Frame(depth_m=depth, intrinsics=Intrinsics(100.0, 100.0, (w - 1) / 2, (h - 1) / 2, w, h))
+
+    auto, never, always = (Reliability(path, backend="torch", refine=m) for m in ("auto", False, True))
+    assert auto.refines(96, 128) and not auto.refines(120, 160) and always.refines(120, 160)
+    fitted, other = frame(128, 96), frame(160, 120)
+    assert not np.allclose(auto(fitted), never(fitted))
+    np.testing.assert_array_equal(auto(other), never(other))  # another size: the network alone
+    assert not np.allclose(always(other), never(other))
+    with pytest.raises(ModelError, match="refine must be"):
+        Reliability(path, backend="torch", refine="sometimes")

@@ -132,8 +132,9 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
     fit = dict(ref.fit)
     return [
         "## Native refinement", "",
-        "`Reliability` applies, after the upsampling, the fitted fusion stored in this file (`glaresim.drm.refine`; "
-        "`refine=False` skips it): R = sigmoid("
+        "`Reliability` applies, after the upsampling, the fitted fusion stored in this file (`glaresim.drm.refine`) "
+        f"to frames of the size it was fitted at, {fit.get('native_size')} (`refine='auto'`, the default; "
+        "`refine=True` at any size, `refine=False` never): R = sigmoid("
         f"{ref.bias:+.3f} {ref.drm_weight:+.3f} logit(R_net) {terms} {ref.log_depth_weight:+.3f} ln max(D, 0.1 m)), "
         "r_k = |ln D - mean ln D of the other valid pixels in a k x k native window|; R = 0 where depth is "
         f"invalid. Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, native size "

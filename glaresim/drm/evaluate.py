@@ -296,7 +296,7 @@ def evaluate_directory(
     backend: str = "auto",
     tau: float = 0.3,
     size: tuple[int, int] | None = None,
-    refine: bool = True,
+    refine: bool | str = "auto",
 ) -> dict[str, dict]:
     """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.
 
@@ -306,8 +306,9 @@ def evaluate_directory(
         scenes: evaluate only frames of these scene names (the held-out scenes); None = all.
         backend: ``Reliability`` backend.
         size: (width, height) to read frames at; None = native (the model's output is upsampled to it).
-        refine: apply the weight file's native refinement (if it has one) to ``drm``; the network's R
-            alone is then also scored, as ``drm_network``.
+        refine: ``Reliability``'s ``refine`` for ``drm`` ('auto': the weight file's native refinement on
+            frames of its fit size; True: at any size; False: never); when the file has one, the network's R
+            alone is also scored, as ``drm_network``.
     Returns:
         The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes,
         refinement).
@@ -338,5 +339,6 @@ def evaluate_directory(
         "frames": len(indices),
         "tau": tau,
         "refinement": rel.refinement.to_dict() if rel.refinement is not None else None,
+        "refinement_mode": refine,
     }
     return report

@@ -109,9 +109,12 @@ class Reliability:
             newer) is ignored, as if there were none: |D_t - D_{t-1}| is learnt from consecutive
             30 fps frames (``glaresim render --burst 2``), and a gap of several frames (a costmap fed every
             12th frame, a subsampled recording) shows motion the model never saw. None: always use it.
-        refine: True = apply the weight file's ``NativeRefinement`` if it has one (fusion with native
-            log-depth residuals, ``glaresim.drm.refine``); False = the network's upsampled R alone; a
-            ``NativeRefinement`` = apply that one.
+        refine: what to do with the weight file's ``NativeRefinement`` (fusion with native log-depth
+            residuals, ``glaresim.drm.refine``), if it has one: 'auto' = apply it to frames of the size it
+            was fitted at (its ``fit['native_size']``; its windows are in pixels, and on real 1280x720
+            ClearGrasp depth, resampled to the colour camera, it lowered AUPRC), the network's R alone
+            otherwise; True = apply it at any size; False = never. A ``NativeRefinement`` is applied at any
+            size.
     Raises:
         ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
     """
@@ -125,7 +128,7 @@ class Reliability:
         model: DRMNet | None = None,
         onnx_path: str | Path | None = None,
         max_previous_gap_s: float | None = 0.07,
-        refine: bool | NativeRefinement = True,
+        refine: bool | str | NativeRefinement = "auto",
     ) -> None:
         if backend not in BACKENDS:
             msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
@@ -138,10 +141,15 @@ class Reliability:
         if backend == "auto":
             backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
+        if not (isinstance(refine, (bool, NativeRefinement)) or refine == "auto"):
+            msg = f"refine must be 'auto', True, False or a NativeRefinement, got {refine!r}"
+            raise ModelError(msg, key="refine")
         if isinstance(refine, NativeRefinement):
             self.refinement: NativeRefinement | None = refine
         else:
             self.refinement = self.info.refinement if refine and self.info is not None else None
+        size = None if self.refinement is None else self.refinement.fit.get("native_size")
+        self._refine_size = tuple(size) if refine == "auto" and size else None
         self.threads = threads
         self.max_previous_gap_s = max_previous_gap_s
         self._session = None
@@ -199,11 +207,17 @@ class Reliability:
         norm = self.model.config.norm
         x = prepare_input(rgb, depth_m, delta, norm, self.model.config.input_hw)
         r = to_native(self.predict_input(x), depth_m, norm)
-        if not refine or self.refinement is None:
+        if not refine or not self.refines(r.shape[-2], r.shape[-1]):
             return r
         d = torch.nan_to_num(torch.as_tensor(depth_m).reshape(r.shape), nan=0.0, posinf=0.0, neginf=0.0)
         out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]
         return torch.from_numpy(np.stack(out))[:, None]
+
+    def refines(self, height: int, width: int) -> bool:
+        """Whether R of a (height, width) frame gets the native refinement."""
+        if self.refinement is None:
+            return False
+        return self._refine_size is None or tuple(self._refine_size) == (int(width), int(height))
 
     def _refined(self, r_native: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
         norm = self.model.config.norm
@@ -228,4 +242,6 @@ class Reliability:
         else:
             r = self.predict_input(torch.from_numpy(x)).numpy()
         r_native = native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)
-        return r_native if self.refinement is None else self._refined(r_native, frame.depth_m)
+        if not self.refines(*r_native.shape):
+            return r_native
+        return self._refined(r_native, frame.depth_m)

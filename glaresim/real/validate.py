@@ -586,17 +586,26 @@ def _scores(frame: Frame, previous: Frame | None, drm: ReliabilitySource | None)
     return scores
 
 
-def drm_source(model_path: str | Path | None = None, backend: str = "auto") -> tuple[ReliabilitySource, dict]:
+def drm_source(model_path: str | Path | None = None, backend: str = "auto",
+               refine: bool | str = "auto") -> tuple[ReliabilitySource, dict]:
     """``glaresim.drm.Reliability`` of a weight file (None = the shipped one) and what to report about it.
+
+    ``refine``: ``Reliability``'s ``refine`` ('auto': the weight file's native refinement,
+    ``glaresim.drm.refine``, only on frames of the size it was fitted at; True: always; False: never); the
+    report's ``model.refinement`` holds its windows and fit (None: the network's R alone) and
+    ``model.refinement_mode`` the mode.
 
     Raises:
         ModelError: the file is missing (the shipped one too: train it first) or corrupt.
     """
     from glaresim.drm.infer import Reliability
 
-    rel = Reliability(model_path, backend=backend)
+    rel = Reliability(model_path, backend=backend, refine=refine)
     info = {"path": str(rel.info.path) if rel.info else None, "sha256": rel.info.sha256 if rel.info else None,
-            "backend": rel.backend, "trained_on": (rel.info.info.get("train_scenes") if rel.info else None)}
+            "backend": rel.backend, "trained_on": (rel.info.info.get("train_scenes") if rel.info else None),
+            "refinement": (None if rel.refinement is None else
+                           {"windows_px": list(rel.refinement.windows_px), "fit": dict(rel.refinement.fit)}),
+            "refinement_mode": refine}
     return rel, info
 
 
