@@ -5,9 +5,10 @@
 Prints median and 90th-percentile latency of one 320x240 network pass (input prepared beforehand), per
 backend and onnxruntime setting (graph optimisation level, intra-op threads, opset), each as a ratio to
 eager torch measured in the same run, then the whole ``Reliability`` call on an 848x480 frame (prepare,
-network, bilinear upsampling, validity mask). Target: <= 5 ms per frame with onnxruntime on 2 cores (the
-paper: 6.5 ms on a Jetson Orin Nano GPU). Weights do not change the cost; without shipped weights a
-randomly initialised network is timed.
+network, bilinear upsampling, validity mask), with and without the weight file's native refinement
+(``glaresim.drm.refine``: three box filters and a logistic at 848x480). Target: <= 5 ms per frame with
+onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU). Weights do not change the cost;
+without shipped weights a randomly initialised network is timed.
 """
 
 from __future__ import annotations
@@ -51,9 +52,11 @@ def main() -> None:
     if path.exists():
         model, info = load_model(path)
         source = f"{info.path} (sha256 {info.sha256[:12]})"
+        refinement = info.refinement
     else:
         torch.manual_seed(0)
         model, source = DRMNet().eval(), "random initialisation (no weight file)"
+        refinement = None
     torch.set_num_threads(args.threads)
     x = torch.rand(1, 5, 240, 320)
     xn = x.numpy()
@@ -111,8 +114,14 @@ def main() -> None:
     ]
     for backend, threads in (("torch", args.threads), ("torch", 1), ("onnxruntime", args.threads),
                              ("onnxruntime", 1)):
-        rel = Reliability(model=model, backend=backend, threads=threads)
+        rel = Reliability(model=model, backend=backend, threads=threads, refine=False)
         full.append((f"{backend} threads {threads}", *_time(lambda r=rel: r(frame, frame), args.repeats)))
+    if refinement is not None:
+        r_native = native_reliability(xn[0, 0], depth, c.norm)
+        full.append(("native refinement alone", *_time(lambda: refinement.apply(r_native, depth), args.repeats)))
+        rel = Reliability(model=model, backend="onnxruntime", threads=args.threads, refine=refinement)
+        full.append((f"onnxruntime threads {args.threads} + refinement",
+                     *_time(lambda r=rel: r(frame, frame), args.repeats)))
     for name, med, p90 in full:
         print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / full[2][1]:>8.2f}x")
 
