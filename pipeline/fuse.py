@@ -63,7 +63,10 @@ def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
     info = getattr(source, "info", None)
     where = config.model_path or "shipped models/drm.safetensors"
     sha = getattr(info, "sha256", None) if info is not None else None
-    return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "")
+    ref = source.refinement
+    refined = ("" if ref is None else
+               f", native refinement on frames of {ref.fit.get('native_size') or 'any'} size (refine='auto')")
+    return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "") + refined
 
 
 def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics) -> tuple[object, object]:
