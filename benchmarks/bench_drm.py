@@ -6,9 +6,9 @@ Prints median and 90th-percentile latency of one 320x240 network pass (input pre
 backend and onnxruntime setting (graph optimisation level, intra-op threads, opset), each as a ratio to
 eager torch measured in the same run, then the whole ``Reliability`` call on an 848x480 frame (prepare,
 network, bilinear upsampling, validity mask), with and without the weight file's native refinement
-(``glaresim.drm.refine``: three box filters and a logistic at 848x480). Target: <= 5 ms per frame with
-onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU). Weights do not change the cost;
-without shipped weights a randomly initialised network is timed.
+(``glaresim.drm.refine``: three box filters and a logistic, at 848x480 and at its 424x240 fit size).
+Target: <= 5 ms per frame with onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU).
+Weights do not change the cost; without shipped weights a randomly initialised network is timed.
 """
 
 from __future__ import annotations
@@ -119,6 +119,9 @@ def main() -> None:
     if refinement is not None:
         r_native = native_reliability(xn[0, 0], depth, c.norm)
         full.append(("native refinement alone", *_time(lambda: refinement.apply(r_native, depth), args.repeats)))
+        small_d, small_r = np.ascontiguousarray(depth[::2, ::2]), np.ascontiguousarray(r_native[::2, ::2])
+        full.append(("native refinement alone at 424x240",
+                     *_time(lambda: refinement.apply(small_r, small_d), args.repeats)))
         rel = Reliability(model=model, backend="onnxruntime", threads=args.threads, refine=refinement)
         full.append((f"onnxruntime threads {args.threads} + refinement",
                      *_time(lambda r=rel: r(frame, frame), args.repeats)))

@@ -36,6 +36,37 @@ _EPS_RES = 1e-4
 _DEPTH_FLOOR_M = 0.1
 
 
+def _log_depth(depth_m: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
+    """(ln D where valid else 0, validity as 0/1) in ``dtype``; invalid = 0 or non-finite."""
+    d = np.asarray(depth_m, dtype=dtype)
+    v = d > 0  # NaN compares False; +inf is caught below
+    v &= np.isfinite(d)
+    log_d = np.log(np.where(v, d, 1.0))
+    return log_d, v.astype(dtype)
+
+
+def _residual(log_d: np.ndarray, v: np.ndarray, window_px: int) -> np.ndarray:
+    """|ln D - mean ln D of the other valid pixels in the window|, 0 without such pixels (dtype of log_d)."""
+    import cv2
+
+    if window_px < 3 or window_px % 2 == 0:
+        msg = f"window_px must be an odd number >= 3, got {window_px}"
+        raise ValueError(msg)
+    box = {"ddepth": -1, "ksize": (window_px, window_px), "normalize": False, "borderType": cv2.BORDER_CONSTANT}
+    # in place: this runs three times per frame at the native resolution
+    others = cv2.boxFilter(v, **box)
+    others -= v
+    keep = v * (others > 0.5)
+    np.maximum(others, 1.0, out=others)
+    r = cv2.boxFilter(log_d, **box)
+    r -= log_d
+    r /= others
+    r -= log_d
+    np.abs(r, out=r)
+    r *= keep
+    return r
+
+
 def local_log_residual(depth_m: np.ndarray, window_px: int) -> np.ndarray:
     """|ln D - mean ln D over the other valid pixels of the window| per pixel, (H, W) float64.
 
@@ -46,28 +77,20 @@ def local_log_residual(depth_m: np.ndarray, window_px: int) -> np.ndarray:
         (H, W) float64 relative residual; 0 where the depth is invalid or no other pixel of the window
         is valid. Equals ``glaresim.drm.evaluate.local_depth_residual_reliability``'s r (zero padding).
     """
-    import cv2
+    return _residual(*_log_depth(depth_m, np.float64), window_px)
 
-    if window_px < 3 or window_px % 2 == 0:
-        msg = f"window_px must be an odd number >= 3, got {window_px}"
-        raise ValueError(msg)
-    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    v = (d > 0).astype(np.float64)
-    log_d = np.where(v > 0, np.log(np.maximum(d, 1e-6)), 0.0)
-    box = {"ddepth": -1, "ksize": (window_px, window_px), "normalize": False, "borderType": cv2.BORDER_CONSTANT}
-    others = cv2.boxFilter(v, **box) - v
-    sum_others = cv2.boxFilter(log_d, **box) - log_d
-    r = np.abs(log_d - sum_others / np.maximum(others, 1.0))
-    return np.where((v > 0) & (others > 0.5), r, 0.0)
+
+def _logit(r_drm: np.ndarray, dtype: type) -> np.ndarray:
+    r = np.clip(np.asarray(r_drm, dtype=dtype), 0.0, 1.0)
+    return np.log((r + _EPS_LOGIT) / (1.0 - r + _EPS_LOGIT))
 
 
 def refinement_features(r_drm: np.ndarray, depth_m: np.ndarray, windows_px: Sequence[int]) -> np.ndarray:
     """(H, W, 2 + len(windows_px)) float64 features: logit R_drm, ln(r_k / 0.02 + 1e-4) per window, ln D."""
-    r = np.clip(np.asarray(r_drm, dtype=np.float64), 0.0, 1.0)
-    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    cols = [np.log((r + _EPS_LOGIT) / (1.0 - r + _EPS_LOGIT))]
-    cols += [np.log(local_log_residual(d, w) / RESIDUAL_SCALE + _EPS_RES) for w in windows_px]
-    cols.append(np.log(np.maximum(d, _DEPTH_FLOOR_M)))
+    log_d, v = _log_depth(depth_m, np.float64)
+    cols = [_logit(r_drm, np.float64)]
+    cols += [np.log(_residual(log_d, v, w) / RESIDUAL_SCALE + _EPS_RES) for w in windows_px]
+    cols.append(np.maximum(log_d, np.log(_DEPTH_FLOOR_M)))
     return np.stack(cols, axis=-1)
 
 
@@ -121,8 +144,16 @@ class NativeRefinement:
             raise ValueError(msg)
         if valid is None:
             valid = (np.nan_to_num(depth_m) > 0) & (r_drm > 0)
-        d = np.where(valid, depth_m, 0.0)
-        z = self.bias + refinement_features(r_drm, d, self.windows_px) @ self.weights
+        # float32 and one accumulated logit: the same features as ``refinement_features`` (which the fit
+        # uses, in float64) at a fraction of the cost (benchmarks/bench_drm.py)
+        log_d, v = _log_depth(np.where(valid, depth_m, 0.0), np.float32)
+        z = np.float32(self.bias) + np.float32(self.drm_weight) * _logit(r_drm, np.float32)
+        for window, weight in zip(self.windows_px, self.residual_weights, strict=True):
+            res = _residual(log_d, v, int(window))
+            res *= np.float32(1.0 / RESIDUAL_SCALE)
+            res += np.float32(_EPS_RES)
+            z += np.float32(weight) * np.log(res)
+        z += np.float32(self.log_depth_weight) * np.maximum(log_d, np.float32(np.log(_DEPTH_FLOOR_M)))
         r = 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0)))
         return np.where(valid, r, 0.0).astype(np.float32)
 
