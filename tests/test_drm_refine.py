@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from glaresim.drm import DRMNet, Reliability, load_model, local_depth_residual_reliability, save_model
+from glaresim.drm import DRMNet, Reliability, load_model, save_model
 from glaresim.drm.evaluate import PRHistogram, evaluate_reliability
 from glaresim.drm.refine import NativeRefinement, fit_refinement, local_log_residual, refinement_features
 from glaresim.drm.weights import read_tensors, set_refinement, write_tensors
@@ -28,18 +28,18 @@ def _noisy_plane(seed: int, h: int = 48, w: int = 64) -> tuple[np.ndarray, np.nd
     return depth.astype(np.float32), off & (depth > 0)
 
 
-def test_native_residual_equals_the_torch_baseline() -> None:
-    depth, _ = _noisy_plane(0)
-    for window in (5, 11):
-        r = local_log_residual(depth, window)
-        rel = local_depth_residual_reliability(torch.from_numpy(depth)[None, None], window_px=window)[0, 0].numpy()
-        v = depth > 0
-        expected = np.where(v, 1.0 - r / (r + 0.02), 0.0)
-        np.testing.assert_allclose(rel, expected, atol=1e-6)
+def test_native_residual_is_the_relative_error_against_the_neighbours() -> None:
     plane = np.full((20, 20), 3.0, np.float32)
     assert float(np.abs(local_log_residual(plane, 5)).max()) < 1e-12  # exactly flat: nothing to see
     plane[10, 10] = 3.3
-    assert local_log_residual(plane, 5)[10, 10] == pytest.approx(math.log(1.1))
+    res = local_log_residual(plane, 5)
+    assert res[10, 10] == pytest.approx(math.log(1.1))
+    assert res[10, 11] == pytest.approx(math.log(1.1) / 24)  # the spike is one of its 24 neighbours
+    plane[0:3, 0:3] = 0.0
+    lone = np.zeros((9, 9), np.float32)
+    lone[4, 4] = 2.0
+    assert local_log_residual(lone, 5)[4, 4] == 0.0  # nothing to compare with
+    assert local_log_residual(plane, 5)[1, 1] == 0.0  # a hole
     with pytest.raises(ValueError, match="odd"):
         local_log_residual(plane, 6)
 

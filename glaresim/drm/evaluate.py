@@ -37,6 +37,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from glaresim.drm.refine import local_log_residual
+
 __all__ = [
     "BINS",
     "DEPTH_BANDS_M",
@@ -173,19 +175,13 @@ def local_depth_residual_reliability(
     if depth_m.ndim != 4 or depth_m.shape[1] != 1:
         msg = f"depth_m must have shape (N, 1, H, W), got {tuple(depth_m.shape)}"
         raise ValueError(msg)
-    if window_px < 3 or window_px % 2 == 0:
-        msg = f"window_px must be an odd number >= 3, got {window_px}"
-        raise ValueError(msg)
-    d = depth_m.to(torch.float64)
-    v = (d > 0).to(torch.float64)
-    log_d = torch.where(v > 0, torch.log(d.clamp_min(1e-6)), torch.zeros_like(d))
-    ones = torch.ones((1, 1, window_px, window_px), dtype=torch.float64)
-    pad = window_px // 2
-    n_others = F.conv2d(v, ones, padding=pad) - v
-    sum_others = F.conv2d(log_d, ones, padding=pad) - log_d
-    r = (log_d - sum_others / n_others.clamp_min(1.0)).abs()
-    rel = torch.where(n_others > 0.5, 1.0 - r / (r + scale_rel), torch.ones_like(r))
-    return torch.where(v > 0, rel, torch.zeros_like(rel)).to(torch.float32)
+    d = depth_m.detach().cpu().numpy()
+    out = np.zeros(d.shape, dtype=np.float32)
+    for i in range(d.shape[0]):
+        r = local_log_residual(d[i, 0], window_px)  # ValueError for an even or too small window
+        valid = np.isfinite(d[i, 0]) & (d[i, 0] > 0)
+        out[i, 0] = np.where(valid, 1.0 - r / (r + scale_rel), 0.0)
+    return torch.from_numpy(out)
 
 
 Predictor = Callable[[Mapping[str, torch.Tensor]], torch.Tensor]

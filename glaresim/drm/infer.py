@@ -209,7 +209,7 @@ class Reliability:
         r = to_native(self.predict_input(x), depth_m, norm)
         if not refine or not self.refines(r.shape[-2], r.shape[-1]):
             return r
-        d = torch.nan_to_num(torch.as_tensor(depth_m).reshape(r.shape), nan=0.0, posinf=0.0, neginf=0.0)
+        d = torch.as_tensor(depth_m).reshape(r.shape)
         out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]
         return torch.from_numpy(np.stack(out))[:, None]
 
