@@ -187,11 +187,14 @@ def local_depth_residual_reliability(
 Predictor = Callable[[Mapping[str, torch.Tensor]], torch.Tensor]
 
 
-def _method_scores(item: Mapping, predict: Predictor, extra: Mapping[str, Predictor]) -> dict[str, torch.Tensor]:
+def _method_scores(item: Mapping, predict: Predictor, extra: Mapping[str, Predictor],
+                   baselines: bool) -> dict[str, torch.Tensor]:
+    scores = {"drm": predict(item)[0, 0], **{name: fn(item)[0, 0] for name, fn in extra.items()}}
+    if not baselines:
+        return scores
     depth = item["depth_m"][None].float()
     return {
-        "drm": predict(item)[0, 0],
-        **{name: fn(item)[0, 0] for name, fn in extra.items()},
+        **scores,
         "validity": (item["valid"] > 0).float()[0],
         "depth_variance": local_depth_variance_reliability(depth * (item["valid"][None] > 0))[0, 0],
         "depth_residual": local_depth_residual_reliability(depth * (item["valid"][None] > 0))[0, 0],
@@ -237,8 +240,7 @@ def evaluate_reliability(
     for item in items:
         level = str(item.get("glare_level") or "unknown")
         with torch.inference_mode():
-            scores = (_method_scores(item, predict, extra) if baselines else
-                      {"drm": predict(item)[0, 0], **{n: fn(item)[0, 0] for n, fn in extra.items()}})
+            scores = _method_scores(item, predict, extra, baselines)
         unreliable = (item["reliability_binary"][0] < 0.5).numpy().ravel()
         valid = (item["valid"][0] > 0).numpy().ravel()
         depth = item["depth_m"][0].numpy().ravel()
@@ -318,11 +320,16 @@ def evaluate_directory(
     wanted = None if scenes is None else set(scenes)
     indices = [i for i, r in enumerate(records) if wanted is None or r.scene in wanted]
 
-    def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None])
+    last: dict[str, object] = {}
 
     def predict_network(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
+        if last.get("item") is not it:  # one network pass per item serves 'drm' and 'drm_network'
+            last["item"] = it
+            last["r"] = rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
+        return last["r"]
+
+    def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        return rel.refine_native(predict_network(it), it["depth_m"][None])
 
     extra = {"drm_network": predict_network} if rel.refinement is not None else None
     report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau, extra_methods=extra)

@@ -207,7 +207,12 @@ class Reliability:
         norm = self.model.config.norm
         x = prepare_input(rgb, depth_m, delta, norm, self.model.config.input_hw)
         r = to_native(self.predict_input(x), depth_m, norm)
-        if not refine or not self.refines(r.shape[-2], r.shape[-1]):
+        return self.refine_native(r, depth_m) if refine else r
+
+    def refine_native(self, r: torch.Tensor, depth_m: torch.Tensor) -> torch.Tensor:
+        """(N, 1, H, W) network R at native resolution -> R after this source's refinement (unchanged when
+        it has none, or under 'auto' for another frame size); ``depth_m`` the (N, 1, H, W) native depth."""
+        if not self.refines(r.shape[-2], r.shape[-1]):
             return r
         d = torch.as_tensor(depth_m).reshape(r.shape)
         out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]

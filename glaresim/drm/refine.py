@@ -85,13 +85,22 @@ def _logit(r_drm: np.ndarray, dtype: type) -> np.ndarray:
     return np.log((r + _EPS_LOGIT) / (1.0 - r + _EPS_LOGIT))
 
 
+def _feature_terms(r_drm: np.ndarray, depth_m: np.ndarray, windows_px: Sequence[int], dtype: type):
+    """The features one at a time, in ``refinement_features`` order: logit R_drm, ln(r_k / 0.02 + 1e-4)
+    per window, ln max(D, 0.1 m); ``dtype`` float64 for the fit, float32 for ``apply`` (3x faster)."""
+    log_d, v = _log_depth(depth_m, dtype)
+    yield _logit(r_drm, dtype)
+    for window in windows_px:
+        res = _residual(log_d, v, int(window))
+        res *= dtype(1.0 / RESIDUAL_SCALE)
+        res += dtype(_EPS_RES)
+        yield np.log(res, out=res)
+    yield np.maximum(log_d, dtype(np.log(_DEPTH_FLOOR_M)))
+
+
 def refinement_features(r_drm: np.ndarray, depth_m: np.ndarray, windows_px: Sequence[int]) -> np.ndarray:
     """(H, W, 2 + len(windows_px)) float64 features: logit R_drm, ln(r_k / 0.02 + 1e-4) per window, ln D."""
-    log_d, v = _log_depth(depth_m, np.float64)
-    cols = [_logit(r_drm, np.float64)]
-    cols += [np.log(_residual(log_d, v, w) / RESIDUAL_SCALE + _EPS_RES) for w in windows_px]
-    cols.append(np.maximum(log_d, np.log(_DEPTH_FLOOR_M)))
-    return np.stack(cols, axis=-1)
+    return np.stack(list(_feature_terms(r_drm, depth_m, windows_px, np.float64)), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -144,16 +153,11 @@ class NativeRefinement:
             raise ValueError(msg)
         if valid is None:
             valid = (np.nan_to_num(depth_m) > 0) & (r_drm > 0)
-        # float32 and one accumulated logit: the same features as ``refinement_features`` (which the fit
-        # uses, in float64) at a fraction of the cost (benchmarks/bench_drm.py)
-        log_d, v = _log_depth(np.where(valid, depth_m, 0.0), np.float32)
-        z = np.float32(self.bias) + np.float32(self.drm_weight) * _logit(r_drm, np.float32)
-        for window, weight in zip(self.windows_px, self.residual_weights, strict=True):
-            res = _residual(log_d, v, int(window))
-            res *= np.float32(1.0 / RESIDUAL_SCALE)
-            res += np.float32(_EPS_RES)
-            z += np.float32(weight) * np.log(res)
-        z += np.float32(self.log_depth_weight) * np.maximum(log_d, np.float32(np.log(_DEPTH_FLOOR_M)))
+        # the fit's features in float32, summed one at a time instead of stacked (benchmarks/bench_drm.py)
+        z = np.full(r_drm.shape, self.bias, dtype=np.float32)
+        terms = _feature_terms(r_drm, np.where(valid, depth_m, 0.0), self.windows_px, np.float32)
+        for weight, term in zip(self.weights, terms, strict=True):
+            z += np.float32(weight) * term
         r = 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0)))
         return np.where(valid, r, 0.0).astype(np.float32)
 
