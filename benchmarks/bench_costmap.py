@@ -82,14 +82,15 @@ def part_update(repeats: int) -> None:
 
         def acc(m=m, stride=stride, args=(intr_a, T, grid, params)):
             return kernels.accumulate_frame(frame.depth_m, rel, True, *args, stride,
-                                            m._mark_sum, m._mark_cnt, m._ends)
+                                            m._mark_sum, m._mark_cnt, m._ends, m._end_w)
 
         t_acc = _times_ms(acc, repeats)
         ci, cj = acc()
-        t_ray = _times_ms(lambda m=m, ci=ci, cj=cj: kernels.raytrace_ends(m._ends, ci, cj, m._free), repeats)
+        t_ray = _times_ms(lambda m=m, ci=ci, cj=cj: kernels.raytrace_ends(m._ends, m._end_w, ci, cj, m._free,
+                                                                          m._free_w), repeats)
         t_upd = _times_ms(lambda m=m, c=c: kernels.update_cells(
-            m._mark_sum, m._mark_cnt, m._free, m.prob.copy(), m.known.copy(), m.occupied.copy(), m.streak.copy(),
-            c.forgetting, 1, c.t_on, c.t_off), repeats)
+            m._mark_sum, m._mark_cnt, m._free, m._free_w, m.prob.copy(), m.known.copy(), m.occupied.copy(),
+            m.streak.copy(), c.forgetting, kernels.RULES[c.update_rule], 1, c.t_on, c.t_off), repeats)
         t_inf = _times_ms(m.costs, repeats)
         print(f"| {stride} | {np.median(t_nb):.2f} / {t_nb.min():.2f} | {np.median(t_np):.1f} / {t_np.min():.1f} | "
               f"{np.median(t_np) / np.median(t_nb):.1f}x | {np.median(t_acc):.2f} | {np.median(t_ray):.2f} | "

@@ -261,7 +261,11 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
     written = write_fuse_outputs(result, args.out)
     print(f"frames: {len(frames)}  method: {args.method}")
     if gt is not None:
-        print(f"FOR: {result.rows[-1]['for']:.4f}  FSR: {result.rows[-1]['fsr']:.4f}  (final map)")
+        last = result.rows[-1]
+        recall = "".join(f"  {name}: {last[key]:.4f}" for key, name in (("or", "OR"), ("or_glass", "OR glass"))
+                         if key in last)
+        print(f"FOR: {last['for']:.4f}  FSR: {last['fsr']:.4f}{recall}  lethal cells: {last['lethal_cells']}"
+              "  (final map)")
     print(f"wrote {', '.join(p.name for p in written)} to {args.out}")
     return 0
 

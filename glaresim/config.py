@@ -100,6 +100,22 @@ class CostmapConfig:
     """Reliability gate tau_R: points with R <= tau_r give no obstacle evidence (Table II)."""
     confirm_frames: int = 1
     """K consecutive reliable confirmations before a cell may be inserted (1 = off)."""
+    update_rule: str = "rate"
+    """How a point's weight w = R enters the update (``glaresim.costmap.kernels.RULES``). 'rate' (default):
+    w scales the update's time constant, p <- obs + (p - obs) lambda_dt**w: evidence of R = 1 moves p as eq.
+    (1) does, evidence of R = 0.5 half as fast, and any gated-in evidence converges to obs (a wall seen at
+    R 0.68 reaches t_on; eq. (1) would hold it at p = 0.68 < t_on for ever). 'eq1': the paper's eq. (1)
+    literally, p <- lambda_dt p + (1 - lambda_dt) w obs (a cell converges to the mean R of its points).
+    'gate': Algorithm 1's gate, then w = 1. All three are eq. (1) when w = 1 (naive fusion)."""
+    forgetting_period_s: float | None = 1.0 / 30.0
+    """lambda is the weight of the previous occupancy after this much time: a frame dt after the previous
+    one uses lambda_dt = lambda**(dt / period), so a map fused at 5, 10 or 30 Hz follows the same curve in
+    time (the D435's 30 fps frame period: eq. (1) per frame at 30 fps). None = lambda per frame whatever the
+    spacing (the paper's literal update)."""
+    max_gap_s: float = 0.2
+    """dt is capped at this many seconds: a frame after a longer gap counts as this much time, so one frame
+    alone never inserts an obstacle (w = 1: 1 - 0.85**6 = 0.62 < t_on) and rates from 5 Hz up follow one
+    curve. The first frame and frames with a missing or non-increasing timestamp count as one period."""
 
     def __post_init__(self) -> None:
         if self.resolution_m <= 0 or self.size_m <= 0:
@@ -120,11 +136,33 @@ class CostmapConfig:
         if self.confirm_frames < 1:
             msg = f"CostmapConfig confirm_frames must be >= 1, got {self.confirm_frames}"
             raise ValueError(msg)
+        if self.update_rule not in ("rate", "eq1", "gate"):
+            msg = f"CostmapConfig update_rule must be 'rate', 'eq1' or 'gate', got {self.update_rule!r}"
+            raise ValueError(msg)
+        if self.forgetting_period_s is not None and not self.forgetting_period_s > 0.0:
+            msg = f"CostmapConfig forgetting_period_s must be positive or None, got {self.forgetting_period_s}"
+            raise ValueError(msg)
+        if not self.max_gap_s > 0.0:
+            msg = f"CostmapConfig max_gap_s must be positive, got {self.max_gap_s}"
+            raise ValueError(msg)
 
     @property
     def cells(self) -> int:
         """Cells along each side of the local map."""
         return round(self.size_m / self.resolution_m)
+
+    def step_forgetting(self, dt_s: float | None) -> float:
+        """lambda for a frame ``dt_s`` seconds after the previous one (None: the first frame).
+
+        lambda**(dt / forgetting_period_s) with dt capped at ``max_gap_s``; a missing, non-finite or
+        non-increasing dt counts as one period. Per frame (``forgetting``) when forgetting_period_s is None.
+        """
+        period = self.forgetting_period_s
+        if period is None:
+            return self.forgetting
+        if dt_s is None or not math.isfinite(dt_s) or dt_s <= 0.0:
+            dt_s = period
+        return self.forgetting ** (min(dt_s, self.max_gap_s) / period)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@ estimate reliability with the shipped DRM-Net, and build costmaps with naive fus
 
 Every step is the project's real one: ``glaresim.scene`` builds ``corridor_L2`` (seed 0), the emulator
 renders the IR pair and matches it, ``glaresim.drm.Reliability`` gives R, ``glaresim.costmap`` fuses the
-frames, and FOR/FSR are measured against the scene's geometry-based ground truth.
+frames, and FOR/FSR with obstacle recall (OR) beside them are measured against the scene's geometry-based
+ground truth.
 """
 
 from __future__ import annotations
@@ -119,7 +120,9 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
         result = fuse_frames(seq, method, cmap, reliability=reliability if method == "drm" else None, gt=gt)
         last = result.rows[-1]
         summary["methods"][method] = {"FOR": _finite(last.get("for")), "FSR": _finite(last.get("fsr")),
-                                      "lethal_cells": int((result.costs == 254).sum())}
+                                      "OR": _finite(last.get("or")), "OR_glass": _finite(last.get("or_glass")),
+                                      "lethal_cells": int((result.costs == 254).sum()),
+                                      "visible_obstacle_cells": last.get("gt_visible_cells")}
         cv2.imwrite(str(out_dir / f"costmap_{method}.png"), costs_picture(result.costs, scale=2))
     cv2.imwrite(str(out_dir / "side_by_side.png"), side_by_side(seq[-1]))
     try:

@@ -12,7 +12,12 @@ Conventions:
   score thresholds (as sklearn's ``average_precision_score``); ``positive='reliable'`` scores the reliable
   class (target 1) by R, ``positive='unreliable'`` scores the unreliable class (target 0) by 1 - R.
 - Map level: predicted occupied / free sets O_hat, F_hat; unknown predicted cells are in neither, so
-  they lower FSR and do not raise FOR.
+  they lower FSR and do not raise FOR. FOR and FSR count only ground-truth free cells, so a map that marks
+  nothing wins both: obstacle recall OR = |O_hat ∩ O_vis| / |O_vis| goes beside them, where O_vis is the
+  ground-truth obstacle cells some pose of the sequence sees (the visible boundary in the height band,
+  ``glaresim.scene.ground_truth.visible_cells``) and O_hat the map's lethal cells (cost 254, the
+  obstacle cells themselves, not their inflation), with a visible cell counted as recalled when a lethal
+  cell lies within ``tolerance_cells`` (default 1, the 8-neighbourhood) of it.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ __all__ = [
     "false_obstacle_rate",
     "free_space_recall",
     "hole_rate",
+    "obstacle_recall",
     "rmse_m",
     "spike_rate",
 ]
@@ -171,3 +177,27 @@ def free_space_recall(free_pred: np.ndarray, free_gt: np.ndarray, mask: np.ndarr
     shape = _same_shape(free_pred=free_pred, free_gt=free_gt)
     f = np.asarray(free_gt, dtype=bool) & _mask(shape, mask)
     return _ratio(np.count_nonzero(np.asarray(free_pred, dtype=bool) & f), np.count_nonzero(f))
+
+
+def obstacle_recall(occupied_pred: np.ndarray, visible_gt: np.ndarray, mask: np.ndarray | None = None,
+                    tolerance_cells: int = 1) -> float:
+    """OR = |O_hat ∩ O_vis| / |O_vis|, a visible cell counting when O_hat has a cell within the tolerance.
+
+    Args:
+        occupied_pred: (X, Y) bool O_hat: the map's obstacle cells (lethal, not inflated).
+        visible_gt: (X, Y) bool O_vis: ground-truth obstacle cells that some pose sees.
+        tolerance_cells: Chebyshev distance in cells at which a mark still counts (0 = the same cell).
+    Returns:
+        OR in [0, 1]; NaN when no obstacle cell is visible.
+    """
+    shape = _same_shape(occupied_pred=occupied_pred, visible_gt=visible_gt)
+    if tolerance_cells < 0:
+        msg = f"tolerance_cells must be >= 0, got {tolerance_cells}"
+        raise ValueError(msg)
+    vis = np.asarray(visible_gt, dtype=bool) & _mask(shape, mask)
+    occ = np.asarray(occupied_pred, dtype=bool)
+    if tolerance_cells:
+        from scipy import ndimage
+
+        occ = ndimage.maximum_filter(occ, size=2 * tolerance_cells + 1, mode="constant", cval=False)
+    return _ratio(np.count_nonzero(occ & vis), np.count_nonzero(vis))

@@ -5,7 +5,9 @@ Per sequence and method (one cached JSON per sequence):
 - map level (paper eqs. (5)-(6)): FOR and FSR of the map after the sequence's last frame, over the local
   12 m window's cells in F_gt, where F_gt = cells of the scene's free space observed from the sequence's
   poses, minus the inflated ground-truth obstacles (glaresim.scene.ground_truth, same grid and inflation
-  as the evaluated maps);
+  as the evaluated maps); beside them obstacle recall OR (and OR_glass, glass cells only) of the visible
+  ground-truth obstacle cells in the window (glaresim.metrics.obstacle_recall): FOR and FSR alone crown a
+  map that marks nothing;
 - sensor level, per frame then averaged over the sequence's frames, against the exact rendered depth D*:
   ``raw``: the sensor's depth as it left the emulated D435 (HR = invalid or out-of-range pixels / all; SR =
   valid pixels with |D - D*| > delta_s(D*) / valid pixels; RMSE over valid pixels); ``evidence``: the depth
@@ -27,7 +29,8 @@ from pipeline.stages import Progress, cached_json, content_hash
 
 __all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "ground_truth_for", "reliability_source"]
 
-FUSE_METRICS = ("FOR", "FSR", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence", "RMSE_evidence_m")
+FUSE_METRICS = ("FOR", "FSR", "OR", "OR_glass", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence",
+                "RMSE_evidence_m")
 """Per-sequence figures of each method."""
 
 _ROW_KEYS = {"HR_raw": "raw_hr", "SR_raw": "raw_sr", "RMSE_raw_m": "raw_rmse_m", "HR_evidence": "evidence_hr",
@@ -76,7 +79,7 @@ def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics) 
 
     scene = build(load_spec(spec), int(seed))
     gt = ground_truth(scene, poses=poses, intrinsics=intrinsics)
-    return gt, GroundTruthMap(gt.grid, gt.occupied, gt.observed)
+    return gt, GroundTruthMap(gt.grid, gt.occupied, gt.observed, gt.visible, gt.glass)
 
 
 def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[str, ...],
@@ -90,7 +93,11 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
         res = fuse_frames(frames, method, reliability=reliability if method == "drm" else None, gt=gt_map,
                           stride=stride)
         last = res.rows[-1]
-        row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "gt_free_cells": int(last["gt_free_cells"])}
+        row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "OR": float(last.get("or", float("nan"))),
+               "OR_glass": float(last.get("or_glass", float("nan"))), "gt_free_cells": int(last["gt_free_cells"]),
+               "gt_visible_cells": int(last.get("gt_visible_cells", 0)),
+               "gt_visible_glass_cells": int(last.get("gt_visible_glass_cells", 0)),
+               "lethal_cells": int(last["lethal_cells"])}
         for name, key in _ROW_KEYS.items():
             row[name] = _nanmean([r[key] for r in res.rows])
         row["update_ms"] = float(np.mean([r["update_ms"] + r["costs_ms"] for r in res.rows]))

@@ -21,7 +21,7 @@ from glaresim.errors import DatasetError
 
 __all__ = ["Progress", "cached_json", "content_hash", "read_json", "write_json"]
 
-PIPELINE_VERSION = 2
+PIPELINE_VERSION = 3
 """Bumped when a stage's computation changes in a way the config hash cannot see."""
 
 

@@ -72,7 +72,7 @@ def wilson_ci(successes: int, n: int) -> tuple[float, float, float, int]:
     return p, centre - half, centre + half, n
 
 
-_FRACTIONS = {"FOR", "FSR", "HR_raw", "SR_raw", "HR_evidence", "SR_evidence"}
+_FRACTIONS = {"FOR", "FSR", "OR", "OR_glass", "HR_raw", "SR_raw", "HR_evidence", "SR_evidence"}
 """Metrics bounded to [0, 1]: their t-intervals are clipped to it."""
 
 
@@ -94,7 +94,7 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
         for m in methods:
             row = lv.setdefault(m, {})
             for metric in FUSE_METRICS:
-                _put(row, metric, mean_ci([s["methods"][m][metric] for s in seqs]))
+                _put(row, metric, mean_ci([s["methods"][m].get(metric, float("nan")) for s in seqs]))
     for level, trials in nav.items():
         lv = out.setdefault(level, {})
         methods = list(trials[0]["methods"]) if trials else []
@@ -155,14 +155,18 @@ def render_tables(results: dict, meta: dict) -> str:
     add("")
     add("## Table V analog: costmap correctness and navigation")
     add("")
-    add("| Level | Method | FOR (↓) | paper | FSR (↑) | paper | stops / 10 m (↓) | paper | success (%) (↑) | paper |")
-    add("|---|---|---|---|---|---|---|---|---|---|")
+    add("OR = obstacle recall (not in the paper): the share of visible ground-truth obstacle cells the map marks; "
+        "FOR and FSR alone are won by a map that marks nothing. OR glass: glass cells only (L1/L2 corridors).")
+    add("")
+    add("| Level | Method | FOR (↓) | paper | FSR (↑) | paper | OR (↑) | OR glass (↑) | stops / 10 m (↓) | paper | "
+        "success (%) (↑) | paper |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for lv in levels:
         for m, row in results[lv].items():
             p = PAPER["table5"][lv].get(m, (None,) * 4)
             add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {_ci(row, 'FOR')} | {_f(p[0])} | {_ci(row, 'FSR')} | "
-                f"{_f(p[1])} | {_ci(row, 'stops_per_10m', 2)} | {_f(p[2], 2)} | {_ci(row, 'success_rate', 1, 100)} | "
-                f"{_f(p[3], 1)} |")
+                f"{_f(p[1])} | {_ci(row, 'OR')} | {_ci(row, 'OR_glass')} | {_ci(row, 'stops_per_10m', 2)} | "
+                f"{_f(p[2], 2)} | {_ci(row, 'success_rate', 1, 100)} | {_f(p[3], 1)} |")
     add("")
     add("## Table VI analog: path efficiency (successful trials)")
     add("")
@@ -210,6 +214,9 @@ def render_tables(results: dict, meta: dict) -> str:
     add("- FOR = |O_hat ∩ F_gt| / |F_gt|, FSR = |F_hat ∩ F_gt| / |F_gt| (paper eqs. (5)-(6)) of the map after "
         "the sequence's last frame; O_hat = cost >= 253, F_hat = known cells below 253; F_gt = ground-truth free "
         "cells (not within the inflated obstacles) observed from the sequence's poses, inside the 12 m window.")
+    add("- OR = |O_hat ∩ O_vis| / |O_vis| of the same map: O_vis = ground-truth obstacle cells some pose of the "
+        "sequence sees (first occupied cell along the line of sight, within the 5 m mark range, its height band "
+        "in the image), O_hat = lethal cells (254) within one cell; OR glass counts glass cells only.")
     add("- Stops / 10 m: emergency stops per 10 m driven; success: goal reached within the time limit without "
         "collision; PLR: distance driven / A* path length on the ground-truth inflated map; detour: PLR > 1.2; "
         "time to goal: simulated seconds. PLR, detour and time over successful trials only.")
@@ -217,19 +224,28 @@ def render_tables(results: dict, meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def claims_check(results: dict) -> list[str]:
+def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
     """One line per claim: DRM+RGF's L2 FOR <= 0.056 and FSR >= 0.897 (the paper's real-robot figures),
-    and, at every level, FOR below every baseline's with FSR no worse; each with the margins measured."""
+    and, at every level, FOR below every baseline's with FSR no worse; each with the margins measured.
+
+    A claim counts as met only if obstacle recall holds too: DRM+RGF's OR at least the other method's minus
+    ``or_margin`` (and, for the L2 claim, at least naive fusion's minus the margin); without OR figures the
+    claim cannot be met.
+    """
     out: list[str] = []
+    nan = float("nan")
     l2 = results.get("L2", {}).get("drm")
     if l2 is not None:
-        f, r = l2.get("FOR", float("nan")), l2.get("FSR", float("nan"))
+        f, r, o = l2.get("FOR", nan), l2.get("FSR", nan), l2.get("OR", nan)
+        o_naive = results.get("L2", {}).get("naive", {}).get("OR", nan)
         misses = []
         if not f <= 0.056:
             misses.append(f"FOR {_f(f - 0.056)} above 0.056")
         if not r >= 0.897:
             misses.append(f"FSR {_f(0.897 - r)} below 0.897")
-        out.append(f"L2 DRM+RGF FOR {_f(f)} (paper 0.056) and FSR {_f(r)} (paper 0.897): "
+        if not o >= o_naive - or_margin:
+            misses.append(f"OR {_f(o)} below naive fusion's {_f(o_naive)} - {or_margin:g}")
+        out.append(f"L2 DRM+RGF FOR {_f(f)} (paper 0.056), FSR {_f(r)} (paper 0.897), OR {_f(o)}: "
                    + ("met" if not misses else f"NOT met ({'; '.join(misses)})"))
     for lv in ("L0", "L1", "L2"):
         rows = results.get(lv, {})
@@ -240,7 +256,10 @@ def claims_check(results: dict) -> list[str]:
             if m == "drm" or "FOR" not in row:
                 continue
             d_for, d_fsr = drm["FOR"] - row["FOR"], drm["FSR"] - row["FSR"]
-            if d_fsr < 0:
+            d_or = drm.get("OR", nan) - row.get("OR", nan)
+            if not d_or >= -or_margin:
+                verdict = f"does NOT beat it (OR lower by more than {or_margin:g})"
+            elif d_fsr < 0:
                 verdict = "does NOT beat it (FSR worse)"
             elif d_for < 0:
                 verdict = "beats it"
@@ -249,5 +268,6 @@ def claims_check(results: dict) -> list[str]:
             else:
                 verdict = "does NOT beat it (FOR higher)"
             out.append(f"{lv}: DRM+RGF vs {METHOD_LABELS.get(m, m)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
-                       f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}): {verdict}")
+                       f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}), OR "
+                       f"{_f(drm.get('OR'))} vs {_f(row.get('OR'))} ({d_or:+.3f}): {verdict}")
     return out

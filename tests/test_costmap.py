@@ -69,46 +69,97 @@ def test_single_wall_frame_marks_exactly_the_wall_and_clears_in_front():
     np.testing.assert_array_equal(m.occupied, expected)
 
 
-def test_zero_weights_insert_no_obstacle_but_still_clear():
+def test_zero_weights_give_no_evidence_at_all():
     depth, T = _scene_depth(WALL_X)
     m = LocalCostmap(CFG, stride=1)
     for _ in range(15):
         ev = m.update(depth, INTR, T, reliability=np.zeros(depth.shape, np.float32))
     assert ev.mark_cnt.sum() == 0
-    assert not m.occupied.any()
+    assert not m.occupied.any() and not m.known.any()
     assert float(m.prob.max()) == 0.0
-    assert ev.free.sum() > 500
-    # Gate: R exactly tau_R gives no evidence; just above does.
+    assert ev.free.sum() == 0  # a gated pixel cannot vouch for the cells in front of it either
+    # Gate: R exactly tau_R gives no evidence; just above does, of both kinds.
     ev = m.update(depth, INTR, T, reliability=np.full(depth.shape, CFG.tau_r, np.float32))
-    assert ev.mark_cnt.sum() == 0
-    ev = m.update(depth, INTR, T, reliability=np.full(depth.shape, np.nextafter(np.float32(CFG.tau_r), 1)))
-    assert ev.mark_cnt.sum() > 0
+    assert ev.mark_cnt.sum() == 0 and ev.free.sum() == 0
+    above = np.nextafter(np.float32(CFG.tau_r), 1)
+    ev = m.update(depth, INTR, T, reliability=np.full(depth.shape, above, np.float32))
+    assert ev.mark_cnt.sum() > 0 and ev.free.sum() > 500
+    np.testing.assert_array_equal(ev.free_w[ev.free], above)
 
 
-@pytest.mark.parametrize("w", [1.0, 0.8])
-def test_repeated_observations_follow_eq1(w):
+@pytest.mark.parametrize("w", [1.0, 0.8, 0.5])
+def test_repeated_observations_follow_the_rate_rule(w):
+    """'rate': p_n = 1 - lambda^(n w): w = 1 is eq. (1); any w > tau_R converges to 1, w sets the speed."""
     depth, T = _scene_depth(WALL_X)
     m = LocalCostmap(CFG, stride=1)
     rel = np.full(depth.shape, w, np.float32)
     lam = CFG.forgetting
+    for n in range(1, 25):
+        ev = m.update(depth, INTR, T, reliability=None if w == 1.0 else rel)
+        wall = ev.mark_cnt > 0
+        want = 1 - lam ** (n * w)
+        np.testing.assert_allclose(m.prob[wall], want, rtol=2e-6)
+        assert m.occupied[wall].all() == (want >= CFG.t_on)
+    assert m.occupied[wall].all()  # 1 - 0.85^12 = 0.86 even at w = 0.5
+
+
+@pytest.mark.parametrize("w", [1.0, 0.8])
+def test_repeated_observations_follow_eq1_literally(w):
+    """'eq1' (the paper's literal eq. (1)): p_n = w (1 - lambda^n), so a cell never exceeds w."""
+    cfg = CostmapConfig(update_rule="eq1")
+    depth, T = _scene_depth(WALL_X)
+    m = LocalCostmap(cfg, stride=1)
+    rel = np.full(depth.shape, w, np.float32)
+    lam = cfg.forgetting
     for n in range(1, 13):
         ev = m.update(depth, INTR, T, reliability=None if w == 1.0 else rel)
         wall = ev.mark_cnt > 0
         np.testing.assert_allclose(m.prob[wall], np.float32(w) * (1 - lam**n), rtol=2e-6)
         # hysteresis turn-on exactly when w (1 - lambda^n) >= T_on
-        assert m.occupied[wall].all() == (w * (1 - lam**n) >= CFG.t_on)
+        assert m.occupied[wall].all() == (w * (1 - lam**n) >= cfg.t_on)
+
+
+def test_gate_rule_updates_unweighted():
+    cfg = CostmapConfig(update_rule="gate")
+    depth, T = _scene_depth(WALL_X)
+    m = LocalCostmap(cfg, stride=1)
+    for n in range(1, 6):
+        ev = m.update(depth, INTR, T, reliability=np.full(depth.shape, 0.4, np.float32))
+        np.testing.assert_allclose(m.prob[ev.mark_cnt > 0], 1 - cfg.forgetting**n, rtol=2e-6)
+
+
+def test_forgetting_follows_time_not_frames():
+    cfg = CostmapConfig()
+    assert cfg.step_forgetting(None) == cfg.forgetting
+    assert cfg.step_forgetting(1 / 30) == pytest.approx(0.85)
+    assert cfg.step_forgetting(0.1) == pytest.approx(0.85**3)
+    assert cfg.step_forgetting(5.0) == pytest.approx(0.85**6)  # capped at max_gap_s = 0.2 s
+    assert cfg.step_forgetting(0.0) == cfg.step_forgetting(-1.0) == cfg.step_forgetting(float("nan")) == 0.85
+    assert CostmapConfig(forgetting_period_s=None).step_forgetting(0.5) == 0.85  # per frame (literal)
+    # a wall seen at 10 Hz for 0.6 s ends where one seen at 30 Hz does
+    depth, T = _scene_depth(WALL_X)
+    rel = np.full(depth.shape, 0.7, np.float32)
+    probs = []
+    for hz in (30, 10, 5):
+        m = LocalCostmap(cfg, stride=1)
+        for k in range(round(0.6 * hz) + 1):
+            ev = m.update(depth, INTR, T, reliability=rel, timestamp_s=k / hz)
+        probs.append(m.prob[ev.mark_cnt > 0])
+    np.testing.assert_allclose(probs[1], probs[0], rtol=1e-5)
+    np.testing.assert_allclose(probs[2], probs[0], rtol=1e-5)
 
 
 def test_hysteresis_keeps_a_cell_on_between_t_off_and_t_on():
     shape = (1, 1)
     prob, known, occ = np.zeros(shape, np.float32), np.zeros(shape, bool), np.zeros(shape, bool)
     streak = np.zeros(shape, np.int32)
-    hit = (np.ones(shape), np.ones(shape, np.int32), np.zeros(shape, bool))
-    seen_free = (np.zeros(shape), np.zeros(shape, np.int32), np.ones(shape, bool))
+    hit = (np.ones(shape), np.ones(shape, np.int32), np.zeros(shape, bool), np.zeros(shape, np.float32))
+    seen_free = (np.zeros(shape), np.zeros(shape, np.int32), np.ones(shape, bool), np.ones(shape, np.float32))
     lam = CFG.forgetting
 
     def step(evidence):
-        kernels.update_cells(*evidence, prob, known, occ, streak, lam, 1, CFG.t_on, CFG.t_off)
+        kernels.update_cells(*evidence, prob, known, occ, streak, lam, kernels.RULES["rate"], 1, CFG.t_on,
+                             CFG.t_off)
         return float(prob[0, 0]), bool(occ[0, 0])
 
     trace = [step(hit) for _ in range(8)]
@@ -184,20 +235,23 @@ def test_holes_give_no_evidence_and_out_of_range_rays_clear_to_the_clear_range()
     assert free_x.max() <= CFG.clear_range_m + 0.05
 
 
-def test_gated_point_clears_in_front_but_not_its_own_cell():
+def test_point_clears_in_front_but_not_its_own_cell_and_gated_point_clears_nothing():
     full, T = _scene_depth(WALL_X)
     v, u = int(INTR.cy_px), round(INTR.cx_px)  # a pixel seeing the wall at camera height
     depth = np.zeros_like(full)
     depth[v, u] = full[v, u]
     m = LocalCostmap(CFG, stride=1)
     ev = m.update(depth, INTR, T, reliability=np.zeros(depth.shape, np.float32))
+    assert ev.mark_cnt.sum() == 0 and not ev.free.any()
+    ev = m.update(depth, INTR, T, reliability=np.full(depth.shape, 0.9, np.float32))
     spec = m.spec
     i_wall = math.floor((WALL_X - spec.origin_xy_m[0]) / spec.resolution_m)
     ci, cj = ev.camera_cell
-    assert ev.mark_cnt.sum() == 0
+    assert ev.mark_cnt.sum() == 1
     ii, jj = np.nonzero(ev.free)
     np.testing.assert_array_equal(np.sort(ii), np.arange(ci, i_wall))  # camera cell .. the cell before the wall
     assert set(jj.tolist()) <= {cj - 1, cj}
+    np.testing.assert_allclose(ev.free_w[ii, jj], 0.9)
 
 
 def test_window_scrolls_without_losing_cells_that_stay():

@@ -171,13 +171,22 @@ def test_reference_length_stops_at_goal_tolerance():
 def test_claims_check_reports_margins():
     from pipeline.tables import claims_check
 
-    res = {"L2": {"naive": {"FOR": 0.2, "FSR": 0.8}, "drm": {"FOR": 0.05, "FSR": 0.9}},
-           "L1": {"median": {"FOR": 0.01, "FSR": 0.95}, "drm": {"FOR": 0.02, "FSR": 0.96}}}
+    res = {"L2": {"naive": {"FOR": 0.2, "FSR": 0.8, "OR": 0.6}, "drm": {"FOR": 0.05, "FSR": 0.9, "OR": 0.58}},
+           "L1": {"median": {"FOR": 0.01, "FSR": 0.95, "OR": 0.7}, "drm": {"FOR": 0.02, "FSR": 0.96, "OR": 0.7}}}
     lines = claims_check(res)
-    assert "FOR 0.050 (paper 0.056) and FSR 0.900 (paper 0.897): met" in lines[0]
+    assert "FOR 0.050 (paper 0.056), FSR 0.900 (paper 0.897), OR 0.580: met" in lines[0]
     assert any("L2: DRM+RGF vs Naive fusion" in c and "(-0.150)" in c and "beats it" in c for c in lines)
     assert any("L1: DRM+RGF vs Spatial median" in c and "(+0.010)" in c and "NOT beat it (FOR higher)" in c
                for c in lines)
-    worse = claims_check({"L2": {"drm": {"FOR": 0.1, "FSR": 0.5}, "naive": {"FOR": 0.1, "FSR": 0.4}}})
+    worse = claims_check({"L2": {"drm": {"FOR": 0.1, "FSR": 0.5, "OR": 0.5}, "naive": {"FOR": 0.1, "FSR": 0.4,
+                                                                                       "OR": 0.5}}})
     assert "NOT met (FOR 0.044 above 0.056; FSR 0.397 below 0.897)" in worse[0]
     assert "ties it on FOR" in worse[1]
+    # a map that marks nothing wins FOR and FSR; obstacle recall makes it lose
+    blind = claims_check({"L2": {"drm": {"FOR": 0.0, "FSR": 1.0, "OR": 0.0},
+                                 "naive": {"FOR": 0.05, "FSR": 0.95, "OR": 0.5}}})
+    assert "NOT met (OR 0.000 below naive fusion's 0.500 - 0.05)" in blind[0]
+    assert "does NOT beat it (OR lower by more than 0.05)" in blind[1]
+    # without OR figures no claim is met
+    assert "NOT beat it (OR" in claims_check({"L0": {"drm": {"FOR": 0.0, "FSR": 1.0},
+                                                      "naive": {"FOR": 0.1, "FSR": 0.9}}})[0]

@@ -27,7 +27,7 @@ from glaresim.costmap.filters import RealSenseFilters, median_depth, validity_we
 from glaresim.costmap.layer import LocalCostmap
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
-from glaresim.grid import INSCRIBED, GridSpec, inflate, take_window
+from glaresim.grid import INSCRIBED, LETHAL, GridSpec, inflate, take_window
 
 __all__ = ["METHODS", "BaselineConfig", "FuseResult", "Fuser", "GroundTruthMap", "fuse_frames", "map_sets"]
 
@@ -60,15 +60,20 @@ class GroundTruthMap:
         spec: the grid (world frame, same lattice and resolution as the evaluated maps).
         occupied: spec.shape bool, cells whose column meets geometry in the height band (not inflated).
         region: spec.shape bool, cells that count in the metrics (e.g. the observable floor); all if None.
+        visible: spec.shape bool O_vis, the obstacle cells the sequence's poses see (obstacle recall); None =
+            no obstacle recall.
+        glass: spec.shape bool obstacle cells of glass (glass-only obstacle recall); None = unknown.
     """
 
     spec: GridSpec
     occupied: np.ndarray
     region: np.ndarray | None = None
+    visible: np.ndarray | None = None
+    glass: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         shape = tuple(self.spec.shape)
-        for name in ("occupied", "region"):
+        for name in ("occupied", "region", "visible", "glass"):
             value = getattr(self, name)
             if value is not None and np.shape(value) != shape:
                 msg = f"GroundTruthMap.{name} must have shape {shape}, got {np.shape(value)}"
@@ -88,6 +93,16 @@ class GroundTruthMap:
         occ_g, free_g = cache[key]
         di, dj = self.spec.offset_to(local)
         return (take_window(occ_g, di, dj, local.shape, False), take_window(free_g, di, dj, local.shape, False))
+
+    def recall_sets(self, local: GridSpec) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(O_vis, O_vis of glass) on the ``local`` window (None where this ground truth has no such set)."""
+        di, dj = self.spec.offset_to(local)
+        if self.visible is None:
+            return None, None
+        vis = take_window(np.asarray(self.visible, bool), di, dj, local.shape, False)
+        if self.glass is None:
+            return vis, None
+        return vis, vis & take_window(np.asarray(self.glass, bool), di, dj, local.shape, False)
 
 
 
@@ -114,10 +129,12 @@ class FuseResult:
         costs: (X, Y) uint8 final Nav2 costs.
         prob, known, occupied: final p(g) float32, observed-ever and hysteresis state, (X, Y).
         rows: one dict per frame: frame index, timestamp, timings in ms; ``for`` / ``fsr`` when ground truth
-            was given; when the frame has a reference depth, ``raw_hr`` / ``raw_sr`` / ``raw_rmse_m`` of the
-            sensor depth and ``evidence_hr`` / ``evidence_sr`` / ``evidence_rmse_m`` of the evidence that
-            reached the map (the method's filtered depth with gated pixels, w <= tau_R, removed: a gated
-            pixel counts as a hole there). Gating cannot fill holes: only the raw figures describe the sensor.
+            was given, and ``or`` (obstacle recall) / ``or_glass`` when it has visible obstacle cells
+            (``gt_visible_cells`` / ``gt_visible_glass_cells`` count them, ``lethal_cells`` the map's);
+            when the frame has a reference depth, ``raw_hr`` / ``raw_sr`` / ``raw_rmse_m`` of the sensor
+            depth and ``evidence_hr`` / ``evidence_sr`` / ``evidence_rmse_m`` of the evidence that reached
+            the map (the method's filtered depth with gated pixels, w <= tau_R, removed: a gated pixel
+            counts as a hole there). Gating cannot fill holes: only the raw figures describe the sensor.
         snapshots: (frame index, spec, costs) every ``snapshot_every`` frames, for pictures of the map over time.
     """
 
@@ -241,10 +258,11 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
         method: one of ``METHODS``.
         reliability: the reliability source for 'drm'.
         gt: ground truth; adds per-frame ``for`` / ``fsr`` (paper eqs. (5)-(6), glaresim.metrics) over the
-            window's cells that the ground truth covers.
+            window's cells that the ground truth covers, and obstacle recall ``or`` / ``or_glass`` of the
+            visible obstacle cells in the window (``glaresim.metrics.obstacle_recall``).
         snapshot_every: keep the costs every n frames (0 = only the last).
     """
-    from glaresim.metrics import false_obstacle_rate, free_space_recall
+    from glaresim.metrics import false_obstacle_rate, free_space_recall, obstacle_recall
 
     fuser = Fuser(method, config, reliability, baseline, stride)
     rows: list[dict] = []
@@ -263,6 +281,15 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             row["for"] = false_obstacle_rate(occ_hat, free_gt)
             row["fsr"] = free_space_recall(free_hat, free_gt)
             row["gt_free_cells"] = int(free_gt.sum())
+            lethal = costs == LETHAL
+            row["lethal_cells"] = int(lethal.sum())
+            vis, vis_glass = gt.recall_sets(fuser.map.spec)
+            if vis is not None:
+                row["or"] = obstacle_recall(lethal, vis)
+                row["gt_visible_cells"] = int(vis.sum())
+            if vis_glass is not None:
+                row["or_glass"] = obstacle_recall(lethal, vis_glass)
+                row["gt_visible_glass_cells"] = int(vis_glass.sum())
         if frame.depth_gt_m is not None:
             row.update(_sensor_rows(frame, fuser.evidence_depth_m()))
         rows.append(row)

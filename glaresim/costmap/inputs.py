@@ -79,19 +79,23 @@ def scene_ground_truth(frames: list[Frame], config: CostmapConfig = CostmapConfi
     """Geometry ground truth for frames rendered from a shipped scene (meta ``scene`` and ``seed``).
 
     O_gt from ``glaresim.scene.gt_occupancy``; the evaluated region is the free cells some pose of the
-    sequence sees (``observed_cells``). Returns None when the frames name no buildable scene.
+    sequence sees, O_vis the obstacle cells it sees (``visible_cells``), glass the cells of glass meshes.
+    Returns None when the frames name no buildable scene.
     """
     meta = frames[0].meta if frames else {}
+    poses = [np.asarray(f.T_world_from_camera) for f in frames]
     if meta.get("scene") == "synthetic_corridor":
         from glaresim.costmap.synthetic import corridor_ground_truth
+        from glaresim.scene.ground_truth import visible_cells
 
         grid, occ, interior = corridor_ground_truth(config=config)
-        return GroundTruthMap(grid, occ, interior)
+        _, visible = visible_cells(occ, grid, poses, frames[0].intrinsics, config)
+        return GroundTruthMap(grid, occ, interior, visible)
     if "scene" not in meta or "seed" not in meta:
         return None
     try:
         from glaresim.scene import build, load_spec
-        from glaresim.scene.ground_truth import gt_occupancy, observed_cells, scene_grid
+        from glaresim.scene.ground_truth import gt_occupancy, scene_grid, visible_cells
     except ImportError:
         return None
     try:
@@ -100,6 +104,6 @@ def scene_ground_truth(frames: list[Frame], config: CostmapConfig = CostmapConfi
         return None
     grid = scene_grid(scene, config)
     occ = gt_occupancy(scene, grid, config)
-    poses = [np.asarray(f.T_world_from_camera) for f in frames]
-    region = observed_cells(occ, grid, poses, frames[0].intrinsics, config)
-    return GroundTruthMap(grid, occ, region)
+    glass = gt_occupancy(scene, grid, config, classes=("glass",))
+    region, visible = visible_cells(occ, grid, poses, frames[0].intrinsics, config)
+    return GroundTruthMap(grid, occ, region, visible, glass)

@@ -14,10 +14,17 @@ Per-pixel classification (camera centre c, world point x of pixel u, float64 thr
   clear range (horizontal distance from c).
 - a point with ``depth_max_m`` >= depth, z in [z_min, z_max] and horizontal range <= mark range is an
   obstacle point: its cell is its ray's end cell and is not cleared by its own ray; it adds its
-  reliability R(u) to the cell's evidence when R(u) > tau_R (the gate); a gated point still clears the
-  cells in front of it (eq. (1) with obs = 0 does not involve w).
-- every other ray (floor below the band, beyond the mark range, beyond the depth range) clears its end
-  cell as well.
+  reliability R(u) to the cell's evidence when R(u) > tau_R (the gate).
+- a floor return (a point below the band, its ray ending at the point or where it meets the floor) clears
+  the cells before its end cell, not the end cell: a thin obstacle (a glass pane, a wall's base) may share
+  that cell with the floor in front of it, and a cell that is truly free is crossed by the rays to farther
+  floor anyway.
+- every other ray (beyond the mark range, beyond the depth range, above the band) clears its end cell as
+  well.
+- a gated pixel (R(u) <= tau_R) clears nothing either: its depth cannot vouch for the cells in front of it
+  (a glass pane read as the wall behind it would otherwise erase the glass; a mirror-floor reflection read
+  beyond a wall would erase the wall). The cells a ray clears carry its R as clearing weight (the largest
+  over the rays that cross a cell).
 - within one frame, obstacle evidence in a cell wins over rays that cross or end in it (Nav2's obstacle
   layer also clears first and marks after).
 
@@ -35,7 +42,10 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["accumulate_frame", "raytrace_ends", "update_cells"]
+__all__ = ["RULES", "accumulate_frame", "raytrace_ends", "update_cells"]
+
+RULES = {"rate": 0, "eq1": 1, "gate": 2}
+"""Update rules of ``update_cells`` by name (``CostmapConfig.update_rule``)."""
 
 END_EXCLUSIVE = np.uint8(1)
 """Bit in ``ends``: a ray ends in this cell; clear the cells before it."""
@@ -44,7 +54,7 @@ END_INCLUSIVE = np.uint8(2)
 
 
 @njit(cache=True)
-def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_sum, mark_cnt, ends):
+def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_sum, mark_cnt, ends, end_w):
     """Bin one depth image into per-cell evidence and ray end cells.
 
     Args:
@@ -59,6 +69,7 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
         mark_sum: (X, Y) float64, out: sum of w over the gated-in obstacle points per cell (zeroed here).
         mark_cnt: (X, Y) int32, out: number of those points per cell.
         ends: (X, Y) uint8, out: END_EXCLUSIVE / END_INCLUSIVE bits of ray end cells.
+        end_w: (X, Y) float32, out: the largest w of the rays ending in each cell (gated rays end nowhere).
     Returns:
         (i, j) of the camera's cell, or (-1, -1) when the camera is outside the grid or outside the
         band [0, z_max] (then nothing is cleared).
@@ -67,6 +78,7 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
     mark_sum[:, :] = 0.0
     mark_cnt[:, :] = 0
     ends[:, :] = 0
+    end_w[:, :] = 0.0
     fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
     ox, oy, res = grid[0], grid[1], grid[2]
     z_min, z_max, mark_r, clear_r = params[0], params[1], params[2], params[3]
@@ -84,7 +96,7 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
     clear_r2 = clear_r * clear_r
     # Run-length buffers: neighbouring pixels mostly share a cell, so writes go out once per run.
     run_i, run_j, run_sum, run_cnt = -1, -1, 0.0, 0
-    end_i, end_j, end_bits = -1, -1, np.uint8(0)
+    end_i, end_j, end_bits, end_wgt = -1, -1, np.uint8(0), -1.0
     h, w = depth_m.shape
     xn_of_u = np.zeros(w, dtype=np.float64)
     for u in range(w):
@@ -106,6 +118,9 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
             wx = dx + c_x
             wy = dy + c_y
             r2 = dx * dx + dy * dy
+            wgt = np.float64(rel[v, u]) if use_rel else 1.0
+            if not wgt > tau:
+                continue  # the gate: R <= tau_R gives no evidence, neither obstacle nor free
             is_mark = d <= d_max and z_min <= wz <= z_max and r2 <= mark_r2
             if is_mark:
                 fi = (wx - ox) * inv_res
@@ -113,20 +128,19 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
                 if 0.0 <= fi < nx and 0.0 <= fj < ny:  # same test as 0 <= floor(f) < n
                     mi = int(fi)
                     mj = int(fj)
-                    wgt = np.float64(rel[v, u]) if use_rel else 1.0
-                    if wgt > tau:  # the gate: R <= tau_R gives no obstacle evidence
-                        if mi != run_i or mj != run_j:
-                            if run_cnt > 0:
-                                mark_sum[run_i, run_j] += run_sum
-                                mark_cnt[run_i, run_j] += run_cnt
-                            run_i, run_j, run_sum, run_cnt = mi, mj, 0.0, 0
-                        run_sum += wgt
-                        run_cnt += 1
+                    if mi != run_i or mj != run_j:
+                        if run_cnt > 0:
+                            mark_sum[run_i, run_j] += run_sum
+                            mark_cnt[run_i, run_j] += run_cnt
+                        run_i, run_j, run_sum, run_cnt = mi, mj, 0.0, 0
+                    run_sum += wgt
+                    run_cnt += 1
             if not can_clear:
                 continue
             t = 1.0
             if wz < 0.0 and c_z > 0.0:
                 t = min(t, c_z / (c_z - wz))
+            t_ground = t
             if wz > z_max and c_z < z_max:
                 t = min(t, (z_max - c_z) / (wz - c_z))
             if r2 > clear_r2:
@@ -147,10 +161,15 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
             # ex, ey lie in the box up to rounding: truncation then clamping equals floor then clamping.
             ei = min(max(int((ex - ox) * inv_res), 0), nx - 1)
             ej = min(max(int((ey - oy) * inv_res), 0), ny - 1)
-            bits = END_EXCLUSIVE if (is_mark and t == 1.0) else END_INCLUSIVE
-            if ei != end_i or ej != end_j or bits != end_bits:
+            # A floor return vouches for the floor up to its foot, not for the rest of the cell it lands in
+            # (a glass pane or a wall may stand in that cell: only rays that pass the cell clear it).
+            floor_end = wz < z_min and t == t_ground
+            bits = END_EXCLUSIVE if ((is_mark and t == 1.0) or floor_end) else END_INCLUSIVE
+            if ei != end_i or ej != end_j or bits != end_bits or wgt != end_wgt:
                 ends[ei, ej] |= bits
-                end_i, end_j, end_bits = ei, ej, bits
+                if wgt > end_w[ei, ej]:
+                    end_w[ei, ej] = wgt
+                end_i, end_j, end_bits, end_wgt = ei, ej, bits, wgt
     if run_cnt > 0:
         mark_sum[run_i, run_j] += run_sum
         mark_cnt[run_i, run_j] += run_cnt
@@ -160,15 +179,18 @@ def accumulate_frame(depth_m, rel, use_rel, intr, T, grid, params, stride, mark_
 
 
 @njit(cache=True)
-def raytrace_ends(ends, ci, cj, free):
+def raytrace_ends(ends, end_w, ci, cj, free, free_w):
     """Mark ``free`` along the line from the camera cell (ci, cj) to every end cell in ``ends``.
 
     Args:
         ends: (X, Y) uint8 end-cell bits from ``accumulate_frame``.
+        end_w: (X, Y) float32 largest w of the rays ending in each cell.
         free: (X, Y) bool, out: cells crossed by at least one ray this frame (zeroed here).
+        free_w: (X, Y) float32, out: the largest w of the rays crossing each cell (zeroed here).
     """
     nx, ny = ends.shape
     free[:, :] = False
+    free_w[:, :] = 0.0
     if ci < 0:
         return
     for ei in range(nx):
@@ -184,6 +206,7 @@ def raytrace_ends(ends, ci, cj, free):
             sj = 1 if dj >= 0 else -1
             n = max(adi, adj)
             last = n if (bits & END_INCLUSIVE) else n - 1
+            wgt = end_w[ei, ej]
             for k in range(last + 1):
                 if n == 0:
                     i, j = ci, cj
@@ -194,26 +217,37 @@ def raytrace_ends(ends, ci, cj, free):
                     j = cj + sj * k
                     i = ci + si * ((2 * k * adi + n) // (2 * n))
                 free[i, j] = True
+                if wgt > free_w[i, j]:
+                    free_w[i, j] = wgt
 
 
 @njit(cache=True)
-def update_cells(mark_sum, mark_cnt, free, prob, known, occupied, streak, forgetting, confirm_frames, t_on, t_off):
-    """Apply paper eq. (1) per cell, the K-frame confirmation and hysteresis, in place.
+def update_cells(mark_sum, mark_cnt, free, free_w, prob, known, occupied, streak, lam, rule, confirm_frames,
+                 t_on, t_off):
+    """Apply the occupancy update per cell, the K-frame confirmation and hysteresis, in place.
 
     Per cell g: with obstacle evidence (mark_cnt > 0) obs = 1 and w = mark_sum / mark_cnt (the mean R of
     its gated-in points); the streak of consecutive frames with evidence grows, and the update is applied
     once the streak reaches ``confirm_frames`` (before that the evidence is withheld and p is kept). Seen
-    free (crossed by a ray, no evidence): obs = 0 and the streak resets. Not observed: p, streak kept.
+    free (crossed by a ray, no evidence): obs = 0, w = free_w, and the streak resets. Not observed: p and
+    streak kept. ``lam`` is lambda for this frame's time step (``CostmapConfig.step_forgetting``).
+
+    Rules (``RULES``): 'rate' (0): p <- obs + (p - obs) lam**w (w scales the time constant, so reliable
+    evidence converges to obs at eq. (1)'s rate and weak evidence moves p little); 'eq1' (1): the paper's
+    eq. (1) literally, p <- lam p + (1 - lam) w obs (a cell converges to the mean R of its points); 'gate' (2):
+    w = 1 for every gated-in point and ray, then eq. (1). With w = 1 all three are eq. (1).
 
     Args:
+        free_w: (X, Y) float32 clearing weight (largest R of the rays crossing the cell).
         prob: (X, Y) float32 p(g), in/out.
         known: (X, Y) bool, in/out: observed at least once.
         occupied: (X, Y) bool, in/out: hysteresis state.
         streak: (X, Y) int32, in/out: consecutive frames with obstacle evidence.
     """
     nx, ny = prob.shape
-    lam = np.float32(forgetting)
-    one_minus = np.float32(1.0) - lam
+    lam32 = np.float32(lam)
+    one = np.float32(1.0)
+    log_lam = math.log(max(lam, 1e-30))
     for i in range(nx):
         for j in range(ny):
             cnt = mark_cnt[i, j]
@@ -222,11 +256,21 @@ def update_cells(mark_sum, mark_cnt, free, prob, known, occupied, streak, forget
                 known[i, j] = True
                 if streak[i, j] >= confirm_frames:
                     w = np.float32(mark_sum[i, j] / cnt)
-                    prob[i, j] = lam * prob[i, j] + one_minus * w  # paper eq. (1), obs = 1
+                    if rule == 1:
+                        prob[i, j] = lam32 * prob[i, j] + (one - lam32) * w  # paper eq. (1), obs = 1
+                    elif rule == 2 or w >= one:
+                        prob[i, j] = lam32 * prob[i, j] + (one - lam32)  # eq. (1), w = 1
+                    else:
+                        keep = np.float32(math.exp(w * log_lam))
+                        prob[i, j] = one - (one - prob[i, j]) * keep
             elif free[i, j]:
                 streak[i, j] = 0
                 known[i, j] = True
-                prob[i, j] = lam * prob[i, j]  # paper eq. (1), obs = 0
+                w = free_w[i, j]
+                if rule == 0 and w < one:
+                    prob[i, j] = prob[i, j] * np.float32(math.exp(w * log_lam))
+                else:
+                    prob[i, j] = lam32 * prob[i, j]  # paper eq. (1), obs = 0
             else:
                 continue  # not observed this frame: p kept (no decay)
             p = prob[i, j]

@@ -5,7 +5,9 @@ the K-frame confirmation streak, on a ``size_m`` x ``size_m`` window that follow
 to one global lattice (``GridSpec.centred``), so scrolling moves cells by whole indices and cells that
 stay in the window keep their state; cells that enter it start unknown (p = 0).
 
-Cells not observed in a frame keep p (no decay): Algorithm 1 line 2 sets p_t = p_{t-1} and updates only
+lambda is defined per ``CostmapConfig.forgetting_period_s`` (1/30 s) and applied as lambda**(dt / period)
+with dt from the frames' timestamps (``CostmapConfig.step_forgetting``), so the map does not depend on
+the frame rate. Cells not observed in a frame keep p (no decay): Algorithm 1 line 2 sets p_t = p_{t-1} and updates only
 observed cells, and a decay would erase obstacles that leave the D435's ~87 deg view while they are still
 inside the 12 m window (Nav2's obstacle layer also keeps marks until a ray clears them).
 """
@@ -32,14 +34,18 @@ class FrameEvidence:
     Attributes:
         mark_sum: (X, Y) float64 sum of w over gated-in obstacle points per cell.
         mark_cnt: (X, Y) int32 number of those points.
-        free: (X, Y) bool cells crossed by a clearing ray.
+        free: (X, Y) bool cells crossed by a clearing ray (of a gated-in pixel).
         camera_cell: (i, j) of the camera, (-1, -1) when nothing was cleared.
+        free_w: (X, Y) float32 clearing weight: the largest R of the rays crossing each cell.
+        forgetting: lambda applied in this frame (for its time step).
     """
 
     mark_sum: np.ndarray
     mark_cnt: np.ndarray
     free: np.ndarray
     camera_cell: tuple[int, int]
+    free_w: np.ndarray | None = None
+    forgetting: float = float("nan")
 
 
 def frame_arrays(intrinsics: Intrinsics, T_world_from_camera: np.ndarray, spec: GridSpec,
@@ -88,8 +94,12 @@ class LocalCostmap:
         self._mark_sum = np.zeros(shape, dtype=np.float64)
         self._mark_cnt = np.zeros(shape, dtype=np.int32)
         self._ends = np.zeros(shape, dtype=np.uint8)
+        self._end_w = np.zeros(shape, dtype=np.float32)
         self._free = np.zeros(shape, dtype=bool)
+        self._free_w = np.zeros(shape, dtype=np.float32)
         self._ones: np.ndarray | None = None
+        self.last_timestamp_s: float | None = None
+        """Timestamp of the last integrated frame (for the time step of the next one)."""
 
     def recenter(self, centre_xy_m: tuple[float, float]) -> GridSpec:
         """Move the window to the lattice-snapped square around ``centre_xy_m``; keep overlapping cells."""
@@ -104,15 +114,28 @@ class LocalCostmap:
         self.spec = new
         return new
 
+    def step_forgetting(self, timestamp_s: float | None) -> float:
+        """lambda for a frame at ``timestamp_s`` (None: one forgetting period after the last); records it."""
+        dt = None
+        if timestamp_s is not None and self.last_timestamp_s is not None:
+            dt = float(timestamp_s) - self.last_timestamp_s
+        if timestamp_s is not None and math.isfinite(timestamp_s):
+            self.last_timestamp_s = float(timestamp_s)
+        return self.config.step_forgetting(dt)
+
     def update(self, depth_m: np.ndarray, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
-               reliability: np.ndarray | None = None, *, follow: bool = True) -> FrameEvidence:
+               reliability: np.ndarray | None = None, *, follow: bool = True,
+               timestamp_s: float | None = None) -> FrameEvidence:
         """Integrate one depth image.
 
         Args:
             depth_m: (H, W) float32 z-depth, metres, 0 = invalid.
             T_world_from_camera: (4, 4) pose of the depth optical frame.
-            reliability: (H, W) float32 R in [0, 1] used as w (eq. (1)) and gated at tau_R; None = w 1.
+            reliability: (H, W) float32 R in [0, 1] used as w (``CostmapConfig.update_rule``) and gated at
+                tau_R (a gated pixel neither marks nor clears); None = w 1.
             follow: recentre the window on the camera's (x, y) first.
+            timestamp_s: the frame's time, seconds; the step from the previous frame's sets lambda
+                (None = one forgetting period).
         """
         depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
         if depth_m.shape != intrinsics.shape:
@@ -133,18 +156,21 @@ class LocalCostmap:
             use_rel = True
         intr, T64, grid, params = frame_arrays(intrinsics, T, self.spec, self.config)
         ci, cj = kernels.accumulate_frame(depth_m, rel, use_rel, intr, T64, grid, params, self.stride,
-                                          self._mark_sum, self._mark_cnt, self._ends)
-        kernels.raytrace_ends(self._ends, ci, cj, self._free)
+                                          self._mark_sum, self._mark_cnt, self._ends, self._end_w)
+        kernels.raytrace_ends(self._ends, self._end_w, ci, cj, self._free, self._free_w)
         c = self.config
-        kernels.update_cells(self._mark_sum, self._mark_cnt, self._free, self.prob, self.known, self.occupied,
-                             self.streak, c.forgetting, self.confirm_frames, c.t_on, c.t_off)
-        return FrameEvidence(self._mark_sum, self._mark_cnt, self._free, (int(ci), int(cj)))
+        lam = self.step_forgetting(timestamp_s)
+        kernels.update_cells(self._mark_sum, self._mark_cnt, self._free, self._free_w, self.prob, self.known,
+                             self.occupied, self.streak, lam, kernels.RULES[c.update_rule], self.confirm_frames,
+                             c.t_on, c.t_off)
+        return FrameEvidence(self._mark_sum, self._mark_cnt, self._free, (int(ci), int(cj)), self._free_w, lam)
 
     def update_frame(self, frame: Frame, reliability: np.ndarray | None = None, depth_m: np.ndarray | None = None,
                      *, follow: bool = True) -> FrameEvidence:
-        """``update`` from a Frame (``depth_m`` overrides the frame's depth, e.g. a filtered copy)."""
+        """``update`` from a Frame (``depth_m`` overrides the frame's depth, e.g. a filtered copy; the frame's
+        timestamp sets the time step)."""
         return self.update(frame.depth_m if depth_m is None else depth_m, frame.intrinsics,
-                           frame.T_world_from_camera, reliability, follow=follow)
+                           frame.T_world_from_camera, reliability, follow=follow, timestamp_s=frame.timestamp_s)
 
     def costs(self) -> np.ndarray:
         """(X, Y) uint8 Nav2 costs: hysteresis state inflated (254/253/252 exp(-k (d - r_in))), 255 unknown."""

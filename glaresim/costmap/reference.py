@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from glaresim.costmap.kernels import END_EXCLUSIVE, END_INCLUSIVE
+from glaresim.costmap.kernels import END_EXCLUSIVE, END_INCLUSIVE, RULES
 from glaresim.costmap.layer import FrameEvidence, LocalCostmap, frame_arrays
 from glaresim.frame import Intrinsics, check_pose
 
@@ -17,12 +17,13 @@ __all__ = ["NumpyCostmap", "evidence_numpy", "update_cells_numpy"]
 
 def evidence_numpy(depth_m: np.ndarray, rel: np.ndarray | None, intr: np.ndarray, T: np.ndarray,
                    grid: np.ndarray, params: np.ndarray, shape: tuple[int, int],
-                   stride: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
+                   stride: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int], np.ndarray]:
     """Per-cell obstacle evidence and the cells cleared by rays, vectorised.
 
     Args: as ``kernels.accumulate_frame`` (``rel`` None = w 1).
     Returns:
-        mark_sum (X, Y) float64, mark_cnt (X, Y) int32, free (X, Y) bool, camera cell (i, j).
+        mark_sum (X, Y) float64, mark_cnt (X, Y) int32, free (X, Y) bool, camera cell (i, j), free_w (X, Y)
+        float32 (largest R of the rays crossing each cell).
     """
     nx, ny = shape
     fx, fy, cx, cy = intr
@@ -34,6 +35,8 @@ def evidence_numpy(depth_m: np.ndarray, rel: np.ndarray | None, intr: np.ndarray
     us = np.arange(0, w, stride)
     d = depth_m[np.ix_(vs, us)].astype(np.float64)
     ok = d >= d_min
+    if rel is not None:  # the gate: a pixel with R <= tau_R gives no evidence at all
+        ok &= rel[np.ix_(vs, us)].astype(np.float64) > tau
     vv, uu = np.nonzero(ok)
     d = d[ok]
     yn = (vs[vv] - cy) / fy
@@ -54,19 +57,21 @@ def evidence_numpy(depth_m: np.ndarray, rel: np.ndarray | None, intr: np.ndarray
     mi = np.floor((wx - ox) * inv_res).astype(np.int64)
     mj = np.floor((wy - oy) * inv_res).astype(np.int64)
     wgt = rel[np.ix_(vs, us)][ok].astype(np.float64) if rel is not None else np.ones_like(d)
-    sel = is_mark & (mi >= 0) & (mi < nx) & (mj >= 0) & (mj < ny) & (wgt > tau)
+    sel = is_mark & (mi >= 0) & (mi < nx) & (mj >= 0) & (mj < ny)
     flat = mi[sel] * ny + mj[sel]
     mark_sum.ravel()[:] = np.bincount(flat, weights=wgt[sel], minlength=nx * ny)
     mark_cnt.ravel()[:] = np.bincount(flat, minlength=nx * ny)
 
     free = np.zeros(shape, dtype=bool)
+    free_w = np.zeros(shape, dtype=np.float32)
     ci, cj = int(np.floor((c_x - ox) / res)), int(np.floor((c_y - oy) / res))
     if not (0 <= ci < nx and 0 <= cj < ny and 0.0 <= c_z <= z_max):
-        return mark_sum, mark_cnt, free, (-1, -1)
+        return mark_sum, mark_cnt, free, (-1, -1), free_w
     t = np.ones_like(d)
     if c_z > 0.0:
         below = wz < 0.0
         t[below] = np.minimum(t[below], c_z / (c_z - wz[below]))
+    t_ground = t.copy()
     if c_z < z_max:
         above = wz > z_max
         t[above] = np.minimum(t[above], (z_max - c_z) / (wz[above] - c_z))
@@ -82,9 +87,12 @@ def evidence_numpy(depth_m: np.ndarray, rel: np.ndarray | None, intr: np.ndarray
     ex, ey = c_x + t * dx, c_y + t * dy
     ei = np.clip(np.floor((ex - ox) * inv_res).astype(np.int64), 0, nx - 1)
     ej = np.clip(np.floor((ey - oy) * inv_res).astype(np.int64), 0, ny - 1)
-    bits = np.where(is_mark & (t == 1.0), END_EXCLUSIVE, END_INCLUSIVE).astype(np.uint8)
+    floor_end = (wz < z_min) & (t == t_ground)
+    bits = np.where((is_mark & (t == 1.0)) | floor_end, END_EXCLUSIVE, END_INCLUSIVE).astype(np.uint8)
     ends = np.zeros(nx * ny, dtype=np.uint8)
     np.bitwise_or.at(ends, ei * ny + ej, bits)
+    end_w = np.zeros(nx * ny, dtype=np.float32)
+    np.maximum.at(end_w, ei * ny + ej, wgt.astype(np.float32))
     cells = np.nonzero(ends)[0]
     ei, ej, b = cells // ny, cells % ny, ends[cells]
     di, dj = ei - ci, ej - cj
@@ -100,23 +108,39 @@ def evidence_numpy(depth_m: np.ndarray, rel: np.ndarray | None, intr: np.ndarray
     ii = np.where(major_i, ci + si * k, ci + si * ((2 * k * adir + nr) // (2 * nsafe)))
     jj = np.where(major_i, cj + sj * ((2 * k * adjr + nr) // (2 * nsafe)), cj + sj * k)
     free[ii, jj] = True
-    return mark_sum, mark_cnt, free, (ci, cj)
+    np.maximum.at(free_w, (ii, jj), end_w[cells][ray])
+    return mark_sum, mark_cnt, free, (ci, cj), free_w
 
 
-def update_cells_numpy(mark_sum: np.ndarray, mark_cnt: np.ndarray, free: np.ndarray, prob: np.ndarray,
-                       known: np.ndarray, occupied: np.ndarray, streak: np.ndarray, forgetting: float,
-                       confirm_frames: int, t_on: float, t_off: float) -> None:
+def update_cells_numpy(mark_sum: np.ndarray, mark_cnt: np.ndarray, free: np.ndarray, free_w: np.ndarray,
+                       prob: np.ndarray, known: np.ndarray, occupied: np.ndarray, streak: np.ndarray, lam: float,
+                       rule: int, confirm_frames: int, t_on: float, t_off: float) -> None:
     """Vectorised ``kernels.update_cells`` (same rules, in place)."""
-    lam = np.float32(forgetting)
-    one_minus = np.float32(1.0) - lam
+    lam32 = np.float32(lam)
+    one = np.float32(1.0)
+    log_lam = np.log(max(lam, 1e-30))
     hit = mark_cnt > 0
     seen_free = free & ~hit
     streak[hit] += 1
     streak[seen_free] = 0
     apply = hit & (streak >= confirm_frames)
     w = (mark_sum[apply] / mark_cnt[apply]).astype(np.float32)
-    prob[apply] = lam * prob[apply] + one_minus * w  # paper eq. (1), obs = 1
-    prob[seen_free] = lam * prob[seen_free]  # paper eq. (1), obs = 0
+    p = prob[apply]
+    if rule == 1:
+        prob[apply] = lam32 * p + (one - lam32) * w  # paper eq. (1), obs = 1
+    else:
+        full = lam32 * p + (one - lam32)  # eq. (1), w = 1
+        if rule == 2:
+            prob[apply] = full
+        else:
+            keep = np.exp(w.astype(np.float64) * log_lam).astype(np.float32)
+            prob[apply] = np.where(w >= one, full, one - (one - p) * keep)
+    pf, wf = prob[seen_free], free_w[seen_free]
+    if rule == 0:
+        keep = np.exp(wf.astype(np.float64) * log_lam).astype(np.float32)
+        prob[seen_free] = np.where(wf < one, pf * keep, lam32 * pf)
+    else:
+        prob[seen_free] = lam32 * pf  # paper eq. (1), obs = 0
     observed = hit | seen_free
     known |= observed
     p = prob[observed]
@@ -127,7 +151,8 @@ class NumpyCostmap(LocalCostmap):
     """``LocalCostmap`` with the per-frame update done by the numpy reference instead of numba."""
 
     def update(self, depth_m: np.ndarray, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
-               reliability: np.ndarray | None = None, *, follow: bool = True) -> FrameEvidence:
+               reliability: np.ndarray | None = None, *, follow: bool = True,
+               timestamp_s: float | None = None) -> FrameEvidence:
         """Same contract as ``LocalCostmap.update``."""
         depth_m = np.asarray(depth_m, dtype=np.float32)
         T = check_pose(T_world_from_camera)
@@ -135,9 +160,10 @@ class NumpyCostmap(LocalCostmap):
             self.recenter((T[0, 3], T[1, 3]))
         intr, T64, grid, params = frame_arrays(intrinsics, T, self.spec, self.config)
         rel = None if reliability is None else np.asarray(reliability, dtype=np.float32)
-        mark_sum, mark_cnt, free, cell = evidence_numpy(depth_m, rel, intr, T64, grid, params, self.prob.shape,
-                                                        self.stride)
+        mark_sum, mark_cnt, free, cell, free_w = evidence_numpy(depth_m, rel, intr, T64, grid, params,
+                                                                self.prob.shape, self.stride)
         c = self.config
-        update_cells_numpy(mark_sum, mark_cnt, free, self.prob, self.known, self.occupied, self.streak,
-                           c.forgetting, self.confirm_frames, c.t_on, c.t_off)
-        return FrameEvidence(mark_sum, mark_cnt, free, cell)
+        lam = self.step_forgetting(timestamp_s)
+        update_cells_numpy(mark_sum, mark_cnt, free, free_w, self.prob, self.known, self.occupied, self.streak,
+                           lam, RULES[c.update_rule], self.confirm_frames, c.t_on, c.t_off)
+        return FrameEvidence(mark_sum, mark_cnt, free, cell, free_w, lam)

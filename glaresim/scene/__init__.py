@@ -25,6 +25,7 @@ from glaresim.scene.ground_truth import (
     observed_cells,
     rasterize_triangles,
     scene_grid,
+    visible_cells,
 )
 from glaresim.scene.spec import GLARE_LEVELS, SCENES_DIR, SceneSpec, list_specs, load_spec, spec_from_dict
 from glaresim.scene.user import UserScene, load_user_mesh, load_user_xml
@@ -55,4 +56,5 @@ __all__ = [
     "robot_camera_pose",
     "scene_grid",
     "spec_from_dict",
+    "visible_cells",
 ]

@@ -14,6 +14,12 @@ Free space F_gt: cells that are not occupied and that some pose of the trajector
 a cell when the cell's centre on the floor lies inside the camera's image and within ``clear_range_m``
 horizontally, and the straight line to it on the grid crosses no occupied cell (obstacles, glass included,
 are opaque; a fan of rays, half a cell apart at clear_range_m, walks the grid cell by cell).
+
+Visible obstacles O_vis (the denominator of obstacle recall, ``glaresim.metrics.obstacle_recall``): the
+occupied cells that some pose sees: the first occupied cell the same fan of rays meets, within
+``mark_range_m`` horizontally, whose vertical extent in the height band (the cell centre from z_min_m to
+z_max_m) projects into the image. That is the obstacles' visible boundary, not the inside of walls or
+what stands behind them. Glass cells: ``gt_occupancy(..., classes=("glass",))``.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ __all__ = [
     "observed_cells",
     "rasterize_triangles",
     "scene_grid",
+    "visible_cells",
 ]
 
 TOUCH_M = 1e-6
@@ -203,7 +210,7 @@ def scene_grid(scene, config: CostmapConfig = CostmapConfig(), margin_m: float =
 
 
 def gt_occupancy(scene, grid: GridSpec | None = None, config: CostmapConfig = CostmapConfig(),
-                 solids: bool = True) -> np.ndarray:
+                 solids: bool = True, classes: Sequence[str] | None = None) -> np.ndarray:
     """O_gt: grid.shape bool, True where the scene's geometry in the height band meets the cell.
 
     Watertight bodies are solids (``solids=True``): the cells inside their footprint count too, not only
@@ -212,12 +219,15 @@ def gt_occupancy(scene, grid: GridSpec | None = None, config: CostmapConfig = Co
     Args:
         scene: anything with ``meshes`` (objects with a trimesh ``mesh``), e.g. a Scene or a UserScene.
         grid: the grid (default: :func:`scene_grid`).
+        classes: only meshes of these material classes (``Material.class_name``, e.g. ('glass',)); None = all.
     """
     grid = grid if grid is not None else scene_grid(scene, config)
     occ = np.zeros(grid.shape, dtype=bool)
     for m in scene.meshes:
         mesh = m.mesh
         if len(mesh.faces) == 0 or not getattr(m, "obstacle", True):
+            continue
+        if classes is not None and getattr(getattr(m, "material", None), "class_name", None) not in classes:
             continue
         rasterize_triangles(np.asarray(mesh.triangles), np.asarray(mesh.face_normals), grid, config, out=occ)
         if solids:
@@ -279,9 +289,12 @@ def _fill_solids(mesh, grid: GridSpec, config: CostmapConfig, occ: np.ndarray) -
 @numba.njit(cache=True)
 def _cast(occ: np.ndarray, ox: float, oy: float, res: float, cam_x: float, cam_y: float, cam_z: float,
           R: np.ndarray, fx: float, fy: float, cx: float, cy: float, w: int, h: int, yaw: float,
-          half_fov: float, max_range: float, out: np.ndarray) -> None:
+          half_fov: float, max_range: float, out: np.ndarray, z_lo: float, z_hi: float, mark_range: float,
+          out_vis: np.ndarray) -> None:
     """Fan of 2-D rays from the camera; each walks the grid cell by cell (Amanatides-Woo) to the first
-    occupied cell or max_range, marking the cells whose floor centre projects into the image."""
+    occupied cell or max(max_range, mark_range), marking in ``out`` the free cells within max_range whose
+    floor centre projects into the image and in ``out_vis`` the first occupied cell when it lies within
+    mark_range and some point of its centre's vertical segment [z_lo, z_hi] projects into the image."""
     nx, ny = occ.shape
     step_a = 0.5 * res / max_range  # neighbouring rays are at most half a cell apart at max_range
     n_rays = int(2.0 * half_fov / step_a) + 1
@@ -299,12 +312,26 @@ def _cast(occ: np.ndarray, ox: float, oy: float, res: float, cam_x: float, cam_y
         t_dy = abs(1.0 / dy) if abs(dy) > 1e-12 else 1e300
         t_x = ((i + 1 - gx) if dx > 0 else (gx - i)) * t_dx
         t_y = ((j + 1 - gy) if dy > 0 else (gy - j)) * t_dy
-        t_max = max_range / res
+        t_max = max(max_range, mark_range) / res
         t = 0.0
         while t <= t_max:
             if i < 0 or j < 0 or i >= nx or j >= ny:
                 break
             if occ[i, j]:
+                px = ox + (i + 0.5) * res - cam_x
+                py = oy + (j + 0.5) * res - cam_y
+                if px * px + py * py <= mark_range * mark_range:
+                    for k in range(9):
+                        pz = z_lo + (z_hi - z_lo) * k / 8.0 - cam_z
+                        xc = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
+                        yc = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+                        zc = R[0, 2] * px + R[1, 2] * py + R[2, 2] * pz
+                        if zc > 1e-6:
+                            u = fx * xc / zc + cx
+                            v = fy * yc / zc + cy
+                            if -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5:
+                                out_vis[i, j] = True
+                                break
                 break
             # the cell centre on the floor, in the camera: p_cam = R^T (p - t)
             px = ox + (i + 0.5) * res - cam_x
@@ -328,9 +355,10 @@ def _cast(occ: np.ndarray, ox: float, oy: float, res: float, cam_x: float, cam_y
                 j += sj
 
 
-def observed_cells(occupied: np.ndarray, grid: GridSpec, poses: Sequence[np.ndarray],
-                   intrinsics: Intrinsics | None = None, config: CostmapConfig = CostmapConfig()) -> np.ndarray:
-    """grid.shape bool: free cells whose floor centre some pose sees (image, range and line of sight).
+def visible_cells(occupied: np.ndarray, grid: GridSpec, poses: Sequence[np.ndarray],
+                  intrinsics: Intrinsics | None = None,
+                  config: CostmapConfig = CostmapConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """(observed free cells, visible obstacle cells O_vis), grid.shape bool each (see the module docstring).
 
     Args:
         occupied: grid.shape bool obstacles (opaque).
@@ -345,6 +373,7 @@ def observed_cells(occupied: np.ndarray, grid: GridSpec, poses: Sequence[np.ndar
         s = SensorConfig()
         intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
     out = np.zeros(grid.shape, dtype=bool)
+    vis = np.zeros(grid.shape, dtype=bool)
     half_fov = math.radians(intrinsics.hfov_deg) / 2.0 + math.radians(1.0)
     for T in poses:
         T = check_pose(T)
@@ -353,8 +382,18 @@ def observed_cells(occupied: np.ndarray, grid: GridSpec, poses: Sequence[np.ndar
         _cast(occupied, float(grid.origin_xy_m[0]), float(grid.origin_xy_m[1]), float(grid.resolution_m),
               float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), np.ascontiguousarray(T[:3, :3]),
               intrinsics.fx_px, intrinsics.fy_px, intrinsics.cx_px, intrinsics.cy_px, intrinsics.width,
-              intrinsics.height, yaw, half_fov, float(config.clear_range_m), out)
-    return out
+              intrinsics.height, yaw, half_fov, float(config.clear_range_m), out, float(config.z_min_m),
+              float(config.z_max_m), float(config.mark_range_m), vis)
+    return out, vis
+
+
+def observed_cells(occupied: np.ndarray, grid: GridSpec, poses: Sequence[np.ndarray],
+                   intrinsics: Intrinsics | None = None, config: CostmapConfig = CostmapConfig()) -> np.ndarray:
+    """grid.shape bool: free cells whose floor centre some pose sees (image, range and line of sight).
+
+    Args: as :func:`visible_cells`.
+    """
+    return visible_cells(occupied, grid, poses, intrinsics, config)[0]
 
 
 def free_space(occupied: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -372,6 +411,8 @@ class GroundTruthMap:
         free: grid.shape bool F_gt (observed and not occupied).
         observed: grid.shape bool cells some pose sees.
         costs: grid.shape uint8 Nav2 costs of ``occupied`` inflated by CostmapConfig.inflation_radius_m.
+        visible: grid.shape bool O_vis, the occupied cells some pose sees (obstacle recall's denominator).
+        glass: grid.shape bool occupied cells of glass geometry.
     """
 
     grid: GridSpec
@@ -379,6 +420,8 @@ class GroundTruthMap:
     free: np.ndarray
     observed: np.ndarray
     costs: np.ndarray
+    visible: np.ndarray | None = None
+    glass: np.ndarray | None = None
 
     def crop(self, window: GridSpec) -> GroundTruthMap:
         """The same maps in a window on the same lattice (cells outside this map: free, unobserved).
@@ -391,13 +434,14 @@ class GroundTruthMap:
         def take(a: np.ndarray, fill: int | bool) -> np.ndarray:
             return take_window(a, di, dj, window.shape, fill)
 
+        opt = {k: None if getattr(self, k) is None else take(getattr(self, k), False) for k in ("visible", "glass")}
         return GroundTruthMap(window, take(self.occupied, False), take(self.free, False), take(self.observed, False),
-                              take(self.costs, 0))
+                              take(self.costs, 0), **opt)
 
 
 def ground_truth(scene, grid: GridSpec | None = None, config: CostmapConfig = CostmapConfig(),
                  poses: Sequence[np.ndarray] | None = None, intrinsics: Intrinsics | None = None) -> GroundTruthMap:
-    """O_gt, F_gt (observed from ``poses``, default the scene's trajectory) and inflated costs.
+    """O_gt, F_gt and O_vis (observed from ``poses``, default the scene's trajectory), glass cells, costs.
 
     Args:
         scene: a Scene (or anything with ``meshes`` and ``trajectory``).
@@ -405,10 +449,14 @@ def ground_truth(scene, grid: GridSpec | None = None, config: CostmapConfig = Co
     """
     grid = grid if grid is not None else scene_grid(scene, config)
     occ = gt_occupancy(scene, grid, config)
+    glass = gt_occupancy(scene, grid, config, classes=("glass",))
     poses = list(scene.trajectory) if poses is None else list(poses)
-    observed = observed_cells(occ, grid, poses, intrinsics, config) if poses else np.zeros(grid.shape, bool)
+    if poses:
+        observed, visible = visible_cells(occ, grid, poses, intrinsics, config)
+    else:
+        observed, visible = np.zeros(grid.shape, bool), np.zeros(grid.shape, bool)
     costs = inflate(occ, grid.resolution_m, config)
-    return GroundTruthMap(grid, occ, free_space(occ, observed), observed, costs)
+    return GroundTruthMap(grid, occ, free_space(occ, observed), observed, costs, visible, glass)
 
 
 def local_ground_truth(scene, pose: np.ndarray, config: CostmapConfig = CostmapConfig(),
@@ -433,4 +481,4 @@ def local_ground_truth(scene, pose: np.ndarray, config: CostmapConfig = CostmapC
         whole = ground_truth(scene, config=config)
     cropped = whole.crop(window)
     observed = cropped.observed & ~occ
-    return GroundTruthMap(window, occ, free_space(occ, observed), observed, costs)
+    return GroundTruthMap(window, occ, free_space(occ, observed), observed, costs, cropped.visible, cropped.glass)
