@@ -33,7 +33,10 @@ def test_demo_writes_its_outputs(demo) -> None:
     assert s["scene"] == DEMO_SCENE and s["glare_level"] == "L2" and s["trajectory_poses"] == [0, 30]
     assert 0.0 <= s["hole_rate"] <= 1.0
     for method in ("naive", "gating"):
-        assert set(s["methods"][method]) == {"FOR", "FSR", "lethal_cells"}
+        row = s["methods"][method]
+        assert set(row) == {"FOR", "FSR", "OR", "OR_glass", "lethal_cells", "visible_obstacle_cells"}
+        assert row["visible_obstacle_cells"] > 0  # the corridor's walls are in view: OR has a denominator
+        assert row["OR"] is None or 0.0 <= row["OR"] <= 1.0
 
 
 def test_demo_exact_depth_matches_the_scene_meshes(demo) -> None:
