@@ -21,6 +21,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.grid import occupancy_from_points
+from glaresim.render import mitsuba_dict
 from glaresim.scene import build, gt_occupancy, observed_cells, scene_grid
 
 
@@ -66,9 +67,9 @@ def main() -> None:
 
     setup_mitsuba("mono")
     t0 = time.perf_counter()
-    scene.mitsuba_dict("mono")
+    mitsuba_dict(scene, "mono")
     t_first = time.perf_counter() - t0
-    t_cached, _ = _time(lambda: scene.mitsuba_dict("mono"), args.repeats)
+    t_cached, _ = _time(lambda: mitsuba_dict(scene, "mono"), args.repeats)
 
     print(f"scene corridor_L2 seed 0: {len(scene.meshes)} meshes, {sum(len(m.mesh.faces) for m in scene.meshes)} "
           f"triangles, {n_poses} poses, grid {grid.shape}")

@@ -17,32 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from glaresim.config import CostmapConfig
-from glaresim.frame import Frame
+from glaresim.frame import Frame, robot_camera_pose
 
 __all__ = ["DemoResult", "robot_camera_pose", "run_demo"]
 
 DEMO_SCENE = "corridor_L2"
 DEMO_SEED = 0
-
-
-def robot_camera_pose(
-    x_m: float, y_m: float, height_m: float, pitch_down_deg: float, yaw_deg: float = 0.0
-) -> np.ndarray:
-    """T_world_from_camera of an optical frame on a robot at (x, y) looking along yaw, pitched down.
-
-    Returns:
-        (4, 4) float64 pose.
-    """
-    # Optical axes in the world for yaw = pitch = 0: x_cam = -y_world, y_cam = -z_world, z_cam = +x_world.
-    base = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    p = math.radians(pitch_down_deg)
-    pitch = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
-    y = math.radians(yaw_deg)
-    yaw = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
-    T = np.eye(4)
-    T[:3, :3] = yaw @ pitch @ base
-    T[:3, 3] = (x_m, y_m, height_m)
-    return T
 
 
 def _finite(value: float | None) -> float | None:

@@ -19,7 +19,11 @@ import numpy as np
 
 from glaresim.config import TOL
 
-__all__ = ["Frame", "Intrinsics", "Labels", "check_pose", "sanitize_depth"]
+__all__ = ["MATERIAL_CLASSES", "Frame", "Intrinsics", "Labels", "check_pose", "robot_camera_pose", "sanitize_depth"]
+
+MATERIAL_CLASSES: dict[str, int] = {"none": 0, "matte": 1, "glossy": 2, "mirror": 3, "glass": 4, "emitter": 5}
+"""Shared material-class ids of ``Frame.extras['material_id']`` (docs/contracts.md): 0 none/miss, 1 matte,
+2 glossy, 3 mirror, 4 glass, 5 emitter."""
 
 
 @dataclass(frozen=True)
@@ -298,3 +302,23 @@ class Frame:
         pts = self.intrinsics.backproject_image(self.depth_m)
         T = self.T_world_from_camera.astype(np.float32)
         return pts @ T[:3, :3].T + T[:3, 3]
+
+
+def robot_camera_pose(
+    x_m: float, y_m: float, height_m: float, pitch_down_deg: float, yaw_deg: float = 0.0
+) -> np.ndarray:
+    """T_world_from_camera of an optical frame on a robot at (x, y) looking along yaw, pitched down.
+
+    Returns:
+        (4, 4) float64 pose.
+    """
+    # Optical axes in the world for yaw = pitch = 0: x_cam = -y_world, y_cam = -z_world, z_cam = +x_world.
+    base = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    p = math.radians(pitch_down_deg)
+    pitch = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
+    y = math.radians(yaw_deg)
+    yaw = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = yaw @ pitch @ base
+    T[:3, 3] = (x_m, y_m, height_m)
+    return T

@@ -118,7 +118,7 @@ def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: Repro
                   reliability: Callable | None) -> dict:
     """Drive every method from the same start to the same goal in one corridor; JSON-ready per-method dicts."""
     from glaresim.costmap import Fuser
-    from glaresim.demo import robot_camera_pose
+    from glaresim.frame import robot_camera_pose
     from glaresim.jobs import frame_seed
     from glaresim.nav import RobotState, plan_path, run_trial
     from glaresim.render.emulator import Emulator

@@ -10,8 +10,7 @@ import pytest
 from glaresim.config import CostmapConfig
 from glaresim.costmap import LocalCostmap, NumpyCostmap, inflate_cropped, kernels
 from glaresim.costmap.synthetic import NoisyReliability, corridor_frames
-from glaresim.demo import robot_camera_pose
-from glaresim.frame import Intrinsics
+from glaresim.frame import Intrinsics, robot_camera_pose
 from glaresim.grid import GridSpec, inflate
 
 CFG = CostmapConfig()

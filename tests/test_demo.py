@@ -10,7 +10,8 @@ import pytest
 import trimesh
 
 from glaresim.cli import main
-from glaresim.demo import DEMO_SCENE, DEMO_SEED, robot_camera_pose, run_demo
+from glaresim.demo import DEMO_SCENE, DEMO_SEED, run_demo
+from glaresim.frame import robot_camera_pose
 
 
 def test_robot_camera_pose_axes() -> None:

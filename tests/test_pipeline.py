@@ -123,8 +123,7 @@ def test_nav_adapter_drives_around_a_known_box():
     """The robot, sensing exact depth of an analytic corridor, reaches a goal behind a box without collision."""
     from glaresim.costmap import Fuser
     from glaresim.costmap.synthetic import CorridorSpec, corridor_depth, corridor_ground_truth
-    from glaresim.demo import robot_camera_pose
-    from glaresim.frame import Frame, Intrinsics
+    from glaresim.frame import Frame, Intrinsics, robot_camera_pose
     from glaresim.nav import RobotState, run_trial
     from pipeline.nav import FuserCostmap, _collision_test
 

@@ -10,15 +10,15 @@ import trimesh
 
 from glaresim.errors import SceneError
 from glaresim.frame import Intrinsics
+from glaresim.render import load_user_xml, mitsuba_dict
+from glaresim.render.scene_export import effective_sheet_ior
 from glaresim.scene import (
     MATERIAL_CLASSES,
     build,
     gt_occupancy,
     load_user_mesh,
-    load_user_xml,
     robot_camera_pose,
 )
-from glaresim.scene.mitsuba_export import effective_sheet_ior
 
 W, H = 161, 91  # odd: one pixel centre on the optical axis
 
@@ -40,16 +40,16 @@ def _cast(mi, d, T):
 
 def test_mitsuba_dict_cached_and_exact(mi):
     scene = build("mirror_floor", 0)
-    d1 = scene.mitsuba_dict("mono")
-    d2 = scene.mitsuba_dict("mono")
+    d1 = mitsuba_dict(scene, "mono")
+    d2 = mitsuba_dict(scene, "mono")
     assert d1 is not d2 and d1.keys() == d2.keys()
     assert all(d1[k] is d2[k] for k in d1)  # the Mitsuba objects are built once
     assert d1["type"] == "scene"
     assert set(d1) - {"type"} == set(scene.material_classes)
     d1["sensor_added_by_caller"] = {"type": "perspective"}
-    assert "sensor_added_by_caller" not in scene.mitsuba_dict("mono")
+    assert "sensor_added_by_caller" not in mitsuba_dict(scene, "mono")
     # exact depth: the centre ray (10 deg down from 0.35 m) meets the floor at z-depth 0.35 / sin(10 deg)
-    d = scene.mitsuba_dict("mono")
+    d = mitsuba_dict(scene, "mono")
     gt, ids = _cast(mi, d, scene.trajectory[0])
     assert gt.depth_m[H // 2, W // 2] == pytest.approx(0.35 / math.sin(math.radians(10.0)), rel=1e-5)
     assert ids[gt.shape_index[H // 2, W // 2]] == "floor"
@@ -60,15 +60,15 @@ def test_mitsuba_dict_cached_and_exact(mi):
 
 def test_plane_depth_is_wall_distance_everywhere(mi):
     scene = build("plane", 0, overrides={"wall_distance_m": 1.7})
-    gt, _ = _cast(mi, scene.mitsuba_dict("mono"), scene.trajectory[0])
+    gt, _ = _cast(mi, mitsuba_dict(scene, "mono"), scene.trajectory[0])
     assert (gt.depth_m > 0).all()
     np.testing.assert_allclose(gt.depth_m, 1.7, rtol=2e-6)
 
 
 def test_mono_and_rgb_materials(mi):
     scene = build("corridor_L2", 0)
-    mono = scene.mitsuba_dict("mono")
-    from glaresim.scene.mitsuba_export import bsdf_dict
+    mono = mitsuba_dict(scene, "mono")
+    from glaresim.render.scene_export import bsdf_dict
 
     floor = scene.mesh("floor").material
     b_mono, b_rgb = bsdf_dict(floor, "mono"), bsdf_dict(floor, "rgb")
@@ -83,7 +83,7 @@ def test_mono_and_rgb_materials(mi):
     assert lamp.radiance_ir == pytest.approx(1.5 * scene.params["lamps"]["intensity"])
     # with its door and window closed the corridor is closed: every ray hits something
     closed = build("corridor_L2", 0, overrides={"openings": [], "windows": []})
-    gt, _ = _cast(mi, closed.mitsuba_dict("mono"), closed.trajectory[0])
+    gt, _ = _cast(mi, mitsuba_dict(closed, "mono"), closed.trajectory[0])
     assert (gt.depth_m > 0).all()
     gt, _ = _cast(mi, mono, scene.trajectory[0])
     assert 0.9 < (gt.depth_m > 0).mean() < 1.0  # the open door and window show the void outside

@@ -8,7 +8,7 @@ import trimesh
 
 from glaresim.errors import SceneError
 from glaresim.render.ir_sensor import despeckle
-from glaresim.scene.mitsuba_export import planar_texcoords
+from glaresim.render.scene_export import planar_texcoords
 from glaresim.scene.texture import TextureSpec, albedo_modulation
 
 

@@ -14,9 +14,8 @@ import pytest
 from real_helpers import write_exr
 
 from glaresim.cli import main
-from glaresim.demo import robot_camera_pose
 from glaresim.errors import ConfigError, ModelError
-from glaresim.frame import Frame, Intrinsics
+from glaresim.frame import Frame, Intrinsics, robot_camera_pose
 from glaresim.labels import compute_labels
 from glaresim.real.validate import (
     PoseConvention,

@@ -24,8 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from glaresim.config import CostmapConfig, SensorConfig
-from glaresim.demo import robot_camera_pose
-from glaresim.frame import Frame, Intrinsics
+from glaresim.frame import Frame, Intrinsics, robot_camera_pose
 from glaresim.grid import GridSpec
 from glaresim.labels import compute_labels
 

@@ -384,7 +384,7 @@ def _posed_sequence(seq: list[Frame], convention: PoseConvention, seed: int) -> 
     if _has_own_poses(seq):
         return seq, {"pose": "recording"}
     if convention.camera_height_m is not None:
-        from glaresim.demo import robot_camera_pose
+        from glaresim.frame import robot_camera_pose
 
         T = robot_camera_pose(0.0, 0.0, convention.camera_height_m, convention.pitch_down_deg or 0.0)
         info: dict[str, Any] = {"pose": "option", "camera_height_m": convention.camera_height_m,

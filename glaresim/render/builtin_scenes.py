@@ -13,9 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from glaresim.demo import robot_camera_pose
 from glaresim.errors import SceneError
-from glaresim.render.scene_dict import MATERIAL_CLASSES
+from glaresim.frame import MATERIAL_CLASSES, robot_camera_pose
 
 __all__ = [
     "BUILTIN_SCENES",

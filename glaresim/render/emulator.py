@@ -174,18 +174,21 @@ class SceneSource:
 def resolve_scene(scene: Any, seed: int = 0) -> SceneSource:
     """Turn what ``emulate`` accepts into a ``SceneSource``.
 
-    Accepts a Mitsuba scene dict (world frame), a Scene-like object (has ``mitsuba_dict(mode)``), a
-    built-in test scene name ``'builtin:<name>'`` (``glaresim.render.builtin_scenes``), or a shipped scene
-    name / spec file path (``glaresim.scene.load_spec`` + ``build``).
+    Accepts a Mitsuba scene dict (world frame), a Scene or UserScene (``glaresim.render.mitsuba_dict``), an
+    object with its own ``mitsuba_dict(mode)``, a built-in test scene name ``'builtin:<name>'``
+    (``glaresim.render.builtin_scenes``), or a shipped scene name / spec file path
+    (``glaresim.scene.load_spec`` + ``build``).
     """
     if isinstance(scene, SceneSource):
         return scene
     if isinstance(scene, Mapping):
         d = dict(scene)
         return SceneSource("mitsuba_dict", d, d, material_classes_from_dict(d))
-    if hasattr(scene, "mitsuba_dict"):
-        ir = scene.mitsuba_dict("mono")
-        rgb = scene.mitsuba_dict("rgb")
+    if hasattr(scene, "mitsuba_dict") or hasattr(scene, "meshes"):
+        from glaresim.render.scene_export import mitsuba_dict
+
+        ir = mitsuba_dict(scene, "mono")
+        rgb = mitsuba_dict(scene, "rgb")
         classes = dict(material_classes_from_dict(ir))
         classes.update(dict(getattr(scene, "material_classes", {}) or {}))
         return SceneSource(

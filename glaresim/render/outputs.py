@@ -49,7 +49,7 @@ def frame_summary(frame: Frame) -> dict[str, Any]:
     out: dict[str, Any] = depth_error_stats(frame.depth_m, frame.depth_gt_m, lab.hole, lab.spike)
     material = frame.extras.get("material_id")
     if material is not None:
-        from glaresim.render.scene_dict import MATERIAL_CLASSES
+        from glaresim.frame import MATERIAL_CLASSES
 
         per = {}
         for name, cid in MATERIAL_CLASSES.items():
@@ -157,9 +157,8 @@ def parse_pose(text: str) -> np.ndarray:
     Returns:
         (4, 4) float64 T_world_from_camera of the left-IR optical frame.
     """
-    from glaresim.demo import robot_camera_pose
     from glaresim.errors import ConfigError
-    from glaresim.frame import check_pose
+    from glaresim.frame import check_pose, robot_camera_pose
 
     try:
         values = [float(v) for v in text.replace(" ", ",").split(",") if v]

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.frame import MATERIAL_CLASSES
+
 __all__ = [
     "INTEGRATOR_TYPES",
     "MATERIAL_CLASSES",
@@ -32,8 +34,6 @@ __all__ = [
     "thin_glass_reflectance",
 ]
 
-MATERIAL_CLASSES: dict[str, int] = {"none": 0, "matte": 1, "glossy": 2, "mirror": 3, "glass": 4, "emitter": 5}
-"""Shared material class ids (docs/contracts.md)."""
 
 SENSOR_TYPES = frozenset({"perspective", "thinlens", "orthographic", "radiancemeter", "irradiancemeter", "batch"})
 """Plugin types the emulator drops from a user's dict (it brings its own cameras)."""

@@ -1,9 +1,10 @@
-"""Scenes: the YAML spec, the procedural corridor generator, Mitsuba export, user scenes and ground truth.
+"""Scenes: the YAML spec, the procedural corridor generator, user scenes and ground truth (geometry only).
 
 ``load_spec(name_or_path)`` reads a spec (shipped names resolve to ``scenes/<name>.yaml``),
 ``build(spec, seed)`` turns it into a :class:`Scene` (trimesh meshes with materials, lights, a camera
-trajectory), ``Scene.mitsuba_dict(mode)`` gives its Mitsuba dict, and ``ground_truth(scene)`` its exact
-occupancy, free space and inflated costs.
+trajectory) and ``ground_truth(scene)`` its exact occupancy, free space and inflated costs. Rendering is
+not here: ``glaresim.render.mitsuba_dict(scene, mode)`` gives a Scene's Mitsuba dict and
+``glaresim.render.load_user_xml`` reads a Mitsuba XML.
 """
 
 from glaresim.scene.generator import (
@@ -27,7 +28,7 @@ from glaresim.scene.ground_truth import (
     scene_grid,
 )
 from glaresim.scene.spec import GLARE_LEVELS, SCENES_DIR, SceneSpec, list_specs, load_spec, spec_from_dict
-from glaresim.scene.user import UserScene, load_user_mesh, load_user_xml
+from glaresim.scene.user import UserScene, load_user_mesh
 
 __all__ = [
     "GLARE_LEVELS",
@@ -48,7 +49,6 @@ __all__ = [
     "list_specs",
     "load_spec",
     "load_user_mesh",
-    "load_user_xml",
     "local_ground_truth",
     "observed_cells",
     "rasterize_triangles",

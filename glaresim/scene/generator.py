@@ -19,8 +19,8 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from glaresim.demo import robot_camera_pose
 from glaresim.errors import SceneError
+from glaresim.frame import MATERIAL_CLASSES, robot_camera_pose
 from glaresim.scene.spec import (
     LAMP_IR_RATIO,
     GlassSpec,
@@ -44,8 +44,6 @@ __all__ = [
     "robot_camera_pose",
 ]
 
-MATERIAL_CLASSES: dict[str, int] = {"none": 0, "matte": 1, "glossy": 2, "mirror": 3, "glass": 4, "emitter": 5}
-"""Shared material-class ids (docs/contracts.md): 0 none/miss, 1 matte, 2 glossy, 3 mirror, 4 glass, 5 emitter."""
 
 MIRROR_ROUGHNESS_MAX = 0.05
 """A specular surface with roughness (GGX alpha) at or below this counts as a near-mirror."""
@@ -155,7 +153,7 @@ class Light:
 
 @dataclass(eq=False)
 class Scene:
-    """A built scene: geometry, lights, trajectory and provenance. Render it via :meth:`mitsuba_dict`."""
+    """A built scene: geometry, lights, trajectory and provenance. Render it via ``glaresim.render.mitsuba_dict``."""
 
     name: str
     glare_level: str | None
@@ -184,18 +182,6 @@ class Scene:
             if m.name == name:
                 return m
         raise SceneError(f"no mesh named {name!r} (meshes: {', '.join(m.name for m in self.meshes)})", key=name)
-
-    def mitsuba_dict(self, mode: str = "mono", glass: str = "thin") -> dict:
-        """Mitsuba scene dict of the shapes and emitters (``'type': 'scene'`` included), world frame.
-
-        No sensor and no integrator: the emulator adds those. Keys are shape ids (= mesh names); 'mono'
-        gives 850 nm reflectances and radiances, 'rgb' visible ones; ``glass`` 'thin' or 'solid' (see
-        glaresim.scene.mitsuba_export). Built once per (mode, variant, glass) and cached; each call returns
-        a new top-level dict sharing the cached Mitsuba objects, so a caller may add a sensor freely.
-        """
-        from glaresim.scene.mitsuba_export import scene_to_mitsuba
-
-        return scene_to_mitsuba(self, mode, glass)
 
     def metadata(self) -> dict[str, Any]:
         """JSON-serialisable provenance: name, seed, glare level and drawn parameters."""

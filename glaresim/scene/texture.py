@@ -5,7 +5,7 @@ tiles, grout, grain, scuffs, paint roughness), which also modulates each dot's b
 the dot pattern locally unique. A uniform material shows neither. The textures here are periodic
 (``wrap_mode='repeat'``) albedo *modulations* m(u, v) >= 0 with mean ~1, multiplied onto a material's
 diffuse albedo; a texel is ``period_m / size`` metres on the surface (UVs are metric, see
-``glaresim.scene.mitsuba_export.planar_texcoords``).
+``glaresim.render.scene_export.planar_texcoords``).
 
 - 'grain': band-limited fractal noise (power spectrum ~ 1/f^2 between ``grain_m`` and ``blob_m``):
   paint, plaster, concrete, laminate.

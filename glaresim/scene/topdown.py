@@ -13,8 +13,9 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.errors import SceneError
+from glaresim.frame import MATERIAL_CLASSES
 from glaresim.grid import INSCRIBED, LETHAL
-from glaresim.scene.generator import MATERIAL_CLASSES, build
+from glaresim.scene.generator import build
 from glaresim.scene.ground_truth import GroundTruthMap, ground_truth, gt_occupancy
 from glaresim.scene.spec import list_specs, load_spec
 

@@ -1,7 +1,9 @@
 """Users' own buildings: a mesh file (OBJ/PLY/GLB/... through trimesh) with a material map, or a Mitsuba XML.
 
-Both give a :class:`UserScene`, which the emulator renders like a generated Scene (it has
-``mitsuba_dict(mode)``) and whose ``meshes`` feed the exact ground truth (``glaresim.scene.ground_truth``).
+Both give a :class:`UserScene`, which the emulator renders like a generated Scene (through
+``glaresim.render.mitsuba_dict``) and whose ``meshes`` feed the exact ground truth
+(``glaresim.scene.ground_truth``). Reading a Mitsuba XML needs Mitsuba, so ``load_user_xml`` lives in
+``glaresim.render.user_xml``.
 Coordinates must end up in glaresim's world frame (x forward, y left, z up, floor at z = 0, metres): pass
 ``up_axis='y'`` for Y-up files (glTF/GLB always are) and ``scale`` for files in other units.
 
@@ -24,9 +26,9 @@ import trimesh
 
 from glaresim.errors import SceneError
 from glaresim.frame import check_pose
-from glaresim.scene.generator import MIRROR_ROUGHNESS_MAX, Light, Material, SceneMesh
+from glaresim.scene.generator import Light, Material, SceneMesh
 
-__all__ = ["MATERIAL_PRESETS", "UserScene", "load_user_mesh", "load_user_xml", "material_from"]
+__all__ = ["MATERIAL_PRESETS", "UserScene", "load_user_mesh", "material_from", "trajectory_from"]
 
 MATERIAL_PRESETS: dict[str, dict[str, Any]] = {
     "matte": {"kind": "surface", "base_color": (0.6, 0.6, 0.6), "ir_reflectance": 0.6, "specular": 0.0},
@@ -40,13 +42,6 @@ MATERIAL_PRESETS: dict[str, dict[str, Any]] = {
                 "radiance_rgb": (5.0, 5.0, 5.0), "radiance_ir": 5.0},
 }
 """What a bare class name in a material map stands for."""
-
-_BSDF_CLASSES = {
-    "SmoothDiffuse": "matte", "RoughDiffuse": "matte", "Diffuse": "matte",
-    "SmoothDielectric": "glass", "RoughDielectric": "glass", "ThinDielectric": "glass",
-    "SmoothConductor": "mirror", "SmoothPlastic": "mirror",
-}
-
 
 def material_from(name: str, value: str | Mapping[str, Any], path: Path | None = None) -> Material:
     """A Material from a class name or a mapping of Material fields (see the module docstring)."""
@@ -77,7 +72,8 @@ class UserScene:
     timestamps_s: list[float] = field(default_factory=list)
     glare_level: str | None = None
     xml_path: Path | None = None
-    """The Mitsuba XML rendered as is (None for mesh files: rendered from ``meshes``)."""
+    """The Mitsuba XML rendered as is (None for mesh files: rendered from ``meshes``); see
+    ``glaresim.render.user_xml``."""
     class_overrides: dict[str, int] = field(default_factory=dict)
     """Material classes read from the XML's BSDFs, by shape id."""
     approximated: list[str] = field(default_factory=list)
@@ -92,44 +88,9 @@ class UserScene:
         out.update(self.class_overrides)
         return out
 
-    def mitsuba_dict(self, mode: str = "mono", glass: str = "thin") -> dict:
-        """Mitsuba dict (``'type': 'scene'`` included) of the shapes and emitters; cached per mode.
 
-        For an XML scene these are the file's own shapes and emitters (its sensors and integrator are
-        dropped); in 'mono' mode Mitsuba turns the file's RGB values into luminance, which stands in for
-        the 850 nm values. ``glass`` applies to mesh files only (an XML keeps its own BSDFs).
-        """
-        if self.xml_path is None:
-            from glaresim.scene.mitsuba_export import scene_to_mitsuba
-
-            return scene_to_mitsuba(self, mode, glass)
-        from glaresim.render.backend import setup_mitsuba
-
-        mi = setup_mitsuba(mode).mi
-        key = (mode, mi.variant())
-        if key not in self._mitsuba_cache:
-            loaded = _load_xml(mi, self.xml_path)
-            d: dict[str, Any] = {"type": "scene"}
-            for s in loaded.shapes():
-                d[s.id()] = s
-            for k, e in enumerate(e for e in loaded.emitters() if not _is_area(e)):
-                d[e.id() or f"emitter_{k}"] = e
-            self._mitsuba_cache[key] = d
-        return dict(self._mitsuba_cache[key])
-
-
-def _is_area(emitter: Any) -> bool:
-    return str(emitter).split("[")[0].strip() == "AreaLight"
-
-
-def _load_xml(mi: Any, path: Path) -> Any:
-    try:
-        return mi.load_file(str(path))
-    except Exception as err:  # Mitsuba raises RuntimeError with its own parser message
-        raise SceneError(f"Mitsuba cannot load the scene: {str(err).strip().splitlines()[-1]}", path=path) from err
-
-
-def _poses(poses: Sequence[np.ndarray] | None, fps: float) -> tuple[list[np.ndarray], list[float]]:
+def trajectory_from(poses: Sequence[np.ndarray] | None, fps: float) -> tuple[list[np.ndarray], list[float]]:
+    """Checked (4, 4) poses and their timestamps k / fps (s) for a user scene."""
     out = [check_pose(T) for T in (poses or [])]
     return out, [k / fps for k in range(len(out))]
 
@@ -194,73 +155,5 @@ def load_user_mesh(path: str | Path, materials: Mapping[str, str | Mapping[str, 
         raise SceneError("the file holds no triangle geometry", path=path)
     lights = [Light(m.name, "area", m.material.radiance_rgb, m.material.radiance_ir, mesh=m.name)
               for m in meshes if m.material.kind == "emitter"]
-    traj, stamps = _poses(poses, fps)
+    traj, stamps = trajectory_from(poses, fps)
     return UserScene(name or path.stem, meshes, lights, traj, stamps)
-
-
-def load_user_xml(path: str | Path, poses: Sequence[np.ndarray] | None = None, fps: float = 30.0,
-                  name: str | None = None) -> UserScene:
-    """Load a Mitsuba 3 XML scene as a UserScene (rendered as is; geometry read back for ground truth).
-
-    Material classes come from each shape's BSDF (diffuse -> matte, dielectrics -> glass, smooth conductor
-    or plastic -> mirror, rough ones by their alpha against MIRROR_ROUGHNESS_MAX, emitters -> emitter).
-    Spheres are tessellated for the ground truth; other analytic shapes use their bounding box (listed in
-    ``approximated``).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise SceneError("Mitsuba XML file not found", path=path)
-    from glaresim.render.backend import setup_mitsuba
-
-    mi = setup_mitsuba("mono").mi
-    loaded = _load_xml(mi, path)
-    meshes: list[SceneMesh] = []
-    classes: dict[str, int] = {}
-    approximated: list[str] = []
-    from glaresim.scene.generator import MATERIAL_CLASSES
-
-    for k, s in enumerate(loaded.shapes()):
-        sid = s.id() or f"shape_{k}"
-        if s.is_mesh():
-            v = np.array(s.vertex_positions_buffer(), dtype=np.float64).reshape(-1, 3)
-            f = np.array(s.faces_buffer(), dtype=np.int64).reshape(-1, 3)
-            mesh = trimesh.Trimesh(v, f, process=False)
-        else:
-            kind = str(s).split("[")[0].strip()
-            params = mi.traverse(s)
-            if kind == "Sphere" and "to_world" in params:
-                T = np.array(params["to_world"].matrix, dtype=np.float64).reshape(4, 4)
-                mesh = trimesh.creation.icosphere(subdivisions=3)
-                mesh.apply_transform(T)
-            else:
-                bb = s.bbox()
-                lo, hi = np.array(bb.min, dtype=np.float64), np.array(bb.max, dtype=np.float64)
-                hi = np.maximum(hi, lo + 1e-4)
-                mesh = trimesh.creation.box(bounds=np.stack([lo, hi]))
-                approximated.append(sid)
-            mesh = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
-                                   process=False)
-        cls = _xml_class(mi, s)
-        classes[sid] = MATERIAL_CLASSES[cls]
-        meshes.append(SceneMesh(sid, mesh, material_from(sid, cls, path)))
-    lights = [Light(m.name, "area", (0.0, 0.0, 0.0), 0.0, mesh=m.name) for m in meshes if classes[m.name] == 5]
-    traj, stamps = _poses(poses, fps)
-    return UserScene(name or path.stem, meshes, lights, traj, stamps, xml_path=path, class_overrides=classes,
-                     approximated=approximated)
-
-
-def _xml_class(mi: Any, shape: Any) -> str:
-    if shape.emitter() is not None:
-        return "emitter"
-    bsdf = shape.bsdf()
-    if bsdf is None:
-        return "matte"
-    kind = str(bsdf).split("[")[0].strip()
-    if kind in _BSDF_CLASSES:
-        return _BSDF_CLASSES[kind]
-    params = mi.traverse(bsdf)
-    alpha_keys = [k for k in params.keys() if k.split(".")[-1] in ("alpha", "roughness", "alpha_u")]
-    if alpha_keys:
-        alpha = float(np.min(np.array(params[alpha_keys[0]])))
-        return "mirror" if alpha <= MIRROR_ROUGHNESS_MAX else "glossy"
-    return "glossy" if "Conductor" in kind or "Plastic" in kind or "Principled" in kind else "matte"

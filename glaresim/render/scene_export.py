@@ -1,5 +1,9 @@
 """A Scene as a Mitsuba 3 scene dict: in-memory meshes, BSDFs and emitters, cached per (scene, mode).
 
+``mitsuba_dict(scene, mode, glass)`` is the entry point (a generated ``Scene``, a ``UserScene`` from a mesh
+file or a Mitsuba XML, or any object with its own ``mitsuba_dict(mode)`` such as the built-in test scenes).
+The scene package holds geometry only; turning it into Mitsuba objects is rendering, so it lives here.
+
 Meshes become ``mi.Mesh`` objects whose vertex and face buffers are written in one go through
 ``mi.traverse`` (no per-triangle Python, no temporary files); glass slabs that are exact boxes become
 ``cube`` dicts (same geometry) so that the emulator can rewrite their thin-glass BSDF. Materials map to Mitsuba plugins:
@@ -29,8 +33,8 @@ from glaresim.scene.texture import albedo_modulation
 if TYPE_CHECKING:
     from glaresim.scene.generator import Light, Material, Scene
 
-__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_mesh", "planar_texcoords",
-           "scene_to_mitsuba"]
+__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_dict", "mitsuba_mesh",
+           "planar_texcoords", "scene_to_mitsuba"]
 
 GLASS_MODES = ("thin", "solid")
 """How glass slabs are exported (see the module docstring)."""
@@ -158,7 +162,7 @@ def mitsuba_mesh(mi: Any, name: str, vertices_m: np.ndarray, faces: np.ndarray, 
 
 
 def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
-    """Cached Mitsuba dict of ``scene`` (see Scene.mitsuba_dict); a fresh top-level dict per call."""
+    """Cached Mitsuba dict of a Scene's meshes and lights (see :func:`mitsuba_dict`); a fresh top-level dict."""
     if mode not in ("mono", "rgb"):
         msg = f"mode must be 'mono' or 'rgb', got {mode!r}"
         raise ValueError(msg)
@@ -194,3 +198,26 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
                 cached[light.name] = emitter_dict(light, mode)
         scene._mitsuba_cache[key] = cached
     return dict(cached)
+
+
+def mitsuba_dict(scene: Any, mode: str = "mono", glass: str = "thin") -> dict:
+    """Mitsuba scene dict of the shapes and emitters (``'type': 'scene'`` included), world frame.
+
+    No sensor and no integrator: the emulator adds those. Keys are shape ids (= mesh names); 'mono' gives
+    850 nm reflectances and radiances, 'rgb' visible ones; ``glass`` 'thin' or 'solid' (see the module
+    docstring). Built once per (mode, variant, glass) and cached on the scene; each call returns a new
+    top-level dict sharing the cached Mitsuba objects, so a caller may add a sensor freely.
+
+    A ``UserScene`` read from a Mitsuba XML gives the file's own shapes and emitters (its sensors and
+    integrator are dropped; in 'mono' mode Mitsuba turns the file's RGB values into luminance, which stands
+    in for the 850 nm values; ``glass`` does not apply). An object with its own ``mitsuba_dict(mode)``
+    method (``glaresim.render.builtin_scenes``) is asked for it.
+    """
+    own = getattr(scene, "mitsuba_dict", None)
+    if callable(own):
+        return own(mode)
+    if getattr(scene, "xml_path", None) is not None:
+        from glaresim.render.user_xml import xml_mitsuba_dict
+
+        return xml_mitsuba_dict(scene, mode)
+    return scene_to_mitsuba(scene, mode, glass)
