@@ -581,13 +581,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from glaresim.real.validate import (
-        PoseConvention,
-        SyntheticConfig,
-        ValidateConfig,
-        drm_source,
-        validate_recordings,
-    )
+    from glaresim.sim2real import PoseConvention, SyntheticConfig, ValidateConfig, drm_source, validate_recordings
 
     w, h = _size(args.synthetic_size)
     synthetic = SyntheticConfig(frames=args.synthetic_frames, width=w, height=h)
@@ -631,7 +625,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from glaresim.errors import ConfigError
-    from glaresim.real.calibrate import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
+    from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
 
     knobs = []
     for text in args.knob:

@@ -1,4 +1,4 @@
-"""Calibration of emulator knobs to a recording's statistics (glaresim.real.calibrate)."""
+"""Calibration of emulator knobs to a recording's statistics (glaresim.sim2real.calibrate)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ import pytest
 
 from glaresim.cli import main
 from glaresim.errors import ConfigError
-from glaresim.real.calibrate import (
+from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
+from glaresim.render.ir_sensor import IRSensorConfig
+from glaresim.sim2real.calibrate import (
     CalibrationConfig,
     Knob,
     apply_knobs,
@@ -22,8 +24,6 @@ from glaresim.real.calibrate import (
     sensor_statistics,
     statistics_distance,
 )
-from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
-from glaresim.render.ir_sensor import IRSensorConfig
 from glaresim.stereo import Preset
 
 

@@ -1,4 +1,4 @@
-"""The sim-to-real report (glaresim.real.validate): figures with known answers, a synthetic TUM recording,
+"""The sim-to-real report (glaresim.sim2real): figures with known answers, a synthetic TUM recording,
 and the shared real recordings (ClearGrasp, librealsense bag) when ../shared is there."""
 
 from __future__ import annotations
@@ -17,17 +17,16 @@ from glaresim.cli import main
 from glaresim.errors import ConfigError, ModelError
 from glaresim.frame import Frame, Intrinsics, robot_camera_pose
 from glaresim.labels import compute_labels
-from glaresim.real.validate import (
+from glaresim.sim2real import (
     PoseConvention,
-    ReliabilityAccumulator,
-    SensorAccumulator,
     SyntheticConfig,
     ValidateConfig,
     drm_source,
     floor_pose,
-    surface_masks,
     validate_recordings,
 )
+from glaresim.sim2real.reliability import ReliabilityAccumulator
+from glaresim.sim2real.sensor import SensorAccumulator, surface_masks
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 

@@ -1,6 +1,6 @@
 """Fit a few emulator knobs to a real recording's hole/spike statistics (``glaresim calibrate``).
 
-The statistics are those of the sim-to-real report (``glaresim.real.validate.SensorAccumulator``):
+The statistics are those of the sim-to-real report (``glaresim.sim2real.sensor.SensorAccumulator``):
 per surface type, s = [HR, SR, median |D - D*| / D*]. The distance between a real recording and the
 emulator on a scene is the weighted L2 norm
 
@@ -160,7 +160,7 @@ class CalibrationResult:
 # -- statistics -------------------------------------------------------------------------------------------
 def sensor_statistics(frames: Sequence[Frame]) -> dict[str, dict[str, float]]:
     """The report's figures by surface type of labelled frames (``SensorAccumulator.result()['by_surface']``)."""
-    from glaresim.real.validate import SensorAccumulator
+    from glaresim.sim2real.sensor import SensorAccumulator
 
     acc = SensorAccumulator()
     for f in frames:
@@ -277,8 +277,8 @@ def calibrate(real: Mapping[str, Mapping[str, float]], scene: str, base_config: 
         base_config: the starting ``EmulatorConfig`` (default: ``EmulatorConfig()`` with
             ``config.ambient_ir_radiance``), resized to ``config.width`` x ``config.height``.
     """
-    from glaresim.real.validate import synthetic_frames
     from glaresim.render.emulator import EmulatorConfig, with_resolution
+    from glaresim.sim2real.inputs import synthetic_frames
 
     if base_config is None:
         base_config = EmulatorConfig(ambient_ir_radiance=config.ambient_ir_radiance)
@@ -332,7 +332,8 @@ def calibrate_recordings(recordings: Sequence[str | Path], scene: str, out_dir: 
     matcher threshold was fitted, and ``calibration.json`` (before/after values, distances, statistics,
     every configuration tried; strict JSON, null for figures without a denominator).
     """
-    from glaresim.real.validate import SensorAccumulator, load_recording
+    from glaresim.sim2real.inputs import load_recording
+    from glaresim.sim2real.sensor import SensorAccumulator
 
     acc = SensorAccumulator()
     sources = []
@@ -351,7 +352,7 @@ def calibrate_recordings(recordings: Sequence[str | Path], scene: str, out_dir: 
                "ambient_ir_radiance": config.ambient_ir_radiance, "config_file": written[0].name,
                **result.to_json()}
     path = out / "calibration.json"
-    from glaresim.real.validate import json_ready
+    from glaresim.jsonutil import json_ready
 
     path.write_text(json.dumps(json_ready(summary), indent=2, sort_keys=True, allow_nan=False) + "\n")
     return result, [*written, path]
