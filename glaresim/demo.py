@@ -18,16 +18,12 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.frame import Frame, robot_camera_pose
+from glaresim.jsonutil import finite_or_none as _finite  # JSON has no NaN: figures with nothing to divide by are null
 
 __all__ = ["DemoResult", "robot_camera_pose", "run_demo"]
 
 DEMO_SCENE = "corridor_L2"
 DEMO_SEED = 0
-
-
-def _finite(value: float | None) -> float | None:
-    """JSON has no NaN: figures with nothing to divide by become null."""
-    return None if value is None or not math.isfinite(value) else float(value)
 
 
 def _mean(values: list[float]) -> float | None:

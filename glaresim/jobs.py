@@ -22,7 +22,6 @@ import hashlib
 import importlib
 import logging
 import os
-import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -54,6 +53,7 @@ from glaresim.dataset.format import (
 )
 from glaresim.errors import ConfigError, DatasetError, SceneError
 from glaresim.frame import Frame
+from glaresim.progress import Progress
 
 __all__ = [
     "DEFAULT_PRODUCER",
@@ -434,41 +434,17 @@ def _ray_task(out_dir: str, shard: Shard, config: Any, producer: str) -> ShardRe
 # ---------------------------------------------------------------------------------------------- progress
 
 
-class _Progress:
-    """A tqdm bar on a terminal, else a log line (frames, frames/s, ETA) at most every ``interval_s``."""
+def _frames_line(progress: Progress, _label: str) -> str:
+    rate = progress.rate()
+    left = progress.total - progress.done
+    eta = f"{left / rate:.0f} s" if rate > 0 else "?"
+    return f"{progress.done}/{progress.total} frames, {rate:.2f} frames/s, ETA {eta}"
 
-    def __init__(self, total: int, done: int, mode: str, interval_s: float = 10.0) -> None:
-        self.total, self.done, self.start_done = total, done, done
-        self.t0 = time.monotonic()
-        self.last_log = self.t0
-        self.interval_s = interval_s
-        use_bar = mode == "bar" or (mode == "auto" and sys.stderr.isatty())
-        self.bar = None
-        if use_bar and mode != "off":
-            from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=done, unit="frame", dynamic_ncols=True)
-        self.quiet = mode == "off"
-
-    def update(self, n: int = 1) -> None:
-        self.done += n
-        if self.bar is not None:
-            self.bar.update(n)
-            return
-        now = time.monotonic()
-        if not self.quiet and (now - self.last_log >= self.interval_s or self.done >= self.total):
-            self.last_log = now
-            log.info("%s", self.line(now))
-
-    def line(self, now: float) -> str:
-        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
-        left = self.total - self.done
-        eta = f"{left / rate:.0f} s" if rate > 0 else "?"
-        return f"{self.done}/{self.total} frames, {rate:.2f} frames/s, ETA {eta}"
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+def _progress(total: int, done: int, mode: str) -> Progress:
+    """A tqdm bar on a terminal, else a log line (frames, frames/s, ETA) at most every 10 s and at the end."""
+    return Progress(total, done=done, mode=mode, log=lambda line: log.info("%s", line), describe=_frames_line,
+                    interval_s=10.0, unit="frame")
 
 
 # ------------------------------------------------------------------------------------------------- job
@@ -594,7 +570,7 @@ def render_dataset(
                                                     stride, burst))
     total = sum(len(s.frame_indices) for s in shards)
     done0 = _count_done(out, shards, _config_hash(config, producer))
-    bar = _Progress(total, done0, progress)
+    bar = _progress(total, done0, progress)
     t0 = time.monotonic()
     results: list[ShardResult] = []
     try:
@@ -619,7 +595,7 @@ def render_dataset(
                      time.monotonic() - t0, backend)
 
 
-def _run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: int, bar: _Progress,
+def _run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: int, bar: Progress,
               ) -> list[ShardResult]:
     import multiprocessing as mp
     import queue as queue_mod
@@ -657,7 +633,7 @@ def _run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n:
 
 
 def _run_ray(out: Path, shards: Sequence[Shard], config: Any, producer: str, address: str,
-             workers: int | None, bar: _Progress) -> list[ShardResult]:
+             workers: int | None, bar: Progress) -> list[ShardResult]:
     try:
         import ray
     except ImportError as err:

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import glaresim.progress
 from glaresim.dataset.format import atomic_write_bytes, canonical_json
 from glaresim.errors import DatasetError
+from glaresim.jsonutil import json_ready
 
 __all__ = ["Progress", "cached_json", "content_hash", "read_json", "write_json"]
 
@@ -33,24 +33,11 @@ def content_hash(*parts: Any) -> str:
     return hashlib.sha256(canonical_json([PIPELINE_VERSION, EMULATOR_REVISION, *parts]).encode()).hexdigest()
 
 
-def _clean(value: Any) -> Any:
-    """JSON-safe copy: non-finite floats become None (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, "item") and callable(value.item):  # numpy scalars
-        return _clean(value.item())
-    return value
-
-
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as indented JSON, atomically (NaN/inf stored as null)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(path, (json.dumps(_clean(data), indent=1, allow_nan=False) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(json_ready(data), indent=1, allow_nan=False) + "\n").encode())
 
 
 def read_json(path: Path) -> Any:
@@ -82,38 +69,24 @@ def cached_json(path: Path, key: str, compute: Callable[[], dict]) -> tuple[dict
     return read_json(path), False
 
 
-class Progress:
-    """Counts work items of a stage and reports progress and an ETA through ``log`` (a callable of str).
+def _stage_line(progress: Progress, label: str) -> str:
+    left = progress.total - progress.done
+    eta = f", ETA {progress.eta_s():.0f} s" if progress.computed and left else ""
+    how = "cached" if progress.reused else f"{progress.item_s:.1f} s"
+    return f"[{progress.stage}] {progress.done}/{progress.total} {label} ({how}{eta})"
 
-    The ETA is the mean time of the items computed so far in this run (reused items do not count)
-    times the items left.
+
+class Progress(glaresim.progress.Progress):
+    """A stage's items, one line each through ``log`` (a callable of str; None = silent) with an ETA.
+
+    The ETA is the mean time of the items computed so far in this run (reused items do not count) times
+    the items left (``glaresim.progress.Progress``).
     """
 
     def __init__(self, stage: str, total: int, log: Callable[[str], None] | None) -> None:
-        self.stage, self.total, self.log = stage, int(total), log
-        self.done = self.computed = 0
-        self.seconds = 0.0
-        self._t = time.perf_counter()
-
-    def start_item(self) -> None:
-        """Mark the start of an item."""
-        self._t = time.perf_counter()
+        super().__init__(total, mode="log", log=log, describe=_stage_line)
+        self.stage = stage
 
     def finish_item(self, label: str, reused: bool) -> None:
-        """Mark the end of an item; logs one line with the ETA of the stage."""
-        self.done += 1
-        if not reused:
-            self.computed += 1
-            self.seconds += time.perf_counter() - self._t
-        if self.log is None:
-            return
-        left = self.total - self.done
-        eta = f", ETA {self.eta_s():.0f} s" if self.computed and left else ""
-        how = "cached" if reused else f"{time.perf_counter() - self._t:.1f} s"
-        self.log(f"[{self.stage}] {self.done}/{self.total} {label} ({how}{eta})")
-
-    def eta_s(self) -> float:
-        """Seconds left at the mean pace of the computed items (NaN before the first)."""
-        if not self.computed:
-            return float("nan")
-        return self.seconds / self.computed * (self.total - self.done)
+        """Mark the end of an item (``start_item`` marked its start); logs one line with the stage's ETA."""
+        self.update(label=label, reused=reused)

@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -45,6 +44,7 @@ from glaresim.drm.model import DRMConfig, DRMNet, prepare_input, to_native
 from glaresim.drm.weights import read_tensors, save_model, write_tensors
 from glaresim.errors import ConfigError, ModelError
 from glaresim.frame import Intrinsics
+from glaresim.progress import Progress
 
 __all__ = [
     "TARGETS",
@@ -336,29 +336,10 @@ def _load_checkpoint(path: Path, model: DRMNet, opt: torch.optim.Optimizer,
     return int(meta["epoch"]), int(meta["step"]), json.loads(meta["history"])
 
 
-class _Progress:
-    """tqdm on a TTY, plain log lines every ``every`` steps otherwise, or nothing."""
-
-    def __init__(self, mode: str, total: int, initial: int) -> None:
-        if mode == "auto":
-            mode = "tqdm" if sys.stderr.isatty() else "log"
-        self.mode, self.total, self.bar = mode, total, None
-        self.every = max(1, total // 50)
-        if mode == "tqdm":
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=initial, desc="train DRM-Net", unit="step")
-
-    def update(self, step: int, epoch: int, loss: float) -> None:
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix(epoch=epoch, loss=f"{loss:.4f}")
-        elif self.mode == "log" and (step % self.every == 0 or step == self.total):
-            log.info("step %d/%d epoch %d loss %.5f", step, self.total, epoch, loss)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+def _progress(mode: str, total: int, initial: int) -> Progress:
+    """tqdm on a TTY, plain log lines every total / 50 steps otherwise, or nothing ('none')."""
+    return Progress(total, done=initial, mode=mode, log=log.info, every=max(1, total // 50), unit="step",
+                    desc="train DRM-Net", describe=lambda p, label: f"step {p.done}/{p.total} {label}")
 
 
 def train(
@@ -423,7 +404,7 @@ def train(
             log.info("resumed from %s at epoch %d, step %d", ckpt, start_epoch, step)
         log_path.parent.mkdir(parents=True, exist_ok=True)
         log_path.write_text("".join(json.dumps(h) + "\n" for h in history))
-        bar = _Progress(progress, total, step)
+        bar = _progress(progress, total, step)
         model.train()
         t0 = time.perf_counter()
         try:
@@ -447,7 +428,8 @@ def train(
                     opt.step()
                     step += 1
                     losses.append(float(loss.detach()))
-                    bar.update(step, epoch, losses[-1])
+                    bar.update(label=f"epoch {epoch} loss {losses[-1]:.5f}",
+                               postfix={"epoch": epoch, "loss": f"{losses[-1]:.4f}"})
                 record: dict[str, Any] = {
                     "epoch": epoch, "step": step, "train_loss": float(np.mean(losses)),
                     "lr": _lr_at(step, total, config), "elapsed_s": round(time.perf_counter() - t0, 3),

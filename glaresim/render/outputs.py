@@ -21,6 +21,7 @@ import numpy as np
 
 from glaresim.errors import RenderError
 from glaresim.frame import Frame
+from glaresim.jsonutil import json_ready
 
 __all__ = ["depth_error_stats", "frame_summary", "parse_pose", "side_by_side", "write_exr", "write_frame_outputs"]
 
@@ -138,16 +139,8 @@ def write_frame_outputs(frame: Frame, out_dir: str | Path) -> dict[str, Any]:
         write_exr(out / "normals_cam.exr", {"X": n[..., 0], "Y": n[..., 1], "Z": n[..., 2]})
     png("side_by_side.png", side_by_side(frame))
     summary = frame_summary(frame)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2, default=str) + "\n")
     return summary
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def parse_pose(text: str) -> np.ndarray:

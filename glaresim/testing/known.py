@@ -28,6 +28,7 @@ import glaresim
 from glaresim.config import CostmapConfig
 from glaresim.errors import DatasetError, RenderError
 from glaresim.frame import Frame, Intrinsics, Labels
+from glaresim.jsonutil import json_ready
 
 __all__ = [
     "CACHE_ENV",
@@ -95,18 +96,6 @@ def cache_key(params: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, Mapping):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    return v
-
-
 def save_frame(frame: Frame, path: str | Path) -> Path:
     """Write a Frame as one ``.npz`` (no pickles), atomically."""
     path = Path(path)
@@ -122,7 +111,7 @@ def save_frame(frame: Frame, path: str | Path) -> Path:
     for name, value in frame.extras.items():
         arrays[f"extras.{name}"] = value
     i = frame.intrinsics
-    header = {"format": FORMAT_VERSION, "timestamp_s": frame.timestamp_s, "meta": _jsonable(dict(frame.meta)),
+    header = {"format": FORMAT_VERSION, "timestamp_s": frame.timestamp_s, "meta": json_ready(dict(frame.meta)),
               "intrinsics": [i.fx_px, i.fy_px, i.cx_px, i.cy_px, i.width, i.height]}
     arrays["header.json"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -192,7 +181,7 @@ def known_frame(scene: str = "mirror_floor", *, seed: int = 0, width: int = 424,
     params = {
         "scene": spec.name, "spec_sha256": hashlib.sha256(spec_bytes).hexdigest(), "seed": int(seed),
         "width": int(width), "height": int(height), "frame_index": int(frame_index),
-        "overrides": _jsonable(dict(sorted(overrides.items()))),
+        "overrides": json_ready(dict(sorted(overrides.items()))),
         "renderer": f"{getattr(render_fn, '__module__', '?')}.{getattr(render_fn, '__qualname__', repr(render_fn))}",
         "code": _code_version(), "format": FORMAT_VERSION,
     }
