@@ -631,9 +631,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     for text in args.knob:
         name, _, values = text.partition("=")
         try:
-            knobs.append(Knob(name.strip(), tuple(float(v) for v in values.split(",") if v.strip())))
+            candidates = tuple(float(v) for v in values.split(",") if v.strip())
         except ValueError as err:
             raise ConfigError(f"--knob needs NAME=V1,V2,..., got {text!r}", key="knob") from err
+        knobs.append(Knob(name.strip(), candidates))  # its own ConfigError names the knob
     try:
         weights = tuple(float(v) for v in args.weights.split(","))
     except ValueError as err:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from glaresim.errors import ConfigError
+
 __all__ = ["TOL", "CostmapConfig", "SensorConfig"]
 
 
@@ -50,13 +52,13 @@ class SensorConfig:
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:
             msg = f"SensorConfig width/height must be positive, got {self.width}x{self.height}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="width")
         if not 0.0 < self.depth_min_m < self.depth_max_m:
             msg = f"SensorConfig needs 0 < depth_min_m < depth_max_m, got {self.depth_min_m}, {self.depth_max_m}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="depth_min_m")
         if not 0.0 < self.hfov_deg < 180.0:
             msg = f"SensorConfig hfov_deg must be in (0, 180), got {self.hfov_deg}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="hfov_deg")
 
     @property
     def fx_px(self) -> float:
@@ -104,22 +106,22 @@ class CostmapConfig:
     def __post_init__(self) -> None:
         if self.resolution_m <= 0 or self.size_m <= 0:
             msg = f"CostmapConfig resolution_m and size_m must be positive, got {self.resolution_m}, {self.size_m}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="resolution_m")
         if not self.z_min_m < self.z_max_m:
             msg = f"CostmapConfig needs z_min_m < z_max_m, got {self.z_min_m}, {self.z_max_m}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="z_min_m")
         if not 0.0 <= self.t_off <= self.t_on <= 1.0:
             msg = f"CostmapConfig needs 0 <= t_off <= t_on <= 1, got {self.t_off}, {self.t_on}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="t_on")
         if not 0.0 <= self.forgetting < 1.0:
             msg = f"CostmapConfig forgetting (lambda) must be in [0, 1), got {self.forgetting}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="forgetting")
         if self.inscribed_radius_m > self.inflation_radius_m:
             msg = "CostmapConfig inscribed_radius_m must not exceed inflation_radius_m"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="inscribed_radius_m")
         if self.confirm_frames < 1:
             msg = f"CostmapConfig confirm_frames must be >= 1, got {self.confirm_frames}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="confirm_frames")
 
     @property
     def cells(self) -> int:

@@ -51,8 +51,12 @@ class GlaresimError(Exception):
         super().__init__(f"{': '.join(where)}: {msg}" if where else msg)
 
 
-class ConfigError(GlaresimError):
-    """A config value, preset file or spec key is missing, unknown or malformed."""
+class ConfigError(GlaresimError, ValueError):
+    """A config value, preset file or spec key is missing, unknown or malformed.
+
+    Also a ``ValueError``: the config dataclasses raised plain ValueErrors before, and callers that catch
+    those keep working.
+    """
 
 
 class SceneError(ConfigError):

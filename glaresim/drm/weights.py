@@ -67,10 +67,11 @@ class WeightInfo:
 
 
 def default_model_path() -> Path:
-    """The shipped weights: ``<repo>/models/drm.safetensors`` (next to the ``glaresim`` package)."""
-    import glaresim
+    """The shipped weights: ``models/drm.safetensors`` (inside an installed wheel, else the checkout's; see
+    ``glaresim.shipped``)."""
+    from glaresim.shipped import shipped_dir
 
-    return Path(glaresim.__file__).resolve().parents[1] / "models" / "drm.safetensors"
+    return shipped_dir("models") / "drm.safetensors"
 
 
 def file_sha256(path: str | Path) -> str:

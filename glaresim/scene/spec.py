@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-import glaresim
 from glaresim.errors import SceneError
+from glaresim.shipped import shipped_dir
 
 __all__ = [
     "GLARE_LEVELS",
@@ -53,8 +53,8 @@ __all__ = [
     "spec_from_dict",
 ]
 
-SCENES_DIR = Path(glaresim.__file__).resolve().parents[1] / "scenes"
-"""Where the shipped specs live: ``scenes/`` at the repository root."""
+SCENES_DIR = shipped_dir("scenes")
+"""Where the shipped specs live: ``scenes/`` of the installed wheel, else of the checkout (``glaresim.shipped``)."""
 
 LAYOUTS = ("corridor", "plane", "mirror_floor", "glass_pane")
 """'corridor' is the procedural generator; the others are the emulator's small known-answer scenes."""
