@@ -17,7 +17,8 @@ import trimesh
 from glaresim.errors import SceneError
 from glaresim.frame import MATERIAL_CLASSES
 from glaresim.render.backend import setup_mitsuba
-from glaresim.scene.generator import MIRROR_ROUGHNESS_MAX, Light, SceneMesh
+from glaresim.scene.materials import MIRROR_ROUGHNESS_MAX
+from glaresim.scene.model import Light, SceneMesh
 from glaresim.scene.user import UserScene, material_from, trajectory_from
 
 __all__ = ["load_user_xml", "xml_mitsuba_dict"]

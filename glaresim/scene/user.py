@@ -26,7 +26,8 @@ import trimesh
 
 from glaresim.errors import SceneError
 from glaresim.frame import check_pose
-from glaresim.scene.generator import Light, Material, SceneMesh
+from glaresim.scene.materials import Material
+from glaresim.scene.model import Light, SceneMesh
 
 __all__ = ["MATERIAL_PRESETS", "UserScene", "load_user_mesh", "material_from", "trajectory_from"]
 
