@@ -275,6 +275,7 @@ def test_emulator_revision_is_part_of_the_job(tmp_path: Path, monkeypatch: pytes
     render_dataset(["plane"], tmp_path, 2, cfg, workers=0, producer=PRODUCER, progress="off")
     rec = open_dataset(tmp_path).records[0]
     assert rec.emulator.endswith(f" r{jobs.EMULATOR_REVISION}")
-    monkeypatch.setattr(jobs, "EMULATOR_REVISION", jobs.EMULATOR_REVISION + 1)
+    # the job's config hash is computed in glaresim.jobs.runner, which holds its own reference to the constant
+    monkeypatch.setattr(jobs.runner, "EMULATOR_REVISION", jobs.EMULATOR_REVISION + 1)
     with pytest.raises(DatasetError, match="made with another job"):
         render_dataset(["plane"], tmp_path, 2, cfg, workers=0, producer=PRODUCER, progress="off")

@@ -1,0 +1,180 @@
+"""Frame producers: the default one (scene build + emulator, cached per process) and loading one by name."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import os
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from glaresim.dataset.format import canonical_json
+from glaresim.errors import ConfigError, SceneError
+from glaresim.frame import Frame
+
+__all__ = [
+    "DEFAULT_PRODUCER",
+    "EMULATOR_REVISION",
+    "FrameProducer",
+    "check_trajectories",
+    "emulator_config",
+    "frame_seed",
+    "producer_ref",
+    "render_frame",
+    "resolve_producer",
+    "spec_hash",
+]
+
+
+DEFAULT_PRODUCER = "glaresim.jobs:render_frame"
+"""The frame producer a job uses unless told otherwise (scene build + emulator)."""
+EMULATOR_REVISION = 2
+"""Revision of what the emulator makes of a given (scene, pose, config); bumped by any change that alters
+frames (renderer physics, matcher calibration). It is part of every job's config hash, so a resumed job
+or a cache never mixes frames of two revisions. 1: up to the score-difference unit 1/16; 2: 1/8
+(glaresim.stereo.matcher.ASIC_SCORE_UNIT)."""
+
+
+class FrameProducer(Protocol):
+    """Makes one frame: ``(spec, seed, frame_index, config) -> Frame``.
+
+    Must be deterministic in its arguments (same arguments, same arrays) and importable by name
+    (``module:function``) so process-pool and Ray workers can load it.
+    """
+
+    def __call__(self, spec: str, seed: int, frame_index: int, config: Any) -> Frame: ...
+
+
+def frame_seed(seed: int, frame_index: int) -> int:
+    """Per-frame emulator seed: the first 32-bit word of numpy SeedSequence([seed, frame_index])."""
+    return int(np.random.SeedSequence([int(seed), int(frame_index)]).generate_state(1, np.uint32)[0])
+
+
+# ------------------------------------------------------------------------------------ default producer
+
+_EMULATOR_CACHE: dict[tuple[str, int, str], Any] = {}
+
+
+def _scene_api() -> Any:
+    try:
+        return importlib.import_module("glaresim.scene")
+    except ImportError as err:
+        msg = f"the default frame producer needs glaresim.scene, which cannot be imported ({err})"
+        raise SceneError(msg) from err
+
+
+def spec_hash(spec: str) -> str:
+    """sha256 of a scene spec's canonical content (glaresim.scene.load_spec), so renamed copies of one
+    spec hash alike and edited specs do not."""
+    loaded = _scene_api().load_spec(spec)
+    return hashlib.sha256(canonical_json(loaded).encode()).hexdigest()
+
+
+_THREADS_LIMITED: list[int] = []
+
+
+def _limit_threads() -> None:
+    """In a pool worker (GLARESIM_THREADS set by the pool), cap drjit's and OpenCV's thread pools so N
+    workers do not oversubscribe the cores (numba reads NUMBA_NUM_THREADS, set before it is imported)."""
+    threads = os.environ.get("GLARESIM_THREADS")
+    if not threads or _THREADS_LIMITED:
+        return
+    import cv2
+
+    from glaresim.render.backend import setup_mitsuba
+
+    setup_mitsuba("mono")  # picks the libLLVM before drjit is imported
+    import drjit
+
+    drjit.set_thread_count(int(threads))
+    cv2.setNumThreads(int(threads))
+    _THREADS_LIMITED.append(int(threads))
+
+
+def _emulator_for(spec: str, seed: int, config: Any) -> tuple[Any, Any, str]:
+    """(Scene, Emulator, spec hash) for a spec, built once per worker process and reused by its frames."""
+    key = (spec, int(seed), canonical_json(config))
+    if key not in _EMULATOR_CACHE:
+        _limit_threads()
+        from glaresim.render.emulator import Emulator
+
+        scene_api = _scene_api()
+        spec_obj = scene_api.load_spec(spec)
+        scene = scene_api.build(spec_obj, int(seed))
+        _EMULATOR_CACHE.clear()  # one scene at a time: a worker's shards of one spec mostly run back to back
+        _EMULATOR_CACHE[key] = (scene, Emulator(scene, config, scene_seed=int(seed)),
+                                hashlib.sha256(canonical_json(spec_obj).encode()).hexdigest())
+    return _EMULATOR_CACHE[key]
+
+
+def render_frame(spec: str, seed: int, frame_index: int, config: Any) -> Frame:
+    """The default producer: build the scene with ``seed`` (cached per worker) and emulate the D435 at
+    trajectory pose ``frame_index``; the emulator seeds its samplers and noise from
+    SeedSequence([seed, frame_index]); timestamp from the scene's ``timestamps_s``."""
+    scene, emulator, spec_h = _emulator_for(spec, seed, config)
+    trajectory = list(scene.trajectory)
+    if not 0 <= frame_index < len(trajectory):
+        msg = (f"scene trajectory has {len(trajectory)} poses; frame index {frame_index} is out of range "
+               "(render fewer --frames or set camera.frames in the spec)")
+        raise SceneError(msg, key=spec, frame=frame_index)
+    frame = emulator.frame(trajectory[frame_index], seed=int(seed), frame_index=int(frame_index),
+                           timestamp_s=float(scene.timestamps_s[frame_index]))
+    meta = {**dict(frame.meta), "scene": scene.name, "glare_level": scene.glare_level, "spec_hash": spec_h}
+    return dataclasses.replace(frame, meta=meta)
+
+
+def check_trajectories(specs: Sequence[str], frames: int, seed: int | Sequence[int], stride: int = 1,
+                       burst: int = 1) -> None:
+    """Raise SceneError before any rendering when a spec's trajectory (built with each seed) has fewer than
+    the ``(frames - 1) * stride + burst`` poses the default producer renders."""
+    scene_api = _scene_api()
+    seeds = [int(seed)] if isinstance(seed, int | np.integer) else [int(x) for x in seed]
+    need = (frames - 1) * stride + burst
+    for spec in specs:
+        for sd in seeds:
+            n = len(scene_api.build(scene_api.load_spec(spec), sd).trajectory)
+            if n < need:
+                flags = f"--frames {frames} --stride {stride}" + (f" --burst {burst}" if burst > 1 else "")
+                msg = (f"scene trajectory (seed {sd}) has {n} poses, fewer than the {need} that {flags} needs "
+                       "(render fewer frames, a smaller stride, or set camera.frames)")
+                raise SceneError(msg, key=spec)
+
+
+def emulator_config(width: int, height: int, spp: int | None = None) -> Any:
+    """An ``EmulatorConfig`` for a ``width`` x ``height`` D435 (same fields of view; other fields at their
+    defaults; ``spp`` None = the emulator's resolution-dependent default)."""
+    from glaresim.render.emulator import EmulatorConfig, with_resolution
+
+    config = with_resolution(EmulatorConfig(), int(width), int(height))
+    return config if spp is None else dataclasses.replace(config, spp=int(spp))
+
+
+def resolve_producer(ref: str | FrameProducer) -> FrameProducer:
+    """A producer from ``'module:function'`` (or the callable itself)."""
+    if callable(ref):
+        return ref
+    module_name, _, attr = str(ref).partition(":")
+    if not module_name or not attr:
+        msg = f"producer must be given as 'module:function', got {ref!r}"
+        raise ConfigError(msg, key="producer")
+    try:
+        fn = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as err:
+        msg = f"cannot load frame producer {ref!r} ({err})"
+        raise ConfigError(msg, key="producer") from err
+    if not callable(fn):
+        msg = f"frame producer {ref!r} is not callable"
+        raise ConfigError(msg, key="producer")
+    return fn
+
+
+def producer_ref(producer: str | FrameProducer) -> str:
+    """The ``module:function`` name of a producer (what manifests and config hashes record)."""
+    if isinstance(producer, str):
+        return producer
+    if producer is render_frame:
+        return DEFAULT_PRODUCER  # the name manifests have always recorded, whichever module defines it
+    return f"{producer.__module__}:{producer.__qualname__}"
