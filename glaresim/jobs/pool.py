@@ -45,7 +45,6 @@ def run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: 
              ) -> list[ShardResult]:
     """Run ``shards`` in ``n`` spawned worker processes; ``bar`` counts frames as the workers report them."""
     import multiprocessing as mp
-    import queue as queue_mod
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = mp.get_context("spawn")
@@ -58,22 +57,24 @@ def run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: 
         try:
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                while True:
-                    try:
-                        progress_q.get_nowait()
-                    except queue_mod.Empty:
-                        break
-                    bar.update()
+                _drain(progress_q, bar)
                 for fut in finished:
                     results.append(fut.result())  # re-raises a worker's error here
         except BaseException:
             for fut in pending:
                 fut.cancel()
             raise
+    _drain(progress_q, bar)
+    return results
+
+
+def _drain(progress_q: Any, bar: Progress) -> None:
+    """Count every frame the workers have reported so far."""
+    import queue as queue_mod
+
     while True:
         try:
             progress_q.get_nowait()
         except queue_mod.Empty:
-            break
+            return
         bar.update()
-    return results
