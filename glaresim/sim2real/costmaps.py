@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 
 __all__ = ["PoseConvention", "floor_pose", "recording_costmaps"]
 
-# -- poses and costmaps -----------------------------------------------------------------------------------
+
 @dataclass(frozen=True)
 class PoseConvention:
     """How recordings without poses of their own get a ``T_world_from_camera`` for the costmap."""

@@ -29,7 +29,6 @@ What the report holds, per recording (``report.json`` keys in brackets):
   to ``PoseConvention.min_frames`` frames so eq. (1) can reach T_on (1 - 0.85^n >= 0.7 needs n >= 8).
 """
 
-
 from __future__ import annotations
 
 import dataclasses
@@ -58,7 +57,7 @@ from glaresim.sim2real.sensor import SensorAccumulator, surface_masks
 
 __all__ = ["ValidateConfig", "validate_recordings"]
 
-# -- the report -------------------------------------------------------------------------------------------
+
 @dataclass(frozen=True)
 class ValidateConfig:
     """Everything ``validate`` needs besides the recordings and the model."""
