@@ -585,13 +585,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from glaresim.real.validate import (
-        PoseConvention,
-        SyntheticConfig,
-        ValidateConfig,
-        drm_source,
-        validate_recordings,
-    )
+    from glaresim.sim2real import PoseConvention, SyntheticConfig, ValidateConfig, drm_source, validate_recordings
 
     w, h = _size(args.synthetic_size)
     synthetic = SyntheticConfig(frames=args.synthetic_frames, width=w, height=h)
@@ -635,15 +629,16 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from glaresim.errors import ConfigError
-    from glaresim.real.calibrate import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
+    from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
 
     knobs = []
     for text in args.knob:
         name, _, values = text.partition("=")
         try:
-            knobs.append(Knob(name.strip(), tuple(float(v) for v in values.split(",") if v.strip())))
+            candidates = tuple(float(v) for v in values.split(",") if v.strip())
         except ValueError as err:
             raise ConfigError(f"--knob needs NAME=V1,V2,..., got {text!r}", key="knob") from err
+        knobs.append(Knob(name.strip(), candidates))  # its own ConfigError names the knob
     try:
         weights = tuple(float(v) for v in args.weights.split(","))
     except ValueError as err:

@@ -8,8 +8,7 @@ import pytest
 from glaresim.config import CostmapConfig
 from glaresim.costmap import GroundTruthMap, LocalCostmap, fuse_frames
 from glaresim.costmap.synthetic import CorridorSpec, NoisyReliability, corridor_frames
-from glaresim.demo import robot_camera_pose
-from glaresim.frame import Intrinsics
+from glaresim.frame import Intrinsics, robot_camera_pose
 from glaresim.grid import LETHAL, GridSpec
 from glaresim.metrics import obstacle_recall
 from glaresim.scene import build

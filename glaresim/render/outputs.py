@@ -21,6 +21,7 @@ import numpy as np
 
 from glaresim.errors import RenderError
 from glaresim.frame import Frame
+from glaresim.jsonutil import json_ready
 
 __all__ = ["depth_error_stats", "frame_summary", "parse_pose", "side_by_side", "write_exr", "write_frame_outputs"]
 
@@ -49,7 +50,7 @@ def frame_summary(frame: Frame) -> dict[str, Any]:
     out: dict[str, Any] = depth_error_stats(frame.depth_m, frame.depth_gt_m, lab.hole, lab.spike)
     material = frame.extras.get("material_id")
     if material is not None:
-        from glaresim.render.scene_dict import MATERIAL_CLASSES
+        from glaresim.frame import MATERIAL_CLASSES
 
         per = {}
         for name, cid in MATERIAL_CLASSES.items():
@@ -138,16 +139,8 @@ def write_frame_outputs(frame: Frame, out_dir: str | Path) -> dict[str, Any]:
         write_exr(out / "normals_cam.exr", {"X": n[..., 0], "Y": n[..., 1], "Z": n[..., 2]})
     png("side_by_side.png", side_by_side(frame))
     summary = frame_summary(frame)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2, default=str) + "\n")
     return summary
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def parse_pose(text: str) -> np.ndarray:
@@ -157,9 +150,8 @@ def parse_pose(text: str) -> np.ndarray:
     Returns:
         (4, 4) float64 T_world_from_camera of the left-IR optical frame.
     """
-    from glaresim.demo import robot_camera_pose
     from glaresim.errors import ConfigError
-    from glaresim.frame import check_pose
+    from glaresim.frame import check_pose, robot_camera_pose
 
     try:
         values = [float(v) for v in text.replace(" ", ",").split(",") if v]
