@@ -61,7 +61,7 @@ def main() -> None:
         for level in config.levels:
             spec = config.spec_of(level)
             frames = load_sequence(folder, spec)
-            _, gt = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
+            gt = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
             for rule in rules:
                 cmap = CostmapConfig(update_rule=rule)
                 for m in methods:

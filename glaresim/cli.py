@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from glaresim.config import CostmapConfig
 from glaresim.errors import GlaresimError
 
 __all__ = ["build_parser", "main"]
@@ -245,7 +246,7 @@ def _add_fuse(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_fuse(args: argparse.Namespace) -> int:
     from glaresim.costmap import fuse_frames, write_fuse_outputs
-    from glaresim.costmap.inputs import load_frames, scene_ground_truth
+    from glaresim.sources import load_frames, scene_ground_truth
 
     frames = load_frames(args.input, args.sequence)
     reliability = None
@@ -406,7 +407,7 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     v.add_argument("--scenes", default=None, help="comma-separated scene names to evaluate (default: all)")
     v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
-    v.add_argument("--tau", type=float, default=0.3)
+    v.add_argument("--tau", type=float, default=CostmapConfig.tau_r)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
     v.add_argument("--refine", choices=("auto", "always", "never"), default="auto",
                    help="the weight file's native refinement: on frames of its fit size (auto), always, never")

@@ -52,12 +52,12 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
     import cv2
 
     from glaresim.costmap import costs_picture, fuse_frames
-    from glaresim.costmap.inputs import scene_ground_truth
     from glaresim.errors import ModelError
     from glaresim.metrics import hole_rate, rmse_m, spike_rate
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.render.outputs import side_by_side
     from glaresim.scene import build, load_spec
+    from glaresim.sources import scene_ground_truth
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ __all__ = [
     "MAX_NON_OBSTACLE",
     "UNKNOWN",
     "GridSpec",
+    "GroundTruthMap",
     "inflate",
     "inflation_cost",
     "occupancy_from_points",
@@ -177,3 +178,83 @@ def inflate(occupied: np.ndarray, resolution_m: float = 0.05, config: CostmapCon
     if unknown is not None:
         cost = np.where(np.asarray(unknown, dtype=bool) & (cost == FREE), UNKNOWN, cost).astype(np.uint8)
     return cost
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruthMap:
+    """Ground truth on a grid (paper Sec. "Geometry-Based Ground-Truth"): from a scene's exact geometry
+    (``glaresim.scene.ground_truth``) or a reference depth map (``glaresim.sim2real``); the one type the
+    costmap metrics take.
+
+    Attributes:
+        grid: the grid (cell (i, j) = (row along x, column along y); the evaluated maps' lattice).
+        occupied: grid.shape bool O_gt, cells whose column meets geometry in the height band (not inflated).
+        observed: grid.shape bool cells some pose sees: the region FOR and FSR count (None = every cell).
+        visible: grid.shape bool O_vis, the obstacle cells some pose sees (obstacle recall's denominator;
+            None = no obstacle recall).
+        glass: grid.shape bool obstacle cells of glass (None = not known).
+        costs: grid.shape uint8 Nav2 costs of ``occupied`` (default: ``inflate(occupied)`` with the default
+            CostmapConfig; pass them when obstacles outside the grid matter).
+    """
+
+    grid: GridSpec
+    occupied: np.ndarray
+    observed: np.ndarray | None = None
+    visible: np.ndarray | None = None
+    glass: np.ndarray | None = None
+    costs: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        from glaresim.errors import ConfigError
+
+        shape = tuple(self.grid.shape)
+        for name in ("occupied", "observed", "visible", "glass", "costs"):
+            value = getattr(self, name)
+            if value is not None and np.shape(value) != shape:
+                msg = f"GroundTruthMap.{name} must have shape {shape}, got {np.shape(value)}"
+                raise ConfigError(msg, key=name)
+        object.__setattr__(self, "occupied", np.asarray(self.occupied, dtype=bool))
+        if self.costs is None:
+            object.__setattr__(self, "costs", inflate(self.occupied, self.grid.resolution_m))
+        object.__setattr__(self, "_cache", {})
+
+    @property
+    def free(self) -> np.ndarray:
+        """grid.shape bool F_gt of the scene: observed and not occupied (not shrunk by the inflation)."""
+        observed = np.ones(self.grid.shape, bool) if self.observed is None else np.asarray(self.observed, bool)
+        return observed & ~self.occupied
+
+    def crop(self, window: GridSpec) -> GroundTruthMap:
+        """The same maps in a window on the same lattice (cells outside this map: free, unobserved, cost 0)."""
+        di, dj = self.grid.offset_to(window)
+
+        def take(a: np.ndarray | None, fill: int | bool) -> np.ndarray | None:
+            return None if a is None else take_window(np.asarray(a), di, dj, window.shape, fill)
+
+        observed = take(np.ones(self.grid.shape, bool) if self.observed is None else self.observed, False)
+        return GroundTruthMap(window, take(self.occupied, False), observed, take(self.visible, False),
+                              take(self.glass, False), take(self.costs, 0))
+
+    def sets(self, local: GridSpec, config: CostmapConfig = CostmapConfig()) -> tuple[np.ndarray, np.ndarray]:
+        """(O_gt, F_gt) on the ``local`` window, as the paper's FOR / FSR count them: O_gt = cost >= 253 after
+        Nav2 inflation of ``occupied`` (the evaluated maps' inflation); F_gt = the rest, inside ``observed``;
+        cells outside this ground truth's grid are in neither."""
+        cache = self.__dict__["_cache"]
+        key = (config.inflation_radius_m, config.inscribed_radius_m, config.cost_scaling_factor)
+        if key not in cache:
+            occ_g = inflate(self.occupied, self.grid.resolution_m, config) >= INSCRIBED
+            region = np.ones(self.grid.shape, bool) if self.observed is None else np.asarray(self.observed, bool)
+            cache[key] = (occ_g, region & ~occ_g)
+        occ_g, free_g = cache[key]
+        di, dj = self.grid.offset_to(local)
+        return (take_window(occ_g, di, dj, local.shape, False), take_window(free_g, di, dj, local.shape, False))
+
+    def recall_sets(self, local: GridSpec) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(O_vis, O_vis of glass) on the ``local`` window (None where this ground truth has no such set)."""
+        if self.visible is None:
+            return None, None
+        di, dj = self.grid.offset_to(local)
+        vis = take_window(np.asarray(self.visible, bool), di, dj, local.shape, False)
+        if self.glass is None:
+            return vis, None
+        return vis, vis & take_window(np.asarray(self.glass, bool), di, dj, local.shape, False)

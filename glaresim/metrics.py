@@ -22,16 +22,23 @@ Conventions:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from glaresim.grid import INSCRIBED
 from glaresim.labels import LabelConfig, spike_threshold_m
 
 __all__ = [
+    "BINS",
+    "PRHistogram",
     "auprc",
+    "average_precision_from_counts",
     "f1_score",
     "false_obstacle_rate",
     "free_space_recall",
     "hole_rate",
+    "map_sets",
     "obstacle_recall",
     "rmse_m",
     "spike_rate",
@@ -131,15 +138,21 @@ def auprc(reliability: np.ndarray, target: np.ndarray, mask: np.ndarray | None =
         AP in [0, 1]; NaN when there is no positive.
     """
     score, pos = _scores_targets(reliability, target, mask, positive)
-    n_pos = np.count_nonzero(pos)
+    values, inverse = np.unique(score, return_inverse=True)  # distinct thresholds, ascending
+    n_pos = np.bincount(inverse, weights=pos, minlength=values.size)
+    n_neg = np.bincount(inverse, minlength=values.size) - n_pos
+    return average_precision_from_counts(n_pos[::-1], n_neg[::-1])
+
+
+def average_precision_from_counts(pos: np.ndarray, neg: np.ndarray) -> float:
+    """Step-wise AP from positive / negative counts per threshold, highest score first (the one AP formula
+    behind ``auprc`` and ``PRHistogram``): AP = sum_n (R_n - R_{n-1}) P_n. NaN without positives."""
+    pos = np.asarray(pos, dtype=np.float64)
+    n_pos = pos.sum()
     if n_pos == 0:
         return float("nan")
-    order = np.argsort(-score, kind="mergesort")
-    s, p = score[order], pos[order]
-    tp = np.cumsum(p)
-    last = np.r_[np.flatnonzero(np.diff(s)), s.size - 1]  # last index of each distinct threshold
-    tp = tp[last]
-    fp = (last + 1) - tp
+    tp = np.cumsum(pos)
+    fp = np.cumsum(np.asarray(neg, dtype=np.float64))
     precision = tp / (tp + fp)
     recall = tp / n_pos
     return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
@@ -201,3 +214,78 @@ def obstacle_recall(occupied_pred: np.ndarray, visible_gt: np.ndarray, mask: np.
 
         occ = ndimage.maximum_filter(occ, size=2 * tolerance_cells + 1, mode="constant", cval=False)
     return _ratio(np.count_nonzero(occ & vis), np.count_nonzero(vis))
+
+
+def map_sets(costs: np.ndarray, occupied_cost: int = INSCRIBED) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted (O_hat, F_hat) of a Nav2 cost grid.
+
+    O_hat = cost in [occupied_cost, 254] (default 253: the robot centre would collide); F_hat = known
+    cells (cost != 255) with cost < occupied_cost. Unknown cells far from obstacles are in neither.
+    """
+    costs = np.asarray(costs)
+    occ = (costs >= occupied_cost) & (costs != 255)
+    free = costs < occupied_cost
+    return occ, free
+
+
+BINS = 4096
+"""Score histogram bins on [0, 1] of ``PRHistogram`` (scores are quantised to 1/4096 for AUPRC)."""
+
+
+@dataclass
+class PRHistogram:
+    """Histograms of scores in [0, 1] for positives and negatives; AP and F1 from them."""
+
+    bins: int = BINS
+    """Number of bins on [0, 1]."""
+    pos: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(bins,) int64 counts of positive pixels per score bin."""
+    neg: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(bins,) int64 counts of negative pixels per score bin."""
+    tp: int = 0
+    """Exact true positives of the ``predicted`` masks passed to ``add``."""
+    fp: int = 0
+    """Exact false positives of the ``predicted`` masks."""
+    fn: int = 0
+    """Exact false negatives of the ``predicted`` masks."""
+
+    def __post_init__(self) -> None:
+        if self.pos is None:
+            self.pos = np.zeros(self.bins, dtype=np.int64)
+        if self.neg is None:
+            self.neg = np.zeros(self.bins, dtype=np.int64)
+
+    def add(self, scores: np.ndarray, positives: np.ndarray, predicted: np.ndarray | None = None) -> None:
+        """Count ``scores`` ((n,) in [0, 1], clipped) with their ``positives`` ((n,) bool) labels.
+
+        ``predicted`` ((n,) bool, optional) is a hard decision counted exactly for ``f1``.
+        """
+        idx = np.clip((np.asarray(scores, dtype=np.float64) * self.bins).astype(np.int64), 0, self.bins - 1)
+        positives = np.asarray(positives, dtype=bool)
+        self.pos += np.bincount(idx[positives], minlength=self.bins)
+        self.neg += np.bincount(idx[~positives], minlength=self.bins)
+        if predicted is not None:
+            predicted = np.asarray(predicted, dtype=bool)
+            self.tp += int(np.count_nonzero(predicted & positives))
+            self.fp += int(np.count_nonzero(predicted & ~positives))
+            self.fn += int(np.count_nonzero(~predicted & positives))
+
+    @property
+    def n(self) -> int:
+        """Pixels counted."""
+        return int(self.pos.sum() + self.neg.sum())
+
+    @property
+    def positive_rate(self) -> float:
+        """Share of positives (the AP of a constant score)."""
+        return float(self.pos.sum() / self.n) if self.n else float("nan")
+
+    def average_precision(self) -> float:
+        """Step-wise AP with one threshold per bin (bin scores descending); NaN without positives."""
+        keep = (self.pos + self.neg) > 0
+        return average_precision_from_counts(self.pos[keep][::-1], self.neg[keep][::-1])
+
+    def f1(self) -> float:
+        """F1 = 2 TP / (2 TP + FP + FN) of the ``predicted`` masks; NaN when nothing was counted."""
+        denom = 2 * self.tp + self.fp + self.fn
+        return 2.0 * self.tp / denom if denom else float("nan")

@@ -72,14 +72,12 @@ def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
     return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "") + refined
 
 
-def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics) -> tuple[object, object]:
-    """(scene GroundTruthMap, costmap GroundTruthMap) of a scene seen from ``poses``."""
-    from glaresim.costmap import GroundTruthMap
+def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics):
+    """The ``glaresim.grid.GroundTruthMap`` of a scene seen from ``poses`` (O_gt, observed cells, O_vis, glass)."""
     from glaresim.scene import build, ground_truth, load_spec
 
     scene = build(load_spec(spec), int(seed))
-    gt = ground_truth(scene, poses=poses, intrinsics=intrinsics)
-    return gt, GroundTruthMap(gt.grid, gt.occupied, gt.observed, gt.visible, gt.glass)
+    return ground_truth(scene, poses=poses, intrinsics=intrinsics)
 
 
 def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[str, ...],
@@ -87,7 +85,7 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
     """All methods over one sequence: {method: {metric: value}} (see the module docstring)."""
     from glaresim.costmap import fuse_frames
 
-    _, gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
+    gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
     out: dict[str, dict[str, float]] = {}
     for method in methods:
         res = fuse_frames(frames, method, reliability=reliability if method == "drm" else None, gt=gt_map,

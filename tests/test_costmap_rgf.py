@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from glaresim.config import CostmapConfig
-from glaresim.costmap import GroundTruthMap, LocalCostmap, fuse_frames
+from glaresim.costmap import LocalCostmap, fuse_frames
 from glaresim.costmap.synthetic import CorridorSpec, NoisyReliability, corridor_frames
 from glaresim.frame import Intrinsics, robot_camera_pose
 from glaresim.grid import LETHAL, GridSpec
@@ -139,8 +139,7 @@ def test_low_reliability_rays_through_glass_do_not_clear_it(spec, pose_index):
     through = _ray_depth(scene, T, INTR, skip_glass=True)
     behind = (through > opaque + 0.05) | ((through == 0) & (opaque > 0))
     assert behind.mean() > 0.02, "the pose must see some glass"
-    whole = ground_truth(scene, poses=[T], intrinsics=INTR)
-    gt = GroundTruthMap(whole.grid, whole.occupied, whole.observed, whole.visible, whole.glass)
+    gt = ground_truth(scene, poses=[T], intrinsics=INTR)
     second = {
         "rgf": (through, np.where(behind, 0.1, 0.9).astype(np.float32)),
         "holes": (np.where(behind, 0.0, through).astype(np.float32), np.full(opaque.shape, 0.9, np.float32)),

@@ -13,13 +13,13 @@ from glaresim.costmap.fusion import (
     BaselineConfig,
     Fuser,
     FuseResult,
-    GroundTruthMap,
     fuse_frames,
-    map_sets,
 )
 from glaresim.costmap.layer import FrameEvidence, LocalCostmap, inflate_cropped
 from glaresim.costmap.output import costs_picture, write_fuse_outputs
 from glaresim.costmap.reference import NumpyCostmap
+from glaresim.grid import GroundTruthMap  # re-exported: the one ground-truth type
+from glaresim.metrics import map_sets  # re-exported: O_hat, F_hat of a cost grid
 
 __all__ = [
     "METHODS",

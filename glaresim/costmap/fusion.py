@@ -27,9 +27,9 @@ from glaresim.costmap.filters import RealSenseFilters, median_depth, validity_we
 from glaresim.costmap.layer import LocalCostmap
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
-from glaresim.grid import INSCRIBED, LETHAL, GridSpec, inflate, take_window
+from glaresim.grid import LETHAL, GridSpec, GroundTruthMap
 
-__all__ = ["METHODS", "BaselineConfig", "FuseResult", "Fuser", "GroundTruthMap", "fuse_frames", "map_sets"]
+__all__ = ["METHODS", "BaselineConfig", "FuseResult", "Fuser", "fuse_frames"]
 
 METHODS = ("drm", "naive", "gating", "median", "temporal", "rs-filters")
 
@@ -50,73 +50,6 @@ class BaselineConfig:
     """Validity gating: distrust pixels within this many pixels of a hole."""
     temporal_frames: int = 3
     """Temporal rejection: K consecutive frames of evidence before a cell is updated."""
-
-
-@dataclass(frozen=True)
-class GroundTruthMap:
-    """Geometry-based ground truth on a fixed world grid (paper Sec. "Geometry-Based Ground-Truth").
-
-    Attributes:
-        spec: the grid (world frame, same lattice and resolution as the evaluated maps).
-        occupied: spec.shape bool, cells whose column meets geometry in the height band (not inflated).
-        region: spec.shape bool, cells that count in the metrics (e.g. the observable floor); all if None.
-        visible: spec.shape bool O_vis, the obstacle cells the sequence's poses see (obstacle recall); None =
-            no obstacle recall.
-        glass: spec.shape bool obstacle cells of glass (glass-only obstacle recall); None = unknown.
-    """
-
-    spec: GridSpec
-    occupied: np.ndarray
-    region: np.ndarray | None = None
-    visible: np.ndarray | None = None
-    glass: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        shape = tuple(self.spec.shape)
-        for name in ("occupied", "region", "visible", "glass"):
-            value = getattr(self, name)
-            if value is not None and np.shape(value) != shape:
-                msg = f"GroundTruthMap.{name} must have shape {shape}, got {np.shape(value)}"
-                raise ValueError(msg)
-        object.__setattr__(self, "_cache", {})
-
-    def sets(self, local: GridSpec, config: CostmapConfig = CostmapConfig()) -> tuple[np.ndarray, np.ndarray]:
-        """(O_gt, F_gt) on the ``local`` window: O_gt = cost >= 253 after Nav2 inflation of ``occupied``
-        (same inflation as the evaluated maps); F_gt = the rest, inside ``region``; cells outside this
-        ground truth's grid are in neither."""
-        cache = self.__dict__["_cache"]
-        key = (config.inflation_radius_m, config.inscribed_radius_m, config.cost_scaling_factor)
-        if key not in cache:
-            occ_g = inflate(np.asarray(self.occupied, bool), self.spec.resolution_m, config) >= INSCRIBED
-            region = np.ones(self.spec.shape, bool) if self.region is None else np.asarray(self.region, bool)
-            cache[key] = (occ_g, region & ~occ_g)
-        occ_g, free_g = cache[key]
-        di, dj = self.spec.offset_to(local)
-        return (take_window(occ_g, di, dj, local.shape, False), take_window(free_g, di, dj, local.shape, False))
-
-    def recall_sets(self, local: GridSpec) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """(O_vis, O_vis of glass) on the ``local`` window (None where this ground truth has no such set)."""
-        di, dj = self.spec.offset_to(local)
-        if self.visible is None:
-            return None, None
-        vis = take_window(np.asarray(self.visible, bool), di, dj, local.shape, False)
-        if self.glass is None:
-            return vis, None
-        return vis, vis & take_window(np.asarray(self.glass, bool), di, dj, local.shape, False)
-
-
-
-
-def map_sets(costs: np.ndarray, occupied_cost: int = INSCRIBED) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted (O_hat, F_hat) of a Nav2 cost grid.
-
-    O_hat = cost in [occupied_cost, 254] (default 253: the robot centre would collide); F_hat = known
-    cells (cost != 255) with cost < occupied_cost. Unknown cells far from obstacles are in neither.
-    """
-    costs = np.asarray(costs)
-    occ = (costs >= occupied_cost) & (costs != 255)
-    free = costs < occupied_cost
-    return occ, free
 
 
 @dataclass
@@ -262,7 +195,7 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             visible obstacle cells in the window (``glaresim.metrics.obstacle_recall``).
         snapshot_every: keep the costs every n frames (0 = only the last).
     """
-    from glaresim.metrics import false_obstacle_rate, free_space_recall, obstacle_recall
+    from glaresim.metrics import false_obstacle_rate, free_space_recall, map_sets, obstacle_recall
 
     fuser = Fuser(method, config, reliability, baseline, stride)
     rows: list[dict] = []

@@ -30,14 +30,15 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from glaresim.config import CostmapConfig
 from glaresim.drm.refine import local_log_residual
+from glaresim.metrics import BINS, PRHistogram  # re-exported: streaming AUPRC lives with the metrics
 
 __all__ = [
     "BINS",
@@ -49,81 +50,12 @@ __all__ = [
     "local_depth_variance_reliability",
 ]
 
-BINS = 4096
-"""Score histogram bins on [0, 1] (scores are quantised to 1/4096 for AUPRC)."""
 DEPTH_BANDS_M = (0.0, 2.0, 3.0, 4.0, 6.0, math.inf)
 """Edges of the measured-depth bands of ``by_depth``, metres."""
 
 
 def _band_name(lo: float, hi: float) -> str:
     return f"{lo:g}-{hi:g}m" if math.isfinite(hi) else f">={lo:g}m"
-
-
-@dataclass
-class PRHistogram:
-    """Histograms of scores in [0, 1] for positives and negatives; AP and F1 from them."""
-
-    bins: int = BINS
-    """Number of bins on [0, 1]."""
-    pos: np.ndarray = field(default=None)  # type: ignore[assignment]
-    """(bins,) int64 counts of positive pixels per score bin."""
-    neg: np.ndarray = field(default=None)  # type: ignore[assignment]
-    """(bins,) int64 counts of negative pixels per score bin."""
-    tp: int = 0
-    """Exact true positives of the ``predicted`` masks passed to ``add``."""
-    fp: int = 0
-    """Exact false positives of the ``predicted`` masks."""
-    fn: int = 0
-    """Exact false negatives of the ``predicted`` masks."""
-
-    def __post_init__(self) -> None:
-        if self.pos is None:
-            self.pos = np.zeros(self.bins, dtype=np.int64)
-        if self.neg is None:
-            self.neg = np.zeros(self.bins, dtype=np.int64)
-
-    def add(self, scores: np.ndarray, positives: np.ndarray, predicted: np.ndarray | None = None) -> None:
-        """Count ``scores`` ((n,) in [0, 1], clipped) with their ``positives`` ((n,) bool) labels.
-
-        ``predicted`` ((n,) bool, optional) is a hard decision counted exactly for ``f1``.
-        """
-        idx = np.clip((np.asarray(scores, dtype=np.float64) * self.bins).astype(np.int64), 0, self.bins - 1)
-        positives = np.asarray(positives, dtype=bool)
-        self.pos += np.bincount(idx[positives], minlength=self.bins)
-        self.neg += np.bincount(idx[~positives], minlength=self.bins)
-        if predicted is not None:
-            predicted = np.asarray(predicted, dtype=bool)
-            self.tp += int(np.count_nonzero(predicted & positives))
-            self.fp += int(np.count_nonzero(predicted & ~positives))
-            self.fn += int(np.count_nonzero(~predicted & positives))
-
-    @property
-    def n(self) -> int:
-        """Pixels counted."""
-        return int(self.pos.sum() + self.neg.sum())
-
-    @property
-    def positive_rate(self) -> float:
-        """Share of positives (the AP of a constant score)."""
-        return float(self.pos.sum() / self.n) if self.n else float("nan")
-
-    def average_precision(self) -> float:
-        """Step-wise AP with one threshold per bin (bin scores descending); NaN without positives."""
-        n_pos = int(self.pos.sum())
-        if n_pos == 0:
-            return float("nan")
-        tp = np.cumsum(self.pos[::-1])
-        fp = np.cumsum(self.neg[::-1])
-        keep = (self.pos[::-1] + self.neg[::-1]) > 0
-        tp, fp = tp[keep], fp[keep]
-        recall = tp / n_pos
-        precision = tp / (tp + fp)
-        return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
-
-    def f1(self) -> float:
-        """F1 = 2 TP / (2 TP + FP + FN) of the ``predicted`` masks; NaN when nothing was counted."""
-        denom = 2 * self.tp + self.fp + self.fn
-        return 2.0 * self.tp / denom if denom else float("nan")
 
 
 def local_depth_variance_reliability(
@@ -204,7 +136,7 @@ def _method_scores(item: Mapping, predict: Predictor, extra: Mapping[str, Predic
 def evaluate_reliability(
     items: Iterable[Mapping],
     predict: Predictor,
-    tau: float = 0.3,
+    tau: float = CostmapConfig.tau_r,
     baselines: bool = True,
     depth_bands_m: Sequence[float] | None = DEPTH_BANDS_M,
     extra_methods: Mapping[str, Predictor] | None = None,
@@ -292,7 +224,7 @@ def evaluate_directory(
     *,
     scenes: Sequence[str] | None = None,
     backend: str = "auto",
-    tau: float = 0.3,
+    tau: float = CostmapConfig.tau_r,
     size: tuple[int, int] | None = None,
     refine: bool | str = "auto",
 ) -> dict[str, dict]:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -34,7 +33,7 @@ from scipy import ndimage
 
 from glaresim.config import CostmapConfig, SensorConfig
 from glaresim.frame import Intrinsics, check_pose
-from glaresim.grid import GridSpec, inflate, take_window
+from glaresim.grid import GridSpec, GroundTruthMap, inflate
 
 __all__ = [
     "TOUCH_M",
@@ -401,44 +400,6 @@ def free_space(occupied: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return np.asarray(observed, bool) & ~np.asarray(occupied, bool)
 
 
-@dataclass(frozen=True)
-class GroundTruthMap:
-    """O_gt, F_gt and the inflated Nav2 costs on one grid.
-
-    Attributes:
-        grid: the grid (cell (i, j) = (row along x, column along y)).
-        occupied: grid.shape bool O_gt.
-        free: grid.shape bool F_gt (observed and not occupied).
-        observed: grid.shape bool cells some pose sees.
-        costs: grid.shape uint8 Nav2 costs of ``occupied`` inflated by CostmapConfig.inflation_radius_m.
-        visible: grid.shape bool O_vis, the occupied cells some pose sees (obstacle recall's denominator).
-        glass: grid.shape bool occupied cells of glass geometry.
-    """
-
-    grid: GridSpec
-    occupied: np.ndarray
-    free: np.ndarray
-    observed: np.ndarray
-    costs: np.ndarray
-    visible: np.ndarray | None = None
-    glass: np.ndarray | None = None
-
-    def crop(self, window: GridSpec) -> GroundTruthMap:
-        """The same maps in a window on the same lattice (cells outside this map: free, unobserved).
-
-        The costs are re-inflated from the cropped occupancy plus the obstacles just outside the window, so
-        they match a fresh computation on a grid that contains the window.
-        """
-        di, dj = self.grid.offset_to(window)
-
-        def take(a: np.ndarray, fill: int | bool) -> np.ndarray:
-            return take_window(a, di, dj, window.shape, fill)
-
-        opt = {k: None if getattr(self, k) is None else take(getattr(self, k), False) for k in ("visible", "glass")}
-        return GroundTruthMap(window, take(self.occupied, False), take(self.free, False), take(self.observed, False),
-                              take(self.costs, 0), **opt)
-
-
 def ground_truth(scene, grid: GridSpec | None = None, config: CostmapConfig = CostmapConfig(),
                  poses: Sequence[np.ndarray] | None = None, intrinsics: Intrinsics | None = None) -> GroundTruthMap:
     """O_gt, F_gt and O_vis (observed from ``poses``, default the scene's trajectory), glass cells, costs.
@@ -456,7 +417,7 @@ def ground_truth(scene, grid: GridSpec | None = None, config: CostmapConfig = Co
     else:
         observed, visible = np.zeros(grid.shape, bool), np.zeros(grid.shape, bool)
     costs = inflate(occ, grid.resolution_m, config)
-    return GroundTruthMap(grid, occ, free_space(occ, observed), observed, costs, visible, glass)
+    return GroundTruthMap(grid, occ, observed, visible, glass, costs)
 
 
 def local_ground_truth(scene, pose: np.ndarray, config: CostmapConfig = CostmapConfig(),
@@ -481,4 +442,4 @@ def local_ground_truth(scene, pose: np.ndarray, config: CostmapConfig = CostmapC
         whole = ground_truth(scene, config=config)
     cropped = whole.crop(window)
     observed = cropped.observed & ~occ
-    return GroundTruthMap(window, occ, free_space(occ, observed), observed, costs, cropped.visible, cropped.glass)
+    return GroundTruthMap(window, occ, observed, cropped.visible, cropped.glass, costs)

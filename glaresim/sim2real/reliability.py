@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.config import CostmapConfig
 from glaresim.frame import Frame
 
 __all__ = [
@@ -54,7 +55,7 @@ class ReliabilityAccumulator:
         tau: the costmap gate tau_R: a pixel is predicted unreliable when R <= tau (Table II: 0.3).
     """
 
-    def __init__(self, methods: Sequence[str] = RELIABILITY_METHODS, tau: float = 0.3) -> None:
+    def __init__(self, methods: Sequence[str] = RELIABILITY_METHODS, tau: float = CostmapConfig.tau_r) -> None:
         from glaresim.drm.evaluate import PRHistogram
 
         self.methods = tuple(methods)

@@ -74,7 +74,7 @@ class ValidateConfig:
     """Pose convention of recordings without poses."""
     methods: tuple[str, ...] = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
     """Costmap methods to run."""
-    tau: float = 0.3
+    tau: float = CostmapConfig.tau_r
     """Gate tau_R for F1 (Table II)."""
     seed: int = 0
     """Seed of the floor-plane fit."""

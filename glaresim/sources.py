@@ -1,7 +1,9 @@
-"""Where ``glaresim fuse`` gets its frames and ground truth: a dataset folder or a real recording.
+"""Where ``glaresim fuse`` and the demo get their frames and ground truth: a dataset folder, a real
+recording, the scripted corridor, or a shipped scene's geometry.
 
-Both readers are imported lazily (``glaresim.dataset`` for folders with a ``dataset.json``,
-``glaresim.real.open_recording`` for everything else), so the costmap works without either.
+This is the application layer: the costmap consumes Frames and a ``GroundTruthMap`` and never knows
+where they came from. The readers are imported lazily (``glaresim.dataset`` for folders with a
+``dataset.json``, ``glaresim.real.open_recording`` for everything else).
 """
 
 from __future__ import annotations
@@ -13,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from glaresim.config import CostmapConfig
-from glaresim.costmap.fusion import GroundTruthMap
 from glaresim.errors import GlaresimError, ReaderError
 from glaresim.frame import Frame
+from glaresim.grid import GroundTruthMap
 
 __all__ = ["load_frames", "scene_ground_truth"]
 
