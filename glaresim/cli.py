@@ -46,7 +46,8 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=424)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--frames", type=int, default=8, help="frames along the trajectory (default 8)")
-    p.add_argument("--stride", type=int, default=12, help="trajectory pose stride between frames (default 12)")
+    p.add_argument("--stride", type=int, default=6,
+                   help="trajectory pose stride between frames (default 6: 0.2 s apart at 30 fps)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     p.add_argument("--model", type=Path, default=None, help="DRM weights (default: the shipped model)")
     p.set_defaults(func=_cmd_demo)

@@ -41,7 +41,7 @@ class DemoResult:
     out_dir: Path
 
 
-def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8, stride: int = 12,
+def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8, stride: int = 6,
              spp: int | None = None, model: str | Path | None = None) -> DemoResult:
     """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them.
 
