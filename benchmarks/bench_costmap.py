@@ -11,9 +11,9 @@ Part 2 (when glaresim.drm imports): the full online step on 2 cores: DRM-Net inf
 (``glaresim.drm.infer.Reliability`` around an untrained ``DRMNet``: timing does not depend on the
 weights) + the update. Target <= 12 ms.
 
-Part 3 (``--table``): FOR / FSR of every method on the synthetic L2 corridor (a scripted stand-in until
-the emulator's corridor scenes are used), plus the obstacle-cell recall |O_hat ∩ O_gt| / |O_gt| over
-observed cells, which FOR/FSR alone do not show.
+Part 3 (``--table``): FOR / FSR of every method on the synthetic L2 corridor (a scripted stand-in), plus
+obstacle recall OR (``glaresim.metrics.obstacle_recall`` over the visible obstacle cells), which FOR/FSR
+alone do not show. Emulated corridors: ``benchmarks/bench_rgf.py``.
 
     .venv/bin/python benchmarks/bench_costmap.py                 # parts 1-2
     .venv/bin/python benchmarks/bench_costmap.py --table         # and the corridor table
@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from glaresim.config import SensorConfig
-from glaresim.costmap import METHODS, GroundTruthMap, LocalCostmap, NumpyCostmap, fuse_frames, kernels, map_sets
+from glaresim.costmap import METHODS, GroundTruthMap, LocalCostmap, NumpyCostmap, fuse_frames, kernels
 from glaresim.costmap.layer import frame_arrays
 from glaresim.costmap.synthetic import NoisyReliability, corridor_frames, corridor_ground_truth, oracle_reliability
 from glaresim.frame import Frame, Intrinsics
@@ -135,29 +135,27 @@ def _with_grey_rgb(f: Frame) -> Frame:
 
 
 def part_table(n_frames: int) -> None:
-    from glaresim.scene.ground_truth import observed_cells
+    from glaresim.metrics import obstacle_recall
+    from glaresim.scene.ground_truth import visible_cells
 
     intr = Intrinsics.from_hfov(424, 240, SensorConfig().hfov_deg)
     grid, occ, interior = corridor_ground_truth()
     print(f"\n## Synthetic L2 corridor (stand-in), {n_frames} frames at 424x240, final map")
-    print("| method | FOR | FSR | obstacle recall |")
+    print("| method | FOR | FSR | OR |")
     print("|---|---|---|---|")
     for seed in (0,):
         frames = corridor_frames(n_frames, intr, seed=seed)
-        seen = observed_cells(occ, grid, [f.T_world_from_camera for f in frames], intr)
-        gt = GroundTruthMap(grid, occ, interior & seen)
+        seen, visible = visible_cells(occ, grid, [f.T_world_from_camera for f in frames], intr)
+        gt = GroundTruthMap(grid, occ, interior & seen, visible)
         runs = [(m, None) for m in METHODS if m != "drm"]
         runs += [("drm (oracle R)", oracle_reliability), ("drm (noisy R, sd 0.15)", NoisyReliability(0.15, 1)),
                  ("drm (noisy R, sd 0.3)", NoisyReliability(0.3, 1))]
         for name, rel in runs:
             method = name.split(" ")[0]
             res = fuse_frames(frames, method, reliability=rel, gt=gt)
-            occ_gt, _ = gt.sets(res.spec)
-            occ_hat, _ = map_sets(res.costs)
-            seen_occ = occ_gt & res.known
-            recall = np.count_nonzero(occ_hat & seen_occ) / max(np.count_nonzero(seen_occ), 1)
+            vis, _ = gt.recall_sets(res.spec)
             row = res.rows[-1]
-            print(f"| {name} | {row['for']:.4f} | {row['fsr']:.4f} | {recall:.3f} |")
+            print(f"| {name} | {row['for']:.4f} | {row['fsr']:.4f} | {obstacle_recall(res.costs == 254, vis):.3f} |")
 
 
 def main() -> None:

@@ -7,8 +7,12 @@ given, and prints per level the mean over sequences (95 % t-interval) of the fin
 checks of the RGF issue: DRM+RGF OR >= naive OR - 0.05 and >= validity gating's OR, FOR <= gating's FOR.
 
     .venv/bin/python benchmarks/bench_rgf.py                                  # quick preset (128x72), 2 seeds
-    .venv/bin/python benchmarks/bench_rgf.py --preset full --sequences 10 --cache /work/data/repro-cache
+    .venv/bin/python benchmarks/bench_rgf.py --preset full --spp 4 --sequences 10 --cache /work/data/repro-cache
     .venv/bin/python benchmarks/bench_rgf.py --rules rate,eq1,gate --methods naive,gating,drm
+    .venv/bin/python benchmarks/bench_rgf.py --dataset data/glass_partition   # every sequence of a dataset
+
+``--dataset DIR`` evaluates every (spec, seed) sequence of a ``glaresim render`` folder instead (ground truth
+from the shipped scene, ``glaresim.sources.scene_ground_truth``), e.g. glass_partition for glass OR.
 """
 
 from __future__ import annotations
@@ -36,55 +40,58 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="quick", help="pipeline preset of the renders (quick, full)")
     parser.add_argument("--sequences", type=int, default=2, help="held-out sequences per level")
+    parser.add_argument("--spp", type=int, default=None, help="render samples per pixel (default: the preset's)")
     parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "glaresim" / "bench-rgf")
     parser.add_argument("--rules", default="rate", help="comma-separated CostmapConfig.update_rule values")
     parser.add_argument("--methods", default="naive,gating,median,temporal,rs-filters,drm")
     parser.add_argument("--reliability", default="drm", choices=("drm", "oracle"))
+    parser.add_argument("--dataset", type=Path, default=None, help="evaluate a glaresim render folder instead")
     args = parser.parse_args()
 
     from glaresim.costmap import fuse_frames
     from pipeline.config import PRESETS
-    from pipeline.fuse import ground_truth_for, reliability_source
-    from pipeline.render import load_sequence, render_sequences
+    from pipeline.fuse import reliability_source
 
     config = dataclasses.replace(PRESETS[args.preset], sequences_per_level=args.sequences,
                                  reliability=args.reliability)
+    if args.spp is not None:
+        config = dataclasses.replace(config, spp=args.spp)
     t0 = time.perf_counter()
-    folders = render_sequences(config, args.cache, print)
+    sequences = list(_dataset_sequences(args.dataset) if args.dataset else _pipeline_sequences(config, args.cache))
     render_s = time.perf_counter() - t0
     source, text = reliability_source(config)
     methods = args.methods.split(",")
     rules = args.rules.split(",")
     table: dict[tuple[str, str, str], dict[str, list[float]]] = {}
     t0 = time.perf_counter()
-    for seed, folder in folders.items():
-        for level in config.levels:
-            spec = config.spec_of(level)
-            frames = load_sequence(folder, spec)
-            gt = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
-            for rule in rules:
-                cmap = CostmapConfig(update_rule=rule)
-                for m in methods:
-                    res = fuse_frames(frames, m, cmap, reliability=source if m == "drm" else None, gt=gt,
-                                      stride=config.costmap_stride)
-                    last = res.rows[-1]
-                    cell = table.setdefault((level, rule, m), {"FOR": [], "FSR": [], "OR": [], "OR_glass": []})
-                    for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass")):
-                        cell[name].append(float(last.get(key, float("nan"))))
+    n_seq = 0
+    for level, frames, gt in sequences:
+        n_seq += 1
+        for rule in rules:
+            cmap = CostmapConfig(update_rule=rule)
+            for m in methods:
+                res = fuse_frames(frames, m, cmap, reliability=source if m == "drm" else None, gt=gt,
+                                  stride=config.costmap_stride)
+                last = res.rows[-1]
+                cell = table.setdefault((level, rule, m), {"FOR": [], "FSR": [], "OR": [], "OR_glass": []})
+                for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass")):
+                    cell[name].append(float(last.get(key, float("nan"))))
     fuse_s = time.perf_counter() - t0
-    print(f"\n## RGF on {len(folders)} held-out sequences per level ({args.preset} preset: "
-          f"{config.width}x{config.height}, {config.frames_per_sequence} frames {config.pose_stride} poses apart)")
-    print(f"reliability: {text}; render {render_s:.0f} s (0 when cached), fusion {fuse_s:.0f} s\n")
+    where = (f"{args.dataset}" if args.dataset else
+             f"held-out corridors ({args.preset} preset: {config.width}x{config.height}, {config.spp} spp, "
+             f"{config.frames_per_sequence} frames {config.pose_stride} poses apart)")
+    print(f"\n## RGF on {n_seq} sequences of {where}")
+    print(f"reliability: {text}; render and load {render_s:.0f} s, fusion {fuse_s:.0f} s\n")
     print("| level | rule | method | FOR (↓) | FSR (↑) | OR (↑) | OR glass (↑) |")
     print("|---|---|---|---|---|---|---|")
     for (level, rule, m), cell in sorted(table.items()):
         print(f"| {level} | {rule} | {m} | {_mean_ci(cell['FOR'])} | {_mean_ci(cell['FSR'])} | "
               f"{_mean_ci(cell['OR'])} | {_mean_ci(cell['OR_glass'])} |")
-    if not {"naive", "gating", "drm"} <= set(methods):
+    if not {"naive", "gating", "drm"} <= set(methods) or args.dataset:
         return
     print("\n## Acceptance (RGF issue): DRM+RGF OR >= naive - 0.05 and >= gating; FOR <= gating")
     for rule in rules:
-        for level in config.levels:
+        for level in sorted({k[0] for k in table}):
             def mean(m: str, k: str, level: str = level, rule: str = rule) -> float:
                 v = np.asarray(table[(level, rule, m)][k], dtype=float)
                 return float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
@@ -95,6 +102,30 @@ def main() -> None:
                       "FOR <= gating": d_for <= g_for}
             print(f"- {rule} {level}: OR {d_or:.3f} (naive {n_or:.3f}, gating {g_or:.3f}), FOR {d_for:.4f} "
                   f"(gating {g_for:.4f}): " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in checks.items()))
+
+
+def _pipeline_sequences(config, cache: Path):
+    """(level, frames, GroundTruthMap) of every held-out pipeline sequence (rendered when missing)."""
+    from pipeline.fuse import ground_truth_for
+    from pipeline.render import load_sequence, render_sequences
+
+    for seed, folder in render_sequences(config, cache, print).items():
+        for level in config.levels:
+            spec = config.spec_of(level)
+            frames = load_sequence(folder, spec)
+            yield level, frames, ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames],
+                                                  frames[0].intrinsics)
+
+
+def _dataset_sequences(folder: Path):
+    """(scene name, frames, GroundTruthMap) of every (spec, seed) sequence of a glaresim dataset folder."""
+    from glaresim import dataset
+    from glaresim.sources import load_frames, scene_ground_truth
+
+    reader = dataset.open(folder)
+    for k in range(len(dict.fromkeys((r.spec, r.seed) for r in reader.records))):
+        frames = load_frames(folder, k)
+        yield str(frames[0].meta.get("scene")), frames, scene_ground_truth(frames)
 
 
 if __name__ == "__main__":
