@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage
 
 from glaresim.config import CostmapConfig
+from glaresim.errors import ConfigError
 
 __all__ = [
     "FREE",
@@ -205,8 +206,6 @@ class GroundTruthMap:
     costs: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        from glaresim.errors import ConfigError
-
         shape = tuple(self.grid.shape)
         for name in ("occupied", "observed", "visible", "glass", "costs"):
             value = getattr(self, name)

@@ -80,8 +80,8 @@ def _iterate(source: Any) -> Iterator[Frame]:
 def scene_ground_truth(frames: list[Frame], config: CostmapConfig = CostmapConfig()) -> GroundTruthMap | None:
     """Geometry ground truth for frames rendered from a shipped scene (meta ``scene`` and ``seed``).
 
-    O_gt from ``glaresim.scene.gt_occupancy``; the evaluated region is the free cells some pose of the
-    sequence sees, O_vis the obstacle cells it sees (``visible_cells``), glass the cells of glass meshes.
+    ``glaresim.scene.ground_truth`` seen from the frames' poses: O_gt, the free cells some pose sees (the
+    evaluated region), O_vis the obstacle cells it sees, glass the cells of glass meshes.
     Returns None when the frames name no buildable scene.
     """
     meta = frames[0].meta if frames else {}
@@ -96,16 +96,11 @@ def scene_ground_truth(frames: list[Frame], config: CostmapConfig = CostmapConfi
     if "scene" not in meta or "seed" not in meta:
         return None
     try:
-        from glaresim.scene import build, load_spec
-        from glaresim.scene.ground_truth import gt_occupancy, scene_grid, visible_cells
+        from glaresim.scene import build, ground_truth, load_spec
     except ImportError:
         return None
     try:
         scene = build(load_spec(str(meta["scene"])), int(meta["seed"]))
     except GlaresimError:
         return None
-    grid = scene_grid(scene, config)
-    occ = gt_occupancy(scene, grid, config)
-    glass = gt_occupancy(scene, grid, config, classes=("glass",))
-    region, visible = visible_cells(occ, grid, poses, frames[0].intrinsics, config)
-    return GroundTruthMap(grid, occ, region, visible, glass)
+    return ground_truth(scene, config=config, poses=poses, intrinsics=frames[0].intrinsics)

@@ -7,7 +7,9 @@ stay in the window keep their state; cells that enter it start unknown (p = 0).
 
 lambda is defined per ``CostmapConfig.forgetting_period_s`` (1/30 s) and applied as lambda**(dt / period)
 with dt from the frames' timestamps (``CostmapConfig.step_forgetting``), so the map does not depend on
-the frame rate. Cells not observed in a frame keep p (no decay): Algorithm 1 line 2 sets p_t = p_{t-1} and updates only
+the frame rate.
+
+Cells not observed in a frame keep p (no decay): Algorithm 1 line 2 sets p_t = p_{t-1} and updates only
 observed cells, and a decay would erase obstacles that leave the D435's ~87 deg view while they are still
 inside the 12 m window (Nav2's obstacle layer also keeps marks until a ray clears them).
 """
@@ -37,15 +39,13 @@ class FrameEvidence:
         free: (X, Y) bool cells crossed by a clearing ray (of a gated-in pixel).
         camera_cell: (i, j) of the camera, (-1, -1) when nothing was cleared.
         free_w: (X, Y) float32 clearing weight: the largest R of the rays crossing each cell.
-        forgetting: lambda applied in this frame (for its time step).
     """
 
     mark_sum: np.ndarray
     mark_cnt: np.ndarray
     free: np.ndarray
     camera_cell: tuple[int, int]
-    free_w: np.ndarray | None = None
-    forgetting: float = float("nan")
+    free_w: np.ndarray
 
 
 def frame_arrays(intrinsics: Intrinsics, T_world_from_camera: np.ndarray, spec: GridSpec,
@@ -163,7 +163,7 @@ class LocalCostmap:
         kernels.update_cells(self._mark_sum, self._mark_cnt, self._free, self._free_w, self.prob, self.known,
                              self.occupied, self.streak, lam, kernels.RULES[c.update_rule], self.confirm_frames,
                              c.t_on, c.t_off)
-        return FrameEvidence(self._mark_sum, self._mark_cnt, self._free, (int(ci), int(cj)), self._free_w, lam)
+        return FrameEvidence(self._mark_sum, self._mark_cnt, self._free, (int(ci), int(cj)), self._free_w)
 
     def update_frame(self, frame: Frame, reliability: np.ndarray | None = None, depth_m: np.ndarray | None = None,
                      *, follow: bool = True) -> FrameEvidence:

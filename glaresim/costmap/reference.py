@@ -166,4 +166,4 @@ class NumpyCostmap(LocalCostmap):
         lam = self.step_forgetting(timestamp_s)
         update_cells_numpy(mark_sum, mark_cnt, free, free_w, self.prob, self.known, self.occupied, self.streak,
                            lam, RULES[c.update_rule], self.confirm_frames, c.t_on, c.t_off)
-        return FrameEvidence(mark_sum, mark_cnt, free, cell, free_w, lam)
+        return FrameEvidence(mark_sum, mark_cnt, free, cell, free_w)

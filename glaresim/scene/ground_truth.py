@@ -285,6 +285,20 @@ def _fill_solids(mesh, grid: GridSpec, config: CostmapConfig, occ: np.ndarray) -
         occ[keep[:, 0], keep[:, 1]] = True
 
 
+@numba.njit(cache=True, inline="always")
+def _in_image(px: float, py: float, pz: float, R: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+              w: int, h: int) -> bool:
+    """Does the world offset (px, py, pz) from the camera centre project into the image? p_cam = R^T p."""
+    xc = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
+    yc = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+    zc = R[0, 2] * px + R[1, 2] * py + R[2, 2] * pz
+    if zc <= 1e-6:
+        return False
+    u = fx * xc / zc + cx
+    v = fy * yc / zc + cy
+    return -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5
+
+
 @numba.njit(cache=True)
 def _cast(occ: np.ndarray, ox: float, oy: float, res: float, cam_x: float, cam_y: float, cam_z: float,
           R: np.ndarray, fx: float, fy: float, cx: float, cy: float, w: int, h: int, yaw: float,
@@ -320,30 +334,16 @@ def _cast(occ: np.ndarray, ox: float, oy: float, res: float, cam_x: float, cam_y
                 px = ox + (i + 0.5) * res - cam_x
                 py = oy + (j + 0.5) * res - cam_y
                 if px * px + py * py <= mark_range * mark_range:
-                    for k in range(9):
-                        pz = z_lo + (z_hi - z_lo) * k / 8.0 - cam_z
-                        xc = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
-                        yc = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
-                        zc = R[0, 2] * px + R[1, 2] * py + R[2, 2] * pz
-                        if zc > 1e-6:
-                            u = fx * xc / zc + cx
-                            v = fy * yc / zc + cy
-                            if -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5:
-                                out_vis[i, j] = True
-                                break
+                    for k in range(9):  # the cell centre's column in the band, 9 heights
+                        if _in_image(px, py, z_lo + (z_hi - z_lo) * k / 8.0 - cam_z, R, fx, fy, cx, cy, w, h):
+                            out_vis[i, j] = True
+                            break
                 break
-            # the cell centre on the floor, in the camera: p_cam = R^T (p - t)
+            # the cell centre on the floor
             px = ox + (i + 0.5) * res - cam_x
             py = oy + (j + 0.5) * res - cam_y
-            pz = -cam_z
-            xc = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
-            yc = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
-            zc = R[0, 2] * px + R[1, 2] * py + R[2, 2] * pz
-            if zc > 1e-6 and px * px + py * py <= max_range * max_range:
-                u = fx * xc / zc + cx
-                v = fy * yc / zc + cy
-                if -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5:
-                    out[i, j] = True
+            if px * px + py * py <= max_range * max_range and _in_image(px, py, -cam_z, R, fx, fy, cx, cy, w, h):
+                out[i, j] = True
             if t_x < t_y:
                 t = t_x
                 t_x += t_dx
