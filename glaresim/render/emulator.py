@@ -171,13 +171,14 @@ class SceneSource:
     glare_level: str | None = None
 
 
-def resolve_scene(scene: Any, seed: int = 0) -> SceneSource:
+def resolve_scene(scene: Any, seed: int = 0, visible_response: float = 0.0) -> SceneSource:
     """Turn what ``emulate`` accepts into a ``SceneSource``.
 
     Accepts a Mitsuba scene dict (world frame), a Scene or UserScene (``glaresim.render.mitsuba_dict``), an
     object with its own ``mitsuba_dict(mode)``, a built-in test scene name ``'builtin:<name>'``
     (``glaresim.render.builtin_scenes``), or a shipped scene name / spec file path
-    (``glaresim.scene.load_spec`` + ``build``).
+    (``glaresim.scene.load_spec`` + ``build``). ``visible_response``: the IR imagers' visible response
+    relative to 850 nm, applied to a generated scene's lights in the IR dict (see ``mitsuba_dict``).
     """
     if isinstance(scene, SceneSource):
         return scene
@@ -187,7 +188,7 @@ def resolve_scene(scene: Any, seed: int = 0) -> SceneSource:
     if hasattr(scene, "mitsuba_dict") or hasattr(scene, "meshes"):
         from glaresim.render.scene_export import mitsuba_dict
 
-        ir = mitsuba_dict(scene, "mono")
+        ir = mitsuba_dict(scene, "mono", visible_response=visible_response)
         rgb = mitsuba_dict(scene, "rgb")
         classes = dict(material_classes_from_dict(ir))
         classes.update(dict(getattr(scene, "material_classes", {}) or {}))
@@ -202,14 +203,14 @@ def resolve_scene(scene: Any, seed: int = 0) -> SceneSource:
         if text.startswith("builtin:"):
             from glaresim.render.builtin_scenes import builtin_scene
 
-            return resolve_scene(builtin_scene(text[len("builtin:"):]), seed)
+            return resolve_scene(builtin_scene(text[len("builtin:"):]), seed, visible_response)
         try:
             from glaresim.scene import build, load_spec
         except ImportError as err:
             msg = (f"cannot load scene {text!r}: the scene package (glaresim.scene) is not available ({err}); "
                    "use a Mitsuba dict or a built-in test scene 'builtin:<name>'")
             raise SceneError(msg, path=text) from err
-        return resolve_scene(build(load_spec(scene), seed), seed)
+        return resolve_scene(build(load_spec(scene), seed), seed, visible_response)
     msg = f"scene must be a Mitsuba dict, a Scene, a scene name or a spec path, got {type(scene).__name__}"
     raise SceneError(msg)
 
@@ -300,7 +301,7 @@ class Emulator:
 
     def __init__(self, scene: Any, config: EmulatorConfig | None = None, scene_seed: int = 0) -> None:
         self.config = config if config is not None else EmulatorConfig()
-        self.source = resolve_scene(scene, scene_seed)
+        self.source = resolve_scene(scene, scene_seed, self.config.ir.visible_response)
         s = self.config.sensor
         self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
         self.rgb_intrinsics = Intrinsics.from_hfov(s.width, s.height, s.rgb_hfov_deg)

@@ -7,7 +7,7 @@ so a pattern that saturates or vanishes in one does so in both. Everything rando
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,12 @@ class IRSensorConfig:
     """Read noise, electrons RMS (Gaussian)."""
     gain: float = 1.0
     """Analog gain: counts per electron are gain * (2^bits - 1) / full_well_e."""
+    visible_response: float = field(default=0.0, metadata={"jsonable_omit_default": True})
+    """Response to visible light relative to 850 nm. The D435's imagers are all-pass (no IR filter): lights
+    of a generated scene then reach the IR views as 850 nm radiance + visible_response x their visible
+    luminance (``glaresim.render.scene_export.imager_radiance``). 0 (revision 2's 850 nm-only imager) stays
+    the default until the lamp light is rendered without Monte Carlo noise: at 4 spp it is independent
+    between the two views and doubles corridor_L0's holes (docs/emulator-revisions.md)."""
     psf_sigma_deg: float = 0.12
     """Lens blur: Gaussian point-spread sigma in degrees (0.12 deg ~ 1.1 px at 848x480; 0 = none)."""
     auto_exposure: bool = True
@@ -59,6 +65,9 @@ class IRSensorConfig:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"IRSensorConfig.{name} must be positive, got {getattr(self, name)}",
                                   key=f"ir.{name}")
+        if self.visible_response < 0:
+            raise ConfigError(f"IRSensorConfig.visible_response must be >= 0, got {self.visible_response}",
+                              key="ir.visible_response")
         if self.read_noise_e < 0:
             raise ConfigError(f"IRSensorConfig.read_noise_e must be >= 0, got {self.read_noise_e}",
                               key="ir.read_noise_e")

@@ -33,8 +33,8 @@ from glaresim.scene.texture import albedo_modulation
 if TYPE_CHECKING:
     from glaresim.scene.generator import Light, Material, Scene
 
-__all__ = ["GLASS_MODES", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "mitsuba_dict", "mitsuba_mesh",
-           "planar_texcoords", "scene_to_mitsuba"]
+__all__ = ["GLASS_MODES", "LUMINANCE_RGB", "bsdf_dict", "effective_sheet_ior", "emitter_dict", "imager_radiance",
+           "mitsuba_dict", "mitsuba_mesh", "planar_texcoords", "scene_to_mitsuba"]
 
 GLASS_MODES = ("thin", "solid")
 """How glass slabs are exported (see the module docstring)."""
@@ -54,10 +54,32 @@ def effective_sheet_ior(ior: float) -> float:
     return float((1.0 + q) / (1.0 - q))
 
 
+LUMINANCE_RGB = (0.2126, 0.7152, 0.0722)
+"""Rec. 709 luminance weights of linear RGB (the visible band's brightness of an emitter)."""
+
+
 def _spectrum(mode: str, rgb: tuple[float, float, float], ir: float) -> dict:
     if mode == "mono":
         return {"type": "uniform", "value": float(ir)}
     return {"type": "rgb", "value": [float(v) for v in rgb]}
+
+
+def imager_radiance(rgb: tuple[float, float, float], ir: float, visible_response: float) -> float:
+    """What an all-pass IR imager sees of a light: ``ir`` + ``visible_response`` x luminance(``rgb``).
+
+    The D435's stereo imagers have no IR-pass filter (Intel, librealsense issue 1999: "the IR imagers are
+    all pass"): they see the visible band as well as 850 nm, weighted by their quantum efficiency relative
+    to 850 nm (``IRSensorConfig.visible_response``). One band is rendered: surfaces keep their 850 nm
+    reflectance for the visible part too (painted walls and floors differ little between the two).
+    """
+    lum = sum(w * float(v) for w, v in zip(LUMINANCE_RGB, rgb, strict=True))
+    return float(ir) + float(visible_response) * lum
+
+
+def _light_spectrum(mode: str, rgb: tuple[float, float, float], ir: float, visible_response: float) -> dict:
+    if mode == "mono":
+        return {"type": "uniform", "value": imager_radiance(rgb, ir, visible_response)}
+    return _spectrum(mode, rgb, ir)
 
 
 def _albedo(mode: str, material: Material, mi: Any) -> dict:
@@ -114,9 +136,9 @@ def bsdf_dict(material: Material, mode: str, glass: str = "thin", mi: Any = None
             "diffuse_reflectance": diffuse, "specular_reflectance": spec, "int_ior": float(material.ior)}
 
 
-def emitter_dict(light: Light, mode: str) -> dict:
-    """The Mitsuba emitter dict of a directional or environment light."""
-    value = _spectrum(mode, light.rgb, light.ir)
+def emitter_dict(light: Light, mode: str, visible_response: float = 0.0) -> dict:
+    """The Mitsuba emitter dict of a directional or environment light ('mono': see :func:`imager_radiance`)."""
+    value = _light_spectrum(mode, light.rgb, light.ir, visible_response)
     if light.kind == "directional":
         return {"type": "directional", "direction": list(light.direction), "irradiance": value}
     if light.kind == "environment":
@@ -161,7 +183,7 @@ def mitsuba_mesh(mi: Any, name: str, vertices_m: np.ndarray, faces: np.ndarray, 
     return mesh
 
 
-def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
+def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin", visible_response: float = 0.0) -> dict:
     """Cached Mitsuba dict of a Scene's meshes and lights (see :func:`mitsuba_dict`); a fresh top-level dict."""
     if mode not in ("mono", "rgb"):
         msg = f"mode must be 'mono' or 'rgb', got {mode!r}"
@@ -172,7 +194,7 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
     from glaresim.render.backend import setup_mitsuba
 
     mi = setup_mitsuba(mode).mi
-    key = (mode, mi.variant(), glass)
+    key = (mode, mi.variant(), glass, float(visible_response) if mode == "mono" else 0.0)
     cached = scene._mitsuba_cache.get(key)
     if cached is None:
         cached = {"type": "scene"}
@@ -180,7 +202,8 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
             mat = m.material
             emitter = None
             if mat.kind == "emitter":
-                emitter = {"type": "area", "radiance": _spectrum(mode, mat.radiance_rgb, mat.radiance_ir)}
+                emitter = {"type": "area",
+                           "radiance": _light_spectrum(mode, mat.radiance_rgb, mat.radiance_ir, visible_response)}
             cube = getattr(m, "cube_to_world", None)
             if mat.kind == "glass" and cube is not None:
                 # a plain dict, so that the emulator can swap thin glass for its shadow-transmissive form
@@ -195,12 +218,12 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin") -> dict:
                 cached[m.name] = mitsuba_mesh(mi, m.name, m.mesh.vertices, m.mesh.faces, bsdf, emitter)
         for light in scene.lights:
             if light.kind != "area":
-                cached[light.name] = emitter_dict(light, mode)
+                cached[light.name] = emitter_dict(light, mode, visible_response)
         scene._mitsuba_cache[key] = cached
     return dict(cached)
 
 
-def mitsuba_dict(scene: Any, mode: str = "mono", glass: str = "thin") -> dict:
+def mitsuba_dict(scene: Any, mode: str = "mono", glass: str = "thin", visible_response: float = 0.0) -> dict:
     """Mitsuba scene dict of the shapes and emitters (``'type': 'scene'`` included), world frame.
 
     No sensor and no integrator: the emulator adds those. Keys are shape ids (= mesh names); 'mono' gives
@@ -212,6 +235,10 @@ def mitsuba_dict(scene: Any, mode: str = "mono", glass: str = "thin") -> dict:
     integrator are dropped; in 'mono' mode Mitsuba turns the file's RGB values into luminance, which stands
     in for the 850 nm values; ``glass`` does not apply). An object with its own ``mitsuba_dict(mode)``
     method (``glaresim.render.builtin_scenes``) is asked for it.
+
+    ``visible_response``: the IR imagers' response to visible light relative to 850 nm; in 'mono' mode a
+    generated Scene's lights then emit :func:`imager_radiance` (0: 850 nm only; the emulator passes
+    ``IRSensorConfig.visible_response``).
     """
     own = getattr(scene, "mitsuba_dict", None)
     if callable(own):
@@ -220,4 +247,4 @@ def mitsuba_dict(scene: Any, mode: str = "mono", glass: str = "thin") -> dict:
         from glaresim.render.user_xml import xml_mitsuba_dict
 
         return xml_mitsuba_dict(scene, mode)
-    return scene_to_mitsuba(scene, mode, glass)
+    return scene_to_mitsuba(scene, mode, glass, visible_response)
