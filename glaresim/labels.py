@@ -2,17 +2,32 @@
 
 In simulation D* is the exact rendered depth; on real data a temporally filtered multi-frame reference or
 an opaque-scene reference. The same functions serve both, so targets and metrics mean the same thing.
+``temporal_median_reference`` makes the paper's temporally filtered reference (Fig. 2a) from N measurements
+of one pose; the emulator stores it in ``Frame.extras[TEMPORAL_REFERENCE_KEY]`` beside the exact D*.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from glaresim.frame import Labels
 
-__all__ = ["LabelConfig", "compute_labels", "error_scale_m", "spike_threshold_m"]
+__all__ = [
+    "TEMPORAL_REFERENCE_KEY",
+    "LabelConfig",
+    "compute_labels",
+    "error_scale_m",
+    "spike_threshold_m",
+    "temporal_median_reference",
+]
+
+TEMPORAL_REFERENCE_KEY = "depth_ref_temporal_m"
+"""``Frame.extras`` name of the temporally filtered reference depth (metres, 0 = unknown), beside the exact
+``Frame.depth_gt_m``; datasets store it as the EXR channel ``extras.depth_ref_temporal_m``."""
 
 
 @dataclass(frozen=True)
@@ -77,3 +92,43 @@ def compute_labels(depth_m: np.ndarray, depth_ref_m: np.ndarray, config: LabelCo
         reliability_binary=binary.astype(np.float32),
         reliability_soft=soft.astype(np.float32),
     )
+
+
+def temporal_median_reference(depths_m: np.ndarray, min_valid_fraction: float = 0.5,
+                              config: LabelConfig = LabelConfig()) -> np.ndarray:
+    """The temporally filtered reference depth: per pixel the median of N measurements of one pose.
+
+    A sample is valid when it is finite and in [depth_min_m, depth_max_m] (the range that makes a pixel a
+    non-hole in ``compute_labels``); holes (0), NaN, inf and out-of-range depths are ignored. A pixel gets
+    the median of its valid samples (the mean of the two middle ones for an even count) when at least
+    ceil(min_valid_fraction * N) of its N samples (and at least one) are valid, else 0 (unknown).
+
+    Args:
+        depths_m: (N, H, W) float measured z-depth, metres, 0 or NaN = invalid; N >= 1 renders of one pose
+            with independent noise.
+        min_valid_fraction: share of the N samples, in [0, 1], that must be valid for a reference.
+        config: the valid depth range (``depth_min_m``, ``depth_max_m``).
+    Returns:
+        (H, W) float32 reference depth, metres, 0 = unknown.
+    Raises:
+        ValueError: ``depths_m`` is not (N, H, W) with N >= 1, or ``min_valid_fraction`` is outside [0, 1].
+    """
+    stack = np.asarray(depths_m, dtype=np.float32)
+    if stack.ndim != 3:
+        msg = f"depths_m must be (N, H, W) (N depth maps of one pose), got shape {stack.shape}"
+        raise ValueError(msg)
+    n = stack.shape[0]
+    if n < 1:
+        msg = f"depths_m needs at least one depth map (N >= 1), got shape {stack.shape}"
+        raise ValueError(msg)
+    if not 0.0 <= float(min_valid_fraction) <= 1.0:
+        msg = f"min_valid_fraction must be in [0, 1], got {min_valid_fraction}"
+        raise ValueError(msg)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(stack) & (stack >= config.depth_min_m) & (stack <= config.depth_max_m)
+    count = valid.sum(axis=0)
+    need = max(1, math.ceil(round(float(min_valid_fraction) * n, 9)))  # round: 0.3 * 10 is 3.0000000000000004
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels: masked out just below
+        median = np.nanmedian(np.where(valid, stack, np.nan), axis=0)
+    return np.where(count >= need, median, 0.0).astype(np.float32)
