@@ -122,11 +122,18 @@ def planned_frame_indices(start: int, stop: int, step: int = 1, burst: int = 1) 
 
 def jsonable(value: Any) -> Any:
     """A JSON-serialisable copy of configs and metadata: dataclasses -> dicts (with ``__type__``), tuples ->
-    lists, numpy scalars/arrays -> Python numbers/lists, Paths -> strings."""
+    lists, numpy scalars/arrays -> Python numbers/lists, Paths -> strings.
+
+    A dataclass field declared with ``metadata={"jsonable_omit_default": True}`` is left out while it holds
+    its default, so adding an option that changes nothing at its default keeps every existing config hash
+    (and dataset folder) valid."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         out: dict[str, Any] = {"__type__": f"{type(value).__module__}.{type(value).__qualname__}"}
         for f in dataclasses.fields(value):
-            out[f.name] = jsonable(getattr(value, f.name))
+            v = getattr(value, f.name)
+            if f.metadata.get("jsonable_omit_default") and f.default is not dataclasses.MISSING and v == f.default:
+                continue
+            out[f.name] = jsonable(v)
         return out
     if isinstance(value, Mapping):
         return {str(k): jsonable(v) for k, v in value.items()}
