@@ -15,6 +15,8 @@ One frame is made the way the camera makes it:
    labels (paper eqs. 2-3) compare the measured depth with it.
 5. The RGB camera (its own intrinsics, ``rgb_offset_m`` beside the left IR) is rendered with the 'rgb'
    variant and aligned to the depth pixels through the exact depth.
+6. Optionally (``reference_renders`` > 0) the temporally filtered reference of paper Fig. 2a: the per-pixel
+   median of N more measurements of the pose (steps 1-3) with their own seeds (``Emulator.temporal_reference``).
 
 Frames: left-IR optical frame (x right, y down, z forward); the world frame is x forward, y left, z up.
 """
@@ -25,14 +27,14 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from glaresim.config import SensorConfig
 from glaresim.errors import ConfigError, RenderError, SceneError
 from glaresim.frame import Frame, Intrinsics, check_pose
-from glaresim.labels import LabelConfig, compute_labels
+from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
 from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
 from glaresim.render.pattern import PatternConfig, pattern_for
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
@@ -108,6 +110,11 @@ class EmulatorConfig:
     """Bit depth of Frame.ir_left/ir_right: 8 (Y8, uint8; the matcher still sees ``ir.bits``) or 10."""
     labels: LabelConfig = field(default_factory=LabelConfig)
     """Hole/spike thresholds and reliability target scales (paper eqs. 2-3)."""
+    reference_renders: int = field(default=0, metadata={"jsonable_omit_default": True})
+    """> 0: ``frame()`` also makes the temporally filtered reference (median of this many more measurements of
+    the pose, ``Emulator.temporal_reference``) into ``Frame.extras['depth_ref_temporal_m']``; costs that many
+    extra IR renders and matches. 0 (default) leaves it out (and out of config hashes, so jobs and caches made
+    before the field existed keep theirs)."""
 
     def __post_init__(self) -> None:
         if self.spp is not None and self.spp < 1:
@@ -125,6 +132,9 @@ class EmulatorConfig:
                               f"{self.ir_output_bits}", key="ir_output_bits")
         if self.ambient_ir_radiance < 0 or self.rgb_ambient_radiance < 0 or self.projector.power < 0:
             raise ConfigError("EmulatorConfig radiances and projector power must be >= 0", key="ambient_ir_radiance")
+        if not isinstance(self.reference_renders, (int, np.integer)) or self.reference_renders < 0:
+            raise ConfigError(f"EmulatorConfig.reference_renders must be an integer >= 0, got "
+                              f"{self.reference_renders!r}", key="reference_renders")
 
     def pattern_config(self) -> PatternConfig:
         """The projector pattern in use (the sensor's dot count and field unless one is given)."""
@@ -289,6 +299,26 @@ def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
     return [int(s) for s in np.random.SeedSequence([seed, frame_index]).generate_state(n)]
 
 
+_REFERENCE_STREAM = 0x7E3F
+"""Tag that sets the temporal reference's seeds apart from the frame's (non-zero: SeedSequence pads short
+entropy with zeros, so [seed, frame_index, 0, 0] could meet [seed, frame_index])."""
+
+
+def _reference_seeds(seed: int, frame_index: int, k: int) -> list[int]:
+    """Left, right and noise seeds of the temporal reference's k-th measurement."""
+    return [int(s) for s in np.random.SeedSequence([seed, frame_index, _REFERENCE_STREAM, k]).generate_state(3)]
+
+
+class _Measurement(NamedTuple):
+    """What one IR render + match gives: depth (H, W) float32 metres, the 10-bit pair, AE, the match."""
+
+    depth_m: np.ndarray
+    ir_left: np.ndarray
+    ir_right: np.ndarray
+    exposure: float
+    match: Any
+
+
 class Emulator:
     """A D435 looking at one scene: loads the scene once per Mitsuba variant, then makes frames at poses.
 
@@ -409,6 +439,60 @@ class Emulator:
             self._pattern_cache = pattern_for(self.config.pattern_config())
         return self._pattern_cache
 
+    def _mono_at(self, T: np.ndarray) -> _Loaded:
+        """The IR scene, loaded, its variant active, sensors (and path-traced projector) placed at pose T."""
+        s = self.config.sensor
+        self._load("mono")
+        _use_variant("mono")  # the exact pass builds rays with the active variant's types
+        mono = self._loaded["mono"]
+        poses = {"d435_left": T, "d435_right": T @ _translate((s.baseline_m, 0.0, 0.0))}
+        if mono.projector_key is not None:
+            poses[mono.projector_key] = T @ _translate(s.projector_offset_m)
+        self._place(mono, poses)
+        return mono
+
+    def _measure(self, mono: _Loaded, T: np.ndarray, seeds: Sequence[int]) -> _Measurement:
+        """Radiance -> IR pair -> match -> depth_m at pose T (``mono`` placed there by ``_mono_at``).
+
+        ``seeds``: the left and right path-tracer seeds and the sensor-noise seed.
+        """
+        from glaresim.stereo import depth_m_to_mm, disparity_to_depth_m, match
+
+        cfg, s = self.config, self.config.sensor
+        rad_left, rad_right = self._ir_radiance(mono, T, list(seeds))
+        psf_px = 0.0 if cfg.psf_in_film else math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
+        # the AE meters the left view without Monte Carlo fireflies (IRSensorConfig.ae_despeckle)
+        metered = blur(despeckle(rad_left), psf_px) if cfg.ir.ae_despeckle else None
+        if psf_px > 0:
+            rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
+        rng = np.random.default_rng(seeds[2])
+        exposure = exposure_e_per_radiance(rad_left if metered is None else metered, cfg.ir)
+        ir_left = digitize(rad_left, exposure, rng, cfg.ir)
+        ir_right = digitize(rad_right, exposure, rng, cfg.ir)
+        result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities)
+        depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
+                                     s.depth_max_m)
+        depth_m = (depth_m_to_mm(depth).astype(np.float32) * np.float32(s.depth_units_m)).astype(np.float32)
+        return _Measurement(depth_m, ir_left, ir_right, exposure, result)
+
+    def temporal_reference(self, pose: np.ndarray | None = None, renders: int = 5, seed: int = 0,
+                           frame_index: int = 0) -> np.ndarray:
+        """The temporally filtered reference depth at ``pose`` (paper Fig. 2a): the per-pixel median of
+        ``renders`` measurements (IR render + match, no RGB, no exact pass), each with its own path-tracer
+        and sensor-noise seeds from (seed, frame_index, k), none of them the seeds of ``frame(pose, seed,
+        frame_index)``. What stays put over the renders (a mirror's virtual image) stays in it.
+
+        Returns:
+            (H, W) float32 metres, 0 where fewer than half the renders gave a valid depth
+            (``glaresim.labels.temporal_median_reference``).
+        """
+        if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
+            raise ConfigError(f"temporal_reference needs renders >= 1, got {renders!r}", key="reference_renders")
+        T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        mono = self._mono_at(T)
+        depths = [self._measure(mono, T, _reference_seeds(seed, frame_index, k)).depth_m for k in range(renders)]
+        return temporal_median_reference(np.stack(depths), config=self.config.labels)
+
     # -- one frame ------------------------------------------------------------------------------------------
     def default_pose(self) -> np.ndarray:
         """The scene's first trajectory pose; ConfigError when the scene has none."""
@@ -425,35 +509,22 @@ class Emulator:
             pose: (4, 4) T_world_from_camera of the left-IR (depth) optical frame.
             seed: seeds the render samplers and the sensor noise (same seed, same bytes).
             frame_index: recorded in ``meta`` and mixed into the seeds.
+
+        With ``config.reference_renders`` > 0 the frame also carries the temporal reference in
+        ``extras['depth_ref_temporal_m']`` (``temporal_reference``) and its render count in
+        ``meta['temporal_reference_renders']``.
         """
         from glaresim.render.gt import cast_ground_truth, shape_ids
-        from glaresim.stereo import depth_m_to_mm, disparity_to_depth_m, match
 
         cfg, s = self.config, self.config.sensor
         T = check_pose(self.default_pose() if pose is None else pose, "pose")
-        poses = {"d435_left": T, "d435_right": T @ _translate((s.baseline_m, 0.0, 0.0))}
         seeds = _seeds(seed, frame_index, 4)
 
         rgb_scene = self._load("rgb")[1] if cfg.render_rgb else None
-        self._load("mono")
-        _use_variant("mono")  # the exact pass builds rays with the active variant's types
-        mono = self._loaded["mono"]
-        if mono.projector_key is not None:
-            poses[mono.projector_key] = T @ _translate(s.projector_offset_m)
-        self._place(mono, poses)
-        rad_left, rad_right = self._ir_radiance(mono, T, seeds)
+        mono = self._mono_at(T)
+        depth_m, ir_left, ir_right, exposure, result = self._measure(mono, T, seeds[:3])
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
-
-        psf_px = 0.0 if cfg.psf_in_film else math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
-        # the AE meters the left view without Monte Carlo fireflies (IRSensorConfig.ae_despeckle)
-        metered = blur(despeckle(rad_left), psf_px) if cfg.ir.ae_despeckle else None
-        if psf_px > 0:
-            rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
-        rng = np.random.default_rng(seeds[2])
-        exposure = exposure_e_per_radiance(rad_left if metered is None else metered, cfg.ir)
-        ir_left = digitize(rad_left, exposure, rng, cfg.ir)
-        ir_right = digitize(rad_right, exposure, rng, cfg.ir)
 
         rgb = None
         if rgb_scene is not None:
@@ -462,10 +533,6 @@ class Emulator:
             rgb = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
                              np.asarray(s.rgb_offset_m, dtype=np.float64))
 
-        result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities)
-        depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
-                                     s.depth_max_m)
-        depth_m = (depth_m_to_mm(depth).astype(np.float32) * np.float32(s.depth_units_m)).astype(np.float32)
         labels = compute_labels(depth_m, gt.depth_m, cfg.labels)
 
         lut = np.array([self.source.material_classes.get(i, 1) for i in ids] + [0], dtype=np.int32)
@@ -479,16 +546,18 @@ class Emulator:
             "rgb_intrinsics": [self.rgb_intrinsics.fx_px, self.rgb_intrinsics.fy_px, self.rgb_intrinsics.cx_px,
                                self.rgb_intrinsics.cy_px],
         }
+        extras = {"normals_cam": gt.normals_cam, "material_id": material_id,
+                  "disparity_px": result.disparity_px.astype(np.float32), "reject_reason": result.reject_reason}
+        if cfg.reference_renders > 0:
+            extras[TEMPORAL_REFERENCE_KEY] = self.temporal_reference(T, cfg.reference_renders, seed, frame_index)
+            meta["temporal_reference_renders"] = int(cfg.reference_renders)
         if timestamp_s is None:
             timestamp_s = (float(self.source.timestamps_s[frame_index])
                            if frame_index < len(self.source.timestamps_s) else frame_index / s.fps)
         return Frame(
             depth_m=depth_m, intrinsics=self.intrinsics, T_world_from_camera=T, timestamp_s=timestamp_s, rgb=rgb,
             ir_left=(ir_left >> shift).astype(out_dtype), ir_right=(ir_right >> shift).astype(out_dtype),
-            depth_gt_m=gt.depth_m, labels=labels,
-            extras={"normals_cam": gt.normals_cam, "material_id": material_id,
-                    "disparity_px": result.disparity_px.astype(np.float32), "reject_reason": result.reject_reason},
-            meta=meta,
+            depth_gt_m=gt.depth_m, labels=labels, extras=extras, meta=meta,
         )
 
 
