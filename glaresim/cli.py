@@ -179,6 +179,9 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-projector", action="store_true", help="switch the dot projector off")
     p.add_argument("--projector-mode", choices=("analytic", "path"), default="analytic",
                    help="dots from the deterministic pass (default) or Mitsuba's projector emitter in the path tracer")
+    p.add_argument("--reference-renders", type=int, default=0, metavar="N",
+                   help="also make the temporally filtered reference (median of N more renders of the pose with "
+                   "their own seeds): depth_ref_temporal.exr and summary.json 'temporal_reference' (default 0)")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -190,12 +193,19 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
                                  spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
-                                                                           mode=args.projector_mode))
+                                                                           mode=args.projector_mode),
+                                 reference_renders=args.reference_renders)
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)
     for key in ("hole_rate", "spike_rate", "rmse_m"):
         print(f"{key}: {summary[key]:.4f}")
+    temporal = summary.get("temporal_reference")
+    if temporal is not None:
+        print(f"against the temporal reference ({temporal['renders']} renders, "
+              f"{100 * temporal['reference_coverage']:.1f} % of the pixels):")
+        for key in ("hole_rate", "spike_rate", "rmse_m"):
+            print(f"  {key}: {temporal[key]:.4f}")
     print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir()))} to {args.out}")
     return 0
 

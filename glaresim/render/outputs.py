@@ -5,8 +5,11 @@ Written by ``glaresim emulate``:
 - ``ir_left.png``, ``ir_right.png`` (8 or 16 bit), ``rgb.png`` (aligned to the depth pixels);
 - ``hole.png``, ``spike.png`` (0/255 masks), ``reliability_soft.exr`` (channel R, paper eq. 3),
   ``material_id.png`` (uint8 class ids), ``normals_cam.exr`` (channels X, Y, Z, optical frame);
+- ``depth_ref_temporal.exr`` float32 metres (channel Z, 0 = unknown): the temporally filtered reference,
+  when the frame carries one (``EmulatorConfig.reference_renders`` > 0);
 - ``side_by_side.png``: IR left | measured depth | exact depth | |error| (holes grey);
-- ``summary.json``: hole_rate, spike_rate (fractions), rmse_m (metres) and provenance.
+- ``summary.json``: hole_rate, spike_rate (fractions), rmse_m (metres) against the exact depth and
+  provenance; with a temporal reference also ``temporal_reference`` (``temporal_reference_summary``).
 """
 
 from __future__ import annotations
@@ -22,8 +25,17 @@ import numpy as np
 from glaresim.errors import RenderError
 from glaresim.frame import Frame
 from glaresim.jsonutil import json_ready
+from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig
 
-__all__ = ["depth_error_stats", "frame_summary", "parse_pose", "side_by_side", "write_exr", "write_frame_outputs"]
+__all__ = [
+    "depth_error_stats",
+    "frame_summary",
+    "parse_pose",
+    "side_by_side",
+    "temporal_reference_summary",
+    "write_exr",
+    "write_frame_outputs",
+]
 
 
 def depth_error_stats(depth_m: np.ndarray, depth_ref_m: np.ndarray, hole: np.ndarray, spike: np.ndarray) -> dict:
@@ -42,8 +54,34 @@ def depth_error_stats(depth_m: np.ndarray, depth_ref_m: np.ndarray, hole: np.nda
     }
 
 
+def temporal_reference_summary(frame: Frame, config: LabelConfig = LabelConfig()) -> dict[str, Any] | None:
+    """The measured depth against the frame's temporal reference (``extras['depth_ref_temporal_m']``), or None
+    when it has none: ``renders`` (from ``meta['temporal_reference_renders']``, None if unrecorded),
+    ``hole_rate``, ``spike_rate``, ``rmse_m`` (``glaresim.metrics``, the definitions of the exact figures; NaN
+    where the denominator is empty) and ``reference_coverage`` (share of pixels with a reference > 0).
+
+    HR does not depend on the reference (it equals the exact one). SR here divides by the valid pixels *with*
+    a temporal reference, as ``glaresim.metrics.spike_rate`` does, where ``spike_rate`` of the exact summary
+    divides by all valid pixels (the same where D* covers the image).
+    """
+    from glaresim import metrics
+
+    ref = frame.extras.get(TEMPORAL_REFERENCE_KEY)
+    if ref is None:
+        return None
+    renders = frame.meta.get("temporal_reference_renders")
+    return {
+        "renders": None if renders is None else int(renders),
+        "hole_rate": metrics.hole_rate(frame.depth_m, config=config),
+        "spike_rate": metrics.spike_rate(frame.depth_m, ref, config=config),
+        "rmse_m": metrics.rmse_m(frame.depth_m, ref, config=config),
+        "reference_coverage": float(np.mean(np.asarray(ref) > 0)),
+    }
+
+
 def frame_summary(frame: Frame) -> dict[str, Any]:
-    """JSON-ready figures of an emulated frame (needs ``labels`` and ``depth_gt_m``), per material class too."""
+    """JSON-ready figures of an emulated frame (needs ``labels`` and ``depth_gt_m``), per material class too;
+    ``temporal_reference`` (``temporal_reference_summary``) when the frame carries that reference."""
     if frame.labels is None or frame.depth_gt_m is None:
         raise RenderError("frame_summary needs a frame with labels and depth_gt_m")
     lab = frame.labels
@@ -58,6 +96,9 @@ def frame_summary(frame: Frame) -> dict[str, Any]:
             if m.any():
                 per[name] = depth_error_stats(frame.depth_m[m], frame.depth_gt_m[m], lab.hole[m], lab.spike[m])
         out["by_material"] = per
+    temporal = temporal_reference_summary(frame)
+    if temporal is not None:
+        out["temporal_reference"] = temporal
     out["meta"] = dict(frame.meta)
     out["width"], out["height"] = frame.intrinsics.width, frame.intrinsics.height
     out["fx_px"] = frame.intrinsics.fx_px
@@ -137,6 +178,8 @@ def write_frame_outputs(frame: Frame, out_dir: str | Path) -> dict[str, Any]:
     if "normals_cam" in frame.extras:
         n = frame.extras["normals_cam"]
         write_exr(out / "normals_cam.exr", {"X": n[..., 0], "Y": n[..., 1], "Z": n[..., 2]})
+    if TEMPORAL_REFERENCE_KEY in frame.extras:
+        write_exr(out / "depth_ref_temporal.exr", {"Z": frame.extras[TEMPORAL_REFERENCE_KEY]})
     png("side_by_side.png", side_by_side(frame))
     summary = frame_summary(frame)
     (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2, default=str) + "\n")
