@@ -13,8 +13,10 @@ so identical frames give byte-identical files (their sha256 is in the manifest).
 
 Channels (``FRAME_CHANNELS``): depth as FLOAT (float32); IR, RGB, masks, reliability targets and normals as
 HALF (float16; uint8 values and 0/1 masks are exact in float16, ``reliability_soft`` keeps ~11 bits);
-``material_id`` as UINT (uint32). Intrinsics, pose, timestamp and meta go into the ``glaresim.frame``
-header attribute (canonical JSON).
+``material_id`` as UINT (uint32); the temporal reference depth (``extras['depth_ref_temporal_m']``, when a
+job sets ``reference_renders``) as the FLOAT channel ``extras.depth_ref_temporal_m``, checked on write and
+read (an (H, W) float array, finite, >= 0). Intrinsics, pose, timestamp and meta go into the
+``glaresim.frame`` header attribute (canonical JSON).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import numpy as np
 
 from glaresim.errors import DatasetError
 from glaresim.frame import Frame, Intrinsics, Labels
+from glaresim.labels import TEMPORAL_REFERENCE_KEY
 
 __all__ = [
     "DATASET_FILE",
@@ -49,6 +52,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_with",
     "canonical_json",
+    "check_temporal_reference",
     "file_sha256",
     "frame_id_for",
     "is_tmp_name",
@@ -235,6 +239,23 @@ def _uint_channel(name: str, value: np.ndarray, path: Path) -> np.ndarray:
     return value.astype(np.uint32)
 
 
+def check_temporal_reference(value: np.ndarray, shape: tuple[int, ...], path: Path,
+                             frame_id: str | None = None) -> None:
+    """Raise DatasetError (naming the file) unless ``value`` is a usable temporal reference depth: an (H, W)
+    float array of the depth's shape, finite, >= 0 (metres, 0 = unknown)."""
+    key = TEMPORAL_REFERENCE_KEY
+    value = np.asarray(value)
+    if value.dtype.kind != "f" or value.shape != tuple(shape):
+        msg = (f"extras[{key!r}] must be a float (H, W) = {tuple(shape)} depth map, got {value.dtype} "
+               f"{value.shape}")
+        raise DatasetError(msg, path=path, key=key, frame=frame_id)
+    finite = np.isfinite(value)
+    if not finite.all() or (value[finite] < 0).any():
+        bad = int((~finite).sum() + (value[finite] < 0).sum())
+        msg = f"extras[{key!r}] has {bad} NaN, inf or negative pixels (the reference is metres, 0 = unknown)"
+        raise DatasetError(msg, path=path, key=key, frame=frame_id)
+
+
 def frame_channels(frame: Frame, path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any], str | None]:
     """The EXR channels of ``frame`` (name -> (H, W) float16/float32/uint32 array), the extras spec for the
     header, and the IR dtype name. ``path`` only names the file in errors."""
@@ -259,6 +280,9 @@ def frame_channels(frame: Frame, path: Path) -> tuple[dict[str, np.ndarray], dic
         ch["labels.reliability_binary"] = lab.reliability_binary.astype(np.float16)
         ch["labels.reliability_soft"] = lab.reliability_soft.astype(np.float16)
     extras_spec: dict[str, Any] = {}
+    if TEMPORAL_REFERENCE_KEY in frame.extras:
+        check_temporal_reference(frame.extras[TEMPORAL_REFERENCE_KEY], frame.shape, path,
+                                 frame.meta.get("frame_id"))
     for name in sorted(frame.extras):
         value = np.asarray(frame.extras[name])
         if name == "normals_cam" and value.ndim == 3 and value.shape[2] == 3:
@@ -377,6 +401,8 @@ def read_frame_exr(path: Path, frame_id: str | None = None) -> Frame:
         else:
             names = [f"{layer}.{c}" for c in (_XYZ if layer == "normals_cam" else range(n))]
             extras[name] = np.stack([get(k) for k in names], axis=-1).astype(dtype)
+    if TEMPORAL_REFERENCE_KEY in extras:
+        check_temporal_reference(extras[TEMPORAL_REFERENCE_KEY], depth_m.shape, path, frame_id)
     try:
         return Frame(depth_m=depth_m, intrinsics=intr, T_world_from_camera=pose, timestamp_s=timestamp_s,
                      rgb=rgb, ir_left=ir.get("ir_left"), ir_right=ir.get("ir_right"), depth_gt_m=depth_gt_m,
