@@ -92,6 +92,9 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
     p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
+    p.add_argument("--reference-renders", type=int, default=0, metavar="N",
+                   help="store in every frame the temporally filtered reference depth (median of N more renders "
+                   "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -113,7 +116,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
-    config = factory(args.width, args.height, args.spp)
+    config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

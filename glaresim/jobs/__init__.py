@@ -27,6 +27,7 @@ from glaresim.jobs.producer import (
     render_frame,
     resolve_producer,
     spec_hash,
+    with_reference_renders,
 )
 from glaresim.jobs.render import JobResult, render_dataset
 from glaresim.jobs.runner import ShardResult, run_shard
@@ -49,4 +50,5 @@ __all__ = [
     "resolve_producer",
     "run_shard",
     "spec_hash",
+    "with_reference_renders",
 ]

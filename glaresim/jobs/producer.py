@@ -26,6 +26,7 @@ __all__ = [
     "render_frame",
     "resolve_producer",
     "spec_hash",
+    "with_reference_renders",
 ]
 
 
@@ -143,13 +144,38 @@ def check_trajectories(specs: Sequence[str], frames: int, seed: int | Sequence[i
                 raise SceneError(msg, key=spec)
 
 
-def emulator_config(width: int, height: int, spp: int | None = None) -> Any:
+def emulator_config(width: int, height: int, spp: int | None = None, reference_renders: int = 0) -> Any:
     """An ``EmulatorConfig`` for a ``width`` x ``height`` D435 (same fields of view; other fields at their
-    defaults; ``spp`` None = the emulator's resolution-dependent default)."""
+    defaults; ``spp`` None = the emulator's resolution-dependent default; ``reference_renders`` > 0 stores
+    the temporal reference of that many renders in every frame, see ``with_reference_renders``)."""
     from glaresim.render.emulator import EmulatorConfig, with_resolution
 
     config = with_resolution(EmulatorConfig(), int(width), int(height))
-    return config if spp is None else dataclasses.replace(config, spp=int(spp))
+    config = config if spp is None else dataclasses.replace(config, spp=int(spp))
+    return with_reference_renders(config, reference_renders)
+
+
+def with_reference_renders(config: Any, renders: int) -> Any:
+    """``config`` with ``reference_renders = renders``: each frame of the job then carries the temporally
+    filtered reference (median of that many more renders of its pose) in ``extras['depth_ref_temporal_m']``,
+    stored as the EXR channel ``extras.depth_ref_temporal_m``. The field is part of the config, so of the
+    config hash (0, the default, leaves the hash as it was). ``renders`` 0 returns ``config`` unchanged.
+
+    Raises:
+        ConfigError: ``renders`` < 0, or > 0 with a config that has no ``reference_renders`` field (a custom
+            producer's config).
+    """
+    renders = int(renders)
+    if renders < 0:
+        msg = f"reference_renders must be >= 0, got {renders}"
+        raise ConfigError(msg, key="reference_renders")
+    if renders == 0:
+        return config
+    if not (dataclasses.is_dataclass(config) and "reference_renders" in {f.name for f in dataclasses.fields(config)}):
+        msg = (f"reference_renders needs a config with a 'reference_renders' field (an EmulatorConfig); "
+               f"{type(config).__name__} has none")
+        raise ConfigError(msg, key="reference_renders")
+    return dataclasses.replace(config, reference_renders=renders)
 
 
 def resolve_producer(ref: str | FrameProducer) -> FrameProducer:
