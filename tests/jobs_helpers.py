@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -72,3 +72,20 @@ def plane_frame(spec: str, seed: int, frame_index: int, config: PlaneConfig) -> 
 def plane_config(width: int, height: int, spp: int | None = None) -> PlaneConfig:
     """Config factory for ``glaresim render --config-factory`` (spp is not used by the plane)."""
     return PlaneConfig(width=width, height=height)
+
+
+TEMPORAL_OFFSET_M = 0.2
+"""How far the known-wrong patch of ``temporal_plane_frame``'s reference lies in front of D*."""
+
+
+def temporal_plane_frame(spec: str, seed: int, frame_index: int, config: PlaneConfig) -> Frame:
+    """``plane_frame`` plus a temporal reference with known answers (``extras['depth_ref_temporal_m']``):
+    D* everywhere except three 4 x 6 patches in the bottom rows (never holes): columns -6: (the +0.5 m spike
+    patch) take the measured depth (a stable artefact the reference keeps), columns 0-5 are 0 (unknown),
+    columns 10-15 are D* - TEMPORAL_OFFSET_M (a wrong reference: spikes against it)."""
+    frame = plane_frame(spec, seed, frame_index, config)
+    ref = frame.depth_gt_m.copy()
+    ref[-4:, -6:] = frame.depth_m[-4:, -6:]
+    ref[-4:, :6] = 0.0
+    ref[-4:, 10:16] -= TEMPORAL_OFFSET_M
+    return replace(frame, extras={**frame.extras, "depth_ref_temporal_m": ref})
