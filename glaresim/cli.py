@@ -92,6 +92,9 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=848, help="depth/IR width in pixels (default 848)")
     p.add_argument("--height", type=int, default=480, help="depth/IR height in pixels (default 480)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
+    p.add_argument("--reference-renders", type=int, default=0, metavar="N",
+                   help="store in every frame the temporally filtered reference depth (median of N more renders "
+                   "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -113,7 +116,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
-    config = factory(args.width, args.height, args.spp)
+    config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,
@@ -179,6 +182,9 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-projector", action="store_true", help="switch the dot projector off")
     p.add_argument("--projector-mode", choices=("analytic", "path"), default="analytic",
                    help="dots from the deterministic pass (default) or Mitsuba's projector emitter in the path tracer")
+    p.add_argument("--reference-renders", type=int, default=0, metavar="N",
+                   help="also make the temporally filtered reference (median of N more renders of the pose with "
+                   "their own seeds): depth_ref_temporal.exr and summary.json 'temporal_reference' (default 0)")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -190,12 +196,19 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
                                  spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
-                                                                           mode=args.projector_mode))
+                                                                           mode=args.projector_mode),
+                                 reference_renders=args.reference_renders)
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)
     for key in ("hole_rate", "spike_rate", "rmse_m"):
         print(f"{key}: {summary[key]:.4f}")
+    temporal = summary.get("temporal_reference")
+    if temporal is not None:
+        print(f"against the temporal reference ({temporal['renders']} renders, "
+              f"{100 * temporal['reference_coverage']:.1f} % of the pixels):")
+        for key in ("hole_rate", "spike_rate", "rmse_m"):
+            print(f"  {key}: {temporal[key]:.4f}")
     print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir()))} to {args.out}")
     return 0
 
