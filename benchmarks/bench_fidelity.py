@@ -9,7 +9,8 @@ each measurement:
   and p99 of |D - D*| against Z^2 * 0.10 / (fx B) (Intel's flat-wall figure with a 0.10 px subpixel).
 - Corridors L0/L1/L2 on held-out scene seeds (20000 + k, never in a training set), ``--poses`` poses spread
   along each trajectory: HR and SR over all pixels (paper Table IV's definition) and HR without the left
-  invalid band, against the bands of issue 18.
+  invalid band, against the bands of issue 18. SR is spikes / valid pixels (``glaresim.metrics.spike_rate``),
+  against the exact depth D*; both also within ``NEAR_M`` of the camera.
 """
 
 from __future__ import annotations
@@ -28,12 +29,19 @@ SUBPIXEL_PX = 0.10
 BANDS = {"L0": ((0.0, 0.03), (0.0, 0.02)), "L1": ((0.10, 0.25), (0.05, 0.15)), "L2": ((0.35, 0.55), (0.20, 0.35))}
 """Issue 18's acceptance bands per level: (HR lo, hi), (SR lo, hi)."""
 HELD_OUT_SEED0 = 20000
+NEAR_M = 4.0
+"""Also reported: HR and SR over the pixels whose exact depth is within this range (a costmap's reach)."""
+
+
+ALL_PASS = False
+"""Set by ``--all-pass``: measure ``glaresim.render.emulator.all_pass_config`` instead of the default."""
 
 
 def _config(width: int, height: int, spp: int | None):
-    from glaresim.render.emulator import EmulatorConfig, with_resolution
+    from glaresim.render.emulator import EmulatorConfig, all_pass_config, with_resolution
 
-    return dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), width, height), spp=spp)
+    config = dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), width, height), spp=spp)
+    return all_pass_config(config) if ALL_PASS else config
 
 
 def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, seed: int = 3) -> list[dict]:
@@ -46,7 +54,7 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
         t = time.perf_counter()
         frame = Emulator(wall_scene(distance), _config(width, height, spp)).frame(seed=seed)
         fx = frame.intrinsics.fx_px
-        band = int(math.ceil(fx * 0.050 / distance)) + 2
+        band = math.ceil(fx * 0.050 / distance) + 2
         h, w = frame.shape
         rows_sl = slice(h // 10, h - h // 10)
         cols_sl = slice(max(w // 10, band), w - w // 10)
@@ -69,7 +77,8 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
 
     rows = []
     for level in levels:
-        hole, spike, hole_noband, n_px, n_noband = 0, 0, 0, 0, 0
+        hole, spike, valid, hole_noband, n_px, n_noband = 0, 0, 0, 0, 0, 0
+        near = [0, 0, 0, 0]  # pixels with D* <= NEAR_M: holes, spikes, valid, all
         t = time.perf_counter()
         for k in range(seeds):
             seed = HELD_OUT_SEED0 + k
@@ -86,12 +95,20 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                 outside = cols >= band_px
                 hole += int(lab.hole.sum())
                 spike += int(lab.spike.sum())
+                valid += int((~lab.hole).sum())
+                r = (gt > 0) & (gt <= NEAR_M)
+                near[0] += int((lab.hole & r).sum())
+                near[1] += int((lab.spike & r).sum())
+                near[2] += int((~lab.hole & r).sum())
+                near[3] += int(r.sum())
                 n_px += lab.hole.size
                 hole_noband += int((lab.hole & outside).sum())
                 n_noband += int(outside.sum())
         (hlo, hhi), (slo, shi) = BANDS[level]
-        hr, sr = hole / n_px, spike / n_px
+        hr, sr = hole / n_px, spike / max(valid, 1)
         rows.append({"level": level, "HR": hr, "SR": sr, "HR_no_band": hole_noband / max(n_noband, 1),
+                     f"HR_within_{NEAR_M:g}m": near[0] / max(near[3], 1),
+                     f"SR_within_{NEAR_M:g}m": near[1] / max(near[2], 1), f"share_within_{NEAR_M:g}m": near[3] / n_px,
                      "frames": seeds * poses, "HR_band": [hlo, hhi], "SR_band": [slo, shi],
                      "HR_ok": hlo <= hr <= hhi, "SR_ok": slo <= sr <= shi,
                      "seconds_per_frame": (time.perf_counter() - t) / (seeds * poses)})
@@ -108,9 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--poses", type=int, default=2)
     ap.add_argument("--levels", default="L0,L1,L2")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--all-pass", action="store_true", help="measure all_pass_config (candidate revision 3)")
     args = ap.parse_args(argv)
+    global ALL_PASS
+    ALL_PASS = args.all_pass
     parts = args.part.split(",")
-    out: dict = {"width": args.width, "height": args.height}
+    out: dict = {"width": args.width, "height": args.height, "all_pass": args.all_pass}
     if "wall" in parts:
         out["wall"] = wall_figures(args.width, args.height, args.spp)
         print(f"matte wall at {args.width}x{args.height} (central 80 %, left band out)")
@@ -123,11 +143,14 @@ def main(argv: list[str] | None = None) -> int:
                                            tuple(args.levels.split(",")))
         print(f"corridors at {args.width}x{args.height}, held-out seeds {HELD_OUT_SEED0}+, "
               f"{args.seeds}x{args.poses} poses per level")
-        print("  level  HR (band)            SR (band)            HR w/o left band  s/frame")
+        print("  level  HR (band)            SR (band)            HR w/o left band  "
+              f"HR/SR within {NEAR_M:g} m  s/frame")
         for r in out["corridor"]:
             print(f"  {r['level']}     {r['HR']:.3f} ({r['HR_band'][0]:.2f}-{r['HR_band'][1]:.2f}) "
                   f"{'ok ' if r['HR_ok'] else 'MISS'}  {r['SR']:.3f} ({r['SR_band'][0]:.2f}-{r['SR_band'][1]:.2f}) "
-                  f"{'ok ' if r['SR_ok'] else 'MISS'}  {r['HR_no_band']:.3f}            {r['seconds_per_frame']:.1f}")
+                  f"{'ok ' if r['SR_ok'] else 'MISS'}  {r['HR_no_band']:.3f}            "
+                  f"{r[f'HR_within_{NEAR_M:g}m']:.3f}/{r[f'SR_within_{NEAR_M:g}m']:.3f}        "
+                  f"{r['seconds_per_frame']:.1f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)

@@ -36,6 +36,7 @@ from glaresim.errors import ConfigError, RenderError, SceneError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
 from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
+from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance
 from glaresim.render.pattern import PatternConfig, pattern_for
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
@@ -46,6 +47,7 @@ __all__ = [
     "EmulatorConfig",
     "ProjectorConfig",
     "SceneSource",
+    "all_pass_config",
     "auto_spp",
     "emulate",
     "resolve_scene",
@@ -89,6 +91,13 @@ class EmulatorConfig:
     """IR samples per pixel of the path-traced light (the scene's emitters; with ``projector.mode='path'``
     the dots too); None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64).
     Scenes without emitters skip the path tracer in the default analytic mode."""
+    ambient_mode: str = field(default="path", metadata={"jsonable_omit_default": True})
+    """How the scene's own emitters (lamps, sun, sky) reach the IR views: 'path' (Mitsuba's path tracer at
+    ``spp``: all bounces, Monte Carlo noise independent between the views) or 'analytic' (the deterministic
+    lamp pass ``glaresim.render.lamp_pass``: direct light with fixed samples, mirrors and glass followed,
+    no diffuse inter-reflection; needs the analytic projector)."""
+    lamp_pass: LampPassConfig = field(default_factory=LampPassConfig)
+    """Sampling of the analytic lamp pass."""
     rgb_spp: int | None = None
     """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
     max_depth: int = 5
@@ -121,6 +130,12 @@ class EmulatorConfig:
             raise ConfigError(f"EmulatorConfig.spp must be >= 1, got {self.spp}", key="spp")
         if self.rgb_spp is not None and self.rgb_spp < 1:
             raise ConfigError(f"EmulatorConfig.rgb_spp must be >= 1, got {self.rgb_spp}", key="rgb_spp")
+        if self.ambient_mode not in ("path", "analytic"):
+            raise ConfigError(f"EmulatorConfig.ambient_mode must be 'path' or 'analytic', got {self.ambient_mode!r}",
+                              key="ambient_mode")
+        if self.ambient_mode == "analytic" and self.projector.mode != "analytic":
+            raise ConfigError("EmulatorConfig.ambient_mode 'analytic' needs ProjectorConfig.mode 'analytic'",
+                              key="ambient_mode")
         if self.max_depth < 2:
             raise ConfigError(f"EmulatorConfig.max_depth must be >= 2 (direct light), got {self.max_depth}",
                               key="max_depth")
@@ -378,7 +393,8 @@ class Emulator:
                                    "filter_type": "bilinear", "wrap_mode": "clamp"},
                     "to_world": mi.ScalarTransform4f(mitsuba_to_world(np.eye(4))),
                 }
-            ambient = cfg.ambient_ir_radiance
+            # the analytic lamp pass adds the uniform IR environment itself (deterministic, see lamp_pass)
+            ambient = cfg.ambient_ir_radiance if cfg.ambient_mode == "path" else 0.0
         else:
             scene_dict["d435_rgb"] = _sensor_dict(mi, self.rgb_intrinsics, self.rgb_spp, "rgb",
                                                   self.config.sensor.rgb_offset_m)
@@ -424,8 +440,12 @@ class Emulator:
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
         out = []
         for i, T_view in enumerate(views):
-            rad = (self._render(mono, i, self.spp, seeds[i])[..., 0] if mono.has_emitters
-                   else np.zeros(self.intrinsics.shape, np.float32))
+            if cfg.ambient_mode == "analytic":
+                rad = lamp_radiance(mono.scene, self.intrinsics, T_view, cfg.lamp_pass, cfg.ambient_ir_radiance)
+            elif not mono.has_emitters:
+                rad = np.zeros(self.intrinsics.shape, np.float32)
+            else:
+                rad = self._render(mono, i, self.spp, seeds[i])[..., 0]
             if self._analytic_projector():
                 pattern, hfov = self._pattern()
                 dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
@@ -603,3 +623,16 @@ def emulate(scene: Any, pose: np.ndarray | None = None, config: EmulatorConfig |
 def with_resolution(config: EmulatorConfig, width: int, height: int) -> EmulatorConfig:
     """``config`` at another image size (same fields of view)."""
     return replace(config, sensor=replace(config.sensor, width=width, height=height))
+
+
+def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
+    """``config`` (default ``EmulatorConfig()``) with the all-pass IR imager of issue 18 (candidate revision 3).
+
+    The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
+    the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
+    mean to its set point, ``ae_metering='mean'``). Not yet the default: the shipped DRM-Net and the
+    committed reproduction were made with revision 2 frames (docs/emulator-revisions.md).
+    """
+    base = config if config is not None else EmulatorConfig()
+    return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic"),
+                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean"))

@@ -32,7 +32,7 @@ import numpy as np
 from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["ProjectorPassConfig", "projector_radiance", "subpixel_side"]
+__all__ = ["ProjectorPassConfig", "projector_radiance", "subpixel_side", "trace_camera"]
 
 
 @dataclass(frozen=True)
@@ -204,9 +204,20 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
     Tp = check_pose(T_world_from_projector, "T_world_from_projector")
     pattern = np.ascontiguousarray(pattern, dtype=np.float32)
-    h, w = intrinsics.shape
     n = config.subpixel or subpixel_side(dot_sigma_px)
+    tracer = _Tracer(mi_scene, pattern, pattern_hfov_deg, Tp[:3, 3], Tp[:3, :3], power)
+    return trace_camera(tracer, intrinsics, Tc, n, config)
 
+
+def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
+                 config: ProjectorPassConfig = ProjectorPassConfig()) -> np.ndarray:
+    """(H, W) float32 radiance of one camera: ``n x n`` fixed sub-pixel rays per pixel, at each hit the
+    tracer's ``direct(si, weight)`` light, continued through mirror/glossy lobes and thin glass.
+
+    ``tracer`` is a :class:`_Tracer` (the projector) or any object with its ``intersect`` and ``direct``
+    (``glaresim.render.lamp_pass``: the scene's lamps). Tc: (4, 4) T_world_from_camera, optical frame.
+    """
+    h, w = intrinsics.shape
     # camera rays on a fixed sub-pixel grid; pixel index of each ray
     offs = (np.arange(n, dtype=np.float64) + 0.5) / n - 0.5  # pixel centres at integers (Intrinsics)
     ys, xs = np.mgrid[0:h, 0:w]
@@ -221,7 +232,6 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
     o_world = np.broadcast_to(Tc[:3, 3], d_world.shape).copy()
     weight = np.ones(len(pix), dtype=np.float32)
     radiance = np.zeros(h * w, dtype=np.float64)
-    tracer = _Tracer(mi_scene, pattern, pattern_hfov_deg, Tp[:3, 3], Tp[:3, :3], power)
     for bounce in range(config.max_bounces + 1):
         if len(pix) == 0:
             break

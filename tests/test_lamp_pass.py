@@ -1,0 +1,198 @@
+"""The deterministic lamp pass (``glaresim.render.lamp_pass``) against Mitsuba's path tracer and geometry.
+
+Known answers: a matte floor and wall under one ceiling lamp, whose direct light the path tracer gives at
+high spp (max_depth 2: direct light only); a box that shadows part of the floor; a polished floor that
+shows the lamp at its mirror position. Renders are 96x64, so the file takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from glaresim.config import SensorConfig
+from glaresim.frame import Intrinsics, robot_camera_pose
+from glaresim.render.builtin_scenes import rectangle_to_world
+
+pytestmark = pytest.mark.slow
+
+W, H = 96, 64
+LAMP_RADIANCE = 8.0
+LAMP_Z_M = 2.5
+
+
+def _lamp(mi, x_m: float = 2.0) -> dict:
+    T = rectangle_to_world((x_m, 0.0, LAMP_Z_M), "+z", 0.3, 0.3)
+    T[:3, 2] *= -1.0  # face down
+    T[:3, 1] *= -1.0  # keep the frame right-handed
+    return {"type": "rectangle", "to_world": mi.ScalarTransform4f(T),
+            "emitter": {"type": "area", "radiance": {"type": "uniform", "value": LAMP_RADIANCE}},
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.0}}}
+
+
+def _scene(mi, floor_bsdf: dict, box: bool = False) -> dict:
+    shapes = {
+        "type": "scene",
+        "floor": {"type": "rectangle", "bsdf": floor_bsdf,
+                  "to_world": mi.ScalarTransform4f(rectangle_to_world((2.0, 0.0, 0.0), "+z", 5.0, 3.0))},
+        "wall": {"type": "rectangle",
+                 "to_world": mi.ScalarTransform4f(rectangle_to_world((5.0, 0.0, 1.5), "-x", 1.5, 3.0)),
+                 "bsdf": {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.6}}},
+        "lamp": _lamp(mi),
+    }
+    if box:
+        shapes["box"] = {"type": "cube", "to_world": mi.ScalarTransform4f(
+            np.array([[0.35, 0, 0, 2.0], [0, 0.35, 0, 0.0], [0, 0, 0.35, 1.0], [0, 0, 0, 1.0]])),
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.5}}}
+    return shapes
+
+
+@pytest.fixture(scope="module")
+def mi():
+    from glaresim.render.emulator import _use_variant
+
+    return _use_variant("mono")
+
+
+def _pose() -> np.ndarray:
+    return robot_camera_pose(-2.0, 0.0, 0.6, 15.0)
+
+
+def _intrinsics() -> Intrinsics:
+    s = SensorConfig(width=W, height=H)
+    return Intrinsics.from_hfov(W, H, s.hfov_deg)
+
+
+def _path_traced(mi, scene_dict: dict, spp: int = 1024) -> np.ndarray:
+    """Mitsuba's path tracer, direct light only (max_depth 2), at the same pose and intrinsics."""
+    from glaresim.render.emulator import _sensor_dict
+    from glaresim.render.scene_dict import mitsuba_to_world
+
+    intr = _intrinsics()
+    d = dict(scene_dict)
+    d["integrator"] = {"type": "path", "max_depth": 2}
+    d["cam"] = _sensor_dict(mi, intr, spp, "luminance", (0.0, 0.0, 0.0))
+    d["cam"]["to_world"] = mi.ScalarTransform4f(mitsuba_to_world(_pose()))
+    scene = mi.load_dict(d)
+    return np.array(mi.render(scene, spp=spp, seed=1), dtype=np.float64)[..., 0]
+
+
+def _lamp_pass(mi, scene_dict: dict, samples: int = 4) -> np.ndarray:
+    from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance
+
+    return lamp_radiance(mi.load_dict(scene_dict), _intrinsics(), _pose(), LampPassConfig(samples=samples))
+
+
+def test_matte_direct_light_matches_the_path_tracer(mi):
+    scene = _scene(mi, {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.4}})
+    ours = _lamp_pass(mi, scene)
+    ref = _path_traced(mi, scene)
+    lit = ref > 0.05 * ref.max()
+    assert lit.mean() > 0.5
+    # the images agree pixel for pixel up to the path tracer's own noise (1024 spp) and the fixed 4x4
+    # lamp samples: mean within 3 %, 90 % of the pixels within 10 %
+    ratio = ours[lit].mean() / ref[lit].mean()
+    assert abs(ratio - 1.0) <= 0.03, f"lamp pass / path tracer = {ratio:.3f}"
+    rel = np.abs(ours[lit] - ref[lit]) / ref[lit]
+    assert np.percentile(rel, 90) <= 0.10, f"p90 relative difference {np.percentile(rel, 90):.3f}"
+
+
+def test_lamp_pass_is_noise_free_and_identical_per_call(mi):
+    scene = _scene(mi, {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.4}})
+    a, b = _lamp_pass(mi, scene), _lamp_pass(mi, scene)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_box_shadows_the_floor_below_it(mi):
+    matte = {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.4}}
+    lit = _lamp_pass(mi, _scene(mi, matte))
+    shadowed = _lamp_pass(mi, _scene(mi, matte, box=True))
+    ref = _path_traced(mi, _scene(mi, matte, box=True), spp=256)
+    # where the path tracer says the box darkens the floor, the lamp pass does too, by the same amount
+    from glaresim.render.gt import cast_ground_truth, shape_ids
+
+    scene_box = mi.load_dict(_scene(mi, matte, box=True))
+    gt = cast_ground_truth(scene_box, _intrinsics(), _pose())
+    ids = shape_ids(scene_box)
+    floor = gt.shape_index == ids.index("floor")
+    dark = floor & (ref < 0.5 * _path_traced(mi, _scene(mi, matte), spp=256))
+    assert dark.sum() >= 20, "the box must cast a visible shadow on the floor"
+    assert np.median(shadowed[dark] / np.maximum(lit[dark], 1e-9)) <= 0.5
+    assert abs(shadowed[dark].mean() / ref[dark].mean() - 1.0) <= 0.15
+
+
+def test_polished_floor_shows_the_lamp_at_its_mirror_position(mi):
+    plastic = {"type": "plastic", "diffuse_reflectance": {"type": "uniform", "value": 0.2},
+               "specular_reflectance": {"type": "uniform", "value": 1.0}, "int_ior": 1.5}
+    img = _lamp_pass(mi, _scene(mi, plastic))
+    # the lamp's centre (2, 0, 2.5) mirrored in z = 0 is (2, 0, -2.5): project it into the camera
+    T = _pose()
+    p_cam = np.linalg.inv(T) @ np.array([2.0, 0.0, -LAMP_Z_M, 1.0])
+    intr = _intrinsics()
+    u = intr.fx_px * p_cam[0] / p_cam[2] + intr.cx_px
+    v = intr.fy_px * p_cam[1] / p_cam[2] + intr.cy_px
+    assert 0 <= u < W and 0 <= v < H, "the mirror image must be in view"
+    at = img[round(v), round(u)]
+    # the mirror image of the lamp: its radiance times the coat's Fresnel reflectance (>= 4 %), far above
+    # the diffusely lit floor around it
+    assert at >= 0.03 * LAMP_RADIANCE, f"mirror image of the lamp reads {at:.3f}"
+    assert at >= 5.0 * np.median(img), f"mirror image {at:.3f} vs median {np.median(img):.3f}"
+
+
+def test_emulator_frames_with_analytic_lamps_do_not_depend_on_the_render_seed(mi):
+    from glaresim.render.emulator import Emulator, EmulatorConfig, all_pass_config
+
+    sensor = SensorConfig(width=W, height=H)
+    config = all_pass_config(dataclasses.replace(EmulatorConfig(sensor=sensor, render_rgb=False)))
+    em = Emulator(_scene(mi, {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.4}}), config)
+    T = _pose()
+    em.frame(T, seed=0)
+    mono = em._loaded["mono"]
+    left_a, right_a = em._ir_radiance(mono, T, [1, 2, 3, 4])
+    left_b, right_b = em._ir_radiance(mono, T, [5, 6, 7, 8])
+    np.testing.assert_array_equal(left_a, left_b)
+    np.testing.assert_array_equal(right_a, right_b)
+
+
+@pytest.mark.parametrize(("rgb", "ir", "response", "expected"), [
+    ((1.0, 1.0, 1.0), 0.1, 0.0, 0.1),  # an 850 nm band-pass imager sees the lamp's IR only
+    ((1.0, 1.0, 1.0), 0.1, 2.0, 2.1),  # all-pass: + response x luminance (white: luminance 1)
+    ((0.0, 1.0, 0.0), 0.0, 1.0, 0.7152),  # Rec. 709 green weight
+])
+def test_imager_radiance_adds_the_visible_band(rgb, ir, response, expected):
+    from glaresim.render.scene_export import imager_radiance
+
+    assert imager_radiance(rgb, ir, response) == pytest.approx(expected, rel=1e-6)
+
+
+def test_all_pass_configs_are_checked():
+    from glaresim.errors import ConfigError
+    from glaresim.render.emulator import EmulatorConfig, ProjectorConfig
+    from glaresim.render.ir_sensor import IRSensorConfig
+
+    with pytest.raises(ConfigError, match="visible_response must be >= 0"):
+        IRSensorConfig(visible_response=-1.0)
+    with pytest.raises(ConfigError, match="ambient_mode must be 'path' or 'analytic'"):
+        EmulatorConfig(ambient_mode="baked")
+    with pytest.raises(ConfigError, match=r"needs ProjectorConfig\.mode 'analytic'"):
+        EmulatorConfig(ambient_mode="analytic", projector=ProjectorConfig(mode="path"))
+
+
+def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():
+    from glaresim.render.scene_export import mitsuba_dict
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L0"), 3)
+    lamp = next(m for m in scene.meshes if m.material.kind == "emitter")
+    mat = lamp.material
+    import mitsuba as mi
+
+    for response in (0.0, 1.0):
+        d = mitsuba_dict(scene, "mono", visible_response=response)
+        params = mi.traverse(d[lamp.name])
+        key = next(k for k in params.keys() if k.endswith("radiance.value"))
+        expected = mat.radiance_ir + response * sum(w * v for w, v in zip((0.2126, 0.7152, 0.0722),
+                                                                          mat.radiance_rgb, strict=True))
+        assert float(np.ravel(params[key])[0]) == pytest.approx(expected, rel=1e-5)
