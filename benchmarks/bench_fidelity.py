@@ -10,7 +10,8 @@ each measurement:
 - Corridors L0/L1/L2 on held-out scene seeds (20000 + k, never in a training set), ``--poses`` poses spread
   along each trajectory: HR and SR over all pixels (paper Table IV's definition) and HR without the left
   invalid band, against the bands of issue 18. SR is spikes / valid pixels (``glaresim.metrics.spike_rate``),
-  against the exact depth D*; both also within ``NEAR_M`` of the camera.
+  against the exact depth D*; both also within ``NEAR_M`` of the camera; ``--reference-renders N`` adds SR
+  against the temporally filtered reference (the paper's Table IV reference, Fig. 2a).
 """
 
 from __future__ import annotations
@@ -71,14 +72,18 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
 
 
 def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None, seeds: int = 4,
-                     poses: int = 2, levels: tuple[str, ...] = ("L0", "L1", "L2")) -> list[dict]:
-    """HR/SR per level over ``seeds`` held-out scene seeds x ``poses`` poses each."""
+                     poses: int = 2, levels: tuple[str, ...] = ("L0", "L1", "L2"),
+                     reference_renders: int = 0) -> list[dict]:
+    """HR/SR per level over ``seeds`` held-out scene seeds x ``poses`` poses each; with ``reference_renders``
+    also SR against the temporally filtered reference (median of that many renders, paper Fig. 2a)."""
+    from glaresim.labels import compute_labels
     from glaresim.render.emulator import Emulator
 
     rows = []
     for level in levels:
         hole, spike, valid, hole_noband, n_px, n_noband = 0, 0, 0, 0, 0, 0
         near = [0, 0, 0, 0]  # pixels with D* <= NEAR_M: holes, spikes, valid, all
+        temporal = [0, 0]  # spikes against the temporal reference, valid pixels with one
         t = time.perf_counter()
         for k in range(seeds):
             seed = HELD_OUT_SEED0 + k
@@ -93,6 +98,11 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                     band_px = np.where(gt > 0, frame.intrinsics.fx_px * 0.050 / gt, 0.0)
                 cols = np.arange(frame.shape[1])[None, :]
                 outside = cols >= band_px
+                if reference_renders > 0:
+                    ref = em.temporal_reference(traj[idx], reference_renders, seed=seed, frame_index=idx)
+                    lab_t = compute_labels(frame.depth_m, ref)
+                    temporal[0] += int(lab_t.spike.sum())
+                    temporal[1] += int((~lab_t.hole & (ref > 0)).sum())
                 hole += int(lab.hole.sum())
                 spike += int(lab.spike.sum())
                 valid += int((~lab.hole).sum())
@@ -109,7 +119,9 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
         rows.append({"level": level, "HR": hr, "SR": sr, "HR_no_band": hole_noband / max(n_noband, 1),
                      f"HR_within_{NEAR_M:g}m": near[0] / max(near[3], 1),
                      f"SR_within_{NEAR_M:g}m": near[1] / max(near[2], 1), f"share_within_{NEAR_M:g}m": near[3] / n_px,
-                     "frames": seeds * poses, "HR_band": [hlo, hhi], "SR_band": [slo, shi],
+                     "SR_temporal": temporal[0] / temporal[1] if temporal[1] else None,
+                     "reference_renders": reference_renders, "frames": seeds * poses,
+                     "HR_band": [hlo, hhi], "SR_band": [slo, shi],
                      "HR_ok": hlo <= hr <= hhi, "SR_ok": slo <= sr <= shi,
                      "seconds_per_frame": (time.perf_counter() - t) / (seeds * poses)})
     return rows
@@ -126,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--levels", default="L0,L1,L2")
     ap.add_argument("--json", default=None)
     ap.add_argument("--all-pass", action="store_true", help="measure all_pass_config (candidate revision 3)")
+    ap.add_argument("--reference-renders", type=int, default=0,
+                    help="also SR against the temporal reference of this many renders (paper Fig. 2a)")
     args = ap.parse_args(argv)
     global ALL_PASS
     ALL_PASS = args.all_pass
@@ -140,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"   {r['p99_mm']:6.2f} ({3 * r['rms_limit_mm']:5.2f})")
     if "corridor" in parts:
         out["corridor"] = corridor_figures(args.width, args.height, args.spp, args.seeds, args.poses,
-                                           tuple(args.levels.split(",")))
+                                           tuple(args.levels.split(",")), args.reference_renders)
         print(f"corridors at {args.width}x{args.height}, held-out seeds {HELD_OUT_SEED0}+, "
               f"{args.seeds}x{args.poses} poses per level")
         print("  level  HR (band)            SR (band)            HR w/o left band  "
@@ -151,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{'ok ' if r['SR_ok'] else 'MISS'}  {r['HR_no_band']:.3f}            "
                   f"{r[f'HR_within_{NEAR_M:g}m']:.3f}/{r[f'SR_within_{NEAR_M:g}m']:.3f}        "
                   f"{r['seconds_per_frame']:.1f}")
+            if r["SR_temporal"] is not None:
+                print(f"         SR against the temporal reference ({r['reference_renders']} renders): "
+                      f"{r['SR_temporal']:.3f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)

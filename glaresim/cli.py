@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from glaresim.config import CostmapConfig
-from glaresim.errors import GlaresimError
+from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
 
@@ -185,6 +185,10 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="also make the temporally filtered reference (median of N more renders of the pose with "
                    "their own seeds): depth_ref_temporal.exr and summary.json 'temporal_reference' (default 0)")
+    p.add_argument("--all-pass", action="store_true",
+                   help="the revision-3 candidate imager: lamps seen at their visible luminance (all-pass IR "
+                   "imagers), rendered by the deterministic lamp pass, mean auto-exposure (needs the analytic "
+                   "projector)")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -198,6 +202,13 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
                                  spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
                                                                            mode=args.projector_mode),
                                  reference_renders=args.reference_renders)
+    if args.all_pass:
+        from glaresim.render.emulator import all_pass_config
+
+        if args.projector_mode != "analytic":
+            raise ConfigError("--all-pass needs --projector-mode analytic (the lamp pass shares its rays)",
+                              key="projector_mode")
+        config = all_pass_config(config)
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)

@@ -196,3 +196,23 @@ def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():
         expected = mat.radiance_ir + response * sum(w * v for w, v in zip((0.2126, 0.7152, 0.0722),
                                                                           mat.radiance_rgb, strict=True))
         assert float(np.ravel(params[key])[0]) == pytest.approx(expected, rel=1e-5)
+
+
+def test_emulate_cli_all_pass_sees_the_lit_corridor(tmp_path, capsys):
+    import cv2
+
+    from glaresim.cli import main
+
+    means = {}
+    for flag in ((), ("--all-pass",)):
+        out = tmp_path / ("all_pass" if flag else "default")
+        assert main(["emulate", "corridor_L0", "--out", str(out), "--width", "160", "--height", "96",
+                     "--seed", "3", *flag]) == 0
+        ir = cv2.imread(str(out / "ir_left.png"), cv2.IMREAD_UNCHANGED)
+        means[bool(flag)] = float(ir.mean())
+    # revision 2's 850 nm imager sees the dots on black (white LEDs emit 2 % in the IR); the all-pass one
+    # sees the corridor under its lamps, metered to the D4's mean set point
+    assert means[True] >= 3.0 * means[False], means
+    assert main(["emulate", "corridor_L0", "--out", str(tmp_path / "bad"), "--width", "160", "--height", "96",
+                 "--all-pass", "--projector-mode", "path"]) != 0
+    assert "--all-pass needs --projector-mode analytic" in capsys.readouterr().err

@@ -11,6 +11,7 @@ import pytest
 from glaresim.errors import ConfigError
 from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, exposure_e_per_radiance
 from glaresim.render.pattern import (
+    REFERENCE_MATCHED,
     PatternConfig,
     generate_pattern,
     load_pattern,
@@ -53,6 +54,17 @@ def test_pattern_statistics_against_the_public_reference():
     # our dots are sharper (they must survive a 9x9 census at 848x480: ~2-3 px across)
     assert ours.dot_radius_deg < ref.dot_radius_deg
     assert 0.5 * 89.2 / 848 <= ours.dot_radius_deg <= 2.0 * 89.2 / 848
+
+
+def test_reference_matched_pattern_is_within_ten_percent_of_the_reference():
+    if not REFERENCE.is_file():
+        pytest.skip(f"reference pattern not found at {REFERENCE} (../shared/data is not laid out here)")
+    ref = pattern_statistics(load_pattern(REFERENCE), 102.0)
+    ours = pattern_statistics(generate_pattern(REFERENCE_MATCHED), REFERENCE_MATCHED.hfov_deg)
+    # issue 18's tolerance: density, dot size and spacing each within 10 % of the reference's
+    for name in ("dots_per_sr", "dot_radius_deg", "nn_spacing_deg"):
+        ratio = getattr(ours, name) / getattr(ref, name)
+        assert abs(ratio - 1.0) <= 0.10, f"{name}: ours {getattr(ours, name):.4g}, reference {getattr(ref, name):.4g}"
 
 
 def test_load_pattern_rgba_and_errors(tmp_path):

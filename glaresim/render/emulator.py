@@ -472,15 +472,24 @@ class Emulator:
         self._place(mono, poses)
         return mono
 
-    def _measure(self, mono: _Loaded, T: np.ndarray, seeds: Sequence[int]) -> _Measurement:
+    def _radiance_is_deterministic(self, mono: _Loaded) -> bool:
+        """The IR radiance does not depend on the seeds: no path-traced light (analytic dots, and the
+        analytic lamp pass or no emitters); only the sensor noise then differs between renders."""
+        cfg = self.config
+        dots_fixed = self._analytic_projector() or not (cfg.projector.enabled and cfg.projector.power > 0)
+        return dots_fixed and (cfg.ambient_mode == "analytic" or not mono.has_emitters)
+
+    def _measure(self, mono: _Loaded, T: np.ndarray, seeds: Sequence[int],
+                 radiance: tuple[np.ndarray, np.ndarray] | None = None) -> _Measurement:
         """Radiance -> IR pair -> match -> depth_m at pose T (``mono`` placed there by ``_mono_at``).
 
-        ``seeds``: the left and right path-tracer seeds and the sensor-noise seed.
+        ``seeds``: the left and right path-tracer seeds and the sensor-noise seed; ``radiance``: the pair's
+        radiance when already rendered (deterministic passes), else rendered here.
         """
         from glaresim.stereo import depth_m_to_mm, disparity_to_depth_m, match
 
         cfg, s = self.config, self.config.sensor
-        rad_left, rad_right = self._ir_radiance(mono, T, list(seeds))
+        rad_left, rad_right = radiance if radiance is not None else self._ir_radiance(mono, T, list(seeds))
         psf_px = 0.0 if cfg.psf_in_film else math.radians(cfg.ir.psf_sigma_deg) * self.intrinsics.fx_px
         # the AE meters the left view without Monte Carlo fireflies (IRSensorConfig.ae_despeckle)
         metered = blur(despeckle(rad_left), psf_px) if cfg.ir.ae_despeckle else None
@@ -511,7 +520,10 @@ class Emulator:
             raise ConfigError(f"temporal_reference needs renders >= 1, got {renders!r}", key="reference_renders")
         T = check_pose(self.default_pose() if pose is None else pose, "pose")
         mono = self._mono_at(T)
-        depths = [self._measure(mono, T, _reference_seeds(seed, frame_index, k)).depth_m for k in range(renders)]
+        # deterministic passes: one render, independent sensor noise per measurement (same bytes as re-rendering)
+        radiance = self._ir_radiance(mono, T, [0, 0]) if self._radiance_is_deterministic(mono) else None
+        depths = [self._measure(mono, T, _reference_seeds(seed, frame_index, k), radiance).depth_m
+                  for k in range(renders)]
         return temporal_median_reference(np.stack(depths), config=self.config.labels)
 
     # -- one frame ------------------------------------------------------------------------------------------
@@ -630,9 +642,13 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
 
     The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
     the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
-    mean to its set point, ``ae_metering='mean'``). Not yet the default: the shipped DRM-Net and the
+    mean to its set point, ``ae_metering='mean'``), with dots of the public reference pattern's density and
+    size (``glaresim.render.pattern.REFERENCE_MATCHED``). Not yet the default: the shipped DRM-Net and the
     committed reproduction were made with revision 2 frames (docs/emulator-revisions.md).
     """
     base = config if config is not None else EmulatorConfig()
-    return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic"),
+    from glaresim.render.pattern import REFERENCE_MATCHED
+
+    return replace(base, ambient_mode="analytic",
+                   projector=replace(base.projector, mode="analytic", pattern=REFERENCE_MATCHED),
                    ir=replace(base.ir, visible_response=1.0, ae_metering="mean"))

@@ -19,6 +19,7 @@ import numpy as np
 from glaresim.errors import ConfigError
 
 __all__ = [
+    "REFERENCE_MATCHED",
     "PatternConfig",
     "PatternStats",
     "generate_pattern",
@@ -73,6 +74,13 @@ class PatternConfig:
         if self.path is not None and self.path_hfov_deg is not None:
             return float(self.path_hfov_deg)
         return float(self.fov_deg[0])
+
+
+REFERENCE_MATCHED = PatternConfig(dots=3213, dot_sigma_deg=0.25)
+"""A generated pattern with the public D435-like reference's statistics (../shared/data/d435-pattern,
+SAPIEN's d435_pattern_1070.png at 102 deg, measured by :func:`pattern_statistics` at threshold 100/255):
+2424 dots/sr (reference 2424), dot radius 0.330 deg (0.342), nearest-neighbour spacing 0.848 deg (0.788).
+The default ``PatternConfig()`` has 3772 dots/sr, radius 0.157 deg and spacing 0.689 deg."""
 
 
 def solid_angle_sr(hfov_deg: float, vfov_deg: float) -> float:
