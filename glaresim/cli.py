@@ -95,6 +95,9 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="store in every frame the temporally filtered reference depth (median of N more renders "
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
+    p.add_argument("--all-pass", action="store_true",
+                   help="render with the revision-3 candidate imager (glaresim.render.emulator.all_pass_config: "
+                   "all-pass IR imagers, deterministic lamp pass, mean AE, reference-matched dots)")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -117,6 +120,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
+    if args.all_pass:
+        from glaresim.render.emulator import EmulatorConfig, all_pass_config
+
+        if not isinstance(config, EmulatorConfig):
+            raise ConfigError(f"--all-pass needs an EmulatorConfig, the config factory gave {type(config).__name__}",
+                              key="all_pass")
+        config = all_pass_config(config)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

@@ -170,3 +170,20 @@ def test_min_z_formula_matches_design():
     s = SensorConfig()
     assert math.isclose(s.fx_px * s.baseline_m / 126, 0.17, rel_tol=0.03)
     assert dataclasses.replace(s, width=424, height=240).fx_px == pytest.approx(s.fx_px / 2)
+
+
+# -- solid, curved glass (ClearGrasp-like) ------------------------------------------------------------------
+def test_glass_objects_lose_depth_like_the_real_cleargrasp_glass():
+    # ClearGrasp's real D435 frames (../shared/data/real/cleargrasp-d435) have 29-77 % holes inside their
+    # glass masks (54 % pooled): refracting curved glass shows the dots and the table displaced, so the
+    # pair does not match there. A thin pane at normal incidence, by contrast, passes the wall's dots.
+    from glaresim.render.builtin_scenes import glass_objects_scene
+
+    frame = Emulator(glass_objects_scene(), _config()).frame(seed=4)
+    glass = frame.extras["material_id"] == 4
+    assert glass.sum() > 1000, "the glass objects must cover part of the view"
+    hole_rate = float(frame.labels.hole[glass].mean())
+    assert 0.29 <= hole_rate <= 0.77, f"glass objects: {hole_rate:.1%} holes (real ClearGrasp frames 29-77 %)"
+    pane = Emulator(glass_pane_scene(pane_x_m=1.0, wall_x_m=1.5), _config()).frame(seed=4)
+    pane_holes = float(pane.labels.hole[pane.extras["material_id"] == 4].mean())
+    assert hole_rate >= pane_holes + 0.2, f"objects {hole_rate:.1%} vs thin pane {pane_holes:.1%}"

@@ -20,6 +20,7 @@ __all__ = [
     "BUILTIN_SCENES",
     "BuiltinScene",
     "builtin_scene",
+    "glass_objects_scene",
     "glass_pane_scene",
     "mirror_floor_scene",
     "rectangle_to_world",
@@ -128,7 +129,33 @@ def glass_pane_scene(pane_x_m: float = 1.0, wall_x_m: float = 1.5, half_size_m: 
                         {"pane_x_m": pane_x_m, "wall_x_m": wall_x_m, "camera_height_m": height})
 
 
+def glass_objects_scene(camera_height_m: float = 0.45, pitch_down_deg: float = 40.0) -> BuiltinScene:
+    """Solid glass objects on a table (ClearGrasp-like): three refracting spheres (``dielectric``, n 1.5,
+    radius 5-7 cm) and a short glass cylinder-like stack, 0.5-0.7 m ahead of a camera ``camera_height_m``
+    above the table top (z = 0) pitched ``pitch_down_deg`` down; a matte wall 1.2 m ahead.
+
+    Curved, solid glass refracts the dots and the room behind it and reflects a little of both: unlike a
+    thin pane, what is seen through it lies nowhere near the straight line of sight.
+    """
+    glass = {"type": "dielectric", "int_ior": 1.5, "ext_ior": 1.000277}
+    shapes: dict[str, dict[str, Any]] = {
+        "table": {"type": "rectangle", "to_world": rectangle_to_world((0.8, 0.0, 0.0), "+z", 1.0, 1.0),
+                  "bsdf": _matte(0.5)},
+        "wall": {"type": "rectangle", "to_world": rectangle_to_world((1.2, 0.0, 0.5), "-x", 1.0, 1.5),
+                 "bsdf": _matte(0.7)},
+    }
+    objects = ((0.55, -0.12, 0.06), (0.62, 0.05, 0.07), (0.50, 0.16, 0.05), (0.70, -0.02, 0.045))
+    for k, (x, y, r) in enumerate(objects):
+        shapes[f"glass_{k}"] = {"type": "sphere", "center": [x, y, r], "radius": r, "bsdf": dict(glass)}
+    classes = {name: MATERIAL_CLASSES["glass"] for name in shapes if name.startswith("glass_")}
+    classes.update({"table": MATERIAL_CLASSES["matte"], "wall": MATERIAL_CLASSES["matte"]})
+    pose = robot_camera_pose(0.0, 0.0, camera_height_m, pitch_down_deg)
+    return BuiltinScene("glass_objects", shapes, classes, [pose], "L2",
+                        {"camera_height_m": camera_height_m, "pitch_down_deg": pitch_down_deg})
+
+
 BUILTIN_SCENES: dict[str, Callable[[], BuiltinScene]] = {
+    "glass_objects": glass_objects_scene,
     "glass_pane": glass_pane_scene,
     "mirror_floor": mirror_floor_scene,
     "wall": wall_scene,

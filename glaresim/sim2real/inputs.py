@@ -25,8 +25,9 @@ __all__ = [
     "synthetic_frames",
 ]
 
-DEFAULT_SYNTHETIC_SCENES = ("builtin:glass_pane", "builtin:mirror_floor", "builtin:wall_1m")
-"""Emulator scenes rendered beside every recording: glass before a wall, a polished floor, a matte wall."""
+DEFAULT_SYNTHETIC_SCENES = ("builtin:glass_objects", "builtin:glass_pane", "builtin:mirror_floor", "builtin:wall_1m")
+"""Emulator scenes rendered beside every recording: solid glass objects on a table (ClearGrasp-like), a thin
+pane before a wall, a polished floor, a matte wall."""
 
 
 # -- synthetic frames -------------------------------------------------------------------------------------
