@@ -646,9 +646,14 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="fit emulator knobs (projector power, IR noise, matcher thresholds) to "
                        "real recordings' hole/spike statistics; write the fitted EmulatorConfig JSON")
-    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="recording file or folder (format detected)")
-    p.add_argument("--scene", required=True, help="emulated scene comparable to the recordings (e.g. "
-                   "builtin:glass_pane for glass on a table)")
+    p.add_argument("recordings", nargs="*", metavar="RECORDING", help="recording file or folder (format detected)")
+    p.add_argument("--table-iv", choices=("L0", "L1", "L2"), default=None,
+                   help="fit to the paper's Table IV row of this glare level (real D435 HR and SR) instead of "
+                   "recordings; the scene defaults to corridor_<level>")
+    p.add_argument("--all-pass", action="store_true",
+                   help="start from the revision-3 candidate emulator (glaresim.render.emulator.all_pass_config)")
+    p.add_argument("--scene", default=None, help="emulated scene comparable to the recordings (e.g. "
+                   "builtin:glass_objects for glass on a table; required with recordings)")
     p.add_argument("--out", type=Path, required=True, help="folder for emulator_config.json and calibration.json")
     p.add_argument("--knob", action="append", default=[], metavar="NAME=V1,V2,...",
                    help="a knob and its candidate values, e.g. projector.power=0.25,0.5,1,2 (repeatable; "
@@ -665,7 +670,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from glaresim.errors import ConfigError
-    from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings
+    from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings, calibrate_table_iv
 
     knobs = []
     for text in args.knob:
@@ -682,7 +687,21 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     w, h = _size(args.size)
     config = CalibrationConfig(knobs=tuple(knobs) or DEFAULT_KNOBS, frames=args.frames, width=w, height=h,
                                sweeps=args.sweeps, ambient_ir_radiance=args.ambient_ir, weights=weights)
-    result, written = calibrate_recordings(args.recordings, args.scene, args.out, config, subsample=args.subsample)
+    if bool(args.recordings) == (args.table_iv is not None):
+        raise ConfigError("glaresim calibrate needs either RECORDING paths or --table-iv LEVEL (not both)",
+                          key="recordings")
+    base = None
+    if args.all_pass:
+        from glaresim.render.emulator import EmulatorConfig, all_pass_config
+
+        base = all_pass_config(EmulatorConfig(ambient_ir_radiance=args.ambient_ir))
+    if args.table_iv is not None:
+        result, written = calibrate_table_iv(args.table_iv, args.out, config, base, args.scene)
+    else:
+        if args.scene is None:
+            raise ConfigError("glaresim calibrate with recordings needs --scene", key="scene")
+        result, written = calibrate_recordings(args.recordings, args.scene, args.out, config, base,
+                                               subsample=args.subsample)
     for name in result.values_before:
         print(f"{name}: {result.values_before[name]:g} -> {result.values_after[name]:g}")
     print(f"distance on {', '.join(result.surfaces)}: {result.distance_before:.4f} -> {result.distance_after:.4f} "

@@ -135,3 +135,34 @@ def test_calibrate_cli_writes_a_loadable_config(tmp_path: Path, capsys: pytest.C
     loaded = load_emulator_config(out / summary["config_file"])
     assert loaded.ir.read_noise_e == summary["values_after"]["ir.read_noise_e"]
     assert "distance on all" in capsys.readouterr().out
+
+
+def test_table_iv_rows_are_the_papers() -> None:
+    from glaresim.sim2real.calibrate import PAPER_TABLE_IV, table_iv_statistics
+
+    assert PAPER_TABLE_IV["L0"] == {"hole_rate": 0.012, "spike_rate": 0.005}
+    assert PAPER_TABLE_IV["L2"] == {"hole_rate": 0.452, "spike_rate": 0.276}
+    stats = table_iv_statistics("L1")["all"]
+    assert stats["hole_rate"] == 0.185 and stats["spike_rate"] == 0.094
+    assert math.isnan(stats["median_abs_rel_error"])  # not in Table IV: left out of the distance
+    with pytest.raises(ConfigError, match="Table IV has glare levels L0, L1, L2, got 'L3'"):
+        table_iv_statistics("L3")
+
+
+def test_calibrate_table_iv_writes_the_report(tmp_path: Path) -> None:
+    from glaresim.sim2real.calibrate import calibrate_table_iv
+
+    config = CalibrationConfig(knobs=(Knob("projector.power", (0.5,)),), frames=1, width=64, height=40, sweeps=1)
+    result, written = calibrate_table_iv("L0", tmp_path, config, scene="builtin:wall_1m")
+    report = json.loads((tmp_path / "calibration.json").read_text())
+    assert report["table_iv"] == "L0" and report["scene"] == "builtin:wall_1m"
+    assert report["real"]["all"]["hole_rate"] == 0.012
+    assert result.distance_after <= result.distance_before
+    assert {p.name for p in written} >= {"calibration.json", "emulator_config.json"}
+
+
+def test_calibrate_cli_needs_recordings_or_table_iv(tmp_path: Path, capsys) -> None:
+    assert main(["calibrate", "--out", str(tmp_path)]) == 2
+    assert "needs either RECORDING paths or --table-iv LEVEL" in capsys.readouterr().err
+    assert main(["calibrate", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "with recordings needs --scene" in capsys.readouterr().err

@@ -14,9 +14,11 @@ the only one that combines them on recordings:
 
 from glaresim.sim2real.calibrate import (
     DEFAULT_KNOBS,
+    PAPER_TABLE_IV,
     CalibrationConfig,
     Knob,
     calibrate_recordings,
+    calibrate_table_iv,
     load_emulator_config,
     save_emulator_config,
 )
@@ -29,6 +31,7 @@ from glaresim.sim2real.validate import ValidateConfig, validate_recordings
 __all__ = [
     "DEFAULT_KNOBS",
     "DEFAULT_SYNTHETIC_SCENES",
+    "PAPER_TABLE_IV",
     "CalibrationConfig",
     "Knob",
     "PoseConvention",
@@ -36,6 +39,7 @@ __all__ = [
     "SyntheticConfig",
     "ValidateConfig",
     "calibrate_recordings",
+    "calibrate_table_iv",
     "drm_source",
     "floor_pose",
     "load_emulator_config",

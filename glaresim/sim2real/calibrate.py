@@ -45,6 +45,7 @@ from glaresim.frame import Frame
 
 __all__ = [
     "DEFAULT_KNOBS",
+    "PAPER_TABLE_IV",
     "STATISTICS",
     "CalibrationConfig",
     "CalibrationResult",
@@ -52,11 +53,13 @@ __all__ = [
     "apply_knobs",
     "calibrate",
     "calibrate_recordings",
+    "calibrate_table_iv",
     "knob_value",
     "load_emulator_config",
     "save_emulator_config",
     "sensor_statistics",
     "statistics_distance",
+    "table_iv_statistics",
 ]
 
 STATISTICS = ("hole_rate", "spike_rate", "median_abs_rel_error")
@@ -343,19 +346,55 @@ def calibrate_recordings(recordings: Sequence[str | Path], scene: str, out_dir: 
             acc.add(f)
         sources.append(info)
     result = calibrate(acc.result()["by_surface"], scene, base_config, config)
+    return result, _write_report(result, out_dir, scene, config, {"recordings": sources})
+
+
+PAPER_TABLE_IV = {
+    "L0": {"hole_rate": 0.012, "spike_rate": 0.005},
+    "L1": {"hole_rate": 0.185, "spike_rate": 0.094},
+    "L2": {"hole_rate": 0.452, "spike_rate": 0.276},
+}
+"""The paper's Table IV baseline rows (real D435 under glare levels L0-L2): HR and SR as fractions. The
+paper's SR is against its temporally filtered reference; the fit compares with the emulator's SR against
+the exact depth D* (``sensor_statistics``), which counts repeatable sub-pixel errors too."""
+
+
+def table_iv_statistics(level: str) -> dict[str, dict[str, float]]:
+    """Table IV's figures of ``level`` ('L0', 'L1', 'L2') as real statistics ({'all': {HR, SR, NaN}})."""
+    row = PAPER_TABLE_IV.get(level)
+    if row is None:
+        msg = f"Table IV has glare levels {', '.join(PAPER_TABLE_IV)}, got {level!r}"
+        raise ConfigError(msg, key="table_iv")
+    return {"all": {"hole_rate": row["hole_rate"], "spike_rate": row["spike_rate"], "median_abs_rel_error": math.nan}}
+
+
+def calibrate_table_iv(level: str, out_dir: str | Path, config: CalibrationConfig = CalibrationConfig(),
+                       base_config: Any | None = None, scene: str | None = None
+                       ) -> tuple[CalibrationResult, list[Path]]:
+    """Fit the emulator on ``scene`` (default the shipped ``corridor_<level>``) to the paper's Table IV row
+    of ``level`` (HR and SR of all pixels); writes what :func:`calibrate_recordings` writes."""
+    real = table_iv_statistics(level)
+    scene = scene or f"corridor_{level}"
+    result = calibrate(real, scene, base_config, config)
+    return result, _write_report(result, out_dir, scene, config, {"table_iv": level, "recordings": []})
+
+
+def _write_report(result: CalibrationResult, out_dir: str | Path, scene: str, config: CalibrationConfig,
+                  source: Mapping[str, Any]) -> list[Path]:
+    """``emulator_config.json`` (+ preset) and ``calibration.json`` in ``out_dir``."""
+    from glaresim.jsonutil import json_ready
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = save_emulator_config(result.config, out / "emulator_config.json")
-    summary = {"schema": "glaresim-calibrate-v1", "scene": scene, "recordings": sources,
+    summary = {"schema": "glaresim-calibrate-v1", "scene": scene, **source,
                "knobs": {k.name: list(k.values) for k in config.knobs}, "weights": list(config.weights),
                "frames": config.frames, "resolution": [config.width, config.height], "spp": config.spp,
                "ambient_ir_radiance": config.ambient_ir_radiance, "config_file": written[0].name,
                **result.to_json()}
     path = out / "calibration.json"
-    from glaresim.jsonutil import json_ready
-
     path.write_text(json.dumps(json_ready(summary), indent=2, sort_keys=True, allow_nan=False) + "\n")
-    return result, [*written, path]
+    return [*written, path]
 
 
 # -- EmulatorConfig as JSON -------------------------------------------------------------------------------
