@@ -643,12 +643,13 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
     the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
     mean to its set point, ``ae_metering='mean'``), with dots of the public reference pattern's density and
-    size (``glaresim.render.pattern.REFERENCE_MATCHED``). Not yet the default: the shipped DRM-Net and the
-    committed reproduction were made with revision 2 frames (docs/emulator-revisions.md).
+    size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is kept). Not yet the
+    default: the shipped DRM-Net and the committed reproduction were made with revision 2 frames
+    (docs/emulator-revisions.md).
     """
     base = config if config is not None else EmulatorConfig()
     from glaresim.render.pattern import REFERENCE_MATCHED
 
-    return replace(base, ambient_mode="analytic",
-                   projector=replace(base.projector, mode="analytic", pattern=REFERENCE_MATCHED),
+    pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
+    return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
                    ir=replace(base.ir, visible_response=1.0, ae_metering="mean"))
