@@ -105,15 +105,20 @@ class _LampTracer:
         bsdf = si.bsdf()
         if self.ambient > 0:  # a uniform environment, unoccluded: reflected radiance = diffuse albedo x L
             total += self.ambient * _channel0(bsdf.eval_diffuse_reflectance(si, valid))
+        # One small kernel per (emitter, sample), evaluated as it goes: unrolling them all into one kernel
+        # made drjit's compile time grow with their number (9 lamps x 3 x 3 samples: minutes per view).
+        # The sample point is opaque, so the kernel of one emitter type is compiled once and reused.
+        dr.eval(total)
         for em in self.emitters:
             for u, v in self.points:
-                sample = mi.Point2f(u, v)
+                sample = mi.Point2f(dr.opaque(mi.Float, u), dr.opaque(mi.Float, v))
                 ds, value = em.sample_direction(si, sample, valid)
                 value = _channel0(value)
                 active = valid & (ds.pdf > 0) & (value > 0)
                 f = _channel0(bsdf.eval(ctx, si, si.to_local(ds.d), active))
                 vis = self._visible(si, ds, active)
-                total += dr.select(active, f * value * vis, 0.0) / len(self.points)
+                total += dr.select(active, f * value * vis, 0.0) * (1.0 / len(self.points))
+                dr.eval(total)
         out = dr.select(valid, weight * total, 0.0)
         dr.eval(out)
         return out
