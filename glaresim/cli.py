@@ -329,8 +329,6 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     import shlex
 
-    from glaresim.errors import ConfigError
-
     try:
         import pipeline
     except ImportError as err:
@@ -513,7 +511,6 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
     from glaresim.drm.infer import Reliability
     from glaresim.drm.refine import fit_refinement
     from glaresim.drm.weights import default_model_path, set_refinement
-    from glaresim.errors import ConfigError
 
     model_path = args.model or default_model_path()
     if args.remove:
@@ -553,7 +550,6 @@ def _cmd_drm_card(args: argparse.Namespace) -> int:
 
     from glaresim.drm.card import write_model_card
     from glaresim.drm.weights import default_model_path
-    from glaresim.errors import ConfigError
 
     def read(path: Path | None, parse: Callable[[str], Any]) -> Any:
         try:
@@ -611,8 +607,6 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    from glaresim.errors import ConfigError
-
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError as err:
@@ -669,7 +663,6 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from glaresim.errors import ConfigError
     from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings, calibrate_table_iv
 
     knobs = []

@@ -37,7 +37,7 @@ from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
 from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
 from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance
-from glaresim.render.pattern import PatternConfig, pattern_for
+from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig, pattern_for
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
@@ -519,9 +519,19 @@ class Emulator:
         if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
             raise ConfigError(f"temporal_reference needs renders >= 1, got {renders!r}", key="reference_renders")
         T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        return self._temporal_reference(T, renders, seed, frame_index)
+
+    def _temporal_reference(self, T: np.ndarray, renders: int, seed: int, frame_index: int,
+                            radiance: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """``temporal_reference`` at a checked pose; ``radiance``: the pair's radiance at T when the caller
+        already rendered it (used only where it does not depend on the seeds)."""
         mono = self._mono_at(T)
-        # deterministic passes: one render, independent sensor noise per measurement (same bytes as re-rendering)
-        radiance = self._ir_radiance(mono, T, [0, 0]) if self._radiance_is_deterministic(mono) else None
+        if not self._radiance_is_deterministic(mono):
+            radiance = None
+        elif radiance is None:
+            # deterministic passes: one render, independent sensor noise per measurement (same bytes as
+            # re-rendering)
+            radiance = self._ir_radiance(mono, T, [0, 0])
         depths = [self._measure(mono, T, _reference_seeds(seed, frame_index, k), radiance).depth_m
                   for k in range(renders)]
         return temporal_median_reference(np.stack(depths), config=self.config.labels)
@@ -555,7 +565,8 @@ class Emulator:
 
         rgb_scene = self._load("rgb")[1] if cfg.render_rgb else None
         mono = self._mono_at(T)
-        depth_m, ir_left, ir_right, exposure, result = self._measure(mono, T, seeds[:3])
+        radiance = self._ir_radiance(mono, T, seeds[:3])
+        depth_m, ir_left, ir_right, exposure, result = self._measure(mono, T, seeds[:3], radiance)
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
 
@@ -582,7 +593,8 @@ class Emulator:
         extras = {"normals_cam": gt.normals_cam, "material_id": material_id,
                   "disparity_px": result.disparity_px.astype(np.float32), "reject_reason": result.reject_reason}
         if cfg.reference_renders > 0:
-            extras[TEMPORAL_REFERENCE_KEY] = self.temporal_reference(T, cfg.reference_renders, seed, frame_index)
+            extras[TEMPORAL_REFERENCE_KEY] = self._temporal_reference(T, cfg.reference_renders, seed, frame_index,
+                                                                      radiance)
             meta["temporal_reference_renders"] = int(cfg.reference_renders)
         if timestamp_s is None:
             timestamp_s = (float(self.source.timestamps_s[frame_index])
@@ -648,8 +660,6 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     (docs/emulator-revisions.md).
     """
     base = config if config is not None else EmulatorConfig()
-    from glaresim.render.pattern import REFERENCE_MATCHED
-
     pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
     return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
                    ir=replace(base.ir, visible_response=1.0, ae_metering="mean"))

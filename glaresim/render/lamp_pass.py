@@ -28,7 +28,7 @@ import numpy as np
 
 from glaresim.errors import ConfigError, RenderError
 from glaresim.frame import Intrinsics, check_pose
-from glaresim.render.projector_pass import ProjectorPassConfig, _channel0, trace_camera
+from glaresim.render.projector_pass import ProjectorPassConfig, RayBatches, _channel0, trace_camera
 
 __all__ = ["LampPassConfig", "lamp_radiance"]
 
@@ -50,28 +50,16 @@ class LampPassConfig:
             raise ConfigError("LampPassConfig.samples and subpixel must be >= 1", key="lamp_pass.samples")
 
 
-class _LampTracer:
+class _LampTracer(RayBatches):
     """Direct emitter light at batches of hits (the ``trace_camera`` tracer interface)."""
 
     def __init__(self, mi_scene: Any, config: LampPassConfig, ambient_radiance: float = 0.0) -> None:
-        import drjit as dr
-        import mitsuba as mi
-
-        self.dr, self.mi, self.scene = dr, mi, mi_scene
+        super().__init__(mi_scene)
         self.emitters = list(mi_scene.emitters())
         self.ambient = float(ambient_radiance)
         k = config.samples
         grid = (np.arange(k, dtype=np.float32) + 0.5) / k
         self.points = [(float(u), float(v)) for v in grid for u in grid]
-
-    def vec(self, cls: Any, a: np.ndarray) -> Any:
-        return cls(*[np.ascontiguousarray(a[:, c], dtype=np.float32) for c in range(3)])
-
-    def intersect(self, o: np.ndarray, d: np.ndarray) -> Any:
-        mi = self.mi
-        si = self.scene.ray_intersect(mi.Ray3f(self.vec(mi.Point3f, o), self.vec(mi.Vector3f, d)))
-        self.dr.eval(si)
-        return si
 
     def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2) -> Any:
         """Transmittance of the segment hit -> emitter sample: 0 behind an opaque occluder, times the null

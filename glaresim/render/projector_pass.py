@@ -32,7 +32,7 @@ import numpy as np
 from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["ProjectorPassConfig", "projector_radiance", "subpixel_side", "trace_camera"]
+__all__ = ["ProjectorPassConfig", "RayBatches", "projector_radiance", "subpixel_side", "trace_camera"]
 
 
 @dataclass(frozen=True)
@@ -78,19 +78,39 @@ def _channel0(value: Any) -> Any:
     return value if isinstance(value, mi.Float) else value[0]
 
 
-class _Tracer:
+class RayBatches:
     """Batches of rays through one loaded Mitsuba scene (vectorised variant): numpy arrays in, drjit inside.
 
     Everything between two intersections is traced lazily by drjit into one fused, multi-threaded kernel;
-    numpy only keeps the batches (which rays continue where).
+    numpy only keeps the batches (which rays continue where). A light source for :func:`trace_camera`
+    subclasses it and adds ``direct(si, weight)``.
     """
 
-    def __init__(self, mi_scene: Any, pattern: np.ndarray, pattern_hfov_deg: float, p_proj_m: np.ndarray,
-                 R_proj: np.ndarray, power: float) -> None:
+    def __init__(self, mi_scene: Any) -> None:
         import drjit as dr
         import mitsuba as mi
 
         self.dr, self.mi, self.scene = dr, mi, mi_scene
+
+    def vec(self, cls: Any, a: np.ndarray) -> Any:
+        return cls(*[np.ascontiguousarray(a[:, c], dtype=np.float32) for c in range(3)])
+
+    def intersect(self, o: np.ndarray, d: np.ndarray) -> Any:
+        """The evaluated SurfaceInteraction of rays (N, 3) origins/directions (one kernel, not one per field:
+        drjit is lazy, and every later use of an unevaluated field would trace the rays again)."""
+        mi = self.mi
+        si = self.scene.ray_intersect(mi.Ray3f(self.vec(mi.Point3f, o), self.vec(mi.Vector3f, d)))
+        self.dr.eval(si)
+        return si
+
+
+class _Tracer(RayBatches):
+    """The projector's light on batches of hits."""
+
+    def __init__(self, mi_scene: Any, pattern: np.ndarray, pattern_hfov_deg: float, p_proj_m: np.ndarray,
+                 R_proj: np.ndarray, power: float) -> None:
+        super().__init__(mi_scene)
+        dr, mi = self.dr, self.mi
         hp, wp = pattern.shape
         # Mitsuba's projector samples its irradiance texture at uv = (u_px / W, v_px / H), texel centres at
         # (i + 0.5) / W: the same bilinear lookup as dr.Texture2f with clamped edges
@@ -108,17 +128,6 @@ class _Tracer:
         self.p_proj = [opaque(v) for v in p_proj_m]
         self.R = [[opaque(v) for v in row] for row in np.asarray(R_proj, dtype=np.float64)]
         self.power = opaque(math.pi * power)
-
-    def vec(self, cls: Any, a: np.ndarray) -> Any:
-        return cls(*[np.ascontiguousarray(a[:, c], dtype=np.float32) for c in range(3)])
-
-    def intersect(self, o: np.ndarray, d: np.ndarray) -> Any:
-        """The evaluated SurfaceInteraction of rays (N, 3) origins/directions (one kernel, not one per field:
-        drjit is lazy, and every later use of an unevaluated field would trace the rays again)."""
-        mi = self.mi
-        si = self.scene.ray_intersect(mi.Ray3f(self.vec(mi.Point3f, o), self.vec(mi.Vector3f, d)))
-        self.dr.eval(si)
-        return si
 
     def direct(self, si: Any, weight: Any, max_glass: int = 3) -> Any:
         """Projector light leaving each hit towards the ray's origin, times ``weight`` (lazy Float).
@@ -214,8 +223,8 @@ def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
     """(H, W) float32 radiance of one camera: ``n x n`` fixed sub-pixel rays per pixel, at each hit the
     tracer's ``direct(si, weight)`` light, continued through mirror/glossy lobes and thin glass.
 
-    ``tracer`` is a :class:`_Tracer` (the projector) or any object with its ``intersect`` and ``direct``
-    (``glaresim.render.lamp_pass``: the scene's lamps). Tc: (4, 4) T_world_from_camera, optical frame.
+    ``tracer`` is a :class:`RayBatches` with a ``direct`` (the projector's ``_Tracer``;
+    ``glaresim.render.lamp_pass``: the scene's lamps). Tc: (4, 4) T_world_from_camera, optical frame.
     """
     h, w = intrinsics.shape
     # camera rays on a fixed sub-pixel grid; pixel index of each ray
