@@ -97,7 +97,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
     p.add_argument("--all-pass", action="store_true",
                    help="render with the revision-3 candidate imager (glaresim.render.emulator.all_pass_config: "
-                   "all-pass IR imagers, deterministic lamp pass, mean AE, reference-matched dots)")
+                   "all-pass IR imagers, deterministic lamp pass, mean AE at the 12-bit set point, costs rounded up, "
+                   "reference-matched dots)")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",

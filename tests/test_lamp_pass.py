@@ -178,6 +178,19 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(ambient_mode="baked")
     with pytest.raises(ConfigError, match=r"needs ProjectorConfig\.mode 'analytic'"):
         EmulatorConfig(ambient_mode="analytic", projector=ProjectorConfig(mode="path"))
+    with pytest.raises(ConfigError, match="cost_rounding must be one of"):
+        EmulatorConfig(cost_rounding="down")
+
+
+def test_all_pass_config_is_the_documented_candidate():
+    from glaresim.render.emulator import AE_SETPOINT_12BIT, EmulatorConfig, all_pass_config
+    from glaresim.render.pattern import REFERENCE_MATCHED
+
+    c = all_pass_config(EmulatorConfig())
+    assert (c.ir.visible_response, c.ir.ae_metering, c.ambient_mode, c.cost_rounding) == (1.0, "mean", "analytic", "up")
+    assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default
+    assert c.projector.pattern == REFERENCE_MATCHED
+    assert EmulatorConfig().cost_rounding == "nearest"  # revision 2 stays the default
 
 
 def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():

@@ -409,3 +409,44 @@ def test_disparity_to_depth_and_clamp():
     assert (lo, hi) == pytest.approx((0.2, 4.0))
     with pytest.raises(ValueError):
         disparity_to_depth_m(disp, -1.0, b, 0.1, 1.0)
+
+
+def test_cost_rounding_up_charges_every_difference():
+    from glaresim.stereo.matcher import cost_luts
+
+    census_near, ad_near = cost_luts(PRESETS["default"], 80, "nearest")
+    census_up, ad_up = cost_luts(PRESETS["default"], 80, "up")
+    assert ad_near[0] == ad_up[0] == 0 and census_near[0] == census_up[0] == 0
+    assert ad_near[3] == 0  # lambdaAD 800: 3 grey levels round to nothing
+    assert (ad_up[1:] >= 1).all() and (census_up[1:] >= 1).all()
+    assert (ad_up.astype(int) - ad_near <= 1).all() and (ad_up >= ad_near).all()
+    with pytest.raises(ValueError, match="cost rounding must be one of"):
+        cost_luts(PRESETS["default"], 80, "down")
+
+
+def test_cost_rounding_up_keeps_dark_dot_matches_that_nearest_scores_zero():
+    """Dots on a black background (a dark wall lit by the projector, 10-bit, shot + read noise) at an integer
+    disparity: both views agree within a few grey levels, which 'nearest' prices at 0, so the winner's score
+    is 0 and SCORE_MIN rejects it although the window is textured."""
+    rng = np.random.default_rng(0)
+    width, height, disparity = 320, 160, 7.0
+    tex = DotTexture(width + 40, height, 0.02, 1.5, rng)
+    left, right = planar_pair(tex, width, height, disparity)
+
+    def expose(img):
+        electrons = rng.poisson(np.clip(img * 1500.0, 0, None)) + rng.normal(0.0, 4.0, img.shape)
+        return np.clip(np.rint(np.clip(electrons, 0, 8000) * 1023 / 8000), 0, 1023).astype(np.uint16)
+
+    ir_l, ir_r = expose(left), expose(right)
+    sl = np.s_[10 : height - 10, 30 : width - 10]
+    out = {}
+    for rounding in ("nearest", "up"):
+        res = match(ir_l, ir_r, num_disparities=64, cost_rounding=rounding)
+        ok = res.disparity_px[sl] > 0
+        out[rounding] = ((res.reject_reason[sl] == RejectReason.SCORE_MIN).mean(), ok.mean(),
+                         (np.abs(res.disparity_px[sl][ok] - disparity) > 1).mean())
+    (zero_n, fill_n, bad_n), (zero_u, fill_u, bad_u) = out["nearest"], out["up"]
+    assert zero_n > 0.05  # measured 0.107
+    assert zero_u < 0.3 * zero_n  # measured 0.025
+    assert fill_u > fill_n + 0.05  # 0.863 -> 0.945
+    assert bad_u <= bad_n + 0.002  # the kept matches are right (0.0020 -> 0.0019 beyond 1 px)

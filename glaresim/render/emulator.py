@@ -42,6 +42,7 @@ from glaresim.render.projector_pass import ProjectorPassConfig, projector_radian
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
 __all__ = [
+    "AE_SETPOINT_12BIT",
     "DEFAULT_RGB_SPP",
     "Emulator",
     "EmulatorConfig",
@@ -87,6 +88,9 @@ class EmulatorConfig:
     """D4 preset: a name in ``glaresim.stereo.PRESETS`` ('default', 'high_accuracy') or a JSON file path."""
     num_disparities: int = 126
     """Disparity search window of the matcher (126 on the ASIC)."""
+    cost_rounding: str = field(default="nearest", metadata={"jsonable_omit_default": True})
+    """Quantisation of the matcher's cost terms: 'nearest' (revision 2) or 'up' (a zero score then means
+    identical windows; ``glaresim.stereo.matcher.cost_luts``)."""
     spp: int | None = None
     """IR samples per pixel of the path-traced light (the scene's emitters; with ``projector.mode='path'``
     the dots too); None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64).
@@ -130,6 +134,11 @@ class EmulatorConfig:
             raise ConfigError(f"EmulatorConfig.spp must be >= 1, got {self.spp}", key="spp")
         if self.rgb_spp is not None and self.rgb_spp < 1:
             raise ConfigError(f"EmulatorConfig.rgb_spp must be >= 1, got {self.rgb_spp}", key="rgb_spp")
+        from glaresim.stereo.matcher import COST_ROUNDINGS
+
+        if self.cost_rounding not in COST_ROUNDINGS:
+            raise ConfigError(f"EmulatorConfig.cost_rounding must be one of {COST_ROUNDINGS}, got "
+                              f"{self.cost_rounding!r}", key="cost_rounding")
         if self.ambient_mode not in ("path", "analytic"):
             raise ConfigError(f"EmulatorConfig.ambient_mode must be 'path' or 'analytic', got {self.ambient_mode!r}",
                               key="ambient_mode")
@@ -499,7 +508,8 @@ class Emulator:
         exposure = exposure_e_per_radiance(rad_left if metered is None else metered, cfg.ir)
         ir_left = digitize(rad_left, exposure, rng, cfg.ir)
         ir_right = digitize(rad_right, exposure, rng, cfg.ir)
-        result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities)
+        result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities,
+                       cost_rounding=cfg.cost_rounding)
         depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
                                      s.depth_max_m)
         depth_m = (depth_m_to_mm(depth).astype(np.float32) * np.float32(s.depth_units_m)).astype(np.float32)
@@ -649,12 +659,20 @@ def with_resolution(config: EmulatorConfig, width: int, height: int) -> Emulator
     return replace(config, sensor=replace(config.sensor, width=width, height=height))
 
 
+AE_SETPOINT_12BIT = 1536.0 / 4095.0
+"""The D4 auto-exposure's mean-intensity set point as a fraction of full scale in the revision-3 candidate:
+librealsense's default for the D435's depth module (``default_430`` in src/ds/advanced_mode/presets.cpp, and
+``aux-param-autoexposure-setpoint`` in DefaultPreset_D435.json) is 1536 on the set point's 0..4095 range
+(1536 cannot be a 10-bit count). Revision 2 read the older D400 default 400 as a fraction of 1023 (0.391)."""
+
+
 def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     """``config`` (default ``EmulatorConfig()``) with the all-pass IR imager of issue 18 (candidate revision 3).
 
     The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
     the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
-    mean to its set point, ``ae_metering='mean'``), with dots of the public reference pattern's density and
+    mean to its set point ``AE_SETPOINT_12BIT``, ``ae_metering='mean'``), matcher costs rounded up
+    (``cost_rounding='up'``), with dots of the public reference pattern's density and
     size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is kept). Not yet the
     default: the shipped DRM-Net and the committed reproduction were made with revision 2 frames
     (docs/emulator-revisions.md).
@@ -662,4 +680,5 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     base = config if config is not None else EmulatorConfig()
     pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
     return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
-                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean"))
+                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean", ae_mean_setpoint=AE_SETPOINT_12BIT),
+                   cost_rounding="up")

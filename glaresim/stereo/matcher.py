@@ -87,6 +87,7 @@ __all__ = [
     "ASIC_PENALTY_UNIT",
     "ASIC_SCORE_UNIT",
     "COST_HALF_SCALE",
+    "COST_ROUNDINGS",
     "N_PATHS",
     "TEXTURE_UNITS_PER_10BIT",
     "MatchResult",
@@ -152,17 +153,30 @@ class MatchResult:
         return self.reject_reason == RejectReason.ACCEPTED
 
 
-def cost_luts(preset: Preset, census_bits: int) -> tuple[np.ndarray, np.ndarray]:
+COST_ROUNDINGS = ("nearest", "up")
+"""How the cost terms are quantised to integers: 'nearest' (revision 2) or 'up' (revision 3 candidate)."""
+
+
+def cost_luts(preset: Preset, census_bits: int, rounding: str = "nearest") -> tuple[np.ndarray, np.ndarray]:
     """Lookup tables of the two cost terms (module docstring), uint8.
+
+    ``rounding`` 'nearest' rounds each term to the nearest integer, so an AD of up to 3 grey levels costs 0
+    with Default's lambdaAD 800, and a textured window whose two views agree within the noise can score
+    exactly 0 and be rejected as SCORE_MIN (a dark wall lit only by dots: 4 % of it at 3 m). 'up' rounds
+    up: any difference costs at least 1, so a zero score means identical windows, as SCORE_MIN assumes.
 
     Returns:
         lut_census: (census_bits + 1,) for Hamming 0..census_bits.
         lut_ad: (1024,) for 10-bit absolute differences 0..1023.
     """
+    if rounding not in COST_ROUNDINGS:
+        msg = f"cost rounding must be one of {COST_ROUNDINGS}, got {rounding!r}"
+        raise ValueError(msg)
+    quantise = np.rint if rounding == "nearest" else (lambda x: np.ceil(x - 1e-9))
     hamming = np.arange(census_bits + 1, dtype=np.float64)
     ad = np.arange(1024, dtype=np.float64)
-    lut_census = np.rint(COST_HALF_SCALE * (1.0 - np.exp(-hamming / preset.lambda_census)))
-    lut_ad = np.rint(COST_HALF_SCALE * (1.0 - np.exp(-ad / preset.lambda_ad)))
+    lut_census = quantise(COST_HALF_SCALE * (1.0 - np.exp(-hamming / preset.lambda_census)))
+    lut_ad = quantise(COST_HALF_SCALE * (1.0 - np.exp(-ad / preset.lambda_ad)))
     return lut_census.astype(np.uint8), lut_ad.astype(np.uint8)
 
 
@@ -225,6 +239,7 @@ def match(
     ir_right: np.ndarray,
     preset: Preset = PRESETS["default"],
     num_disparities: int = 126,
+    cost_rounding: str = "nearest",
 ) -> MatchResult:
     """Disparity of a rectified IR pair the way a D4 depth engine computes it (module docstring).
 
@@ -235,6 +250,7 @@ def match(
         preset: D4 parameters (``glaresim.stereo.PRESETS`` or ``load_preset``).
         num_disparities: width of the search window (126 on the ASIC); the window is
             [disparityShift, disparityShift + num_disparities - 1] px.
+        cost_rounding: quantisation of the cost terms, 'nearest' or 'up' (:func:`cost_luts`).
 
     Returns:
         ``MatchResult`` with ``disparity_px`` (H, W) float32 (0 = rejected) and ``reject_reason`` (H, W) uint8.
@@ -272,7 +288,7 @@ def match(
         np.pad(img_l, pad, mode="edge"), half_w, half_h, texture_level, with_texture
     )
     lo_r, hi_r, _ = _kernels.census_transform(np.pad(img_r, pad, mode="edge"), half_w, half_h, 0.0, False)
-    lut_census, lut_ad = cost_luts(preset, census_bits)
+    lut_census, lut_ad = cost_luts(preset, census_bits, cost_rounding)
     # the volumes' disparity axis is padded to a multiple of 16 (the kernels' vector width: no scalar
     # remainder loops); the padding cells are scratch, never a candidate
     volume_shape = (*left.shape, -(-num_disparities // 16) * 16)
