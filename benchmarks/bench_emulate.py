@@ -1,6 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
-Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]``
+Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
+[--scene NAME] [--all-pass]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -17,12 +18,13 @@ TARGET_S = 1.0
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
-            projector_mode: str = "analytic", scene: str | None = None) -> dict:
+            projector_mode: str = "analytic", scene: str | None = None, all_pass: bool = False) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
-    floor (poses along its trajectory).
+    floor (poses along its trajectory); ``all_pass``: the revision-3 candidate (``all_pass_config``: its lamps
+    come from the deterministic lamp pass, timed as its own part).
     """
     import dataclasses
 
@@ -30,10 +32,12 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     import glaresim.render.gt as gt_mod
     import glaresim.stereo as stereo_mod
     from glaresim.render.builtin_scenes import mirror_floor_scene
-    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
+    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, all_pass_config, with_resolution
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp,
                                  projector=ProjectorConfig(mode=projector_mode))
+    if all_pass:
+        config = all_pass_config(config)
     t0 = time.perf_counter()
     emulator = Emulator(scene if scene else mirror_floor_scene(), config)
     poses = list(emulator.source.trajectory) or [None]
@@ -52,8 +56,9 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
         return wrapper
 
     originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-                 em_mod.projector_radiance)
+                 em_mod.projector_radiance, em_mod.lamp_radiance)
     emulator._render = timed("path tracer (IR + RGB)", emulator._render)
+    em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
     em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
     gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
     stereo_mod.match = timed("matching", stereo_mod.match)
@@ -65,7 +70,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
         total = (time.perf_counter() - t) / frames
     finally:
         (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-         em_mod.projector_radiance) = originals
+         em_mod.projector_radiance, em_mod.lamp_radiance) = originals
     out = {"seconds_per_frame": total, "first_frame_s": first_s, "spp": emulator.spp,
            "width": width, "height": height}
     out.update({k: v / frames for k, v in parts.items()})
@@ -82,6 +87,15 @@ def test_emulate_frame(benchmark):
     benchmark.pedantic(lambda: emulator.frame(seed=1), rounds=3, iterations=1)
 
 
+def _print(name: str, r: dict) -> None:
+    total = r["seconds_per_frame"]
+    print(f"[{name}] {r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
+          f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
+    for key, value in r.items():
+        if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
+            print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=3)
@@ -91,18 +105,24 @@ def main() -> None:
     parser.add_argument("--scene", default=None, help="shipped scene name (default: built-in mirror floor)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the baseline run (path-traced dots: Mitsuba's projector emitter, same spp)")
+    parser.add_argument("--all-pass", action="store_true",
+                        help="time the revision-3 candidate (all_pass_config) against revision 2 in the same run")
     args = parser.parse_args()
+    if args.all_pass:
+        results = {}
+        for name, flag in (("revision 2", False), ("revision-3 candidate", True)):
+            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
+                                        all_pass=flag)
+            _print(name, r)
+        ratio = results["revision-3 candidate"]["seconds_per_frame"] / results["revision 2"]["seconds_per_frame"]
+        print(f"candidate / revision 2 time per frame (same run): {ratio:.2f} x")
+        return
     runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}
     for name, mode in runs:
         r = measure(args.frames, args.width, args.height, args.spp, projector_mode=mode, scene=args.scene)
         results[name] = r
-        total = r["seconds_per_frame"]
-        print(f"[{name}] {r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
-              f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
-        for key, value in r.items():
-            if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
-                print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
+        _print(name, r)
     if len(results) == 2:
         ratio = results["analytic dots"]["seconds_per_frame"] / results["path-traced dots"]["seconds_per_frame"]
         print(f"analytic / path-traced time per frame (same run, same spp): {ratio:.2f} x")
