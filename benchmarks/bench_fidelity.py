@@ -83,7 +83,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
     for level in levels:
         hole, spike, valid, hole_noband, n_px, n_noband = 0, 0, 0, 0, 0, 0
         near = [0, 0, 0, 0]  # pixels with D* <= NEAR_M: holes, spikes, valid, all
-        temporal = [0, 0]  # spikes against the temporal reference, valid pixels with one
+        temporal = [0, 0, 0, 0]  # spikes against the temporal reference, valid pixels with one; both within NEAR_M
         t = time.perf_counter()
         for k in range(seeds):
             seed = HELD_OUT_SEED0 + k
@@ -101,8 +101,11 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                 if reference_renders > 0:
                     ref = em.temporal_reference(traj[idx], reference_renders, seed=seed, frame_index=idx)
                     lab_t = compute_labels(frame.depth_m, ref)
+                    with_ref = ~lab_t.hole & (ref > 0)
                     temporal[0] += int(lab_t.spike.sum())
-                    temporal[1] += int((~lab_t.hole & (ref > 0)).sum())
+                    temporal[1] += int(with_ref.sum())
+                    temporal[2] += int((lab_t.spike & (ref <= NEAR_M)).sum())
+                    temporal[3] += int((with_ref & (ref <= NEAR_M)).sum())
                 hole += int(lab.hole.sum())
                 spike += int(lab.spike.sum())
                 valid += int((~lab.hole).sum())
@@ -120,6 +123,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                      f"HR_within_{NEAR_M:g}m": near[0] / max(near[3], 1),
                      f"SR_within_{NEAR_M:g}m": near[1] / max(near[2], 1), f"share_within_{NEAR_M:g}m": near[3] / n_px,
                      "SR_temporal": temporal[0] / temporal[1] if temporal[1] else None,
+                     f"SR_temporal_within_{NEAR_M:g}m": temporal[2] / temporal[3] if temporal[3] else None,
                      "reference_renders": reference_renders, "frames": seeds * poses,
                      "HR_band": [hlo, hhi], "SR_band": [slo, shi],
                      "HR_ok": hlo <= hr <= hhi, "SR_ok": slo <= sr <= shi,
@@ -167,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['seconds_per_frame']:.1f}")
             if r["SR_temporal"] is not None:
                 print(f"         SR against the temporal reference ({r['reference_renders']} renders): "
-                      f"{r['SR_temporal']:.3f}")
+                      f"{r['SR_temporal']:.3f}, within {NEAR_M:g} m {r[f'SR_temporal_within_{NEAR_M:g}m']:.3f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)
