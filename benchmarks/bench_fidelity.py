@@ -127,6 +127,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                      "reference_renders": reference_renders, "frames": seeds * poses,
                      "HR_band": [hlo, hhi], "SR_band": [slo, shi],
                      "HR_ok": hlo <= hr <= hhi, "SR_ok": slo <= sr <= shi,
+                     "SR_temporal_ok": (slo <= temporal[0] / temporal[1] <= shi) if temporal[1] else None,
                      "seconds_per_frame": (time.perf_counter() - t) / (seeds * poses)})
     return rows
 
@@ -170,8 +171,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r[f'HR_within_{NEAR_M:g}m']:.3f}/{r[f'SR_within_{NEAR_M:g}m']:.3f}        "
                   f"{r['seconds_per_frame']:.1f}")
             if r["SR_temporal"] is not None:
-                print(f"         SR against the temporal reference ({r['reference_renders']} renders): "
-                      f"{r['SR_temporal']:.3f}, within {NEAR_M:g} m {r[f'SR_temporal_within_{NEAR_M:g}m']:.3f}")
+                print(f"         SR against the temporal reference ({r['reference_renders']} renders; Table IV's "
+                      f"reference): {r['SR_temporal']:.3f} {'ok' if r['SR_temporal_ok'] else 'MISS'}, "
+                      f"within {NEAR_M:g} m {r[f'SR_temporal_within_{NEAR_M:g}m']:.3f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)
