@@ -66,8 +66,8 @@ class _LampTracer(RayBatches):
         transmission of each thin-glass pane crossed (at most ``max_glass``).
 
         Shadow rays take the preliminary intersection (distance and shape) and build the full surface
-        interaction only where they cross glass: a quarter less time for corridor_L2's lamp pass than
-        ``ray_intersect``, with the same result."""
+        interaction only where they cross glass (the same result as ``ray_intersect``). With the lanes whose
+        BSDF is 0 left out (``direct``), corridor_L2's lamp pass takes ~22 % less time per view."""
         dr, mi = self.dr, self.mi
         trans = mi.Float(1.0)
         ray = si.spawn_ray_to(ds.p)

@@ -48,7 +48,8 @@ Rejection tests, in this order (the first failure is the pixel's ``RejectReason`
   whatever the difference threshold (the shipped files vary it, 0..2466, with the count at 0).
 - SCORE_MIN / SCORE_MAX: best score outside [scoreThreshA, scoreThreshB]. A best score of exactly 0
   needs identical census descriptors and grey levels at the winner: flat or saturated patches (no
-  evidence), but also noise-free synthetic pairs at integer disparities.
+  evidence), but also noise-free synthetic pairs at integer disparities. That holds with
+  ``cost_rounding='up'``; with 'nearest' (revision 2) grey levels within 3 of each other also cost 0.
 - WINDOW_EDGE: the minimum lies on the first or last evaluated disparity (no peak: the true match may be
   outside the window, e.g. closer than MinZ).
 - SECOND_PEAK: the lowest local minimum of S farther than 1 px from the winner, minus the best, is below
@@ -162,7 +163,8 @@ def cost_luts(preset: Preset, census_bits: int, rounding: str = "nearest") -> tu
 
     ``rounding`` 'nearest' rounds each term to the nearest integer, so an AD of up to 3 grey levels costs 0
     with Default's lambdaAD 800, and a textured window whose two views agree within the noise can score
-    exactly 0 and be rejected as SCORE_MIN (a dark wall lit only by dots: 4 % of it at 3 m). 'up' rounds
+    exactly 0 and be rejected as SCORE_MIN (a dark wall lit only by dots, AE set point 0.1: 4.2 % of it at
+    3 m, 0.75 % with 'up'). 'up' rounds
     up: any difference costs at least 1, so a zero score means identical windows, as SCORE_MIN assumes.
 
     Returns:
