@@ -119,15 +119,16 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                 n_noband += int(outside.sum())
         (hlo, hhi), (slo, shi) = BANDS[level]
         hr, sr = hole / n_px, spike / max(valid, 1)
+        sr_t = temporal[0] / temporal[1] if temporal[1] else None
         rows.append({"level": level, "HR": hr, "SR": sr, "HR_no_band": hole_noband / max(n_noband, 1),
                      f"HR_within_{NEAR_M:g}m": near[0] / max(near[3], 1),
                      f"SR_within_{NEAR_M:g}m": near[1] / max(near[2], 1), f"share_within_{NEAR_M:g}m": near[3] / n_px,
-                     "SR_temporal": temporal[0] / temporal[1] if temporal[1] else None,
+                     "SR_temporal": sr_t,
                      f"SR_temporal_within_{NEAR_M:g}m": temporal[2] / temporal[3] if temporal[3] else None,
                      "reference_renders": reference_renders, "frames": seeds * poses,
                      "HR_band": [hlo, hhi], "SR_band": [slo, shi],
                      "HR_ok": hlo <= hr <= hhi, "SR_ok": slo <= sr <= shi,
-                     "SR_temporal_ok": (slo <= temporal[0] / temporal[1] <= shi) if temporal[1] else None,
+                     "SR_temporal_ok": None if sr_t is None else slo <= sr_t <= shi,
                      "seconds_per_frame": (time.perf_counter() - t) / (seeds * poses)})
     return rows
 

@@ -18,6 +18,11 @@ from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
 
+_ALL_PASS_HELP = ("the revision-3 candidate emulator (glaresim.render.emulator.all_pass_config: all-pass IR "
+                  "imagers, deterministic lamp pass, mean AE at the D435's set point, matcher costs rounded up, "
+                  "reference-matched dots)")
+"""What ``--all-pass`` gives, for the help of every command that has it (render, emulate, calibrate)."""
+
 
 def _add_doctor(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("doctor", help="print versions, the Mitsuba variant and libLLVM in use")
@@ -95,10 +100,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="store in every frame the temporally filtered reference depth (median of N more renders "
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
-    p.add_argument("--all-pass", action="store_true",
-                   help="render with the revision-3 candidate imager (glaresim.render.emulator.all_pass_config: "
-                   "all-pass IR imagers, deterministic lamp pass, mean AE at the 12-bit set point, costs rounded up, "
-                   "reference-matched dots)")
+    p.add_argument("--all-pass", action="store_true", help=f"render with {_ALL_PASS_HELP}")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -197,9 +199,7 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
                    help="also make the temporally filtered reference (median of N more renders of the pose with "
                    "their own seeds): depth_ref_temporal.exr and summary.json 'temporal_reference' (default 0)")
     p.add_argument("--all-pass", action="store_true",
-                   help="the revision-3 candidate imager: lamps seen at their visible luminance (all-pass IR "
-                   "imagers), rendered by the deterministic lamp pass, mean auto-exposure (needs the analytic "
-                   "projector)")
+                   help=f"emulate with {_ALL_PASS_HELP}; needs the analytic projector")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -645,8 +645,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--table-iv", choices=("L0", "L1", "L2"), default=None,
                    help="fit to the paper's Table IV row of this glare level (real D435 HR and SR) instead of "
                    "recordings; the scene defaults to corridor_<level>")
-    p.add_argument("--all-pass", action="store_true",
-                   help="start from the revision-3 candidate emulator (glaresim.render.emulator.all_pass_config)")
+    p.add_argument("--all-pass", action="store_true", help=f"start from {_ALL_PASS_HELP}")
     p.add_argument("--scene", default=None, help="emulated scene comparable to the recordings (e.g. "
                    "builtin:glass_objects for glass on a table; required with recordings)")
     p.add_argument("--out", type=Path, required=True, help="folder for emulator_config.json and calibration.json")
