@@ -187,7 +187,8 @@ def test_all_pass_config_is_the_documented_candidate():
     from glaresim.render.pattern import REFERENCE_MATCHED
 
     c = all_pass_config(EmulatorConfig())
-    assert (c.ir.visible_response, c.ir.ae_metering, c.ambient_mode, c.cost_rounding) == (1.0, "mean", "analytic", "up")
+    assert (c.ir.visible_response, c.ir.ae_metering, c.ambient_mode) == (1.0, "mean", "analytic")
+    assert (c.cost_rounding, c.census_bit) == ("up", "darker")
     assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default
     assert c.projector.pattern == REFERENCE_MATCHED
     assert EmulatorConfig().cost_rounding == "nearest"  # revision 2 stays the default
@@ -229,3 +230,38 @@ def test_emulate_cli_all_pass_sees_the_lit_corridor(tmp_path, capsys):
     assert main(["emulate", "corridor_L0", "--out", str(tmp_path / "bad"), "--width", "160", "--height", "96",
                  "--all-pass", "--projector-mode", "path"]) != 0
     assert "--all-pass needs --projector-mode analytic" in capsys.readouterr().err
+
+
+def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
+    """A matte wall at 2 m lit only by the dots: the AE brings the mean to the D430's set point, so ~19 % of
+    the pixels (the dots' centres) clip. With 'brighter' census bits each of them has the all-zero descriptor,
+    scores 0 against any other saturated pixel and is rejected (SCORE_MIN); Zabih & Woodfill's 'darker' bits
+    keep the plateau's shape. Measured at 212x120: fill 0.894 -> 0.986, SCORE_MIN 0.060 -> 0.008."""
+    import math
+
+    from glaresim.errors import ConfigError
+    from glaresim.render.builtin_scenes import wall_scene
+    from glaresim.render.emulator import Emulator, EmulatorConfig, all_pass_config, with_resolution
+    from glaresim.stereo.matcher import RejectReason, match
+
+    small = with_resolution(EmulatorConfig(render_rgb=False), 212, 120)
+    cfg = all_pass_config(dataclasses.replace(small, ir_output_bits=10))
+    frame = Emulator(wall_scene(2.0), cfg).frame(seed=3)
+    h, w = frame.shape
+    fx = frame.intrinsics.fx_px
+    sl = (slice(h // 10, h - h // 10), slice(max(w // 10, math.ceil(fx * 0.05 / 2.0) + 2), w - w // 10))
+    assert (frame.ir_left[sl] == 1023).mean() > 0.1
+    out = {}
+    for census_bit in ("brighter", "darker"):
+        res = match(frame.ir_left, frame.ir_right, cost_rounding="up", census_bit=census_bit)
+        ok = res.reject_reason[sl] == RejectReason.ACCEPTED
+        out[census_bit] = (ok.mean(), (res.reject_reason[sl] == RejectReason.SCORE_MIN).mean(),
+                           (np.abs(res.disparity_px[sl][ok] - fx * 0.05 / 2.0) > 1).mean())
+    (fill_b, zero_b, _), (fill_d, zero_d, bad_d) = out["brighter"], out["darker"]
+    assert zero_b > 0.03 and zero_d < 0.3 * zero_b
+    assert fill_d > 0.97 and fill_d > fill_b + 0.05
+    assert bad_d < 0.002
+    assert cfg.census_bit == "darker"  # what the candidate matches with
+    assert EmulatorConfig().census_bit == "brighter"  # revision 2 stays the default
+    with pytest.raises(ConfigError, match="census_bit must be one of"):
+        EmulatorConfig(census_bit="equal")

@@ -450,3 +450,20 @@ def test_cost_rounding_up_keeps_dark_dot_matches_that_nearest_scores_zero():
     assert zero_u < 0.3 * zero_n  # measured 0.025
     assert fill_u > fill_n + 0.05  # 0.863 -> 0.945
     assert bad_u <= bad_n + 0.002  # the kept matches are right (0.0020 -> 0.0019 beyond 1 px)
+
+
+
+def test_census_darker_is_brighter_on_the_negated_pair():
+    """'darker' bits are 'brighter' bits of the negated image; AD, texture and sub-pixel steps do not care."""
+    rng = np.random.default_rng(2)
+    left, right = planar_pair(DotTexture(200, 64, 0.03, 1.2, rng), 160, 64, 5.3)
+    ir_l = np.clip(np.rint(left * 1400), 0, 1023).astype(np.uint16)  # dots clip at 1023
+    ir_r = np.clip(np.rint(right * 1400), 0, 1023).astype(np.uint16)
+    dark = match(ir_l, ir_r, num_disparities=32, cost_rounding="up", census_bit="darker")
+    neg = match(1023 - ir_l, 1023 - ir_r, num_disparities=32, cost_rounding="up", census_bit="brighter")
+    np.testing.assert_array_equal(dark.reject_reason, neg.reject_reason)
+    np.testing.assert_allclose(dark.disparity_px, neg.disparity_px, atol=1e-5)
+    bright = match(ir_l, ir_r, num_disparities=32, cost_rounding="up")
+    assert not np.array_equal(bright.reject_reason, dark.reject_reason)  # the saturated ties differ
+    with pytest.raises(ValueError, match="census_bit must be one of"):
+        match(ir_l, ir_r, num_disparities=32, census_bit="equal")

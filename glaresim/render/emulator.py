@@ -91,6 +91,9 @@ class EmulatorConfig:
     cost_rounding: str = field(default="nearest", metadata={"jsonable_omit_default": True})
     """Quantisation of the matcher's cost terms: 'nearest' (revision 2) or 'up' (a zero score then means
     identical windows; ``glaresim.stereo.matcher.cost_luts``)."""
+    census_bit: str = field(default="brighter", metadata={"jsonable_omit_default": True})
+    """The matcher's census comparison: 'brighter' (revision 2) or 'darker' (Zabih & Woodfill's, which
+    keeps saturated dots matchable; ``glaresim.stereo.matcher.CENSUS_BITS``)."""
     spp: int | None = None
     """IR samples per pixel of the path-traced light (the scene's emitters; with ``projector.mode='path'``
     the dots too); None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64).
@@ -134,11 +137,14 @@ class EmulatorConfig:
             raise ConfigError(f"EmulatorConfig.spp must be >= 1, got {self.spp}", key="spp")
         if self.rgb_spp is not None and self.rgb_spp < 1:
             raise ConfigError(f"EmulatorConfig.rgb_spp must be >= 1, got {self.rgb_spp}", key="rgb_spp")
-        from glaresim.stereo.matcher import COST_ROUNDINGS
+        from glaresim.stereo.matcher import CENSUS_BITS, COST_ROUNDINGS
 
         if self.cost_rounding not in COST_ROUNDINGS:
             raise ConfigError(f"EmulatorConfig.cost_rounding must be one of {COST_ROUNDINGS}, got "
                               f"{self.cost_rounding!r}", key="cost_rounding")
+        if self.census_bit not in CENSUS_BITS:
+            raise ConfigError(f"EmulatorConfig.census_bit must be one of {CENSUS_BITS}, got {self.census_bit!r}",
+                              key="census_bit")
         if self.ambient_mode not in ("path", "analytic"):
             raise ConfigError(f"EmulatorConfig.ambient_mode must be 'path' or 'analytic', got {self.ambient_mode!r}",
                               key="ambient_mode")
@@ -509,7 +515,7 @@ class Emulator:
         ir_left = digitize(rad_left, exposure, rng, cfg.ir)
         ir_right = digitize(rad_right, exposure, rng, cfg.ir)
         result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities,
-                       cost_rounding=cfg.cost_rounding)
+                       cost_rounding=cfg.cost_rounding, census_bit=cfg.census_bit)
         depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
                                      s.depth_max_m)
         depth_m = (depth_m_to_mm(depth).astype(np.float32) * np.float32(s.depth_units_m)).astype(np.float32)
@@ -672,7 +678,8 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
     the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
     mean to its set point ``AE_SETPOINT_12BIT``, ``ae_metering='mean'``), matcher costs rounded up
-    (``cost_rounding='up'``), with dots of the public reference pattern's density and
+    (``cost_rounding='up'``), census bits "neighbour darker than the centre" as Zabih & Woodfill define them
+    (``census_bit='darker'``: saturated dots stay matchable), with dots of the public reference pattern's density and
     size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is kept). Not yet the
     default: the shipped DRM-Net and the committed reproduction were made with revision 2 frames
     (docs/emulator-revisions.md).
@@ -681,4 +688,4 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
     return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
                    ir=replace(base.ir, visible_response=1.0, ae_metering="mean", ae_mean_setpoint=AE_SETPOINT_12BIT),
-                   cost_rounding="up")
+                   cost_rounding="up", census_bit="darker")

@@ -9,9 +9,10 @@ scales; intensities in 10-bit grey levels, uint8 inputs times 4):
     C(p, d) = round(127 (1 - exp(-Hamming(p, d) / lambdaCensus))) + round(127 (1 - exp(-AD(p, d) / lambdaAD)))
 
 so 0 <= C <= 254 (uint8). ``Hamming`` is over the census window (STCensusRadius, 9x9 = 80 bits by
-default; bit = neighbour brighter than the centre), ``AD = |I_L(x) - I_R(x - d)|``. Candidates with
-x - d < 0 are not evaluated (cost 255): the left-edge band without depth is as wide as the true
-disparity, as on the camera. The window is [disparityShift, disparityShift + num_disparities - 1].
+default; bit = neighbour brighter than the centre, or darker: ``CENSUS_BITS``),
+``AD = |I_L(x) - I_R(x - d)|``. Candidates with x - d < 0 are not evaluated (cost 255): the left-edge band
+without depth is as wide as the true disparity, as on the camera. The window is
+[disparityShift, disparityShift + num_disparities - 1].
 
 Aggregation: SGM (Hirschmüller 2008, eq. 13) over 4 paths (left/right/up/down) with
 P1 = K1 * ASIC_PENALTY_UNIT and P2 = max(P1, K2 * ASIC_PENALTY_UNIT). The score of a candidate is the
@@ -87,6 +88,7 @@ __all__ = [
     "ASIC_ABS_SCORE_UNIT",
     "ASIC_PENALTY_UNIT",
     "ASIC_SCORE_UNIT",
+    "CENSUS_BITS",
     "COST_HALF_SCALE",
     "COST_ROUNDINGS",
     "N_PATHS",
@@ -156,6 +158,14 @@ class MatchResult:
 
 COST_ROUNDINGS = ("nearest", "up")
 """How the cost terms are quantised to integers: 'nearest' (revision 2) or 'up' (revision 3 candidate)."""
+
+CENSUS_BITS = ("brighter", "darker")
+"""What a census bit says about neighbour q of centre p: 'brighter' I(q) > I(p) (revision 2) or 'darker'
+I(q) < I(p), the census as Zabih & Woodfill (1994) define it, whose DeepSea lineage the D4's register names
+carry. Both give complementary bits except at ties: a saturated centre has no brighter neighbour, so under
+'brighter' every saturated pixel gets the all-zero descriptor and a saturated dot matches anywhere else
+saturated at cost 0 (score 0: SCORE_MIN); under 'darker' its descriptor is the saturated plateau's shape.
+'darker' has the same blind spot at pixels clipped to 0."""
 
 
 def cost_luts(preset: Preset, census_bits: int, rounding: str = "nearest") -> tuple[np.ndarray, np.ndarray]:
@@ -242,6 +252,7 @@ def match(
     preset: Preset = PRESETS["default"],
     num_disparities: int = 126,
     cost_rounding: str = "nearest",
+    census_bit: str = "brighter",
 ) -> MatchResult:
     """Disparity of a rectified IR pair the way a D4 depth engine computes it (module docstring).
 
@@ -253,6 +264,7 @@ def match(
         num_disparities: width of the search window (126 on the ASIC); the window is
             [disparityShift, disparityShift + num_disparities - 1] px.
         cost_rounding: quantisation of the cost terms, 'nearest' or 'up' (:func:`cost_luts`).
+        census_bit: 'brighter' or 'darker' (``CENSUS_BITS``): the census bit's comparison.
 
     Returns:
         ``MatchResult`` with ``disparity_px`` (H, W) float32 (0 = rejected) and ``reject_reason`` (H, W) uint8.
@@ -276,6 +288,9 @@ def match(
         msg = f"num_disparities must be an integer in 3..4096, got {num_disparities}"
         raise ValueError(msg)
     num_disparities = int(num_disparities)
+    if census_bit not in CENSUS_BITS:
+        msg = f"census_bit must be one of {CENSUS_BITS}, got {census_bit!r}"
+        raise ValueError(msg)
     img_l = _as_10bit(left, "ir_left")
     img_r = _as_10bit(right, "ir_right")
     half_w = preset.census_width // 2
@@ -286,10 +301,13 @@ def match(
     with_texture = preset.texture_count_thresh > 0
     texture_level = preset.texture_difference_thresh / TEXTURE_UNITS_PER_10BIT
     pad = ((half_h, half_h), (half_w, half_w))
+    # the kernel's bit is "brighter than the centre"; on the negated image that is "darker" (the texture
+    # count, |I(q) - I(p)|, is the same on both)
+    sign = 1 if census_bit == "brighter" else -1
     lo_l, hi_l, tex_count = _kernels.census_transform(
-        np.pad(img_l, pad, mode="edge"), half_w, half_h, texture_level, with_texture
+        np.pad(sign * img_l, pad, mode="edge"), half_w, half_h, texture_level, with_texture
     )
-    lo_r, hi_r, _ = _kernels.census_transform(np.pad(img_r, pad, mode="edge"), half_w, half_h, 0.0, False)
+    lo_r, hi_r, _ = _kernels.census_transform(np.pad(sign * img_r, pad, mode="edge"), half_w, half_h, 0.0, False)
     lut_census, lut_ad = cost_luts(preset, census_bits, cost_rounding)
     # the volumes' disparity axis is padded to a multiple of 16 (the kernels' vector width: no scalar
     # remainder loops); the padding cells are scratch, never a candidate
