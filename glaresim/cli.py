@@ -20,7 +20,8 @@ __all__ = ["build_parser", "main"]
 
 _ALL_PASS_HELP = ("the revision-3 candidate emulator (glaresim.render.emulator.all_pass_config: all-pass IR "
                   "imagers, deterministic lamp pass, mean AE at the D435's set point, matcher costs rounded up, "
-                  "Zabih-Woodfill census bits, reference-matched dots)")
+                  "Zabih-Woodfill census bits, views digitised on their own raw grids and resampled as the D4 "
+                  "rectifies, reference-matched dots)")
 """What ``--all-pass`` gives, for the help of every command that has it (render, emulate, calibrate)."""
 
 

@@ -246,6 +246,9 @@ def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
 
     small = with_resolution(EmulatorConfig(render_rgb=False), 212, 120)
     cfg = all_pass_config(dataclasses.replace(small, ir_output_bits=10))
+    # digitised on the rectified grid itself, so that the dots' centres clip to exactly 1023 (the candidate's
+    # rectification resample interpolates most of them below it: test_rectification_resample_...)
+    cfg = dataclasses.replace(cfg, ir=dataclasses.replace(cfg.ir, rectify_offsets_px=None))
     frame = Emulator(wall_scene(2.0), cfg).frame(seed=3)
     h, w = frame.shape
     fx = frame.intrinsics.fx_px
@@ -265,3 +268,32 @@ def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
     assert EmulatorConfig().census_bit == "brighter"  # revision 2 stays the default
     with pytest.raises(ConfigError, match="census_bit must be one of"):
         EmulatorConfig(census_bit="equal")
+
+
+def test_rectification_resample_removes_the_integer_disparity_alias():
+    """The dark wall at an integer disparity (3 px at 212x120): digitised on the rectified grid, the two views
+    are pixel-aligned copies, their saturated dots score exactly 0 and SCORE_MIN rejects them (measured fill
+    0.806, SCORE_MIN 0.194). Digitised on offset raw grids and resampled, as the D4's rectification does: fill
+    0.989, SCORE_MIN 0.001. Half-way between integers (3.5 px) the resampling changes little (0.975 / 0.965)."""
+    import math
+
+    from glaresim.render.builtin_scenes import wall_scene
+    from glaresim.render.emulator import RECTIFY_OFFSETS_PX, Emulator, EmulatorConfig, all_pass_config, with_resolution
+    from glaresim.stereo.matcher import RejectReason
+
+    rect = all_pass_config(with_resolution(EmulatorConfig(render_rgb=False), 212, 120))
+    assert rect.ir.rectify_offsets_px == RECTIFY_OFFSETS_PX
+    assert EmulatorConfig().ir.rectify_offsets_px is None  # revision 2 stays the default
+    plain = dataclasses.replace(rect, ir=dataclasses.replace(rect.ir, rectify_offsets_px=None))
+    fx = Emulator(wall_scene(2.0), rect).intrinsics.fx_px
+    out = {}
+    for disparity in (3.0, 3.5):
+        for name, cfg in (("plain", plain), ("rect", rect)):
+            frame = Emulator(wall_scene(fx * 0.05 / disparity), cfg).frame(seed=3)
+            h, w = frame.shape
+            cols = slice(max(w // 10, math.ceil(disparity) + 2), w - w // 10)
+            r = frame.extras["reject_reason"][h // 10 : h - h // 10, cols]
+            out[disparity, name] = ((r == RejectReason.ACCEPTED).mean(), (r == RejectReason.SCORE_MIN).mean())
+    assert out[3.0, "plain"][1] > 0.1 and out[3.0, "plain"][0] < 0.9
+    assert out[3.0, "rect"][1] < 0.02 and out[3.0, "rect"][0] > 0.97
+    assert out[3.5, "rect"][0] > out[3.5, "plain"][0] - 0.03 and out[3.5, "rect"][0] > 0.94

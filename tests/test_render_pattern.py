@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from glaresim.errors import ConfigError
-from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, exposure_e_per_radiance
+from glaresim.render.ir_sensor import IRSensorConfig, blur, digitize, digitize_rectified, exposure_e_per_radiance
 from glaresim.render.pattern import (
     REFERENCE_MATCHED,
     PatternConfig,
@@ -130,6 +130,34 @@ def test_digitize_shot_noise_saturation_and_seed():
     assert digitize(radiance, 1e6, np.random.default_rng(0), IRSensorConfig(bits=8)).dtype == np.uint8
     a = digitize(radiance, 500.0, np.random.default_rng(3), cfg)
     assert np.array_equal(a, digitize(radiance, 500.0, np.random.default_rng(3), cfg))
+
+
+def test_digitize_rectified_keeps_the_geometry_and_mixes_raw_pixels():
+    """A blurred dot digitised on a raw grid 0.4 / 0.3 px off and resampled back: same centroid (within 0.05 px),
+    same mean, lower per-pixel noise (each rectified pixel mixes up to 4 raw ones), clipped plateaus no
+    longer flat."""
+    y, x = np.mgrid[0:64, 0:64].astype(np.float64)
+    dot = np.exp(-((x - 31.3) ** 2 + (y - 30.6) ** 2) / (2 * 3.0**2))
+    cfg = IRSensorConfig(bits=10, full_well_e=8000.0, read_noise_e=0.0)
+    rng = np.random.default_rng(0)
+    plain = digitize(dot, 4000.0, rng, cfg).astype(np.float64)
+    rect = digitize_rectified(dot, 4000.0, np.random.default_rng(0), cfg, (0.4, 0.3)).astype(np.float64)
+    assert digitize_rectified(dot, 4000.0, rng, cfg, (0.4, 0.3)).dtype == np.uint16
+
+    def centroid(img):
+        return (img * x).sum() / img.sum(), (img * y).sum() / img.sum()
+
+    assert centroid(rect) == pytest.approx(centroid(plain), abs=0.05)
+    assert rect.mean() == pytest.approx(plain.mean(), rel=0.01)
+    flat = np.full((200, 200), 1.0)
+    v_plain = digitize(flat, 2000.0, np.random.default_rng(1), cfg).astype(np.float64).var()
+    v_rect = digitize_rectified(flat, 2000.0, np.random.default_rng(1), cfg, (0.4, 0.3)).astype(np.float64).var()
+    assert 0.2 * v_plain < v_rect < 0.8 * v_plain
+    hot = digitize_rectified(dot, 40000.0, np.random.default_rng(2), cfg, (0.4, 0.3))
+    raw_hot = digitize(dot, 40000.0, np.random.default_rng(2), cfg)
+    assert (hot == 1023).sum() < (raw_hot == 1023).sum()  # the plateau's rim is interpolated
+    with pytest.raises(ConfigError, match="rectify_offsets_px must be 4 sub-pixel offsets"):
+        IRSensorConfig(rectify_offsets_px=(0.3, 0.2, 1.5, 0.0))
 
 
 def test_read_noise_on_a_dark_frame():

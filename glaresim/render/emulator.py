@@ -35,7 +35,14 @@ from glaresim.config import SensorConfig
 from glaresim.errors import ConfigError, RenderError, SceneError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
-from glaresim.render.ir_sensor import IRSensorConfig, blur, despeckle, digitize, exposure_e_per_radiance
+from glaresim.render.ir_sensor import (
+    IRSensorConfig,
+    blur,
+    despeckle,
+    digitize,
+    digitize_rectified,
+    exposure_e_per_radiance,
+)
 from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig, pattern_for
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
@@ -512,8 +519,13 @@ class Emulator:
             rad_left, rad_right = blur(rad_left, psf_px), blur(rad_right, psf_px)
         rng = np.random.default_rng(seeds[2])
         exposure = exposure_e_per_radiance(rad_left if metered is None else metered, cfg.ir)
-        ir_left = digitize(rad_left, exposure, rng, cfg.ir)
-        ir_right = digitize(rad_right, exposure, rng, cfg.ir)
+        if cfg.ir.rectify_offsets_px is None:
+            ir_left = digitize(rad_left, exposure, rng, cfg.ir)
+            ir_right = digitize(rad_right, exposure, rng, cfg.ir)
+        else:
+            off = cfg.ir.rectify_offsets_px
+            ir_left = digitize_rectified(rad_left, exposure, rng, cfg.ir, off[:2])
+            ir_right = digitize_rectified(rad_right, exposure, rng, cfg.ir, off[2:])
         result = match(ir_left, ir_right, self.preset, num_disparities=cfg.num_disparities,
                        cost_rounding=cfg.cost_rounding, census_bit=cfg.census_bit)
         depth = disparity_to_depth_m(result.disparity_px, self.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
@@ -672,6 +684,12 @@ librealsense's default for the D435's depth module (``default_430`` in src/ds/ad
 (1536 cannot be a 10-bit count). Revision 2 read the older D400 default 400 as a fraction of 1023 (0.391)."""
 
 
+RECTIFY_OFFSETS_PX = (0.31, 0.17, 0.73, 0.58)
+"""The candidate's raw-grid offsets of the left and right imagers (``IRSensorConfig.rectify_offsets_px``). A real
+unit's come from its calibration and vary across the image; any two unequal sub-pixel phases do what matters
+here, which is that the two views are never digitised on the same grid (docs/emulator-revisions.md)."""
+
+
 def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     """``config`` (default ``EmulatorConfig()``) with the all-pass IR imager of issue 18 (candidate revision 3).
 
@@ -679,7 +697,9 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
     mean to its set point ``AE_SETPOINT_12BIT``, ``ae_metering='mean'``), matcher costs rounded up
     (``cost_rounding='up'``), census bits "neighbour darker than the centre" as Zabih & Woodfill define them
-    (``census_bit='darker'``: saturated dots stay matchable), with dots of the public reference pattern's density and
+    (``census_bit='darker'``: saturated dots stay matchable), each view digitised on its own raw grid and
+    resampled as the D4's rectification does (``RECTIFY_OFFSETS_PX``), with dots of the public reference
+    pattern's density and
     size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is kept). Not yet the
     default: the shipped DRM-Net and the committed reproduction were made with revision 2 frames
     (docs/emulator-revisions.md).
@@ -687,5 +707,6 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     base = config if config is not None else EmulatorConfig()
     pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
     return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
-                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean", ae_mean_setpoint=AE_SETPOINT_12BIT),
+                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean", ae_mean_setpoint=AE_SETPOINT_12BIT,
+                                 rectify_offsets_px=RECTIFY_OFFSETS_PX),
                    cost_rounding="up", census_bit="darker")

@@ -13,7 +13,7 @@ import numpy as np
 
 from glaresim.errors import ConfigError
 
-__all__ = ["IRSensorConfig", "blur", "despeckle", "digitize", "exposure_e_per_radiance"]
+__all__ = ["IRSensorConfig", "blur", "despeckle", "digitize", "digitize_rectified", "exposure_e_per_radiance"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,13 @@ class IRSensorConfig:
     """Electrons per unit of rendered radiance when auto-exposure is off (and the AE starting point)."""
     exposure_max_e: float = 2.0e6
     """Longest exposure auto-exposure may choose, electrons per unit radiance (a dark scene stays dark)."""
+    rectify_offsets_px: tuple[float, float, float, float] | None = field(
+        default=None, metadata={"jsonable_omit_default": True})
+    """(left dx, dy, right dx, dy): where each imager's raw pixel grid sits against the rectified one, pixels.
+    The D4 rectifies (and scales) the raw images before matching, so the noise, clipping and quantisation
+    of each view happen on a grid offset from the other's, and the depth engine sees them interpolated
+    (:func:`digitize_rectified`). None (revision 2): the views are digitised on the rectified grid itself, so a
+    surface at an integer disparity gives pixel-aligned copies whose saturated dots score exactly 0."""
 
     def __post_init__(self) -> None:
         if self.bits not in (8, 10):
@@ -74,6 +81,10 @@ class IRSensorConfig:
         if self.ae_metering not in ("mean", "percentile"):
             raise ConfigError(f"IRSensorConfig.ae_metering must be 'mean' or 'percentile', got {self.ae_metering!r}",
                               key="ir.ae_metering")
+        if self.rectify_offsets_px is not None and (
+                len(self.rectify_offsets_px) != 4 or not all(abs(float(v)) < 1.0 for v in self.rectify_offsets_px)):
+            raise ConfigError("IRSensorConfig.rectify_offsets_px must be 4 sub-pixel offsets (|v| < 1 px), got "
+                              f"{self.rectify_offsets_px}", key="ir.rectify_offsets_px")
         if not 0.0 < self.ae_mean_setpoint <= 1.0:
             raise ConfigError(f"IRSensorConfig.ae_mean_setpoint must be in (0, 1], got {self.ae_mean_setpoint}",
                               key="ir.ae_mean_setpoint")
@@ -177,3 +188,35 @@ def digitize(radiance: np.ndarray, exposure_e: float, rng: np.random.Generator,
     electrons = np.clip(electrons, 0.0, config.full_well_e)  # full well
     counts = np.rint(electrons * (config.gain * config.max_count / config.full_well_e))
     return np.clip(counts, 0, config.max_count).astype(config.dtype)  # ADC saturation
+
+
+def _shift(image: np.ndarray, dx_px: float, dy_px: float) -> np.ndarray:
+    """(H, W) float32 image resampled at (x + dx, y + dy): bilinear, edges reflected."""
+    import cv2
+
+    h, w = image.shape
+    m = np.float32([[1.0, 0.0, dx_px], [0.0, 1.0, dy_px]])
+    return cv2.warpAffine(np.asarray(image, np.float32), m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REFLECT)
+
+
+def digitize_rectified(radiance: np.ndarray, exposure_e: float, rng: np.random.Generator,
+                       config: IRSensorConfig, offset_px: tuple[float, float]) -> np.ndarray:
+    """One IR view digitised on its raw grid, then resampled onto the rectified grid (bilinear), as the D4 does.
+
+    The raw grid is the rectified one moved by ``offset_px`` (dx, dy); the radiance is sampled there,
+    :func:`digitize` adds the noise, clipping and quantisation, and the counts are interpolated back and
+    rounded. The geometry is unchanged; what changes is that each rectified pixel mixes up to 4 raw ones, at
+    a phase that differs between the two views.
+
+    Args:
+        radiance: (H, W) float >= 0 rendered radiance on the rectified grid.
+        offset_px: (dx, dy) of the raw grid, |.| < 1 px.
+    Returns:
+        (H, W) counts, dtype as :func:`digitize`.
+    """
+    dx, dy = (float(v) for v in offset_px)
+    raw = digitize(_shift(np.nan_to_num(np.asarray(radiance, np.float32), nan=0.0, posinf=0.0), dx, dy),
+                   exposure_e, rng, config)
+    back = _shift(raw.astype(np.float32), -dx, -dy)
+    return np.clip(np.rint(back), 0, config.max_count).astype(config.dtype)
