@@ -10,8 +10,9 @@ each measurement:
 - Corridors L0/L1/L2 on held-out scene seeds (20000 + k, never in a training set), ``--poses`` poses spread
   along each trajectory: HR and SR over all pixels (paper Table IV's definition) and HR without the left
   invalid band, against the bands of issue 18. SR is spikes / valid pixels (``glaresim.metrics.spike_rate``),
-  against the exact depth D*; both also within ``NEAR_M`` of the camera; ``--reference-renders N`` adds SR
-  against the temporally filtered reference (the paper's Table IV reference, Fig. 2a).
+  against the exact depth D*; both also within ``NEAR_M`` of the camera (HR there with and without the band);
+  ``--reference-renders N`` adds SR against the temporally filtered reference (the paper's Table IV
+  reference, Fig. 2a).
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
     rows = []
     for level in levels:
         hole, spike, valid, hole_noband, n_px, n_noband = 0, 0, 0, 0, 0, 0
-        near = [0, 0, 0, 0]  # pixels with D* <= NEAR_M: holes, spikes, valid, all
+        near = [0, 0, 0, 0, 0, 0]  # pixels with D* <= NEAR_M: holes, spikes, valid, all; holes, all outside the band
         temporal = [0, 0, 0, 0]  # spikes against the temporal reference, valid pixels with one; both within NEAR_M
         t = time.perf_counter()
         for k in range(seeds):
@@ -114,6 +115,8 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
                 near[1] += int((lab.spike & r).sum())
                 near[2] += int((~lab.hole & r).sum())
                 near[3] += int(r.sum())
+                near[4] += int((lab.hole & r & outside).sum())
+                near[5] += int((r & outside).sum())
                 n_px += lab.hole.size
                 hole_noband += int((lab.hole & outside).sum())
                 n_noband += int(outside.sum())
@@ -123,6 +126,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
         rows.append({"level": level, "HR": hr, "SR": sr, "HR_no_band": hole_noband / max(n_noband, 1),
                      f"HR_within_{NEAR_M:g}m": near[0] / max(near[3], 1),
                      f"SR_within_{NEAR_M:g}m": near[1] / max(near[2], 1), f"share_within_{NEAR_M:g}m": near[3] / n_px,
+                     f"HR_no_band_within_{NEAR_M:g}m": near[4] / max(near[5], 1),
                      "SR_temporal": sr_t,
                      f"SR_temporal_within_{NEAR_M:g}m": temporal[2] / temporal[3] if temporal[3] else None,
                      "reference_renders": reference_renders, "frames": seeds * poses,
@@ -171,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"{'ok ' if r['SR_ok'] else 'MISS'}  {r['HR_no_band']:.3f}            "
                   f"{r[f'HR_within_{NEAR_M:g}m']:.3f}/{r[f'SR_within_{NEAR_M:g}m']:.3f}        "
                   f"{r['seconds_per_frame']:.1f}")
+            print(f"         HR within {NEAR_M:g} m without the left band: "
+                  f"{r[f'HR_no_band_within_{NEAR_M:g}m']:.3f}")
             if r["SR_temporal"] is not None:
                 print(f"         SR against the temporal reference ({r['reference_renders']} renders; Table IV's "
                       f"reference): {r['SR_temporal']:.3f} {'ok' if r['SR_temporal_ok'] else 'MISS'}, "
