@@ -138,9 +138,11 @@ def test_high_accuracy_preset_is_stricter_on_the_mirror_floor(mirror):
 
     _, frame = mirror
     s = SensorConfig()
+    emulator = _config(SensorConfig(), ir_output_bits=10)  # the fixture's: match with its cost rounding and census
     counts = {}
     for name in ("default", "high_accuracy"):
-        result = match(frame.ir_left, frame.ir_right, PRESETS[name], num_disparities=126)
+        result = match(frame.ir_left, frame.ir_right, PRESETS[name], num_disparities=126,
+                       cost_rounding=emulator.cost_rounding, census_bit=emulator.census_bit)
         depth = disparity_to_depth_m(result.disparity_px, frame.intrinsics.fx_px, s.baseline_m, s.depth_min_m,
                                      s.depth_max_m)
         labels = compute_labels(depth, frame.depth_gt_m)

@@ -14,8 +14,9 @@ from glaresim.render.projector_pass import ProjectorPassConfig, projector_radian
 
 def _pair(scene: str, spp: int, max_depth: int = 5, bounces: int = 3, width: int = 160, height: int = 96):
     """(Mitsuba path-traced radiance, analytic radiance) of the left view at the scene's first pose."""
+    # the scene's other light path traced too: the lamp pass needs the analytic projector
     cfg = EmulatorConfig(sensor=replace(SensorConfig(), width=width, height=height), spp=spp, render_rgb=False,
-                         max_depth=max_depth, projector=ProjectorConfig(mode="path"))
+                         max_depth=max_depth, projector=ProjectorConfig(mode="path"), ambient_mode="path")
     em = Emulator(scene, cfg)
     _, loaded = em._load("mono")
     T = em.default_pose()
@@ -86,7 +87,7 @@ def test_subpixel_side():
 @pytest.mark.parametrize("mode", ["analytic", "path"])
 def test_both_projector_modes_measure_the_wall(mode: str):
     cfg = EmulatorConfig(sensor=replace(SensorConfig(), width=212, height=120), spp=16, render_rgb=False,
-                         projector=ProjectorConfig(mode=mode))
+                         projector=ProjectorConfig(mode=mode), ambient_mode="path")
     frame = Emulator("builtin:wall", cfg).frame(seed=3)
     h, w = frame.depth_m.shape
     centre = frame.depth_m[h // 10 : -h // 10, w // 5 : -w // 10]  # right of the left invalid band
