@@ -686,8 +686,9 @@ librealsense's default for the D435's depth module (``default_430`` in src/ds/ad
 
 RECTIFY_OFFSETS_PX = (0.31, 0.17, 0.73, 0.58)
 """The candidate's raw-grid offsets of the left and right imagers (``IRSensorConfig.rectify_offsets_px``). A real
-unit's come from its calibration and vary across the image; any two unequal sub-pixel phases do what matters
-here, which is that the two views are never digitised on the same grid (docs/emulator-revisions.md)."""
+unit's come from its calibration and vary across the image. Any two unequal sub-pixel phases remove the
+integer-disparity alias (the two views are never digitised on one grid); the wall's RMS does depend on them,
+2.1-3.2 mm at 1 m for the two sets measured (docs/emulator-revisions.md)."""
 
 
 def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
@@ -699,10 +700,9 @@ def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     (``cost_rounding='up'``), census bits "neighbour darker than the centre" as Zabih & Woodfill define them
     (``census_bit='darker'``: saturated dots stay matchable), each view digitised on its own raw grid and
     resampled as the D4's rectification does (``RECTIFY_OFFSETS_PX``), with dots of the public reference
-    pattern's density and
-    size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is kept). Not yet the
-    default: the shipped DRM-Net and the committed reproduction were made with revision 2 frames
-    (docs/emulator-revisions.md).
+    pattern's density and size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is
+    kept). Not yet the default: the shipped DRM-Net and the committed reproduction were made with revision 2
+    frames (docs/emulator-revisions.md).
     """
     base = config if config is not None else EmulatorConfig()
     pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
