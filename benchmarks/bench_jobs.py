@@ -1,7 +1,7 @@
-"""Rendering-job throughput and memory: frames/s with 1 and 2 pool workers, and RSS over a long job.
+"""Rendering-job throughput and memory: frames/s (and per hour) with 1 and 2 pool workers, and RSS over a long job.
 
-Prints, per image size, frames per second of a job with 1 worker and with 2 workers (spawn pool) and the
-speed-up ratio (target >= 1.8 on 2 free cores), both over the whole job wall time (worker start-up and
+Prints, per image size, frames per second and per hour of a job with 1 worker and with 2 workers (spawn
+pool) and the speed-up ratio (target >= 1.8 on 2 free cores), both over the whole job wall time (worker start-up and
 scene build included; a 1-frame warm-up job per size runs first so kernel compilation is cached) and in
 steady state (from the EXR files' modification times: frames after each worker's first one, over the
 time from the first to the last frame written). Then a long job (default 200 frames, 1 worker) with the
@@ -10,6 +10,7 @@ show that memory stays flat.
 
     .venv/bin/python benchmarks/bench_jobs.py                       # full run (minutes)
     .venv/bin/python benchmarks/bench_jobs.py --frames 6 --sizes 424x240 --memory-frames 60 --spp 1
+    .venv/bin/python benchmarks/bench_jobs.py --all-pass --memory-frames 0    # the revision-3 candidate
 
 Linux only (reads /proc for the memory figures).
 """
@@ -51,10 +52,21 @@ def _frame_mtimes(root: Path) -> list[float]:
     return sorted(p.stat().st_mtime for p in root.glob("shards/*/*.exr"))
 
 
+ALL_PASS = False
+"""Set by ``--all-pass``: time ``glaresim.render.emulator.all_pass_config`` instead of the default."""
+
+
+def _config(width: int, height: int, spp: int | None):
+    from glaresim.render.emulator import all_pass_config
+
+    config = emulator_config(width, height, spp)
+    return all_pass_config(config) if ALL_PASS else config
+
+
 def _run(spec: str, frames: int, width: int, height: int, spp: int | None, workers: int, shard_size: int,
          out: Path) -> tuple[float, float]:
     """(whole-job frames/s, steady-state frames/s) of one fresh job."""
-    config = emulator_config(width, height, spp)
+    config = _config(width, height, spp)
     t0 = time.perf_counter()
     res = render_dataset([spec], out, frames, config, workers=workers, shard_size=shard_size, progress="off")
     wall = time.perf_counter() - t0
@@ -72,9 +84,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     ap.add_argument("--memory-frames", type=int, default=200, help="frames of the memory job (0 = skip)")
     ap.add_argument("--memory-size", default="212x120", help="WxH of the memory job (default 212x120)")
+    ap.add_argument("--all-pass", action="store_true", help="time all_pass_config (candidate revision 3)")
     args = ap.parse_args(argv)
+    global ALL_PASS
+    ALL_PASS = args.all_pass
 
-    print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}")
+    print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}, "
+          f"emulator: {'revision-3 candidate (--all-pass)' if ALL_PASS else 'default'}")
     with tempfile.TemporaryDirectory(prefix="bench_jobs_") as tmp:
         tmp_path = Path(tmp)
         for size in args.sizes.split(","):
@@ -87,8 +103,9 @@ def main(argv: list[str] | None = None) -> int:
                 shard = max(1, args.frames // 4)
                 rates[workers] = _run(args.spec, args.frames, w, h, args.spp, workers, shard,
                                       tmp_path / f"tp_{w}x{h}_{workers}")
-                print(f"{w}x{h} {args.spec} workers={workers}: {rates[workers][0]:.3f} frames/s whole job, "
-                      f"{rates[workers][1]:.3f} frames/s steady state ({args.frames} frames)", flush=True)
+                print(f"{w}x{h} {args.spec} workers={workers}: {rates[workers][0]:.3f} frames/s whole job "
+                      f"({3600 * rates[workers][0]:.0f} frames/h), {rates[workers][1]:.3f} frames/s steady state "
+                      f"({3600 * rates[workers][1]:.0f} frames/h; {args.frames} frames)", flush=True)
             print(f"{w}x{h} speed-up 2 vs 1 workers: whole job {rates[2][0] / rates[1][0]:.2f}x, "
                   f"steady state {rates[2][1] / rates[1][1]:.2f}x (target >= 1.8x on 2 free cores)", flush=True)
 
@@ -106,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             thread = threading.Thread(target=sample, daemon=True)
             thread.start()
             t0 = time.perf_counter()
-            render_dataset([args.spec], out, args.memory_frames, emulator_config(w, h, args.spp), workers=1,
+            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp), workers=1,
                            progress="off")
             wall = time.perf_counter() - t0
             stop.set()
