@@ -90,14 +90,18 @@ def test_wall_without_projector_is_holes():
 
 
 # -- near-mirror floor --------------------------------------------------------------------------------------
+def _mirror_config() -> EmulatorConfig:
+    """The ``mirror`` fixture's emulator: 848x480, IR kept at 10 bits for re-matching."""
+    return _config(SensorConfig(), ir_output_bits=10)
+
+
 @pytest.fixture(scope="module")
 def mirror():
     """Polished floor (roughness 0.01; at 0.02 only ~46 % of the spikes land within 5 % of the mirror
     image), matte wall 2.5 m ahead, camera 0.35 m high pitched 10 deg down, 848x480 (the virtual depth
     needs the full disparity resolution); IR kept at 10 bits for re-matching."""
     scene = mirror_floor_scene(wall_x_m=2.5, roughness=0.01, pitch_down_deg=10.0, camera_height_m=0.35)
-    config = _config(SensorConfig(), ir_output_bits=10)
-    return scene, Emulator(scene, config).frame(seed=5)
+    return scene, Emulator(scene, _mirror_config()).frame(seed=5)
 
 
 def _virtual_depth_m(frame, wall_x_m: float) -> np.ndarray:
@@ -138,7 +142,7 @@ def test_high_accuracy_preset_is_stricter_on_the_mirror_floor(mirror):
 
     _, frame = mirror
     s = SensorConfig()
-    emulator = _config(SensorConfig(), ir_output_bits=10)  # the fixture's: match with its cost rounding and census
+    emulator = _mirror_config()  # match as the fixture's emulator did: its cost rounding and census bits
     counts = {}
     for name in ("default", "high_accuracy"):
         result = match(frame.ir_left, frame.ir_right, PRESETS[name], num_disparities=126,

@@ -232,13 +232,21 @@ def test_emulate_cli_all_pass_sees_the_lit_corridor(tmp_path, capsys):
     assert "--all-pass needs --projector-mode analytic" in capsys.readouterr().err
 
 
+def _wall_interior(frame, distance_m: float) -> tuple[slice, slice]:
+    """The central 80 % of a fronto-parallel wall frame right of its left invalid band (fx B / Z + 2 columns),
+    as benchmarks/bench_fidelity.py measures fill."""
+    import math
+
+    h, w = frame.shape
+    band = math.ceil(frame.intrinsics.fx_px * 0.05 / distance_m) + 2
+    return slice(h // 10, h - h // 10), slice(max(w // 10, band), w - w // 10)
+
+
 def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
     """A matte wall at 2 m lit only by the dots: the AE brings the mean to the D430's set point, so ~19 % of
     the pixels (the dots' centres) clip. With 'brighter' census bits each of them has the all-zero descriptor,
     scores 0 against any other saturated pixel and is rejected (SCORE_MIN); Zabih & Woodfill's 'darker' bits
     keep the plateau's shape. Measured at 212x120: fill 0.894 -> 0.986, SCORE_MIN 0.060 -> 0.008."""
-    import math
-
     from glaresim.errors import ConfigError
     from glaresim.render.builtin_scenes import wall_scene
     from glaresim.render.emulator import Emulator, EmulatorConfig, all_pass_config, with_resolution
@@ -250,9 +258,8 @@ def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
     # rectification resample interpolates most of them below it: test_rectification_resample_...)
     cfg = dataclasses.replace(cfg, ir=dataclasses.replace(cfg.ir, rectify_offsets_px=None))
     frame = Emulator(wall_scene(2.0), cfg).frame(seed=3)
-    h, w = frame.shape
     fx = frame.intrinsics.fx_px
-    sl = (slice(h // 10, h - h // 10), slice(max(w // 10, math.ceil(fx * 0.05 / 2.0) + 2), w - w // 10))
+    sl = _wall_interior(frame, 2.0)
     assert (frame.ir_left[sl] == 1023).mean() > 0.1
     out = {}
     for census_bit in ("brighter", "darker"):
@@ -275,8 +282,6 @@ def test_rectification_resample_removes_the_integer_disparity_alias():
     are pixel-aligned copies, their saturated dots score exactly 0 and SCORE_MIN rejects them (measured fill
     0.806, SCORE_MIN 0.194). Digitised on offset raw grids and resampled, as the D4's rectification does: fill
     0.989, SCORE_MIN 0.001. Half-way between integers (3.5 px) the resampling changes little (0.975 / 0.965)."""
-    import math
-
     from glaresim.render.builtin_scenes import wall_scene
     from glaresim.render.emulator import RECTIFY_OFFSETS_PX, Emulator, EmulatorConfig, all_pass_config, with_resolution
     from glaresim.stereo.matcher import RejectReason
@@ -289,10 +294,9 @@ def test_rectification_resample_removes_the_integer_disparity_alias():
     out = {}
     for disparity in (3.0, 3.5):
         for name, cfg in (("plain", plain), ("rect", rect)):
-            frame = Emulator(wall_scene(fx * 0.05 / disparity), cfg).frame(seed=3)
-            h, w = frame.shape
-            cols = slice(max(w // 10, math.ceil(disparity) + 2), w - w // 10)
-            r = frame.extras["reject_reason"][h // 10 : h - h // 10, cols]
+            distance_m = fx * 0.05 / disparity
+            frame = Emulator(wall_scene(distance_m), cfg).frame(seed=3)
+            r = frame.extras["reject_reason"][_wall_interior(frame, distance_m)]
             out[disparity, name] = ((r == RejectReason.ACCEPTED).mean(), (r == RejectReason.SCORE_MIN).mean())
     assert out[3.0, "plain"][1] > 0.1 and out[3.0, "plain"][0] < 0.9
     assert out[3.0, "rect"][1] < 0.02 and out[3.0, "rect"][0] > 0.97
