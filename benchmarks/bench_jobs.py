@@ -1,8 +1,8 @@
 """Rendering-job throughput and memory: frames/s (and per hour) with 1 and 2 pool workers, and RSS over a long job.
 
 Prints, per image size, frames per second and per hour of a job with 1 worker and with 2 workers (spawn
-pool) and the speed-up ratio (target >= 1.8 on 2 free cores), both over the whole job wall time (worker start-up and
-scene build included; a 1-frame warm-up job per size runs first so kernel compilation is cached) and in
+pool) and the speed-up ratio (target >= 1.8 on 2 free cores), both over the whole job wall time (worker
+start-up and scene build included; a 1-frame warm-up job per size runs first so kernel compilation is cached) and in
 steady state (from the EXR files' modification times: frames after each worker's first one, over the
 time from the first to the last frame written). Then a long job (default 200 frames, 1 worker) with the
 summed RSS of the job's process tree sampled every 0.5 s, printed at each tenth of the frames done, to
@@ -52,21 +52,18 @@ def _frame_mtimes(root: Path) -> list[float]:
     return sorted(p.stat().st_mtime for p in root.glob("shards/*/*.exr"))
 
 
-ALL_PASS = False
-"""Set by ``--all-pass``: time ``glaresim.render.emulator.all_pass_config`` instead of the default."""
-
-
-def _config(width: int, height: int, spp: int | None):
+def _config(width: int, height: int, spp: int | None, all_pass: bool):
+    """The job's emulator: the default, or ``glaresim.render.emulator.all_pass_config`` (``--all-pass``)."""
     from glaresim.render.emulator import all_pass_config
 
     config = emulator_config(width, height, spp)
-    return all_pass_config(config) if ALL_PASS else config
+    return all_pass_config(config) if all_pass else config
 
 
 def _run(spec: str, frames: int, width: int, height: int, spp: int | None, workers: int, shard_size: int,
-         out: Path) -> tuple[float, float]:
+         out: Path, all_pass: bool) -> tuple[float, float]:
     """(whole-job frames/s, steady-state frames/s) of one fresh job."""
-    config = _config(width, height, spp)
+    config = _config(width, height, spp, all_pass)
     t0 = time.perf_counter()
     res = render_dataset([spec], out, frames, config, workers=workers, shard_size=shard_size, progress="off")
     wall = time.perf_counter() - t0
@@ -86,23 +83,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory-size", default="212x120", help="WxH of the memory job (default 212x120)")
     ap.add_argument("--all-pass", action="store_true", help="time all_pass_config (candidate revision 3)")
     args = ap.parse_args(argv)
-    global ALL_PASS
-    ALL_PASS = args.all_pass
 
     print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}, "
-          f"emulator: {'revision-3 candidate (--all-pass)' if ALL_PASS else 'default'}")
+          f"emulator: {'revision-3 candidate (--all-pass)' if args.all_pass else 'default'}")
     with tempfile.TemporaryDirectory(prefix="bench_jobs_") as tmp:
         tmp_path = Path(tmp)
         for size in args.sizes.split(","):
             w, h = (int(x) for x in size.lower().split("x"))
             # warm-up: fills drjit's kernel cache and numba's cache on disk, so neither timed job compiles
-            _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}")
+            _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}", args.all_pass)
             rates = {}
             for workers in (1, 2):
                 # shards of frames/4 so both workers stay busy to the end
                 shard = max(1, args.frames // 4)
                 rates[workers] = _run(args.spec, args.frames, w, h, args.spp, workers, shard,
-                                      tmp_path / f"tp_{w}x{h}_{workers}")
+                                      tmp_path / f"tp_{w}x{h}_{workers}", args.all_pass)
                 print(f"{w}x{h} {args.spec} workers={workers}: {rates[workers][0]:.3f} frames/s whole job "
                       f"({3600 * rates[workers][0]:.0f} frames/h), {rates[workers][1]:.3f} frames/s steady state "
                       f"({3600 * rates[workers][1]:.0f} frames/h; {args.frames} frames)", flush=True)
@@ -123,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             thread = threading.Thread(target=sample, daemon=True)
             thread.start()
             t0 = time.perf_counter()
-            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp), workers=1,
+            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp, args.all_pass), workers=1,
                            progress="off")
             wall = time.perf_counter() - t0
             stop.set()

@@ -174,8 +174,8 @@ def cost_luts(preset: Preset, census_bits: int, rounding: str = "nearest") -> tu
     ``rounding`` 'nearest' rounds each term to the nearest integer, so an AD of up to 3 grey levels costs 0
     with Default's lambdaAD 800, and a textured window whose two views agree within the noise can score
     exactly 0 and be rejected as SCORE_MIN (a dark wall lit only by dots, AE set point 0.1: 4.2 % of it at
-    3 m, 0.75 % with 'up'). 'up' rounds
-    up: any difference costs at least 1, so a zero score means identical windows, as SCORE_MIN assumes.
+    3 m, 0.75 % with 'up'). 'up' rounds up: any difference costs at least 1, so a zero score means identical
+    windows, as SCORE_MIN assumes.
 
     Returns:
         lut_census: (census_bits + 1,) for Hamming 0..census_bits.
