@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--all-pass]``
+[--scene NAME] [--revision2]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -18,13 +18,13 @@ TARGET_S = 1.0
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
-            projector_mode: str = "analytic", scene: str | None = None, all_pass: bool = False) -> dict:
+            projector_mode: str = "analytic", scene: str | None = None, revision2: bool = False) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
-    floor (poses along its trajectory); ``all_pass``: the revision-3 candidate (``all_pass_config``: its lamps
-    come from the deterministic lamp pass, timed as its own part).
+    floor (poses along its trajectory); ``revision2``: revision 2's emulator (``revision2_config``: its lamps
+    are path traced rather than taken from the deterministic lamp pass).
     """
     import dataclasses
 
@@ -32,12 +32,12 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     import glaresim.render.gt as gt_mod
     import glaresim.stereo as stereo_mod
     from glaresim.render.builtin_scenes import mirror_floor_scene
-    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, all_pass_config, with_resolution
+    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, revision2_config, with_resolution
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp,
                                  projector=ProjectorConfig(mode=projector_mode))
-    if all_pass:
-        config = all_pass_config(config)
+    if revision2:
+        config = revision2_config(config)
     t0 = time.perf_counter()
     emulator = Emulator(scene if scene else mirror_floor_scene(), config)
     poses = list(emulator.source.trajectory) or [None]
@@ -105,17 +105,17 @@ def main() -> None:
     parser.add_argument("--scene", default=None, help="shipped scene name (default: built-in mirror floor)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the baseline run (path-traced dots: Mitsuba's projector emitter, same spp)")
-    parser.add_argument("--all-pass", action="store_true",
-                        help="time the revision-3 candidate (all_pass_config) against revision 2 in the same run")
+    parser.add_argument("--revision2", action="store_true",
+                        help="time revision 3 (the default) against revision 2 (revision2_config) in the same run")
     args = parser.parse_args()
-    if args.all_pass:
+    if args.revision2:
         results = {}
-        for name, flag in (("revision 2", False), ("revision-3 candidate", True)):
+        for name, flag in (("revision 2", True), ("revision 3", False)):
             r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
-                                        all_pass=flag)
+                                        revision2=flag)
             _print(name, r)
-        ratio = results["revision-3 candidate"]["seconds_per_frame"] / results["revision 2"]["seconds_per_frame"]
-        print(f"candidate / revision 2 time per frame (same run): {ratio:.2f} x")
+        ratio = results["revision 3"]["seconds_per_frame"] / results["revision 2"]["seconds_per_frame"]
+        print(f"revision 3 / revision 2 time per frame (same run): {ratio:.2f} x")
         return
     runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}

@@ -10,7 +10,7 @@ show that memory stays flat.
 
     .venv/bin/python benchmarks/bench_jobs.py                       # full run (minutes)
     .venv/bin/python benchmarks/bench_jobs.py --frames 6 --sizes 424x240 --memory-frames 60 --spp 1
-    .venv/bin/python benchmarks/bench_jobs.py --all-pass --memory-frames 0    # the revision-3 candidate
+    .venv/bin/python benchmarks/bench_jobs.py --revision2 --memory-frames 0   # revision 2's emulator
 
 Linux only (reads /proc for the memory figures).
 """
@@ -52,18 +52,18 @@ def _frame_mtimes(root: Path) -> list[float]:
     return sorted(p.stat().st_mtime for p in root.glob("shards/*/*.exr"))
 
 
-def _config(width: int, height: int, spp: int | None, all_pass: bool):
-    """The job's emulator: the default, or ``glaresim.render.emulator.all_pass_config`` (``--all-pass``)."""
-    from glaresim.render.emulator import all_pass_config
+def _config(width: int, height: int, spp: int | None, revision2: bool):
+    """The job's emulator: the default, or ``glaresim.render.emulator.revision2_config`` (``--revision2``)."""
+    from glaresim.render.emulator import revision2_config
 
     config = emulator_config(width, height, spp)
-    return all_pass_config(config) if all_pass else config
+    return revision2_config(config) if revision2 else config
 
 
 def _run(spec: str, frames: int, width: int, height: int, spp: int | None, workers: int, shard_size: int,
-         out: Path, all_pass: bool) -> tuple[float, float]:
+         out: Path, revision2: bool) -> tuple[float, float]:
     """(whole-job frames/s, steady-state frames/s) of one fresh job."""
-    config = _config(width, height, spp, all_pass)
+    config = _config(width, height, spp, revision2)
     t0 = time.perf_counter()
     res = render_dataset([spec], out, frames, config, workers=workers, shard_size=shard_size, progress="off")
     wall = time.perf_counter() - t0
@@ -81,23 +81,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     ap.add_argument("--memory-frames", type=int, default=200, help="frames of the memory job (0 = skip)")
     ap.add_argument("--memory-size", default="212x120", help="WxH of the memory job (default 212x120)")
-    ap.add_argument("--all-pass", action="store_true", help="time all_pass_config (candidate revision 3)")
+    ap.add_argument("--revision2", action="store_true", help="time revision 2's emulator (revision2_config)")
     args = ap.parse_args(argv)
 
     print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}, "
-          f"emulator: {'revision-3 candidate (--all-pass)' if args.all_pass else 'default'}")
+          f"emulator: {'revision 2 (--revision2)' if args.revision2 else 'default (revision 3)'}")
     with tempfile.TemporaryDirectory(prefix="bench_jobs_") as tmp:
         tmp_path = Path(tmp)
         for size in args.sizes.split(","):
             w, h = (int(x) for x in size.lower().split("x"))
             # warm-up: fills drjit's kernel cache and numba's cache on disk, so neither timed job compiles
-            _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}", args.all_pass)
+            _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}", args.revision2)
             rates = {}
             for workers in (1, 2):
                 # shards of frames/4 so both workers stay busy to the end
                 shard = max(1, args.frames // 4)
                 rates[workers] = _run(args.spec, args.frames, w, h, args.spp, workers, shard,
-                                      tmp_path / f"tp_{w}x{h}_{workers}", args.all_pass)
+                                      tmp_path / f"tp_{w}x{h}_{workers}", args.revision2)
                 print(f"{w}x{h} {args.spec} workers={workers}: {rates[workers][0]:.3f} frames/s whole job "
                       f"({3600 * rates[workers][0]:.0f} frames/h), {rates[workers][1]:.3f} frames/s steady state "
                       f"({3600 * rates[workers][1]:.0f} frames/h; {args.frames} frames)", flush=True)
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             thread = threading.Thread(target=sample, daemon=True)
             thread.start()
             t0 = time.perf_counter()
-            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp, args.all_pass), workers=1,
+            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp, args.revision2), workers=1,
                            progress="off")
             wall = time.perf_counter() - t0
             stop.set()

@@ -18,13 +18,6 @@ from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
 
-_ALL_PASS_HELP = ("the revision-3 candidate emulator (glaresim.render.emulator.all_pass_config: all-pass IR "
-                  "imagers, deterministic lamp pass, mean AE at the D435's set point, matcher costs rounded up, "
-                  "Zabih-Woodfill census bits, views digitised on their own raw grids and resampled as the D4 "
-                  "rectifies, reference-matched dots)")
-"""What ``--all-pass`` gives, for the help of every command that has it (render, emulate, calibrate)."""
-
-
 def _add_doctor(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("doctor", help="print versions, the Mitsuba variant and libLLVM in use")
     p.set_defaults(func=_cmd_doctor)
@@ -101,7 +94,6 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="store in every frame the temporally filtered reference depth (median of N more renders "
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
-    p.add_argument("--all-pass", action="store_true", help=f"render with {_ALL_PASS_HELP}")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -124,13 +116,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
-    if args.all_pass:
-        from glaresim.render.emulator import EmulatorConfig, all_pass_config
-
-        if not isinstance(config, EmulatorConfig):
-            raise ConfigError(f"--all-pass needs an EmulatorConfig, the config factory gave {type(config).__name__}",
-                              key="all_pass")
-        config = all_pass_config(config)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,
@@ -195,12 +180,11 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="render/noise seed and scene build seed (default 0)")
     p.add_argument("--no-projector", action="store_true", help="switch the dot projector off")
     p.add_argument("--projector-mode", choices=("analytic", "path"), default="analytic",
-                   help="dots from the deterministic pass (default) or Mitsuba's projector emitter in the path tracer")
+                   help="dots from the deterministic pass (default) or Mitsuba's projector emitter in the path tracer "
+                   "(the lamps are then path traced too)")
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="also make the temporally filtered reference (median of N more renders of the pose with "
                    "their own seeds): depth_ref_temporal.exr and summary.json 'temporal_reference' (default 0)")
-    p.add_argument("--all-pass", action="store_true",
-                   help=f"emulate with {_ALL_PASS_HELP}; needs the analytic projector")
     p.set_defaults(func=_cmd_emulate)
 
 
@@ -210,17 +194,12 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
     from glaresim.render.outputs import parse_pose, write_frame_outputs
 
+    # Mitsuba's projector emitter lives in the path tracer, so the lamps are path traced beside it
     config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
                                  spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
                                                                            mode=args.projector_mode),
+                                 ambient_mode="analytic" if args.projector_mode == "analytic" else "path",
                                  reference_renders=args.reference_renders)
-    if args.all_pass:
-        from glaresim.render.emulator import all_pass_config
-
-        if args.projector_mode != "analytic":
-            raise ConfigError("--all-pass needs --projector-mode analytic (the lamp pass shares its rays)",
-                              key="projector_mode")
-        config = all_pass_config(config)
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)
@@ -646,7 +625,6 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--table-iv", choices=("L0", "L1", "L2"), default=None,
                    help="fit to the paper's Table IV row of this glare level (real D435 HR and SR) instead of "
                    "recordings; the scene defaults to corridor_<level>")
-    p.add_argument("--all-pass", action="store_true", help=f"start from {_ALL_PASS_HELP}")
     p.add_argument("--scene", default=None, help="emulated scene comparable to the recordings (e.g. "
                    "builtin:glass_objects for glass on a table; required with recordings)")
     p.add_argument("--out", type=Path, required=True, help="folder for emulator_config.json and calibration.json")
@@ -685,10 +663,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         raise ConfigError("glaresim calibrate needs either RECORDING paths or --table-iv LEVEL (not both)",
                           key="recordings")
     base = None
-    if args.all_pass:
-        from glaresim.render.emulator import EmulatorConfig, all_pass_config
-
-        base = all_pass_config(EmulatorConfig(ambient_ir_radiance=args.ambient_ir))
     if args.table_iv is not None:
         result, written = calibrate_table_iv(args.table_iv, args.out, config, base, args.scene)
     else:

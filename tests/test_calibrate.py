@@ -99,15 +99,22 @@ def test_emulator_config_json_errors(tmp_path: Path) -> None:
 
 def test_fit_moves_projector_power_toward_the_truth() -> None:
     """A "real" recording made by the emulator with the projector at half power (other seeds): the fit,
-    started at full power, must move the power toward 0.5 and shrink the distance."""
+    started at full power, must move the power toward 0.5 and shrink the distance.
+
+    At a fixed exposure: under the D4's mean auto-exposure a wall lit only by the dots is brought to the same
+    mean whatever the power, so the power cancels out (1 m wall, 212x120: HR 7.2-7.8 % and SR 1.7-2.0 % for
+    powers 0.25-2, within seed noise). At a fixed exposure on the 2 m wall, SR goes 0.32 / 0.27 / 0.24 / 0.23
+    for powers 0.25 / 0.5 / 1 / 2 (fainter dots, noisier sub-pixel disparity), the same on two seeds."""
     size, ambient, truth = (212, 120), 0.005, 0.5
+    fixed = IRSensorConfig(auto_exposure=False)
     real_cfg = dataclasses.replace(with_resolution(EmulatorConfig(), *size), spp=4, render_rgb=False,
-                                   ambient_ir_radiance=ambient, projector=ProjectorConfig(power=truth))
-    em = Emulator("builtin:wall_1m", real_cfg)
+                                   ambient_ir_radiance=ambient, projector=ProjectorConfig(power=truth), ir=fixed)
+    em = Emulator("builtin:wall", real_cfg)
     real = sensor_statistics([em.frame(seed=100)])
     config = CalibrationConfig(knobs=(Knob("projector.power", (0.25, 0.5, 2.0)),), frames=1, width=size[0],
                                height=size[1], spp=4, ambient_ir_radiance=ambient, sweeps=1)
-    result = calibrate(real, "builtin:wall_1m", config=config)
+    base = dataclasses.replace(EmulatorConfig(ambient_ir_radiance=ambient), ir=fixed)
+    result = calibrate(real, "builtin:wall", base, config=config)
     assert result.values_before == {"projector.power": 1.0}
     fitted = result.values_after["projector.power"]
     assert abs(math.log(fitted / truth)) < abs(math.log(1.0 / truth))

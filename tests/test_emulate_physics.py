@@ -60,13 +60,22 @@ def test_wall_rms_error_within_intel_spec_and_grows_with_range(walls):
 
 
 def test_wall_left_invalid_band_is_the_true_disparity(walls):
+    """The first valid column is fx B / Z (the left image's columns whose match lies left of the right image),
+    or where the dots begin if later: the wall is lit only by the dots, and the projector's field (86 deg) is
+    narrower than the camera's (89 deg) on the far side of its 29 mm offset, so the leftmost columns are black
+    and cannot match (2 m, 424x240: ~13 columns, against fx B / Z = 5.4)."""
     for distance, frame in walls.items():
         fx = frame.intrinsics.fx_px
-        band_px = fx * 0.050 / distance  # the left image's columns whose match lies left of the right image
+        band_px = fx * 0.050 / distance
         h = frame.shape[0]
-        valid_cols = (frame.depth_m[h // 4: 3 * h // 4] > 0).mean(axis=0)
+        rows = slice(h // 4, 3 * h // 4)
+        ir_cols = frame.ir_left[rows].astype(np.float64).mean(axis=0)
+        lit_px = int(np.argmax(ir_cols > 0.2 * np.median(ir_cols)))  # the first column the dots light
+        valid_cols = (frame.depth_m[rows] > 0).mean(axis=0)
         first = int(np.argmax(valid_cols > 0.5))  # first column valid on most rows
-        assert band_px - 2 <= first <= band_px + 6, f"{distance} m: band {first} px, fx*B/Z = {band_px:.1f} px"
+        limit = max(band_px, lit_px) + 6
+        assert band_px - 2 <= first <= limit, (f"{distance} m: band {first} px, fx*B/Z = {band_px:.1f} px, "
+                                               f"first lit column {lit_px}")
         assert first < 0.5 * 126, "the band must not be the whole disparity window"
 
 

@@ -142,10 +142,9 @@ def test_polished_floor_shows_the_lamp_at_its_mirror_position(mi):
 
 
 def test_emulator_frames_with_analytic_lamps_do_not_depend_on_the_render_seed(mi):
-    from glaresim.render.emulator import Emulator, EmulatorConfig, all_pass_config
+    from glaresim.render.emulator import Emulator, EmulatorConfig
 
-    sensor = SensorConfig(width=W, height=H)
-    config = all_pass_config(dataclasses.replace(EmulatorConfig(sensor=sensor, render_rgb=False)))
+    config = EmulatorConfig(sensor=SensorConfig(width=W, height=H), render_rgb=False)
     em = Emulator(_scene(mi, {"type": "diffuse", "reflectance": {"type": "uniform", "value": 0.4}}), config)
     T = _pose()
     em.frame(T, seed=0)
@@ -182,16 +181,23 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(cost_rounding="down")
 
 
-def test_all_pass_config_is_the_documented_candidate():
-    from glaresim.render.emulator import AE_SETPOINT_12BIT, EmulatorConfig, all_pass_config
+def test_revision_3_is_the_default_and_revision2_config_undoes_it():
+    from glaresim.jobs import EMULATOR_REVISION
+    from glaresim.render.emulator import AE_SETPOINT_12BIT, RECTIFY_OFFSETS_PX, EmulatorConfig, revision2_config
     from glaresim.render.pattern import REFERENCE_MATCHED
 
-    c = all_pass_config(EmulatorConfig())
+    c = EmulatorConfig()
+    assert EMULATOR_REVISION == 3
     assert (c.ir.visible_response, c.ir.ae_metering, c.ambient_mode) == (1.0, "mean", "analytic")
     assert (c.cost_rounding, c.census_bit) == ("up", "darker")
     assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default
     assert c.projector.pattern == REFERENCE_MATCHED
-    assert EmulatorConfig().cost_rounding == "nearest"  # revision 2 stays the default
+    assert c.ir.rectify_offsets_px == RECTIFY_OFFSETS_PX
+    r2 = revision2_config(dataclasses.replace(c, spp=2))
+    assert (r2.ir.visible_response, r2.ir.ae_metering, r2.ambient_mode) == (0.0, "percentile", "path")
+    assert (r2.cost_rounding, r2.census_bit, r2.ir.rectify_offsets_px, r2.projector.pattern) == (
+        "nearest", "brighter", None, None)
+    assert r2.ir.ae_mean_setpoint == pytest.approx(400 / 1023) and r2.spp == 2
 
 
 def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():
@@ -212,24 +218,32 @@ def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():
         assert float(np.ravel(params[key])[0]) == pytest.approx(expected, rel=1e-5)
 
 
-def test_emulate_cli_all_pass_sees_the_lit_corridor(tmp_path, capsys):
+def test_emulate_cli_sees_the_lit_corridor_with_and_without_the_projector(tmp_path):
+    """The all-pass imagers see corridor_L0 under its lamps (revision 2's 850 nm imager saw the dots on black:
+    white LEDs emit 2 % in the IR); ``--no-projector`` gives the camera's passive IR image of the same room,
+    metered to the same mean."""
     import cv2
 
     from glaresim.cli import main
 
-    means = {}
-    for flag in ((), ("--all-pass",)):
-        out = tmp_path / ("all_pass" if flag else "default")
+    images = {}
+    for flag in ((), ("--no-projector",)):
+        out = tmp_path / ("passive" if flag else "active")
         assert main(["emulate", "corridor_L0", "--out", str(out), "--width", "160", "--height", "96",
                      "--seed", "3", *flag]) == 0
-        ir = cv2.imread(str(out / "ir_left.png"), cv2.IMREAD_UNCHANGED)
-        means[bool(flag)] = float(ir.mean())
-    # revision 2's 850 nm imager sees the dots on black (white LEDs emit 2 % in the IR); the all-pass one
-    # sees the corridor under its lamps, metered to the D4's mean set point
-    assert means[True] >= 3.0 * means[False], means
-    assert main(["emulate", "corridor_L0", "--out", str(tmp_path / "bad"), "--width", "160", "--height", "96",
-                 "--all-pass", "--projector-mode", "path"]) != 0
-    assert "--all-pass needs --projector-mode analytic" in capsys.readouterr().err
+        images[bool(flag)] = cv2.imread(str(out / "ir_left.png"), cv2.IMREAD_UNCHANGED).astype(np.float64)
+    active, passive = images[False], images[True]
+    lit = passive > 8  # the room seen without the dots: most of the image, not a black frame
+    assert lit.mean() > 0.5, lit.mean()
+    # the same AE set point: the two images' means agree within a quarter
+    assert abs(active.mean() - passive.mean()) < 0.25 * passive.mean(), (active.mean(), passive.mean())
+    # the dots add high-frequency texture the passive image lacks
+    import scipy.ndimage as ndi
+
+    def texture(img):
+        return float(np.abs(img - ndi.uniform_filter(img, 5)).mean())
+
+    assert texture(active) > 1.5 * texture(passive), (texture(active), texture(passive))
 
 
 def _wall_interior(frame, distance_m: float) -> tuple[slice, slice]:
@@ -249,11 +263,10 @@ def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
     keep the plateau's shape. Measured at 212x120: fill 0.894 -> 0.986, SCORE_MIN 0.060 -> 0.008."""
     from glaresim.errors import ConfigError
     from glaresim.render.builtin_scenes import wall_scene
-    from glaresim.render.emulator import Emulator, EmulatorConfig, all_pass_config, with_resolution
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.stereo.matcher import RejectReason, match
 
-    small = with_resolution(EmulatorConfig(render_rgb=False), 212, 120)
-    cfg = all_pass_config(dataclasses.replace(small, ir_output_bits=10))
+    cfg = dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), 212, 120), ir_output_bits=10)
     # digitised on the rectified grid itself, so that the dots' centres clip to exactly 1023 (the candidate's
     # rectification resample interpolates most of them below it: test_rectification_resample_...)
     cfg = dataclasses.replace(cfg, ir=dataclasses.replace(cfg.ir, rectify_offsets_px=None))
@@ -271,8 +284,7 @@ def test_census_darker_fills_the_dark_wall_whose_dots_saturate():
     assert zero_b > 0.03 and zero_d < 0.3 * zero_b
     assert fill_d > 0.97 and fill_d > fill_b + 0.05
     assert bad_d < 0.002
-    assert cfg.census_bit == "darker"  # what the candidate matches with
-    assert EmulatorConfig().census_bit == "brighter"  # revision 2 stays the default
+    assert cfg.census_bit == "darker"  # what revision 3 matches with
     with pytest.raises(ConfigError, match="census_bit must be one of"):
         EmulatorConfig(census_bit="equal")
 
@@ -283,12 +295,11 @@ def test_rectification_resample_removes_the_integer_disparity_alias():
     0.806, SCORE_MIN 0.194). Digitised on offset raw grids and resampled, as the D4's rectification does: fill
     0.989, SCORE_MIN 0.001. Half-way between integers (3.5 px) the resampling changes little (0.975 / 0.965)."""
     from glaresim.render.builtin_scenes import wall_scene
-    from glaresim.render.emulator import RECTIFY_OFFSETS_PX, Emulator, EmulatorConfig, all_pass_config, with_resolution
+    from glaresim.render.emulator import RECTIFY_OFFSETS_PX, Emulator, EmulatorConfig, with_resolution
     from glaresim.stereo.matcher import RejectReason
 
-    rect = all_pass_config(with_resolution(EmulatorConfig(render_rgb=False), 212, 120))
+    rect = with_resolution(EmulatorConfig(render_rgb=False), 212, 120)
     assert rect.ir.rectify_offsets_px == RECTIFY_OFFSETS_PX
-    assert EmulatorConfig().ir.rectify_offsets_px is None  # revision 2 stays the default
     plain = dataclasses.replace(rect, ir=dataclasses.replace(rect.ir, rectify_offsets_px=None))
     fx = Emulator(wall_scene(2.0), rect).intrinsics.fx_px
     out = {}

@@ -463,7 +463,7 @@ def test_census_darker_is_brighter_on_the_negated_pair():
     neg = match(1023 - ir_l, 1023 - ir_r, num_disparities=32, cost_rounding="up", census_bit="brighter")
     np.testing.assert_array_equal(dark.reject_reason, neg.reject_reason)
     np.testing.assert_allclose(dark.disparity_px, neg.disparity_px, atol=1e-5)
-    bright = match(ir_l, ir_r, num_disparities=32, cost_rounding="up")
+    bright = match(ir_l, ir_r, num_disparities=32, cost_rounding="up", census_bit="brighter")
     assert not np.array_equal(bright.reject_reason, dark.reject_reason)  # the saturated ties differ
     with pytest.raises(ValueError, match="census_bit must be one of"):
         match(ir_l, ir_r, num_disparities=32, census_bit="equal")

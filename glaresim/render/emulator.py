@@ -5,10 +5,12 @@ One frame is made the way the camera makes it:
    axis): the projector's dots from the deterministic pass (``glaresim.render.projector_pass``: fixed
    sub-pixel rays, Mitsuba's ray tracer and BSDFs, the pattern looked up exactly, mirror and glass paths
    followed; ``ProjectorConfig.mode='path'`` puts Mitsuba's ``projector`` emitter in the path tracer
-   instead), plus the scene's own emitters (lamps, windows, ambient IR) path traced by Mitsuba at ``spp``;
-   one scene, two sensors, seeded.
-2. The IR imagers turn radiance into 10-bit counts (auto-exposure from the left view, shot and read noise,
-   saturation): ``glaresim.render.ir_sensor``.
+   instead), plus the scene's own emitters (lamps, windows, ambient IR) seen by all-pass imagers (visible
+   + 850 nm) through the deterministic lamp pass (``glaresim.render.lamp_pass``; ``ambient_mode='path'``
+   path traces them with Mitsuba at ``spp`` instead).
+2. The IR imagers turn radiance into 10-bit counts (auto-exposure on the left view's mean, shot and read
+   noise, saturation), each view digitised on its own raw grid and resampled onto the rectified one as the
+   D4 rectifies: ``glaresim.render.ir_sensor``.
 3. The D4 matcher (``glaresim.stereo.match``) computes disparity from that pair; depth = fx B / d, rounded
    to the camera's millimetres. Holes and spikes come only from the rendering and the matching.
 4. The exact pass (``glaresim.render.gt.cast_ground_truth``) gives z-depth D*, normals and shape ids; the
@@ -36,6 +38,8 @@ from glaresim.errors import ConfigError, RenderError, SceneError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
 from glaresim.render.ir_sensor import (
+    AE_SETPOINT_12BIT,
+    RECTIFY_OFFSETS_PX,
     IRSensorConfig,
     blur,
     despeckle,
@@ -51,15 +55,18 @@ from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_d
 __all__ = [
     "AE_SETPOINT_12BIT",
     "DEFAULT_RGB_SPP",
+    "RECTIFY_OFFSETS_PX",
     "Emulator",
     "EmulatorConfig",
     "ProjectorConfig",
     "SceneSource",
-    "all_pass_config",
     "auto_spp",
     "emulate",
     "resolve_scene",
+    "revision2_config",
+    "with_resolution",
 ]
+
 
 @dataclass(frozen=True)
 class ProjectorConfig:
@@ -69,8 +76,10 @@ class ProjectorConfig:
     """Projector on (the D435 emitter_enabled option)."""
     power: float = 1.0
     """Peak irradiance of a dot on a surface 1 m away facing the projector, rendered units (falls as 1/z^2)."""
-    pattern: PatternConfig | None = None
-    """The dot pattern; None: generated with the sensor's ``projector_dots`` and ``projector_fov_deg``."""
+    pattern: PatternConfig | None = REFERENCE_MATCHED
+    """The dot pattern: by default (revision 3) a generated one with the public D435-like reference's
+    density and dot size (``glaresim.render.pattern.REFERENCE_MATCHED``); None (revision 2): generated with the
+    sensor's ``projector_dots`` and ``projector_fov_deg`` at the default dot size."""
     mode: str = "analytic"
     """'analytic': the deterministic projector pass (``glaresim.render.projector_pass``: fixed sub-pixel
     samples, no Monte Carlo noise on the dots; ambient light still path traced); 'path': Mitsuba's
@@ -95,21 +104,21 @@ class EmulatorConfig:
     """D4 preset: a name in ``glaresim.stereo.PRESETS`` ('default', 'high_accuracy') or a JSON file path."""
     num_disparities: int = 126
     """Disparity search window of the matcher (126 on the ASIC)."""
-    cost_rounding: str = field(default="nearest", metadata={"jsonable_omit_default": True})
-    """Quantisation of the matcher's cost terms: 'nearest' (revision 2) or 'up' (a zero score then means
-    identical windows; ``glaresim.stereo.matcher.cost_luts``)."""
-    census_bit: str = field(default="brighter", metadata={"jsonable_omit_default": True})
-    """The matcher's census comparison: 'brighter' (revision 2) or 'darker' (Zabih & Woodfill's, which
-    keeps saturated dots matchable; ``glaresim.stereo.matcher.CENSUS_BITS``)."""
+    cost_rounding: str = field(default="up", metadata={"jsonable_omit_default": True})
+    """Quantisation of the matcher's cost terms: 'up' (a zero score then means identical windows;
+    ``glaresim.stereo.matcher.cost_luts``) or 'nearest' (revision 2)."""
+    census_bit: str = field(default="darker", metadata={"jsonable_omit_default": True})
+    """The matcher's census comparison: 'darker' (Zabih & Woodfill's, which keeps saturated dots matchable;
+    ``glaresim.stereo.matcher.CENSUS_BITS``) or 'brighter' (revision 2)."""
     spp: int | None = None
     """IR samples per pixel of the path-traced light (the scene's emitters; with ``projector.mode='path'``
     the dots too); None: ``auto_spp`` (4 at 848x480, the same samples per view at other sizes, <= 64).
     Scenes without emitters skip the path tracer in the default analytic mode."""
-    ambient_mode: str = field(default="path", metadata={"jsonable_omit_default": True})
-    """How the scene's own emitters (lamps, sun, sky) reach the IR views: 'path' (Mitsuba's path tracer at
-    ``spp``: all bounces, Monte Carlo noise independent between the views) or 'analytic' (the deterministic
-    lamp pass ``glaresim.render.lamp_pass``: direct light with fixed samples, mirrors and glass followed,
-    no diffuse inter-reflection; needs the analytic projector)."""
+    ambient_mode: str = field(default="analytic", metadata={"jsonable_omit_default": True})
+    """How the scene's own emitters (lamps, sun, sky) reach the IR views: 'analytic' (revision 3's default:
+    the deterministic lamp pass ``glaresim.render.lamp_pass``, direct light with fixed samples, mirrors and
+    glass followed, no diffuse inter-reflection; needs the analytic projector) or 'path' (revision 2:
+    Mitsuba's path tracer at ``spp``, all bounces, Monte Carlo noise independent between the views)."""
     lamp_pass: LampPassConfig = field(default_factory=LampPassConfig)
     """Sampling of the analytic lamp pass."""
     rgb_spp: int | None = None
@@ -677,36 +686,17 @@ def with_resolution(config: EmulatorConfig, width: int, height: int) -> Emulator
     return replace(config, sensor=replace(config.sensor, width=width, height=height))
 
 
-AE_SETPOINT_12BIT = 1536.0 / 4095.0
-"""The D4 auto-exposure's mean-intensity set point as a fraction of full scale in the revision-3 candidate:
-librealsense's default for the D435's depth module (``default_430`` in src/ds/advanced_mode/presets.cpp, and
-``aux-param-autoexposure-setpoint`` in DefaultPreset_D435.json) is 1536 on the set point's 0..4095 range
-(1536 cannot be a 10-bit count). Revision 2 read the older D400 default 400 as a fraction of 1023 (0.391)."""
+def revision2_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
+    """``config`` (default ``EmulatorConfig()``) with revision 2's emulator, for comparisons and old datasets.
 
-
-RECTIFY_OFFSETS_PX = (0.31, 0.17, 0.73, 0.58)
-"""The candidate's raw-grid offsets of the left and right imagers (``IRSensorConfig.rectify_offsets_px``). A real
-unit's come from its calibration and vary across the image. Any two unequal sub-pixel phases remove the
-integer-disparity alias (the two views are never digitised on one grid); the wall's RMS does depend on them,
-2.1-3.2 mm at 1 m for the two sets measured (docs/emulator-revisions.md)."""
-
-
-def all_pass_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
-    """``config`` (default ``EmulatorConfig()``) with the all-pass IR imager of issue 18 (candidate revision 3).
-
-    The scene's lamps seen at their visible luminance (``IRSensorConfig.visible_response`` 1), rendered by
-    the deterministic lamp pass (``ambient_mode='analytic'``) and metered like the D4's auto-exposure (image
-    mean to its set point ``AE_SETPOINT_12BIT``, ``ae_metering='mean'``), matcher costs rounded up
-    (``cost_rounding='up'``), census bits "neighbour darker than the centre" as Zabih & Woodfill define them
-    (``census_bit='darker'``: saturated dots stay matchable), each view digitised on its own raw grid and
-    resampled as the D4's rectification does (``RECTIFY_OFFSETS_PX``), with dots of the public reference
-    pattern's density and size (``glaresim.render.pattern.REFERENCE_MATCHED``; a pattern set in ``config`` is
-    kept). Not yet the default: the shipped DRM-Net and the committed reproduction were made with revision 2
-    frames (docs/emulator-revisions.md).
+    Revision 2 had an 850 nm-only IR imager (``IRSensorConfig.visible_response`` 0) whose lamps were path
+    traced (``ambient_mode='path'``) and metered at the 99.5th percentile, matcher costs rounded to nearest,
+    census bits "neighbour brighter than the centre", both views digitised on the rectified grid, and the
+    sensor's 5000-dot pattern. Frames it makes are not revision 3's: jobs still hash ``EMULATOR_REVISION``,
+    so keep them out of revision-3 datasets (docs/emulator-revisions.md has both revisions' figures).
     """
     base = config if config is not None else EmulatorConfig()
-    pattern = base.projector.pattern if base.projector.pattern is not None else REFERENCE_MATCHED
-    return replace(base, ambient_mode="analytic", projector=replace(base.projector, mode="analytic", pattern=pattern),
-                   ir=replace(base.ir, visible_response=1.0, ae_metering="mean", ae_mean_setpoint=AE_SETPOINT_12BIT,
-                                 rectify_offsets_px=RECTIFY_OFFSETS_PX),
-                   cost_rounding="up", census_bit="darker")
+    return replace(base, ambient_mode="path", projector=replace(base.projector, pattern=None),
+                   ir=replace(base.ir, visible_response=0.0, ae_metering="percentile", ae_mean_setpoint=400.0 / 1023.0,
+                              rectify_offsets_px=None),
+                   cost_rounding="nearest", census_bit="brighter")

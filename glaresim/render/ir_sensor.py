@@ -13,7 +13,22 @@ import numpy as np
 
 from glaresim.errors import ConfigError
 
-__all__ = ["IRSensorConfig", "blur", "despeckle", "digitize", "digitize_rectified", "exposure_e_per_radiance"]
+__all__ = ["AE_SETPOINT_12BIT", "RECTIFY_OFFSETS_PX", "IRSensorConfig", "blur", "despeckle", "digitize",
+           "digitize_rectified", "exposure_e_per_radiance"]
+
+
+AE_SETPOINT_12BIT = 1536.0 / 4095.0
+"""The D4 auto-exposure's mean-intensity set point as a fraction of full scale (revision 3's default):
+librealsense's default for the D435's depth module (``default_430`` in src/ds/advanced_mode/presets.cpp, and
+``aux-param-autoexposure-setpoint`` in DefaultPreset_D435.json) is 1536 on the set point's 0..4095 range
+(1536 cannot be a 10-bit count). Revision 2 read the older D400 default 400 as a fraction of 1023 (0.391)."""
+
+
+RECTIFY_OFFSETS_PX = (0.31, 0.17, 0.73, 0.58)
+"""Revision 3's raw-grid offsets of the left and right imagers (``IRSensorConfig.rectify_offsets_px``). A real
+unit's come from its calibration and vary across the image. Any two unequal sub-pixel phases remove the
+integer-disparity alias (the two views are never digitised on one grid); the wall's RMS does depend on them,
+2.1-3.2 mm at 1 m for the two sets measured (docs/emulator-revisions.md)."""
 
 
 @dataclass(frozen=True)
@@ -28,23 +43,21 @@ class IRSensorConfig:
     """Read noise, electrons RMS (Gaussian)."""
     gain: float = 1.0
     """Analog gain: counts per electron are gain * (2^bits - 1) / full_well_e."""
-    visible_response: float = field(default=0.0, metadata={"jsonable_omit_default": True})
+    visible_response: float = field(default=1.0, metadata={"jsonable_omit_default": True})
     """Response to visible light relative to 850 nm. The D435's imagers are all-pass (no IR filter): lights
-    of a generated scene then reach the IR views as 850 nm radiance + visible_response x their visible
-    luminance (``glaresim.render.scene_export.imager_radiance``). 0 (revision 2's 850 nm-only imager) stays
-    the default until the lamp light is rendered without Monte Carlo noise: at 4 spp it is independent
-    between the two views and doubles corridor_L0's holes (docs/emulator-revisions.md)."""
+    of a generated scene reach the IR views as 850 nm radiance + visible_response x their visible luminance
+    (``glaresim.render.scene_export.imager_radiance``). 1 since revision 3 (with the deterministic lamp pass,
+    ``EmulatorConfig.ambient_mode='analytic'``); 0 is revision 2's 850 nm-only imager."""
     psf_sigma_deg: float = 0.12
     """Lens blur: Gaussian point-spread sigma in degrees (0.12 deg ~ 1.1 px at 848x480; 0 = none)."""
     auto_exposure: bool = True
     """Set the exposure from the left image (the D435 default) instead of ``exposure_e``."""
-    ae_metering: str = "percentile"
+    ae_metering: str = "mean"
     """'mean': bring the image's mean to ``ae_mean_setpoint`` (the D4 ASIC's AE, librealsense
-    ``aeControl.meanIntensitySetPoint``); 'percentile': bring ``ae_percentile`` to ``ae_target``. A percentile
-    near 100 meters lamps and their mirror images; 'mean' saturates the dots on near surfaces (corridor_L1
-    at 424x240: 49 % holes with 'mean', 35 % with 'percentile'), so 'percentile' is the default."""
-    ae_mean_setpoint: float = 400.0 / 1023.0
-    """Mean-metering target as a fraction of full scale (librealsense default setpoint 400 of 1023 counts)."""
+    ``aeControl.meanIntensitySetPoint``; the default since revision 3); 'percentile' (revision 2): bring
+    ``ae_percentile`` to ``ae_target``, which meters the bright dots and lamps rather than the scene."""
+    ae_mean_setpoint: float = AE_SETPOINT_12BIT
+    """Mean-metering target as a fraction of full scale (``AE_SETPOINT_12BIT``; revision 2 used 400/1023)."""
     ae_despeckle: bool = True
     """Meter on the image with single-pixel outliers clipped (:func:`despeckle`): Monte Carlo fireflies are
     rendering noise, not light a real AE would see (at 4 spp they drove the 99.5th percentile up and the
@@ -58,7 +71,7 @@ class IRSensorConfig:
     exposure_max_e: float = 2.0e6
     """Longest exposure auto-exposure may choose, electrons per unit radiance (a dark scene stays dark)."""
     rectify_offsets_px: tuple[float, float, float, float] | None = field(
-        default=None, metadata={"jsonable_omit_default": True})
+        default=RECTIFY_OFFSETS_PX, metadata={"jsonable_omit_default": True})
     """(left dx, dy, right dx, dy): where each imager's raw pixel grid sits against the rectified one, pixels.
     The D4 rectifies (and scales) the raw images before matching, so the noise, clipping and quantisation
     of each view happen on a grid offset from the other's, and the depth engine sees them interpolated

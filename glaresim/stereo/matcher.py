@@ -168,7 +168,7 @@ saturated at cost 0 (score 0: SCORE_MIN); under 'darker' its descriptor is the s
 'darker' has the same blind spot at pixels clipped to 0."""
 
 
-def cost_luts(preset: Preset, census_bits: int, rounding: str = "nearest") -> tuple[np.ndarray, np.ndarray]:
+def cost_luts(preset: Preset, census_bits: int, rounding: str = "up") -> tuple[np.ndarray, np.ndarray]:
     """Lookup tables of the two cost terms (module docstring), uint8.
 
     ``rounding`` 'nearest' rounds each term to the nearest integer, so an AD of up to 3 grey levels costs 0
@@ -251,8 +251,8 @@ def match(
     ir_right: np.ndarray,
     preset: Preset = PRESETS["default"],
     num_disparities: int = 126,
-    cost_rounding: str = "nearest",
-    census_bit: str = "brighter",
+    cost_rounding: str = "up",
+    census_bit: str = "darker",
 ) -> MatchResult:
     """Disparity of a rectified IR pair the way a D4 depth engine computes it (module docstring).
 
@@ -263,8 +263,9 @@ def match(
         preset: D4 parameters (``glaresim.stereo.PRESETS`` or ``load_preset``).
         num_disparities: width of the search window (126 on the ASIC); the window is
             [disparityShift, disparityShift + num_disparities - 1] px.
-        cost_rounding: quantisation of the cost terms, 'nearest' or 'up' (:func:`cost_luts`).
-        census_bit: 'brighter' or 'darker' (``CENSUS_BITS``): the census bit's comparison.
+        cost_rounding: quantisation of the cost terms, 'up' (revision 3) or 'nearest' (:func:`cost_luts`).
+        census_bit: 'darker' (revision 3, Zabih & Woodfill) or 'brighter' (``CENSUS_BITS``): the census bit's
+            comparison.
 
     Returns:
         ``MatchResult`` with ``disparity_px`` (H, W) float32 (0 = rejected) and ``reject_reason`` (H, W) uint8.
