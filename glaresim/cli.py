@@ -425,6 +425,10 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
     v.add_argument("--refine", choices=("auto", "always", "never"), default="auto",
                    help="the weight file's native refinement: on frames of its fit size (auto), always, never")
+    v.add_argument("--calibrate", choices=("auto", "never"), default="auto",
+                   help="the weight file's reliability calibration (R -> P(reliable)): applied (auto) or not")
+    v.add_argument("--png", type=Path, default=None,
+                   help="also write DRM's reliability diagram per glare level here (PNG; the model card links it)")
     v.set_defaults(func=_cmd_drm_eval)
     r = dsub.add_parser("refine", help="fit the native-resolution refinement (DRM R fused with log-depth "
                         "residuals) on training frames and store it in the weight file")
@@ -439,6 +443,22 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--remove", action="store_true", help="remove the refinement from the weight file instead")
     r.set_defaults(func=_cmd_drm_refine)
+    k = dsub.add_parser("calibrate", help="fit the map from DRM's final R to P(reliable) (isotonic, eq. 2) on "
+                        "held-out frames and store it in the weight file")
+    k.add_argument("weights", type=Path, metavar="WEIGHTS", help="DRM weight file (rewritten with the calibration)")
+    k.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
+                   help="dataset folder(s) the network was not trained on: a held-out set, or the training folder "
+                   "(frames of the weights' training scenes are skipped, leaving the validation split)")
+    k.add_argument("--frames", type=int, default=None, help="use at most N frames, spread evenly (default: all)")
+    k.add_argument("--target", choices=("binary", "soft"), default="binary",
+                   help="binary (eq. 2, default: R becomes P(reliable)) or soft (eq. 3)")
+    k.add_argument("--png", type=Path, default=None, help="write the reliability diagram before/after here (PNG)")
+    k.add_argument("--pixels-per-frame", type=int, default=20000, help="valid pixels sampled per frame")
+    k.add_argument("--max-knots", type=int, default=64, help="most knots of the piecewise-linear map")
+    k.add_argument("--seed", type=int, default=0)
+    k.add_argument("--out", type=Path, default=None, help="write a copy with the calibration (default: in place)")
+    k.add_argument("--remove", action="store_true", help="remove the calibration from the weight file instead")
+    k.set_defaults(func=_cmd_drm_calibrate)
     i = dsub.add_parser("info", help="print a weight file's metadata and Table I parameter counts")
     i.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     i.set_defaults(func=_cmd_drm_info)
@@ -469,17 +489,25 @@ def _cmd_drm_eval(args: argparse.Namespace) -> int:
 
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
     report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau,
-                                refine=_REFINE[args.refine])
+                                refine=_REFINE[args.refine], calibrate=args.calibrate == "auto")
     methods = tuple(m for m in ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
                     if m in report.get("all", {}))
     print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
-        f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods))
+        f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods) + f"  {'drm ECE':>8}")
     for level, r in report.items():
         if level.startswith("_"):
             continue
         cells = "  ".join(
             f"{r[m]['auprc_valid']:>10.3f} {r[m]['auprc_all']:>11.3f} {r[m]['f1_valid']:>11.3f}" for m in methods)
-        print(f"{level:<6} {r['frames']:>6} {100 * r['unreliable_rate_valid']:>7.2f}  {cells}")
+        print(f"{level:<6} {r['frames']:>6} {100 * r['unreliable_rate_valid']:>7.2f}  {cells}  "
+              f"{r['drm']['ece_valid']:>8.4f}")
+    if args.png is not None:
+        from glaresim.drm.calibrate import plot_reliability_diagram
+
+        rows = {level: r["drm"]["reliability_diagram"] for level, r in report.items() if not level.startswith("_")}
+        png = plot_reliability_diagram(rows, args.png, title="DRM R on held-out frames (valid pixels)")
+        report["_meta"]["reliability_png"] = str(png.resolve())
+        print(f"wrote {png}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
@@ -491,11 +519,17 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
     from glaresim.dataset import DRMDataset
     from glaresim.drm.infer import Reliability
     from glaresim.drm.refine import fit_refinement
-    from glaresim.drm.weights import default_model_path, set_refinement
+    from glaresim.drm.weights import default_model_path, load_model, set_refinement
 
     model_path = args.model or default_model_path()
+
+    def dropped() -> str:  # a calibration is fitted on R after the refinement: set_refinement removes it
+        return ("; removed its calibration (fitted on the old refinement): rerun glaresim drm calibrate"
+                if load_model(model_path)[1].calibration is not None else "")
+
     if args.remove:
-        print(f"wrote {set_refinement(model_path, None, args.out)} (no refinement)")
+        note = dropped()
+        print(f"wrote {set_refinement(model_path, None, args.out)} (no refinement){note}")
         return 0
     try:
         windows = tuple(int(w) for w in args.windows.split(",") if w.strip())
@@ -518,11 +552,37 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
                                  "datasets": [str(d.resolve()) for d in args.datasets], "every": args.every})
     except ValueError as err:
         raise ConfigError(str(err), key="windows" if "window" in str(err) else "datasets") from err
+    note = dropped()
     out = set_refinement(model_path, ref, args.out)
     print(f"fitted on {ref.fit['frames']} frames, {ref.fit['pixels']} pixels: bias {ref.bias:+.3f}, "
           f"drm {ref.drm_weight:+.3f}, residuals {', '.join(f'{w:+.3f}' for w in ref.residual_weights)} "
           f"(windows {list(ref.windows_px)} px), log depth {ref.log_depth_weight:+.3f}")
-    print(f"wrote {out}")
+    print(f"wrote {out}{note}")
+    return 0
+
+
+def _cmd_drm_calibrate(args: argparse.Namespace) -> int:
+    from glaresim.drm.calibrate import calibrate_directory, plot_reliability_diagram
+    from glaresim.drm.weights import set_calibration
+
+    if args.remove:
+        print(f"wrote {set_calibration(args.weights, None, args.out)} (no calibration)")
+        return 0
+    cal = calibrate_directory(args.weights, args.datasets, frames=args.frames, target=args.target,
+                              pixels_per_frame=args.pixels_per_frame, seed=args.seed, max_knots=args.max_knots)
+    fit = cal.fit
+    skipped = fit["skipped_train_frames"]
+    print(f"fitted on {fit['frames']} frames, {fit['pixels']} valid pixels ({fit['target']} target"
+          + (f"; skipped {skipped} frames of training scenes" if skipped else "")
+          + f"): ECE {fit['ece_before']:.4f} before, {fit['ece_after']:.4f} after ({len(cal.x)} knots, in-sample)")
+    if fit["after_refinement"] is False:
+        print("note: the weight file's refinement did not apply to (all) these frames (another frame size): "
+              "the map was fitted on the network's R there")
+    if args.png is not None:
+        png = plot_reliability_diagram({"before": fit["diagram_before"], "after": fit["diagram_after"]}, args.png,
+                                       title=f"calibration frames ({fit['frames']}), {fit['target']} target")
+        print(f"wrote {png}")
+    print(f"wrote {set_calibration(args.weights, cal, args.out)}")
     return 0
 
 

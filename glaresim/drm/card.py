@@ -8,12 +8,14 @@ from the weight file's training metadata, held-out figures from an ``evaluate_di
 from __future__ import annotations
 
 import datetime as _dt
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.model import DRMNet, block_parameter_counts
 from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
@@ -142,7 +144,64 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
     ]
 
 
-def _evaluation(report: Mapping[str, Any]) -> list[str]:
+def _diagram_table(rows: Sequence[Mapping[str, Any]], label: str) -> list[str]:
+    """Markdown rows of a reliability diagram (non-empty bins)."""
+    lines = [f"| R bin | pixels | mean R ({label}) | observed share reliable |", "|---|---|---|---|"]
+    for row in rows:
+        if row.get("count") and row.get("mean_predicted") is not None:
+            lines.append(f"| {row['lo']:.2f}-{row['hi']:.2f} | {int(row['count'])} | {row['mean_predicted']:.3f} "
+                         f"| {row['observed_frequency']:.3f} |")
+    return lines
+
+
+def _calibration(cal: ReliabilityCalibration | None) -> list[str]:
+    if cal is None:
+        return []
+    fit = dict(cal.fit)
+    knots = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in zip(cal.x, cal.y, strict=True))
+    lines = [
+        "## Reliability calibration", "",
+        "`Reliability` maps the final R (after the refinement) through the monotone, piecewise-linear map stored "
+        "in this file (`glaresim.drm.calibrate`, isotonic regression), so that R reads as the probability that "
+        "the pixel is reliable (eq. 2) that RGF's update assumes (`calibrate='auto'`, the default, at every "
+        "frame size; `calibrate=False` never); R = 0 where depth is invalid stays 0. "
+        f"Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, {fit.get('target')} target) of "
+        f"{fit.get('datasets')}, skipping {fit.get('skipped_train_frames')} frames of training scenes; ECE on "
+        f"those pixels (in-sample) {_fmt(fit.get('ece_before'), 4)} before, {_fmt(fit.get('ece_after'), 4)} after.",
+        "", f"Knots (R, P(reliable)): {knots}.",
+    ]
+    return [*lines, ""]
+
+
+def _evaluation_calibration(levels: Sequence[tuple[str, Mapping[str, Any]]], meta: Mapping[str, Any],
+                            card_dir: Path | None) -> list[str]:
+    """ECE per level and the reliability diagram (reports written before these existed have neither)."""
+    if not any("ece_valid" in r.get("drm", {}) for _, r in levels):
+        return []
+    cols = [(m, label) for m, label in (("drm_uncalibrated", "before calibration"), ("drm_network", "network alone"))
+            if any(m in r for _, r in levels)]
+    lines = ["", "Calibration: expected calibration error (ECE) of R against the binary eq. 2 target among valid "
+             "pixels, over 15 equal-width bins of R (0 = R is exactly the share of reliable pixels).", "",
+             "| level | DRM ECE |" + "".join(f" {label} ECE |" for _, label in cols),
+             "|---|---|" + "---|" * len(cols)]
+    for level, r in levels:
+        lines.append(f"| {level} | {_fmt(r['drm'].get('ece_valid'), 4)} |"
+                     + "".join(f" {_fmt(r.get(m, {}).get('ece_valid'), 4)} |" for m, _ in cols))
+    in_sample = meta.get("calibration_frames_in_sample") or 0
+    if in_sample:
+        lines += ["", f"Note: {in_sample} of the evaluated frames come from scenes the calibration was fitted on, "
+                  "so these ECE figures are partly in-sample."]
+    png = meta.get("reliability_png")
+    if png and Path(png).is_file():
+        link = os.path.relpath(png, card_dir) if card_dir is not None else str(png)
+        lines += ["", f"![Reliability diagram of DRM's R per glare level]({Path(link).as_posix()})"]
+    rows = dict(levels).get("all", {}).get("drm", {}).get("reliability_diagram")
+    if rows:
+        lines += ["", "Reliability diagram, all levels:", "", *_diagram_table(rows, "DRM")]
+    return lines
+
+
+def _evaluation(report: Mapping[str, Any], card_dir: Path | None = None) -> list[str]:
     meta = report.get("_meta", {})
     levels = [(lv, r) for lv, r in report.items() if not lv.startswith("_")]
     network = any("drm_network" in r for _, r in levels)  # R was refined: the network alone is scored too
@@ -161,6 +220,9 @@ def _evaluation(report: Mapping[str, Any]) -> list[str]:
                   f"(windows {ref.get('windows_px')} px; `glaresim.drm.refine`, fitted on "
                   f"{ref.get('fit', {}).get('frames')} training frames, {ref.get('fit', {}).get('target')} target); "
                   "'network alone' = the same weights without it."]
+    if network and meta.get("calibration"):
+        lines += ["", "DRM's R is then calibrated (see Reliability calibration); 'network alone' is neither refined "
+                  "nor calibrated."]
     net_hdr = " network alone AUPRC valid / F1 valid |" if network else ""
     lines += [
         "",
@@ -194,13 +256,14 @@ def _evaluation(report: Mapping[str, Any]) -> list[str]:
                        if network else "")
                 lines.append(f"| {level} | {band} | {b['valid_pixels']} | {100 * b['unreliable_rate_valid']:.1f} | "
                              f"{_fmt(b['drm']['auprc_valid'])} |{net} {_fmt(var)} | {_fmt(res)} |")
-    return lines
+    return lines + _evaluation_calibration(levels, meta, card_dir)
 
 
 def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | None = None,
-               notes: str | None = None) -> str:
+               notes: str | None = None, *, card_dir: str | Path | None = None) -> str:
     """Markdown model card of a weight file (None: architecture only, no weights shipped); ``notes``
-    (Markdown: how the data was rendered, status against targets) is appended as written."""
+    (Markdown: how the data was rendered, status against targets) is appended as written; ``card_dir``: the
+    folder the card goes to (the reliability diagram PNG of the report is linked relative to it)."""
     import glaresim
 
     lines = ["# DRM-Net model card", ""]
@@ -221,9 +284,10 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
         "`glaresim drm export --out drm.onnx` gives the ONNX graph",
         "",
     ]
-    lines += [*_architecture(model), "", *_refinement(winfo.refinement), *_training(winfo.info)]
+    lines += [*_architecture(model), "", *_refinement(winfo.refinement), *_calibration(winfo.calibration),
+              *_training(winfo.info)]
     if eval_report is not None:
-        lines += ["", *_evaluation(eval_report)]
+        lines += ["", *_evaluation(eval_report, None if card_dir is None else Path(card_dir))]
     lines += ["", "## Limitations", "",
               "Trained on emulated D435 frames (glaresim's renderer and matcher); real-sensor quality is "
               "not measured here. Isolated holes are handled by the native validity mask, not the network."]
@@ -237,5 +301,5 @@ def write_model_card(out_path: str | Path, model_path: str | Path | None,
     """Write ``model_card(...)`` to ``out_path``; returns the path."""
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(model_card(model_path, eval_report, notes))
+    out_path.write_text(model_card(model_path, eval_report, notes, card_dir=out_path.parent))
     return out_path

@@ -19,6 +19,11 @@ relative standard deviation of valid depth in a 5x5 window, ``local_depth_varian
 11x11 window, ``local_depth_residual_reliability``). The residual score works at the native resolution,
 where DRM-Net sees a 320x240 copy: it measures what the paper's fixed input size costs.
 
+Calibration (``ece_valid``, ``reliability_diagram``; of ``drm`` and the extra methods, which are
+probabilities, not of the baselines): the expected calibration error of R against the binary target among
+valid pixels (a valid pixel whose depth is outside the network's range has R = 0 and counts so), over 15
+equal-width bins of R (``glaresim.drm.calibrate``), and the diagram's rows.
+
 By depth band (``by_depth``): the same valid-pixel AUPRC within bands of *measured* depth. The share of
 unreliable pixels grows steeply with range (a 2 % depth error is a 2 % disparity error, a fraction of a
 pixel far away), so a score that only knows the depth already earns much of the all-range AUPRC; within a
@@ -37,6 +42,7 @@ import torch
 import torch.nn.functional as F
 
 from glaresim.config import CostmapConfig
+from glaresim.drm.calibrate import ReliabilityHistogram
 from glaresim.drm.refine import local_log_residual
 from glaresim.metrics import BINS, PRHistogram  # re-exported: streaming AUPRC lives with the metrics
 
@@ -155,7 +161,8 @@ def evaluate_reliability(
             the network without its native refinement).
     Returns:
         {level or 'all': {'frames', 'pixels', 'valid_pixels', 'unreliable_rate_valid',
-        'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'},
+        'unreliable_rate_all', method: {'auprc_valid', 'auprc_all', 'f1_valid', 'f1_all'} (``drm`` and
+        the extra methods also 'ece_valid' and 'reliability_diagram': rows of ``ReliabilityHistogram``),
         'by_depth': {band name ('0-2m', ..., '>=6m'): {'valid_pixels', 'unreliable_rate_valid',
         method: {'auprc_valid', 'f1_valid'}}}}}; bands without pixels are left out.
     """
@@ -168,6 +175,8 @@ def evaluate_reliability(
     extra = dict(extra_methods or {})
     methods = ("drm", *extra, *(("validity", "depth_variance", "depth_residual") if baselines else ()))
     hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
+    calibrated = ("drm", *extra)  # the methods whose R means P(reliable)
+    cal_hists: dict[str, dict[str, ReliabilityHistogram]] = {}
     frames: dict[str, int] = {}
     for item in items:
         level = str(item.get("glare_level") or "unknown")
@@ -186,6 +195,9 @@ def evaluate_reliability(
             for m in methods:
                 per[m]["all"].add(s_flat[m], unreliable, gated[m])
                 per[m]["valid"].add(s_flat[m][valid], unreliable[valid], gated[m][valid])
+            cal = cal_hists.setdefault(key, {m: ReliabilityHistogram() for m in calibrated})
+            for m in calibrated:
+                cal[m].add(np.clip(r_flat[m][valid], 0.0, 1.0), ~unreliable[valid])
             per_band = band_hists.setdefault(key, {})
             for (lo, hi), mask in zip(bands, in_band, strict=True):
                 hist = per_band.setdefault(_band_name(lo, hi), {m: PRHistogram() for m in methods})
@@ -208,6 +220,9 @@ def evaluate_reliability(
                 "f1_valid": per[m]["valid"].f1(),
                 "f1_all": per[m]["all"].f1(),
             }
+        for m in calibrated:
+            res[m]["ece_valid"] = cal_hists[key][m].ece()
+            res[m]["reliability_diagram"] = cal_hists[key][m].rows()
         if bands:
             res["by_depth"] = {
                 name: {"valid_pixels": h["drm"].n, "unreliable_rate_valid": h["drm"].positive_rate,
@@ -227,6 +242,7 @@ def evaluate_directory(
     tau: float = CostmapConfig.tau_r,
     size: tuple[int, int] | None = None,
     refine: bool | str = "auto",
+    calibrate: bool | str = "auto",
 ) -> dict[str, dict]:
     """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.
 
@@ -239,14 +255,18 @@ def evaluate_directory(
         refine: ``Reliability``'s ``refine`` for ``drm`` ('auto': the weight file's native refinement on
             frames of its fit size; True: at any size; False: never); when the file has one, the network's R
             alone is also scored, as ``drm_network``.
+        calibrate: ``Reliability``'s ``calibrate`` for ``drm`` ('auto'/True: the weight file's calibration;
+            False: never); with both a refinement and a calibration, the refined R before the calibration is
+            also scored, as ``drm_uncalibrated`` (and the network alone as ``drm_network``).
     Returns:
         The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes,
-        refinement).
+        refinement, calibration and ``calibration_frames_in_sample``: evaluated frames of scenes the
+        calibration was fitted on, whose ECE is then in-sample).
     """
     from glaresim.dataset import DRMDataset
     from glaresim.drm.infer import Reliability
 
-    rel = Reliability(model_path, backend=backend, refine=refine)
+    rel = Reliability(model_path, backend=backend, refine=refine, calibrate=calibrate)
     dataset = DRMDataset(dataset_dir, size=size)
     records = dataset.reader.records
     wanted = None if scenes is None else set(scenes)
@@ -260,11 +280,23 @@ def evaluate_directory(
             last["r"] = rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
         return last["r"]
 
-    def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        return rel.refine_native(predict_network(it), it["depth_m"][None])
+    def predict_uncalibrated(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        if last.get("refined_item") is not it:
+            last["refined_item"] = it
+            last["refined"] = rel.refine_native(predict_network(it), it["depth_m"][None], calibrate=False)
+        return last["refined"]
 
-    extra = {"drm_network": predict_network} if rel.refinement is not None else None
-    report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau, extra_methods=extra)
+    def predict(it: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        return rel.calibrate_native(predict_uncalibrated(it))
+
+    extra: dict[str, Predictor] = {}
+    if rel.refinement is not None or rel.calibration is not None:
+        extra["drm_network"] = predict_network
+    if rel.refinement is not None and rel.calibration is not None:
+        extra["drm_uncalibrated"] = predict_uncalibrated
+    report = evaluate_reliability((dataset[i] for i in indices), predict, tau=tau, extra_methods=extra or None)
+    cal = rel.calibration
+    cal_scenes = set(cal.fit.get("scenes") or []) if cal is not None else set()
     report["_meta"] = {
         "dataset": str(Path(dataset_dir).resolve()),
         "model": str(rel.info.path) if rel.info else None,
@@ -275,5 +307,11 @@ def evaluate_directory(
         "tau": tau,
         "refinement": rel.refinement.to_dict() if rel.refinement is not None else None,
         "refinement_mode": refine,
+        "calibration": None if cal is None else {
+            "x": list(cal.x), "y": list(cal.y),
+            "fit": {k: v for k, v in cal.fit.items() if k not in ("scenes", "diagram_before", "diagram_after")}},
+        "calibration_mode": calibrate,
+        "calibration_frames_in_sample": sum(f"{records[i].scene}/seed{records[i].seed}" in cal_scenes
+                                            for i in indices),
     }
     return report

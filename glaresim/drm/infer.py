@@ -5,7 +5,8 @@ network: onnxruntime (the default on CPU when it is installed) and eager PyTorch
 get the same input (``frame_input``, NumPy/OpenCV, equal to ``prepare_input``) and the same output
 handling (``native_reliability``: bilinear to the native resolution, R = 0 where the depth is invalid,
 equal to ``to_native``), so they agree within float rounding. A weight file may carry a fitted
-``NativeRefinement`` (``glaresim.drm.refine``), applied after that on both backends alike.
+``NativeRefinement`` (``glaresim.drm.refine``), applied after that on both backends alike, and a
+``ReliabilityCalibration`` (``glaresim.drm.calibrate``), the monotone map to P(reliable) applied last.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 
 from glaresim.dataset.torch_dataset import delta_depth_m
+from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.export import INPUT_NAME, onnx_bytes
 from glaresim.drm.model import DRMNet, InputNorm, prepare_input, to_native
 from glaresim.drm.refine import NativeRefinement
@@ -115,6 +117,9 @@ class Reliability:
             ClearGrasp depth, resampled to the colour camera, it lowered AUPRC), the network's R alone
             otherwise; True = apply it at any size; False = never. A ``NativeRefinement`` is applied at any
             size.
+        calibrate: what to do with the weight file's ``ReliabilityCalibration`` (R -> P(reliable), fitted on
+            R after the refinement, ``glaresim.drm.calibrate``): 'auto' or True = apply it last, at every
+            frame size; False = never. A ``ReliabilityCalibration`` is applied as given.
     Raises:
         ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
     """
@@ -129,6 +134,7 @@ class Reliability:
         onnx_path: str | Path | None = None,
         max_previous_gap_s: float | None = 0.07,
         refine: bool | str | NativeRefinement = "auto",
+        calibrate: bool | str | ReliabilityCalibration = "auto",
     ) -> None:
         if backend not in BACKENDS:
             msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
@@ -150,6 +156,13 @@ class Reliability:
             self.refinement = self.info.refinement if refine and self.info is not None else None
         size = None if self.refinement is None else self.refinement.fit.get("native_size")
         self._refine_size = tuple(size) if refine == "auto" and size else None
+        if not (isinstance(calibrate, (bool, ReliabilityCalibration)) or calibrate == "auto"):
+            msg = f"calibrate must be 'auto', True, False or a ReliabilityCalibration, got {calibrate!r}"
+            raise ModelError(msg, key="calibrate")
+        if isinstance(calibrate, ReliabilityCalibration):
+            self.calibration: ReliabilityCalibration | None = calibrate
+        else:
+            self.calibration = self.info.calibration if calibrate and self.info is not None else None
         self.threads = threads
         self.max_previous_gap_s = max_previous_gap_s
         self._session = None
@@ -202,21 +215,28 @@ class Reliability:
 
     def predict(self, rgb: torch.Tensor, depth_m: torch.Tensor, delta: torch.Tensor, *,
                 refine: bool = True) -> torch.Tensor:
-        """Physical inputs (N, 3|1|1, H, W) -> (N, 1, H, W) R in [0, 1] at native resolution (0 = no depth);
-        ``refine=False`` skips this source's ``refinement``."""
+        """Physical inputs (N, 3|1|1, H, W) -> (N, 1, H, W) R in [0, 1] at native resolution (0 = no depth),
+        as ``__call__`` gives; ``refine=False``: the network's R alone (no refinement, no calibration)."""
         norm = self.model.config.norm
         x = prepare_input(rgb, depth_m, delta, norm, self.model.config.input_hw)
         r = to_native(self.predict_input(x), depth_m, norm)
         return self.refine_native(r, depth_m) if refine else r
 
-    def refine_native(self, r: torch.Tensor, depth_m: torch.Tensor) -> torch.Tensor:
-        """(N, 1, H, W) network R at native resolution -> R after this source's refinement (unchanged when
-        it has none, or under 'auto' for another frame size); ``depth_m`` the (N, 1, H, W) native depth."""
-        if not self.refines(r.shape[-2], r.shape[-1]):
+    def refine_native(self, r: torch.Tensor, depth_m: torch.Tensor, *, calibrate: bool = True) -> torch.Tensor:
+        """(N, 1, H, W) network R at native resolution -> final R: this source's refinement (skipped when it
+        has none, or under 'auto' for another frame size), then its calibration (``calibrate=False``: not);
+        ``depth_m`` the (N, 1, H, W) native depth."""
+        if self.refines(r.shape[-2], r.shape[-1]):
+            d = torch.as_tensor(depth_m).reshape(r.shape)
+            out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]
+            r = torch.from_numpy(np.stack(out))[:, None]
+        return self.calibrate_native(r) if calibrate else r
+
+    def calibrate_native(self, r: torch.Tensor) -> torch.Tensor:
+        """R after the refinement -> this source's calibrated R (unchanged without a calibration)."""
+        if self.calibration is None:
             return r
-        d = torch.as_tensor(depth_m).reshape(r.shape)
-        out = [self._refined(r[i, 0].numpy(), d[i, 0].numpy()) for i in range(r.shape[0])]
-        return torch.from_numpy(np.stack(out))[:, None]
+        return torch.from_numpy(self.calibration.apply(torch.as_tensor(r).numpy()))
 
     def refines(self, height: int, width: int) -> bool:
         """Whether R of a (height, width) frame gets the native refinement."""
@@ -247,6 +267,6 @@ class Reliability:
         else:
             r = self.predict_input(torch.from_numpy(x)).numpy()
         r_native = native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)
-        if not self.refines(*r_native.shape):
-            return r_native
-        return self._refined(r_native, frame.depth_m)
+        if self.refines(*r_native.shape):
+            r_native = self._refined(r_native, frame.depth_m)
+        return r_native if self.calibration is None else self.calibration.apply(r_native)

@@ -9,7 +9,11 @@ A weight file holds the model's float32 state dict and string metadata:
 - ``glaresim_version`` and ``info`` (JSON provenance: data, steps, metrics...);
 - optionally ``refinement``: a fitted ``glaresim.drm.refine.NativeRefinement`` (JSON) that ``Reliability``
   applies after the network; written by ``set_refinement`` (``glaresim drm refine``) without touching the
-  tensors, so ``tensors_sha256`` (and an exported ONNX graph) stay valid.
+  tensors, so ``tensors_sha256`` (and an exported ONNX graph) stay valid;
+- optionally ``calibration``: a fitted ``glaresim.drm.calibrate.ReliabilityCalibration`` (JSON), the monotone
+  map from the final R to P(reliable) that ``Reliability`` applies after the refinement; written by
+  ``set_calibration`` (``glaresim drm calibrate``) the same way. It is fitted on R after the refinement, so
+  ``set_refinement`` removes it (unless told to keep it).
 
 Training checkpoints use the same container with more tensors (optimizer state) and metadata.
 """
@@ -26,6 +30,7 @@ from typing import Any
 
 import torch
 
+from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.model import DRMConfig, DRMNet
 from glaresim.drm.refine import NativeRefinement
 from glaresim.errors import ModelError
@@ -38,6 +43,7 @@ __all__ = [
     "load_model",
     "read_tensors",
     "save_model",
+    "set_calibration",
     "set_refinement",
     "state_sha256",
     "tensors_sha256",
@@ -64,6 +70,8 @@ class WeightInfo:
     """Provenance written by the trainer (JSON)."""
     refinement: NativeRefinement | None = None
     """Native-resolution refinement fitted for these weights (None: R is the network's alone)."""
+    calibration: ReliabilityCalibration | None = None
+    """Map from the final R to P(reliable) fitted for these weights and refinement (None: R as it is)."""
 
 
 def default_model_path() -> Path:
@@ -160,9 +168,10 @@ def read_tensors(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, s
 
 
 def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None = None,
-               refinement: NativeRefinement | None = None) -> Path:
+               refinement: NativeRefinement | None = None,
+               calibration: ReliabilityCalibration | None = None) -> Path:
     """Write ``model``'s weights, config, provenance ``info`` (JSON-serialisable) and an optional
-    ``refinement`` to ``path``."""
+    ``refinement`` and ``calibration`` to ``path``."""
     import glaresim
 
     state = dict(model.state_dict())
@@ -174,22 +183,42 @@ def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None =
     }
     if refinement is not None:
         meta["refinement"] = json.dumps(refinement.to_dict(), sort_keys=True)
+    if calibration is not None:
+        meta["calibration"] = json.dumps(calibration.to_dict(), sort_keys=True)
     return write_tensors(path, state, meta)
 
 
-def set_refinement(path: str | Path, refinement: NativeRefinement | None,
-                   out_path: str | Path | None = None) -> Path:
-    """Store ``refinement`` (None: remove it) in the weight file ``path`` (or a copy at ``out_path``).
-
-    Only the metadata changes: tensors, their checksum and the trainer's ``info`` are kept. Raises
-    ModelError as ``load_model`` does for a bad file.
-    """
+def _set_metadata(path: str | Path, key: str, value: str | None, out_path: str | Path | None,
+                  drop: tuple[str, ...] = ()) -> Path:
+    """Rewrite metadata ``key`` (None: remove it, and ``drop`` too) of an intact DRM weight file."""
     load_model(path)  # a DRM weight file, intact
     tensors, meta = read_tensors(path)
-    meta = {k: v for k, v in meta.items() if k not in ("tensors_sha256", "refinement")}
-    if refinement is not None:
-        meta["refinement"] = json.dumps(refinement.to_dict(), sort_keys=True)
+    meta = {k: v for k, v in meta.items() if k not in ("tensors_sha256", key, *drop)}
+    if value is not None:
+        meta[key] = value
     return write_tensors(out_path if out_path is not None else path, tensors, meta)
+
+
+def set_refinement(path: str | Path, refinement: NativeRefinement | None,
+                   out_path: str | Path | None = None, *, keep_calibration: bool = False) -> Path:
+    """Store ``refinement`` (None: remove it) in the weight file ``path`` (or a copy at ``out_path``).
+
+    Only the metadata changes: tensors, their checksum and the trainer's ``info`` are kept. A calibration
+    in the file was fitted on R after the old refinement and is removed unless ``keep_calibration``.
+    Raises ModelError as ``load_model`` does for a bad file.
+    """
+    value = None if refinement is None else json.dumps(refinement.to_dict(), sort_keys=True)
+    return _set_metadata(path, "refinement", value, out_path, drop=() if keep_calibration else ("calibration",))
+
+
+def set_calibration(path: str | Path, calibration: ReliabilityCalibration | None,
+                    out_path: str | Path | None = None) -> Path:
+    """Store ``calibration`` (None: remove it) in the weight file ``path`` (or a copy at ``out_path``).
+
+    Only the metadata changes (as ``set_refinement``). Raises ModelError as ``load_model`` does for a bad file.
+    """
+    value = None if calibration is None else json.dumps(calibration.to_dict(), sort_keys=True)
+    return _set_metadata(path, "calibration", value, out_path)
 
 
 def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
@@ -220,6 +249,13 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
         except (KeyError, TypeError, ValueError) as err:
             msg = f"malformed native refinement in the metadata ({err!r})"
             raise ModelError(msg, path=path, key="refinement") from err
+    calibration = None
+    if "calibration" in meta:
+        try:
+            calibration = ReliabilityCalibration.from_dict(json.loads(meta["calibration"]))
+        except (TypeError, ValueError) as err:  # json.JSONDecodeError is a ValueError
+            msg = f"malformed reliability calibration in the metadata ({err})"
+            raise ModelError(msg, path=path, key="calibration") from err
     model = DRMNet(config)
     expected = model.state_dict()
     missing = sorted(set(expected) - set(tensors))
@@ -242,6 +278,7 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
     winfo = WeightInfo(
         path=path, config=config, sha256=file_sha256(path),
         glaresim_version=meta.get("glaresim_version", "unknown"), info=info, refinement=refinement,
+        calibration=calibration,
     )
     return model, winfo
 

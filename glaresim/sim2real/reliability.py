@@ -148,7 +148,8 @@ def drm_source(model_path: str | Path | None = None, backend: str = "auto",
     ``refine``: ``Reliability``'s ``refine`` ('auto': the weight file's native refinement,
     ``glaresim.drm.refine``, only on frames of the size it was fitted at; True: always; False: never); the
     report's ``model.refinement`` holds its windows and fit (None: the network's R alone) and
-    ``model.refinement_mode`` the mode.
+    ``model.refinement_mode`` the mode; ``model.calibration`` the weight file's calibration (knots and fit,
+    None: none), which ``Reliability`` applies last.
 
     Raises:
         ModelError: the file is missing (the shipped one too: train it first) or corrupt.
@@ -156,9 +157,12 @@ def drm_source(model_path: str | Path | None = None, backend: str = "auto",
     from glaresim.drm.infer import Reliability
 
     rel = Reliability(model_path, backend=backend, refine=refine)
+    cal = rel.calibration  # R -> P(reliable), applied last ('auto')
     info = {"path": str(rel.info.path) if rel.info else None, "sha256": rel.info.sha256 if rel.info else None,
             "backend": rel.backend, "trained_on": (rel.info.info.get("train_scenes") if rel.info else None),
             "refinement": (None if rel.refinement is None else
                            {"windows_px": list(rel.refinement.windows_px), "fit": dict(rel.refinement.fit)}),
-            "refinement_mode": refine}
+            "refinement_mode": refine,
+            "calibration": None if cal is None else {
+                "knots": len(cal.x), "fit": {k: v for k, v in cal.fit.items() if not k.startswith("diagram_")}}}
     return rel, info
