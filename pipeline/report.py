@@ -45,7 +45,8 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         "ratios, not absolute figures.",
         "",
         f"- command: `{m.get('command', '?')}`",
-        f"- git commit: `{m.get('git_commit') or 'unknown'}`",
+        f"- git commit: `{m.get('git_commit') or 'unknown'}`, emulator revision "
+        f"{m.get('emulator_revision', 'not recorded (2 or older)')}",
         f"- wall time: {m.get('wall_time_s', float('nan')):.0f} s (stages: "
         + ", ".join(f"{k} {v:.0f} s" for k, v in m.get('stage_seconds', {}).items()) + ")",
         f"- machine: {m['machine']['cpu']}, {m['machine']['cores']} cores, {m['machine']['os']}, "

@@ -44,6 +44,7 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
         log: receives progress lines (stage, item, ETA); None = silent.
         command: the command line, recorded in results.json and README.md.
     """
+    from glaresim.jobs import EMULATOR_REVISION
     from pipeline.figures import figure3, figure4
     from pipeline.fuse import fuse_stage, reliability_source
     from pipeline.nav import nav_stage
@@ -76,7 +77,8 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
 
     results = aggregate(fuse, nav)
     meta = {
-        "command": command, "git_commit": git_commit(), "machine": machine_info(), "config": config.to_dict(),
+        "command": command, "git_commit": git_commit(), "emulator_revision": EMULATOR_REVISION,
+        "machine": machine_info(), "config": config.to_dict(),
         "reliability": source_text, "reliability_key": rel_key, "runtime": runtime,
         "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
         "stage_seconds": seconds,

@@ -53,6 +53,10 @@ def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
     meta = results["meta"]
     assert meta["reliability"].startswith("oracle")
     assert meta["seeds"] == [10000, 10001]
+    from glaresim.jobs import EMULATOR_REVISION
+
+    assert meta["emulator_revision"] == EMULATOR_REVISION  # tables say which emulator made them
+    assert f"emulator revision {EMULATOR_REVISION}" in (out / "README.md").read_text()
     assert meta["runtime"]["resolution"] == [64, 40] and meta["runtime"]["total_ms"] > 0
     assert math.isclose(meta["runtime"]["total_ms"], meta["runtime"]["drm_ms"] + meta["runtime"]["rgf_costmap_ms"])
     tables = (out / "tables.md").read_text()
