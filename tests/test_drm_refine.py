@@ -165,3 +165,26 @@ def test_auto_refines_only_frames_of_the_size_it_was_fitted_at(tmp_path) -> None
     assert not np.allclose(always(other), never(other))
     with pytest.raises(ModelError, match="refine must be"):
         Reliability(path, backend="torch", refine="sometimes")
+
+
+def test_scaled_refinement_keeps_each_window_s_field_of_view(tmp_path) -> None:
+    """Fitted at 424 px wide with windows 5 / 11 / 21: at 848 px the same angles are 10 / 22 / 42 px, odd sizes
+    11 / 23 / 43 (an even product rounds up); at 212 px 2.5 / 5.5 / 10.5 px, i.e. 3 / 5 / 11; weights stay."""
+    ref = NativeRefinement(windows_px=(5, 11, 21), bias=0.1, drm_weight=0.7, residual_weights=(-0.1, -0.2, -0.3),
+                           fit={"native_size": [424, 240]})
+    wide = ref.scaled_to_width(848)
+    assert wide.windows_px == (11, 23, 43) and wide.residual_weights == ref.residual_weights
+    assert wide.fit["scaled_from_width"] == 424 and wide.fit["native_size"] == [424, 240]
+    assert ref.scaled_to_width(212).windows_px == (3, 5, 11)
+    assert ref.scaled_to_width(424) is ref
+    assert NativeRefinement(windows_px=(5,), residual_weights=(0.0,)).scaled_to_width(848).windows_px == (5,)
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {})
+    set_refinement(path, ref)
+    depth, _ = _noisy_plane(4, 192, 256)
+    f = Frame(depth_m=depth, intrinsics=Intrinsics(100.0, 100.0, 127.5, 95.5, 256, 192))
+    scaled = Reliability(path, backend="torch", refine="scaled")
+    assert scaled.refines(192, 256)
+    np.testing.assert_allclose(scaled(f), ref.scaled_to_width(256).apply(
+        Reliability(path, backend="torch", refine=False)(f), depth), atol=1e-6)
+    assert not np.allclose(scaled(f), Reliability(path, backend="torch", refine=True)(f))  # other windows

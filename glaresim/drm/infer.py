@@ -115,8 +115,9 @@ class Reliability:
             residuals, ``glaresim.drm.refine``), if it has one: 'auto' = apply it to frames of the size it
             was fitted at (its ``fit['native_size']``; its windows are in pixels, and on real 1280x720
             ClearGrasp depth, resampled to the colour camera, it lowered AUPRC), the network's R alone
-            otherwise; True = apply it at any size; False = never. A ``NativeRefinement`` is applied at any
-            size.
+            otherwise; 'scaled' = apply it at every size with its windows scaled to the frame's width
+            (``NativeRefinement.scaled_to_width``: the same field of view per window); True = apply it at any
+            size with the fitted windows; False = never. A ``NativeRefinement`` is applied as given.
         calibrate: what to do with the weight file's ``ReliabilityCalibration`` (R -> P(reliable), fitted on
             R after the refinement, ``glaresim.drm.calibrate``): 'auto' or True = apply it last, at every
             frame size; False = never. A ``ReliabilityCalibration`` is applied as given.
@@ -147,8 +148,8 @@ class Reliability:
         if backend == "auto":
             backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
-        if not (isinstance(refine, (bool, NativeRefinement)) or refine == "auto"):
-            msg = f"refine must be 'auto', True, False or a NativeRefinement, got {refine!r}"
+        if not (isinstance(refine, (bool, NativeRefinement)) or refine in ("auto", "scaled")):
+            msg = f"refine must be 'auto', 'scaled', True, False or a NativeRefinement, got {refine!r}"
             raise ModelError(msg, key="refine")
         if isinstance(refine, NativeRefinement):
             self.refinement: NativeRefinement | None = refine
@@ -156,6 +157,8 @@ class Reliability:
             self.refinement = self.info.refinement if refine and self.info is not None else None
         size = None if self.refinement is None else self.refinement.fit.get("native_size")
         self._refine_size = tuple(size) if refine == "auto" and size else None
+        self._refine_scaled = refine == "scaled"
+        self._scaled: dict[int, NativeRefinement] = {}
         if not (isinstance(calibrate, (bool, ReliabilityCalibration)) or calibrate == "auto"):
             msg = f"calibrate must be 'auto', True, False or a ReliabilityCalibration, got {calibrate!r}"
             raise ModelError(msg, key="calibrate")
@@ -248,7 +251,13 @@ class Reliability:
         norm = self.model.config.norm
         d = np.nan_to_num(depth_m.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
         valid = (d >= np.float32(norm.depth_min_m)) & (d <= np.float32(norm.depth_max_m))
-        return self.refinement.apply(r_native, d, valid)
+        refinement = self.refinement
+        if self._refine_scaled:
+            width = int(r_native.shape[1])
+            if width not in self._scaled:
+                self._scaled[width] = refinement.scaled_to_width(width)
+            refinement = self._scaled[width]
+        return refinement.apply(r_native, d, valid)
 
     def __call__(self, frame: Frame, previous: Frame | None = None) -> np.ndarray:
         """R_t of ``frame`` ((H, W) float32 in [0, 1]); ``previous`` supplies |D_t - D_{t-1}| (else 0; also

@@ -20,8 +20,9 @@ size): refit at another depth resolution.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -132,6 +133,18 @@ class NativeRefinement:
         if not all(np.isfinite(float(x)) for x in values):
             msg = f"NativeRefinement weights must be finite, got {values}"
             raise ValueError(msg)
+
+    def scaled_to_width(self, width_px: int) -> NativeRefinement:
+        """This refinement for frames ``width_px`` wide: windows scaled by width / the fit's native width (the
+        nearest odd size, an even product rounding up, >= 3), weights unchanged, so a window covers the same
+        field of view; itself when the fit recorded no native size or the width is the fit's."""
+        size = self.fit.get("native_size")
+        if not size or int(size[0]) == int(width_px):
+            return self
+        factor = float(width_px) / float(size[0])
+        windows = tuple(max(3, 2 * math.floor(int(w) * factor / 2.0) + 1) for w in self.windows_px)  # nearest odd
+        return replace(self, windows_px=windows, fit={**self.fit, "scaled_from_width": int(size[0]),
+                                                      "scaled_to_width": int(width_px)})
 
     @property
     def weights(self) -> np.ndarray:
