@@ -302,7 +302,7 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sequences", type=int, default=None, help="held-out sequences per glare level")
     p.add_argument("--frames", type=int, default=None, help="frames per sequence")
     p.add_argument("--resolution", default=None, help="sequence render size WxH, e.g. 212x120")
-    p.add_argument("--nav-trials", type=int, default=None, help="closed-loop start-goal pairs per level")
+    p.add_argument("--nav-trials", type=int, default=None, help="closed-loop scenarios per level")
     p.add_argument("--workers", type=int, default=None, help="render processes (0 = in this process)")
     p.set_defaults(func=_cmd_reproduce)
 
@@ -423,9 +423,9 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
     v.add_argument("--tau", type=float, default=CostmapConfig.tau_r)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
-    v.add_argument("--refine", choices=tuple(_REFINE), default="auto",
-                   help="the weight file's native refinement: on frames of its fit size (auto), at every size with "
-                   "windows scaled to the width (scaled), always with the fitted windows, never")
+    v.add_argument("--refine", choices=tuple(_REFINE), default="scaled",
+                   help="the weight file's native refinement: at every size with windows scaled to the width "
+                   "(scaled, default), on frames of its fit size only (auto), always with the fitted windows, never")
     v.add_argument("--calibrate", choices=("auto", "never"), default="auto",
                    help="the weight file's reliability calibration (R -> P(reliable)): applied (auto) or not")
     v.add_argument("--png", type=Path, default=None,
@@ -631,9 +631,9 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="report folder (index.html, PNGs, report.json)")
     p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: the shipped one)")
     p.add_argument("--no-drm", action="store_true", help="score the heuristics only (no DRM model needed)")
-    p.add_argument("--refine", choices=tuple(_REFINE), default="auto",
-                   help="DRM's native refinement: on frames of its fit size (auto), at every size with windows "
-                   "scaled to the width (scaled), always with the fitted windows, never")
+    p.add_argument("--refine", choices=tuple(_REFINE), default="scaled",
+                   help="DRM's native refinement: at every size with windows scaled to the width (scaled, "
+                   "default), on frames of its fit size only (auto), always with the fitted windows, never")
     p.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
     p.add_argument("--camera-height", type=float, default=None, metavar="M",
                    help="camera height above the floor for recordings without poses (with --pitch)")

@@ -68,7 +68,8 @@ def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
     sha = getattr(info, "sha256", None) if info is not None else None
     ref = source.refinement
     refined = ("" if ref is None else
-               f", native refinement on frames of {ref.fit.get('native_size') or 'any'} size (refine='auto')")
+               (f", native refinement fitted at {ref.fit.get('native_size') or 'any'} size, windows scaled to "
+                  "the frame (refine='scaled')"))
     return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "") + refined
 
 

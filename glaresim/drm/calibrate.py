@@ -357,8 +357,8 @@ def calibrate_directory(
     """Fit a ``ReliabilityCalibration`` of a weight file's final R on data set folders at native size.
 
     R is what ``Reliability(model_path)`` gives without a calibration: the network, upsampled, then the
-    weight file's refinement where it applies (``refine='auto'``; ``fit['after_refinement']``: True when it
-    applied to every frame, False when not, None without one). Frames of scenes the weights were trained
+    weight file's refinement (``Reliability``'s default ``refine='scaled'``; ``fit['after_refinement']``: True
+    when it applied to every frame, False when not, None without one). Frames of scenes the weights were trained
     on (their ``info['train_scenes']``, ``spec/seedN``) are skipped, so passing the training folder fits on
     its validation split; a separate held-out folder is used whole.
 

@@ -135,10 +135,11 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
     return [
         "## Native refinement", "",
         "`Reliability` applies, after the upsampling, the fitted fusion stored in this file (`glaresim.drm.refine`) "
-        f"to frames of the size it was fitted at, {fit.get('native_size')} (`refine='auto'`, the default; "
-        "`refine=True` at any size, `refine=False` never): R = sigmoid("
+        f"at every frame size, its windows scaled from the size it was fitted at, {fit.get('native_size')}, to the "
+        "frame's width (`refine='scaled'`, the default; `'auto'` only at the fit size, `refine=True` with the fitted "
+        "windows at any size, `refine=False` never): R = sigmoid("
         f"{ref.bias:+.3f} {ref.drm_weight:+.3f} logit(R_net) {terms} {ref.log_depth_weight:+.3f} ln max(D, 0.1 m)), "
-        "r_k = |ln D - mean ln D of the other valid pixels in a k x k native window|; R = 0 where depth is "
+        "r_k = |ln D - mean ln D of the other valid pixels in a k x k window (at the fit size); R = 0 where depth is "
         f"invalid. Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, native size "
         f"{fit.get('native_size')}, {fit.get('target')} target) of {fit.get('datasets')}.", "",
     ]

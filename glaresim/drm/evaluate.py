@@ -241,7 +241,7 @@ def evaluate_directory(
     backend: str = "auto",
     tau: float = CostmapConfig.tau_r,
     size: tuple[int, int] | None = None,
-    refine: bool | str = "auto",
+    refine: bool | str = "scaled",
     calibrate: bool | str = "auto",
 ) -> dict[str, dict]:
     """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.

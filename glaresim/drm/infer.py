@@ -112,12 +112,15 @@ class Reliability:
             30 fps frames (``glaresim render --burst 2``), and a gap of several frames (a costmap fed every
             12th frame, a subsampled recording) shows motion the model never saw. None: always use it.
         refine: what to do with the weight file's ``NativeRefinement`` (fusion with native log-depth
-            residuals, ``glaresim.drm.refine``), if it has one: 'auto' = apply it to frames of the size it
+            residuals, ``glaresim.drm.refine``), if it has one: 'scaled' (default, see below); 'auto' = apply
+            it only to frames of the size it
             was fitted at (its ``fit['native_size']``; its windows are in pixels, and on real 1280x720
             ClearGrasp depth, resampled to the colour camera, it lowered AUPRC), the network's R alone
             otherwise; 'scaled' = apply it at every size with its windows scaled to the frame's width
-            (``NativeRefinement.scaled_to_width``: the same field of view per window); True = apply it at any
-            size with the fitted windows; False = never. A ``NativeRefinement`` is applied as given.
+            (``NativeRefinement.scaled_to_width``: the same field of view per window; on revision-3 held-out
+            frames at 848x480 and on the real ClearGrasp frames it beats 'auto': models/card-notes.md);
+            True = apply it at any size with the fitted windows; False = never. A ``NativeRefinement`` is
+            applied as given.
         calibrate: what to do with the weight file's ``ReliabilityCalibration`` (R -> P(reliable), fitted on
             R after the refinement, ``glaresim.drm.calibrate``): 'auto' or True = apply it last, at every
             frame size; False = never. A ``ReliabilityCalibration`` is applied as given.
@@ -134,7 +137,7 @@ class Reliability:
         model: DRMNet | None = None,
         onnx_path: str | Path | None = None,
         max_previous_gap_s: float | None = 0.07,
-        refine: bool | str | NativeRefinement = "auto",
+        refine: bool | str | NativeRefinement = "scaled",
         calibrate: bool | str | ReliabilityCalibration = "auto",
     ) -> None:
         if backend not in BACKENDS:

@@ -142,7 +142,7 @@ def reliability_scores(frame: Frame, previous: Frame | None, drm: ReliabilitySou
 
 
 def drm_source(model_path: str | Path | None = None, backend: str = "auto",
-               refine: bool | str = "auto") -> tuple[ReliabilitySource, dict]:
+               refine: bool | str = "scaled") -> tuple[ReliabilitySource, dict]:
     """``glaresim.drm.Reliability`` of a weight file (None = the shipped one) and what to report about it.
 
     ``refine``: ``Reliability``'s ``refine`` ('auto': the weight file's native refinement,
