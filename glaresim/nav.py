@@ -3,7 +3,9 @@
 World frame x forward, y left, z up; headings (yaw) in radians about +z. Costs follow Nav2 (0 free ...
 253 inscribed, 254 lethal, 255 unknown) on a ``GridSpec`` whose cell (i, j) is (row along x, column along y).
 The loop is sensor-agnostic: a ``sense`` callback returns the Frame seen at a camera pose and a costmap
-object turns frames into costs, so the same trial runs every fusion method.
+object turns frames into costs, so the same trial runs every fusion method. Two costmaps take no evidence:
+``EmptyCostmap`` marks nothing (a control that must collide where something stands in the way: collisions are
+checked against the world, not the map) and ``StaticCostmap`` keeps fixed costs (e.g. the ground truth's).
 """
 
 from __future__ import annotations
@@ -16,17 +18,21 @@ from typing import Protocol
 
 import numpy as np
 
+from glaresim.config import CostmapConfig
 from glaresim.frame import Frame
 from glaresim.grid import INSCRIBED, LETHAL, UNKNOWN, GridSpec
 
 __all__ = [
     "CostmapLike",
+    "EmptyCostmap",
     "NavConfig",
     "NavResult",
     "RobotState",
+    "StaticCostmap",
     "estop_triggered",
     "path_length_m",
     "plan_path",
+    "pose_frame",
     "run_trial",
 ]
 
@@ -76,6 +82,58 @@ class CostmapLike(Protocol):
     def update(self, frame: Frame) -> None: ...
 
     def costs(self) -> tuple[np.ndarray, GridSpec]: ...
+
+
+class EmptyCostmap:
+    """A control that marks nothing: every cell of the window around the last frame's pose stays free (0).
+
+    A robot planning on it drives the obstacle-free plan towards its goal whatever stands there; only the
+    collision test against the ground truth stops it.
+    """
+
+    def __init__(self, config: CostmapConfig | None = None) -> None:
+        self.config = config or CostmapConfig()
+        self.spec: GridSpec | None = None
+
+    def update(self, frame: Frame) -> None:
+        """Move the window to the frame's camera position (no evidence is taken)."""
+        T = frame.T_world_from_camera
+        self.spec = GridSpec.centred((float(T[0, 3]), float(T[1, 3])), self.config)
+
+    def costs(self) -> tuple[np.ndarray, GridSpec]:
+        """(all-free uint8 costs, window)."""
+        if self.spec is None:
+            msg = "EmptyCostmap.costs before the first update"
+            raise ValueError(msg)
+        return np.zeros(self.spec.shape, np.uint8), self.spec
+
+
+class StaticCostmap:
+    """Fixed Nav2 costs that frames do not change, e.g. the ground truth's inflated map (an oracle)."""
+
+    def __init__(self, costs: np.ndarray, spec: GridSpec) -> None:
+        costs = np.asarray(costs, dtype=np.uint8)
+        if costs.shape != tuple(spec.shape):
+            msg = f"costs must have shape {tuple(spec.shape)}, got {costs.shape}"
+            raise ValueError(msg)
+        self._costs, self.spec = costs, spec
+
+    def update(self, frame: Frame) -> None:
+        """Nothing to fold in."""
+
+    def costs(self) -> tuple[np.ndarray, GridSpec]:
+        """(the fixed costs, their grid)."""
+        return self._costs, self.spec
+
+
+def pose_frame(state: RobotState, timestamp_s: float = 0.0) -> Frame:
+    """A Frame that carries only the robot's pose (a 1 x 1 invalid depth image): what a costmap that takes
+    no evidence (EmptyCostmap, StaticCostmap) needs from ``sense``, without rendering."""
+    from glaresim.frame import Intrinsics, robot_camera_pose
+
+    T = robot_camera_pose(state.x_m, state.y_m, 0.0, 0.0, math.degrees(state.yaw_rad))
+    return Frame(np.zeros((1, 1), np.float32), Intrinsics.from_hfov(1, 1, 90.0), T_world_from_camera=T,
+                 timestamp_s=timestamp_s)
 
 
 _MOVES = [(di, dj, math.hypot(di, dj)) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]

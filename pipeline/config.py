@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from glaresim.errors import ConfigError
+from pipeline.scenarios import SCENARIO_KINDS
 
-__all__ = ["EVAL_SEED_BASE", "METHOD_LABELS", "METHOD_ORDER", "PRESETS", "TRAINING_SEEDS", "ReproConfig",
-           "load_config"]
+__all__ = ["EVAL_SEED_BASE", "METHOD_LABELS", "METHOD_ORDER", "NAV_CONTROLS", "PRESETS", "TRAINING_SEEDS",
+           "ReproConfig", "load_config"]
 
 EVAL_SEED_BASE = 10000
 """First scene seed of the held-out evaluation scenes. Training data is rendered with seeds 0..999
@@ -28,9 +29,15 @@ TRAINING_SEEDS = range(0, 1000)
 METHOD_ORDER = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
 """Methods in table order (glaresim.costmap.METHODS)."""
 
+NAV_CONTROLS = ("none", "gt")
+"""Costmaps the closed-loop trials drive besides the methods, without rendering: 'none' marks nothing
+(glaresim.nav.EmptyCostmap: a control that must collide) and 'gt' is the ground truth's inflated map
+(glaresim.nav.StaticCostmap: an oracle that shows the scenario can be solved)."""
+
 METHOD_LABELS = {"naive": "Naive fusion", "gating": "Validity/range gating", "median": "Spatial median",
-                 "temporal": "Temporal rejection", "rs-filters": "librealsense filters", "drm": "DRM+RGF"}
-"""Table labels of the methods."""
+                 "temporal": "Temporal rejection", "rs-filters": "librealsense filters", "drm": "DRM+RGF",
+                 "none": "Control: empty map", "gt": "Oracle: ground-truth map"}
+"""Table labels of the methods and nav controls."""
 
 
 @dataclass(frozen=True)
@@ -67,14 +74,17 @@ class ReproConfig:
     """DRM weight file; None = the shipped models/drm.safetensors."""
     costmap_stride: int = 1
     """Pixel stride of the costmap projection (1 at reduced resolutions: every pixel counts)."""
-    nav_trials_per_level: int = 3
-    """Closed-loop start-goal pairs per level (one held-out corridor each, seeds EVAL_SEED_BASE + k); fewer
-    than the paper's N >= 20 because every step of every method renders a frame."""
-    nav_methods: tuple[str, ...] = METHOD_ORDER
-    """Methods driven in the closed-loop trials."""
-    nav_width: int = 160
-    """Render width of the closed-loop frames, pixels."""
-    nav_height: int = 96
+    nav_trials_per_level: int = 10
+    """Closed-loop scenarios per level (pipeline.scenarios: held-out corridor seed EVAL_SEED_BASE + k with an
+    obstacle in the way), each driven by every nav method; fewer than the paper's N >= 20 because every step
+    of every method renders a frame."""
+    nav_methods: tuple[str, ...] = METHOD_ORDER + NAV_CONTROLS
+    """Methods driven in the closed-loop trials (names from glaresim.costmap.METHODS and NAV_CONTROLS)."""
+    nav_scenario_kinds: tuple[str, ...] = SCENARIO_KINDS
+    """Obstacle kinds the scenario seeds cycle through (pipeline.scenarios.SCENARIO_KINDS)."""
+    nav_width: int = 424
+    """Render width of the closed-loop frames, pixels (the sequences' size: DRM-Net's training domain)."""
+    nav_height: int = 240
     """Render height of the closed-loop frames, pixels."""
     nav_spp: int = 4
     """Samples per pixel of the closed-loop renders."""
@@ -89,6 +99,11 @@ class ReproConfig:
     sees ~5 m ahead."""
     nav_time_limit_s: float = 40.0
     """A trial that has not reached the goal by then fails (timeout)."""
+    nav_picture_tile_px: int = 200
+    """Side of one tile of a scenario's picture (nav/<level>_s<seed>.png: a row per method, a column per
+    moment), pixels."""
+    nav_picture_columns: int = 5
+    """Moments (columns) in a scenario's picture."""
     runtime_width: int = 848
     """Resolution of the runtime measurement (Table VII analog: the D435's 848x480)."""
     runtime_height: int = 480
@@ -107,15 +122,19 @@ class ReproConfig:
 
         for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
                      "costmap_stride", "nav_width", "nav_height", "nav_spp", "runtime_width", "runtime_height",
-                     "runtime_spp", "runtime_repeats"):
+                     "runtime_spp", "runtime_repeats", "nav_picture_tile_px", "nav_picture_columns"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}", key=name)
         if self.nav_trials_per_level < 0 or self.workers < 0:
             raise ConfigError("nav_trials_per_level and workers must be >= 0", key="nav_trials_per_level")
-        for key in ("methods", "nav_methods"):
-            bad = [m for m in getattr(self, key) if m not in METHODS]
+        for key, known in (("methods", METHODS), ("nav_methods", METHODS + NAV_CONTROLS)):
+            bad = [m for m in getattr(self, key) if m not in known]
             if bad:
-                raise ConfigError(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}", key=key)
+                raise ConfigError(f"unknown method(s) {bad}; choose from {', '.join(known)}", key=key)
+        bad_kinds = [k for k in self.nav_scenario_kinds if k not in SCENARIO_KINDS]
+        if bad_kinds or not self.nav_scenario_kinds:
+            raise ConfigError(f"nav_scenario_kinds must be a non-empty subset of {', '.join(SCENARIO_KINDS)}, got "
+                              f"{list(self.nav_scenario_kinds)}", key="nav_scenario_kinds")
         bad_levels = [lv for lv in self.levels if lv not in ("L0", "L1", "L2")]
         if bad_levels or not self.levels:
             raise ConfigError(f"levels must be a non-empty subset of L0, L1, L2, got {list(self.levels)}",
@@ -124,9 +143,10 @@ class ReproConfig:
             raise ConfigError(f"reliability must be 'drm' or 'oracle', got {self.reliability!r}", key="reliability")
         if self.seed_base in TRAINING_SEEDS or self.seed_base + self.sequences_per_level - 1 in TRAINING_SEEDS:
             raise ConfigError(f"seed_base {self.seed_base} overlaps the training seeds 0..999", key="seed_base")
-        if not 0.5 <= self.nav_goal_distance_m <= 5.5:
-            raise ConfigError("nav_goal_distance_m must be in [0.5, 5.5] m (the goal must stay inside the "
-                              f"robot's 12 m local map), got {self.nav_goal_distance_m}", key="nav_goal_distance_m")
+        if not 2.0 <= self.nav_goal_distance_m <= 5.5:
+            raise ConfigError("nav_goal_distance_m must be in [2, 5.5] m (room to see and pass the scenario's "
+                              "obstacle; the goal must stay inside the robot's 12 m local map), got "
+                              f"{self.nav_goal_distance_m}", key="nav_goal_distance_m")
 
     def spec_of(self, level: str) -> str:
         """The shipped scene spec of a glare level."""
@@ -140,12 +160,14 @@ class ReproConfig:
 PRESETS: dict[str, ReproConfig] = {
     "full": ReproConfig(),
     "quick": ReproConfig(sequences_per_level=3, frames_per_sequence=8, width=128, height=72, spp=4,
-                         nav_trials_per_level=1, nav_width=80, nav_height=48, nav_goal_distance_m=3.0,
+                         nav_trials_per_level=2, nav_width=80, nav_height=48, nav_goal_distance_m=3.0,
                          nav_time_limit_s=30.0, runtime_width=424, runtime_height=240, runtime_repeats=5),
     "tiny": ReproConfig(sequences_per_level=2, frames_per_sequence=2, width=48, height=32, spp=1,
-                        methods=("naive", "gating", "drm"), nav_trials_per_level=1, nav_methods=("naive", "drm"),
-                        nav_width=32, nav_height=24, nav_spp=1, nav_goal_distance_m=0.8, nav_control_dt_s=0.5,
-                        nav_time_limit_s=6.0, runtime_width=64, runtime_height=40, runtime_repeats=2),
+                        methods=("naive", "gating", "drm"), nav_trials_per_level=1,
+                        nav_methods=("naive", "drm", "none", "gt"), nav_width=32, nav_height=24, nav_spp=1,
+                        nav_goal_distance_m=2.0, nav_control_dt_s=0.5, nav_time_limit_s=6.0,
+                        nav_picture_tile_px=64, nav_picture_columns=4, runtime_width=64, runtime_height=40,
+                        runtime_repeats=2),
 }
 """Named configurations: 'full' (the committed run), 'quick' (minutes on 2 cores), 'tiny' (the test)."""
 

@@ -58,13 +58,20 @@ def figure3(results: dict, path: Path) -> Path:
     return Path(path)
 
 
-def figure4(trial: dict, path: Path, methods: tuple[str, ...] = ("naive", "drm")) -> Path:
-    """Top-down ground-truth occupancy of the trial's corridor with each method's driven path and the
-    ground-truth A* path, start and goal."""
+def figure4(trial: dict, path: Path, methods: tuple[str, ...] = ("naive", "drm", "none"), config=None) -> Path:
+    """Top-down ground-truth occupancy of the trial's corridor (with its scenario's obstacle when ``config``,
+    the ReproConfig of the run, is given) with each method's driven path and the ground-truth A* path, start
+    and goal."""
     from glaresim.scene import build, gt_occupancy, load_spec, scene_grid
 
     plt = _agg()
-    scene = build(load_spec(f"corridor_{trial['level']}"), int(trial["seed"]))
+    if config is not None and trial.get("scenario"):
+        from pipeline.nav import nav_config, scenario_config
+        from pipeline.scenarios import build_scenario
+
+        scene, _ = build_scenario(trial["level"], int(trial["seed"]), scenario_config(config), nav_config(config))
+    else:
+        scene = build(load_spec(f"corridor_{trial['level']}"), int(trial["seed"]))
     grid = scene_grid(scene)
     occ = gt_occupancy(scene, grid)
     x0, y0 = grid.origin_xy_m
@@ -81,7 +88,8 @@ def figure4(trial: dict, path: Path, methods: tuple[str, ...] = ("naive", "drm")
     if trial.get("gt_path_xy_m"):
         g = np.asarray(trial["gt_path_xy_m"])
         ax.plot(g[:, 0], g[:, 1], "k--", lw=1, label="A* on ground-truth map")
-    styles = {"naive": {"color": "tab:red", "lw": 5, "alpha": 0.55}, "drm": {"color": "tab:green", "lw": 1.8}}
+    styles = {"naive": {"color": "tab:red", "lw": 5, "alpha": 0.55}, "drm": {"color": "tab:green", "lw": 1.8},
+              "none": {"color": "tab:gray", "lw": 1.2, "ls": ":"}}
     for m in methods:
         run = trial["methods"].get(m)
         if run is None:
@@ -97,7 +105,9 @@ def figure4(trial: dict, path: Path, methods: tuple[str, ...] = ("naive", "drm")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, along the corridor)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Fig. 4 analog: {trial['level']} corridor, scene seed {trial['seed']}")
+    kind = (trial.get("scenario") or {}).get("kind")
+    ax.set_title(f"Fig. 4 analog: {trial['level']} corridor, scene seed {trial['seed']}"
+                 + (f", obstacle: {kind}" if kind else ""))
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.25), ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")

@@ -56,14 +56,24 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         f"- sequences: {m['config']['sequences_per_level']} per level x {m['config']['frames_per_sequence']} "
         f"frames (pose stride {m['config']['pose_stride']}) at {m['config']['width']}x{m['config']['height']}, "
         f"{m['config']['spp']} spp",
-        f"- navigation: {m['config']['nav_trials_per_level']} start-goal pairs per level, "
+        f"- navigation: {m['config']['nav_trials_per_level']} scenario(s) per level (an obstacle in the way: "
+        f"{', '.join(m['config'].get('nav_scenario_kinds', []))}), each driven by every method, "
         f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "
         f"control period {m['config']['nav_control_dt_s']} s",
         "- files: `results.json` (results[level][method][metric], with `_ci95` and `_n`), `tables.md`, "
-        "`fig3.png`, `fig4.png`",
-        "",
-        tables_md,
+        "`fig3.png`, `fig4.png`, `nav/<level>_s<seed>.png` (a row per method, the costmap over time with the path)",
     ]
+    for check in m.get("nav_checks", []):
+        lines.append(f"- {check}")
+    pictures = m.get("nav_pictures") or {}
+    if any(p.get("file") for trials in pictures.values() for p in trials):
+        lines += ["", "## Navigation runs", ""]
+        for level, trials in pictures.items():
+            links = [f"[s{p['seed']} {p.get('kind') or ''}]({p['file']})".replace(" ]", "]") for p in trials
+                     if p.get("file")]
+            if links:
+                lines.append(f"- {level}: " + " · ".join(links))
+    lines += ["", tables_md]
     from glaresim.dataset.format import atomic_write_bytes
 
     atomic_write_bytes(Path(path), "\n".join(lines).encode())

@@ -1,11 +1,13 @@
 """The stage chain: render held-out scenes -> every method -> metrics -> nav -> runtime -> tables, figures.
 
 ``reproduce(config, out)`` runs it (resumable: each unit's output is cached under ``out`` with the hash of
-its inputs) and writes ``results.json``, ``tables.md``, ``fig3.png``, ``fig4.png`` and ``README.md``.
+its inputs) and writes ``results.json``, ``tables.md``, ``fig3.png``, ``fig4.png``, ``README.md`` and one
+picture per navigation scenario, ``nav/<level>_s<seed>.png``.
 """
 
 from __future__ import annotations
 
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,7 +53,7 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     from pipeline.render import render_sequences
     from pipeline.report import git_commit, machine_info, write_readme
     from pipeline.runtime import runtime_stage
-    from pipeline.tables import aggregate, render_tables
+    from pipeline.tables import aggregate, nav_checks, render_tables, too_easy_levels
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -76,18 +78,25 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     runtime = timed("runtime", lambda: runtime_stage(config, work, rel_key))
 
     results = aggregate(fuse, nav)
+    pictures = _copy_nav_pictures(nav, work / "nav", out / "nav")
+    too_easy = too_easy_levels(results)
+    if too_easy and log is not None:
+        log(f"[nav] WARNING: scenario set too easy at {', '.join(too_easy)}: the control that marks nothing did not "
+            "collide in most trials")
     meta = {
         "command": command, "git_commit": git_commit(), "emulator_revision": EMULATOR_REVISION,
         "machine": machine_info(), "config": config.to_dict(),
         "reliability": source_text, "reliability_key": rel_key, "runtime": runtime,
         "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
+        "nav_seeds": [config.seed_base + k for k in range(config.nav_trials_per_level)],
+        "nav_pictures": pictures, "nav_checks": nav_checks(results), "nav_too_easy_levels": too_easy,
         "stage_seconds": seconds,
     }
     figures = {}
     figures["fig3"] = str(figure3(results, out / "fig3.png").name)
     l2 = nav.get("L2") or next((v for v in nav.values() if v), [])
     if l2:
-        figures["fig4"] = str(figure4(l2[0], out / "fig4.png").name)
+        figures["fig4"] = str(figure4(l2[0], out / "fig4.png", config=config).name)
     meta["figures"] = figures
     meta["wall_time_s"] = time.perf_counter() - t_start
     tables_md = render_tables(results, meta)
@@ -96,3 +105,21 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     write_json(out / "results.json", payload)
     write_readme(out / "README.md", meta, tables_md)
     return payload
+
+
+def _copy_nav_pictures(nav: dict[str, list[dict]], src: Path, dst: Path) -> dict[str, list[dict]]:
+    """Copy each scenario's picture from the cache into the results folder; {level: [{seed, kind, file}]} with
+    ``file`` relative to the results folder (None when the trial wrote none)."""
+    out: dict[str, list[dict]] = {}
+    for level, trials in nav.items():
+        for t in trials:
+            name = t.get("picture")
+            rel = None
+            if name:
+                dst.mkdir(parents=True, exist_ok=True)
+                if (src / name).resolve() != (dst / name).resolve():
+                    shutil.copyfile(src / name, dst / name)
+                rel = f"{dst.name}/{name}"
+            out.setdefault(level, []).append({"seed": t["seed"], "kind": (t.get("scenario") or {}).get("kind"),
+                                              "file": rel})
+    return out

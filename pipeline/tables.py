@@ -1,8 +1,17 @@
 """Aggregation and tables: per-sequence / per-trial figures -> results.json and Markdown Tables IV-VII.
 
 Confidence intervals (95 %): Student-t intervals over sequences (or trials) for means,
-mean +- t_{0.975, n-1} s / sqrt(n); Wilson score intervals for success and detour rates. With one sample
-an interval is undefined (null). The paper's figures (real robot, Jetson Orin Nano) sit beside ours.
+mean +- t_{0.975, n-1} s / sqrt(n); Wilson score intervals for proportions (success, collision, timeout,
+e-stop and detour rates). With one sample a t-interval is undefined (null). The paper's figures (real robot,
+Jetson Orin Nano) sit beside ours.
+
+Navigation keys of results.json, per ``<level>.<method>`` (each rate with ``_ci95`` [low, high] and ``_n``):
+``success_rate`` (goal reached without collision in time), ``collision_rate`` (the footprint met ground-truth
+geometry), ``timeout_rate`` (neither by the time limit), ``estop_rate`` (trials with at least one emergency
+stop); the counts ``successes``, ``collisions``, ``timeouts``, ``estop_trials`` and ``nav_trials``;
+``stops_per_10m`` (mean, t-interval), ``PLR``, ``PLR_sd``, ``detour_rate``, ``time_to_goal_s`` (successful
+trials only). Rows ``none`` (a map that marks nothing) and ``gt`` (the ground-truth map) are the controls of
+pipeline.config.NAV_CONTROLS; ``nav_checks`` says whether the control collided in most trials.
 """
 
 from __future__ import annotations
@@ -15,7 +24,8 @@ import numpy as np
 from pipeline.config import METHOD_LABELS
 from pipeline.fuse import FUSE_METRICS
 
-__all__ = ["PAPER", "aggregate", "claims_check", "mean_ci", "render_tables", "wilson_ci"]
+__all__ = ["PAPER", "aggregate", "claims_check", "mean_ci", "nav_checks", "render_tables", "too_easy_levels",
+           "wilson_ci"]
 
 PAPER: dict = {
     "table4": {  # level -> row -> (HR %, SR %, RMSE m)
@@ -100,10 +110,19 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
         methods = list(trials[0]["methods"]) if trials else []
         for m in methods:
             row = lv.setdefault(m, {})
-            runs = [t["methods"][m] for t in trials]
+            runs = [t["methods"][m] for t in trials if m in t["methods"]]
             ok = [r for r in runs if r["success"]]
+            reasons = [r.get("reason", "goal" if r["success"] else "failure") for r in runs]
+            estops = [bool(r["estop"]) if "estop" in r else (r.get("emergency_stops", 0) > 0 or (
+                r.get("stops_per_10m") or 0.0) > 0) for r in runs]
+            counts = {"successes": len(ok), "collisions": reasons.count("collision"),
+                      "timeouts": reasons.count("timeout"), "estop_trials": sum(estops)}
             _put(row, "stops_per_10m", mean_ci([r["stops_per_10m"] for r in runs]))
             _put(row, "success_rate", wilson_ci(len(ok), len(runs)))
+            _put(row, "collision_rate", wilson_ci(counts["collisions"], len(runs)))
+            _put(row, "timeout_rate", wilson_ci(counts["timeouts"], len(runs)))
+            _put(row, "estop_rate", wilson_ci(counts["estop_trials"], len(runs)))
+            row.update(counts)
             _put(row, "PLR", mean_ci([r["PLR"] for r in ok]))
             plr = [r["PLR"] for r in ok if r["PLR"] is not None and math.isfinite(r["PLR"])]
             row["PLR_sd"] = float(np.std(plr, ddof=1)) if len(plr) > 1 else float("nan")
@@ -182,6 +201,29 @@ def render_tables(results: dict, meta: dict) -> str:
             plr = _f(row["PLR"], 2) + (f" ± {_f(sd, 2)}" if sd is not None and math.isfinite(sd) else "")
             add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {plr} | {pp[0]} | {_ci(row, 'detour_rate', 0, 100)} | {pp[1]} | "
                 f"{_ci(row, 'time_to_goal_s', 1)} | {pp[2]} |")
+    nav_rows = [(lv, m, row) for lv in levels for m, row in results[lv].items() if row.get("nav_trials")]
+    if nav_rows:
+        add("")
+        add("## Navigation outcomes (every trial)")
+        add("")
+        add("Each level's scenarios (pipeline.scenarios: an obstacle in the way, glare on the way) are driven by "
+            "every method from the same start to the same goal. Control = a map that marks nothing (it must "
+            "collide); oracle = the ground truth's inflated map (it shows the scenario can be solved). Pictures: "
+            "`nav/<level>_s<seed>.png`.")
+        add("")
+        add("| Level | Method | trials | success (%) (↑) | collision (%) (↓) | timeout (%) (↓) | "
+            "trials with e-stop (%) (↓) | stops / 10 m (↓) |")
+        add("|---|---|---|---|---|---|---|---|")
+        for lv, m, row in nav_rows:
+            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {row['nav_trials']} | {_ci(row, 'success_rate', 1, 100)} | "
+                f"{_ci(row, 'collision_rate', 1, 100)} | {_ci(row, 'timeout_rate', 1, 100)} | "
+                f"{_ci(row, 'estop_rate', 1, 100)} | {_ci(row, 'stops_per_10m', 2)} |")
+        checks = nav_checks(results)
+        if checks:
+            add("")
+            add("## Navigation scenario checks")
+            add("")
+            lines.extend(f"- {c}" for c in checks)
     rt = meta.get("runtime")
     if rt:
         p = PAPER["table7"]
@@ -218,8 +260,13 @@ def render_tables(results: dict, meta: dict) -> str:
         "sequence sees (first occupied cell along the line of sight, within the 5 m mark range, its height band "
         "in the image), O_hat = lethal cells (254) within one cell; OR glass counts glass cells only.")
     add("- Stops / 10 m: emergency stops per 10 m driven; success: goal reached within the time limit without "
-        "collision; PLR: distance driven / A* path length on the ground-truth inflated map; detour: PLR > 1.2; "
-        "time to goal: simulated seconds. PLR, detour and time over successful trials only.")
+        "collision; collision: the robot's footprint (radius 0.22 m) met ground-truth geometry (checked against "
+        "the ground truth, not the map: unknown cells are free to the planner, as Nav2's allow_unknown); "
+        "timeout: neither by the time limit; trials with e-stop: at least one emergency stop; PLR: distance "
+        "driven / A* path length on the ground-truth inflated map; detour: PLR > 1.2; time to goal: simulated "
+        "seconds. PLR, detour and time over successful trials only. results.json keys: `<level>.<method>."
+        "success_rate`, `.collision_rate`, `.timeout_rate`, `.estop_rate` (Wilson), `.stops_per_10m` (t), with "
+        "counts `.successes`, `.collisions`, `.timeouts`, `.estop_trials`, `.nav_trials`.")
     add("- Brackets: 95 % confidence intervals over sequences / trials (Student-t for means, Wilson for rates).")
     return "\n".join(lines) + "\n"
 
@@ -270,4 +317,36 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
             out.append(f"{lv}: DRM+RGF vs {METHOD_LABELS.get(m, m)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
                        f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}), OR "
                        f"{_f(drm.get('OR'))} vs {_f(row.get('OR'))} ({d_or:+.3f}): {verdict}")
+    return out
+
+
+def too_easy_levels(results: dict, majority: float = 0.5) -> list[str]:
+    """Levels whose control ('none', a map that marks nothing) collided in at most ``majority`` of its trials:
+    their scenarios do not test whether a method sees obstacles."""
+    out = []
+    for lv in ("L0", "L1", "L2"):
+        row = results.get(lv, {}).get("none")
+        if row and row.get("nav_trials") and not row.get("collisions", 0) > majority * row["nav_trials"]:
+            out.append(lv)
+    return out
+
+
+def nav_checks(results: dict, majority: float = 0.5) -> list[str]:
+    """One line per level with controls: how often the control collided (flagged TOO EASY when not in most
+    trials, ``too_easy_levels``) and how often the ground-truth map reached the goal."""
+    out = []
+    easy = set(too_easy_levels(results, majority))
+    for lv in ("L0", "L1", "L2"):
+        rows = results.get(lv, {})
+        none, gt = rows.get("none"), rows.get("gt")
+        if none and none.get("nav_trials"):
+            line = f"{lv}: control (empty map) collided in {none['collisions']} of {none['nav_trials']} trials"
+            line += (": scenario set TOO EASY (a map that marks nothing must collide in most trials)" if lv in easy
+                     else ": the scenarios test obstacle detection")
+            out.append(line)
+        if gt and gt.get("nav_trials"):
+            line = f"{lv}: oracle (ground-truth map) reached the goal in {gt['successes']} of {gt['nav_trials']} trials"
+            if gt["successes"] < gt["nav_trials"]:
+                line += " (a scenario the ground truth cannot solve fails every method: check the placement)"
+            out.append(line)
     return out

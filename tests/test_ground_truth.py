@@ -226,3 +226,26 @@ def test_determinism(name):
     assert verts_a != verts_c
     poses_a, poses_c = np.stack(a.trajectory), np.stack(c.trajectory)
     assert poses_a.shape != poses_c.shape or poses_a.tobytes() != poses_c.tobytes()
+
+
+def test_with_meshes_returns_a_new_scene_whose_ground_truth_has_the_edit():
+    from glaresim.errors import SceneError
+
+    scene = build("corridor_L0", 3)
+    grid = GridSpec((1.0, -0.6), (40, 24), 0.05)
+    before = gt_occupancy(scene, grid, CFG)
+    box = SceneMesh("added_box", _box((1.4, -0.2, 0.0), (1.8, 0.2, 0.5)), MATTE)  # on the lattice: 8 x 8 cells
+    edited = scene.with_meshes([box], params={"edit": 1})
+    after = gt_occupancy(edited, grid, CFG)
+    added = after & ~before
+    assert added.sum() == 64 and _bbox(added) == (8, 15, 8, 15)
+    assert "added_box" not in [m.name for m in scene.meshes] and "edit" not in scene.params  # unchanged
+    assert edited.params["edit"] == 1 and edited._mitsuba_cache is not scene._mitsuba_cache
+    clutter = next(m.name for m in scene.meshes if m.name.split("_")[0] in ("box", "pillar", "chair"))
+    assert clutter not in [m.name for m in scene.with_meshes(remove=[clutter]).meshes]
+    with pytest.raises(SceneError, match="already in the scene"):
+        scene.with_meshes([SceneMesh("floor", box.mesh, MATTE)])
+    with pytest.raises(SceneError, match="lights are attached"):
+        scene.with_meshes(remove=["lamp_0"])
+    with pytest.raises(SceneError, match="unknown mesh"):
+        scene.with_meshes(remove=["nothing"])

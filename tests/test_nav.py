@@ -113,3 +113,26 @@ def test_estop_counts_one_stop_per_halt_and_robot_turns_free() -> None:
     assert res.success, res.reason
     assert res.emergency_stops == 1
     assert np.abs(res.path_xy_m[:, 1]).max() > 0.5  # went round the 1 m wide obstacle
+
+
+def test_empty_costmap_marks_nothing_around_the_robot_and_static_costmap_keeps_its_costs() -> None:
+    from glaresim.nav import EmptyCostmap, StaticCostmap, pose_frame
+
+    m = EmptyCostmap()
+    m.update(pose_frame(RobotState(3.0, -0.4, 0.5)))
+    costs, spec = m.costs()
+    assert costs.shape == (240, 240) and not costs.any()
+    assert spec == GridSpec.centred((3.0, -0.4))  # the 12 m window follows the robot
+    frame = pose_frame(RobotState(3.0, -0.4, 0.5))
+    np.testing.assert_allclose(frame.T_world_from_camera[:3, 3], [3.0, -0.4, 0.0])
+    np.testing.assert_allclose(frame.T_world_from_camera[:2, 2], [math.cos(0.5), math.sin(0.5)])  # looks along yaw
+    blocked = inflate(_corridor(2.5), SPEC.resolution_m)
+    s = StaticCostmap(blocked, SPEC)
+    s.update(frame)
+    assert s.costs()[0] is not None and np.array_equal(s.costs()[0], blocked)
+    # a robot on the empty map drives straight through the blob the static map goes round
+    blind = run_trial(RobotState(0.0, 0.0, 0.0), (5.0, 0.0), pose_frame, EmptyCostmap(), lambda x, y: False)
+    seeing = run_trial(RobotState(0.0, 0.0, 0.0), (5.0, 0.0), _sense, StaticCostmap(blocked, SPEC),
+                       lambda x, y: False)
+    assert blind.success and np.abs(blind.path_xy_m[:, 1]).max() < 0.06
+    assert seeing.success and np.abs(seeing.path_xy_m[:, 1]).max() > 0.5

@@ -14,7 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 METRICS = ("FOR", "FSR", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence", "RMSE_evidence_m")
-NAV_METRICS = ("stops_per_10m", "success_rate", "PLR", "detour_rate", "time_to_goal_s")
+NAV_METRICS = ("stops_per_10m", "success_rate", "PLR", "detour_rate", "time_to_goal_s", "collision_rate",
+               "timeout_rate", "estop_rate")
 
 
 def _run(argv: list[str], capsys) -> tuple[int, str, str]:
@@ -44,15 +45,23 @@ def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
                 assert row[f"{m}_n"] == 2, (level, method, m)
             for key in ("FOR", "FSR", "HR_raw"):
                 assert 0.0 <= row[key] <= 1.0
-        for method in ("naive", "drm"):  # the driven methods
+        for method in ("naive", "drm", "none", "gt"):  # the driven methods and the two controls
             for m in NAV_METRICS:
                 assert m in results[level][method], (level, method, m)
+            row = results[level][method]
+            assert row["successes"] + row["collisions"] + row["timeouts"] == row["nav_trials"] == 1
+        # the scenario has an obstacle in the way: the map that marks nothing hits it, the ground truth goes round
+        assert results[level]["none"]["collisions"] == 1 and results[level]["gt"]["successes"] == 1
+        picture = out / "nav" / f"{level}_s10000.png"
+        assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"(nav/{level}_s10000.png)" in (out / "README.md").read_text()
         # same raw input for every method; the evidence after the gate cannot have fewer holes than the input
         assert results[level]["gating"]["HR_raw"] == results[level]["naive"]["HR_raw"]
         assert results[level]["drm"]["HR_evidence"] >= results[level]["drm"]["HR_raw"] - 1e-12
     meta = results["meta"]
     assert meta["reliability"].startswith("oracle")
-    assert meta["seeds"] == [10000, 10001]
+    assert meta["seeds"] == [10000, 10001] and meta["nav_seeds"] == [10000]
+    assert meta["nav_too_easy_levels"] == []
     from glaresim.jobs import EMULATOR_REVISION
 
     assert meta["emulator_revision"] == EMULATOR_REVISION  # tables say which emulator made them

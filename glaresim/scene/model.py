@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +80,39 @@ class Scene:
             if m.name == name:
                 return m
         raise SceneError(f"no mesh named {name!r} (meshes: {', '.join(m.name for m in self.meshes)})", key=name)
+
+    def with_meshes(self, add: Iterable[SceneMesh] = (), remove: Iterable[str] = (),
+                    params: dict[str, Any] | None = None) -> Scene:
+        """A new Scene with meshes ``add`` appended and the meshes named in ``remove`` left out; this one is
+        unchanged. Ground truth computed from the new scene (``glaresim.scene.ground_truth``) sees the edit,
+        and so does a renderer (the new scene starts with an empty Mitsuba cache).
+
+        Args:
+            add: meshes to append; their names must be new (they are the renderer's shape ids).
+            remove: names of meshes to drop (lamp panels and other emitters cannot be removed: their
+                lights refer to them).
+            params: entries merged into a deep copy of ``params`` (provenance of the edit).
+        Raises:
+            SceneError: an unknown name in ``remove``, an emitter in ``remove`` or a duplicate name in ``add``.
+        """
+        add, remove = list(add), set(remove)
+        names = {m.name for m in self.meshes}
+        unknown = sorted(remove - names)
+        if unknown:
+            raise SceneError(f"cannot remove unknown mesh(es) {unknown}", key=unknown[0])
+        lit = sorted(remove & {light.mesh for light in self.lights if light.mesh is not None})
+        if lit:
+            raise SceneError(f"cannot remove mesh(es) {lit}: lights are attached to them", key=lit[0])
+        kept = [m for m in self.meshes if m.name not in remove]
+        taken = {m.name for m in kept}
+        for m in add:
+            if m.name in taken:
+                raise SceneError(f"a mesh named {m.name!r} is already in the scene", key=m.name)
+            taken.add(m.name)
+        new_params = copy.deepcopy(self.params)
+        new_params.update(copy.deepcopy(params or {}))
+        return Scene(self.name, self.glare_level, kept + add, list(self.lights), list(self.trajectory),
+                     list(self.timestamps_s), self.seed, self.spec, new_params, self.bounds_xy_m)
 
     def metadata(self) -> dict[str, Any]:
         """JSON-serialisable provenance: name, seed, glare level and drawn parameters."""

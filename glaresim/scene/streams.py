@@ -9,7 +9,7 @@ __all__ = ["STREAMS", "stream_rng"]
 
 
 STREAMS = {"dims": 0, "materials": 1, "path": 2, "glass": 3, "obstacles": 4, "lamps": 5, "sun": 6, "jitter": 7,
-            "openings": 8, "camera": 9, "texture": 10}
+            "openings": 8, "camera": 9, "texture": 10, "scenario": 11}
 
 
 def stream_rng(seed: int, stream: str) -> np.random.Generator:
