@@ -190,7 +190,8 @@ def save_model(path: str | Path, model: DRMNet, info: Mapping[str, Any] | None =
 
 def _set_metadata(path: str | Path, key: str, value: str | None, out_path: str | Path | None,
                   drop: tuple[str, ...] = ()) -> Path:
-    """Rewrite metadata ``key`` (None: remove it, and ``drop`` too) of an intact DRM weight file."""
+    """Set metadata ``key`` to ``value`` (None: remove it) of an intact DRM weight file, removing the keys in
+    ``drop`` either way."""
     load_model(path)  # a DRM weight file, intact
     tensors, meta = read_tensors(path)
     meta = {k: v for k, v in meta.items() if k not in ("tensors_sha256", key, *drop)}

@@ -227,15 +227,18 @@ class SceneSource:
     glare_level: str | None = None
 
 
-def resolve_scene(scene: Any, seed: int = 0, visible_response: float = 0.0) -> SceneSource:
+def resolve_scene(scene: Any, seed: int = 0, visible_response: float | None = None) -> SceneSource:
     """Turn what ``emulate`` accepts into a ``SceneSource``.
 
     Accepts a Mitsuba scene dict (world frame), a Scene or UserScene (``glaresim.render.mitsuba_dict``), an
     object with its own ``mitsuba_dict(mode)``, a built-in test scene name ``'builtin:<name>'``
     (``glaresim.render.builtin_scenes``), or a shipped scene name / spec file path
     (``glaresim.scene.load_spec`` + ``build``). ``visible_response``: the IR imagers' visible response
-    relative to 850 nm, applied to a generated scene's lights in the IR dict (see ``mitsuba_dict``).
+    relative to 850 nm, applied to a generated scene's lights in the IR dict (see ``mitsuba_dict``; None:
+    ``IRSensorConfig``'s default, what ``Emulator`` uses unless configured otherwise).
     """
+    if visible_response is None:
+        visible_response = IRSensorConfig().visible_response
     if isinstance(scene, SceneSource):
         return scene
     if isinstance(scene, Mapping):
