@@ -9,6 +9,7 @@ checks of the RGF issue: DRM+RGF OR >= naive OR - 0.05 and >= validity gating's 
     .venv/bin/python benchmarks/bench_rgf.py                                  # quick preset (128x72), 2 seeds
     .venv/bin/python benchmarks/bench_rgf.py --preset full --spp 4 --sequences 10 --cache /work/data/repro-cache
     .venv/bin/python benchmarks/bench_rgf.py --rules rate,eq1,gate --methods naive,gating,drm
+    .venv/bin/python benchmarks/bench_rgf.py --rules gate --tau 0.3,0.5 --match-noise none,0.13
     .venv/bin/python benchmarks/bench_rgf.py --dataset data/glass_partition   # every sequence of a dataset
 
 ``--dataset DIR`` evaluates every (spec, seed) sequence of a ``glaresim render`` folder instead (ground truth
@@ -42,7 +43,12 @@ def main() -> None:
     parser.add_argument("--sequences", type=int, default=2, help="held-out sequences per level")
     parser.add_argument("--spp", type=int, default=None, help="render samples per pixel (default: the preset's)")
     parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "glaresim" / "bench-rgf")
-    parser.add_argument("--rules", default="rate", help="comma-separated CostmapConfig.update_rule values")
+    parser.add_argument("--rules", default=None, help="comma-separated CostmapConfig.update_rule values "
+                        "(default: CostmapConfig's)")
+    parser.add_argument("--tau", default=None, help="comma-separated tau_R values (default: CostmapConfig's)")
+    parser.add_argument("--match-noise", default=None,
+                        help="comma-separated CostmapConfig.match_noise_px values, 'none' = R as given "
+                             "(default: CostmapConfig's)")
     parser.add_argument("--methods", default="naive,gating,median,temporal,rs-filters,drm")
     parser.add_argument("--reliability", default="drm", choices=("drm", "oracle"))
     parser.add_argument("--dataset", type=Path, default=None, help="evaluate a glaresim render folder instead")
@@ -61,18 +67,32 @@ def main() -> None:
     render_s = time.perf_counter() - t0
     source, text = reliability_source(config)
     methods = args.methods.split(",")
-    rules = args.rules.split(",")
+    default = CostmapConfig()
+
+    def values(text: str | None, fallback: object, parse) -> list:
+        return [fallback] if text is None else [parse(v) for v in text.split(",")]
+
+    variants = [dataclasses.replace(default, update_rule=r, tau_r=t, match_noise_px=n)
+                for r in values(args.rules, default.update_rule, str)
+                for t in values(args.tau, default.tau_r, float)
+                for n in values(args.match_noise, default.match_noise_px,
+                                lambda v: None if v.lower() == "none" else float(v))]
+    rules = [_variant_name(c) for c in variants]
     table: dict[tuple[str, str, str], dict[str, list[float]]] = {}
     t0 = time.perf_counter()
     n_seq = 0
     for level, frames, gt in sequences:
         n_seq += 1
-        for rule in rules:
-            cmap = CostmapConfig(update_rule=rule)
+        baseline_rows: dict[str, dict] = {}  # the baselines use no R: tau_R and the rule leave them unchanged
+        for rule, cmap in zip(rules, variants, strict=True):
             for m in methods:
-                res = fuse_frames(frames, m, cmap, reliability=source if m == "drm" else None, gt=gt,
-                                  stride=config.costmap_stride)
-                last = res.rows[-1]
+                if m == "drm" or m not in baseline_rows:
+                    res = fuse_frames(frames, m, cmap, reliability=source if m == "drm" else None, gt=gt,
+                                      stride=config.costmap_stride)
+                    last = res.rows[-1]
+                    if m != "drm":
+                        baseline_rows[m] = last
+                last = baseline_rows.get(m, last)
                 cell = table.setdefault((level, rule, m), {"FOR": [], "FSR": [], "OR": [], "OR_glass": []})
                 for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass")):
                     cell[name].append(float(last.get(key, float("nan"))))
@@ -87,7 +107,7 @@ def main() -> None:
     for (level, rule, m), cell in sorted(table.items()):
         print(f"| {level} | {rule} | {m} | {_mean_ci(cell['FOR'])} | {_mean_ci(cell['FSR'])} | "
               f"{_mean_ci(cell['OR'])} | {_mean_ci(cell['OR_glass'])} |")
-    if not {"naive", "gating", "drm"} <= set(methods) or args.dataset:
+    if not {"naive", "gating", "drm"} <= set(methods):
         return
     print("\n## Acceptance (RGF issue): DRM+RGF OR >= naive - 0.05 and >= gating; FOR <= gating")
     for rule in rules:
@@ -102,6 +122,12 @@ def main() -> None:
                       "FOR <= gating": d_for <= g_for}
             print(f"- {rule} {level}: OR {d_or:.3f} (naive {n_or:.3f}, gating {g_or:.3f}), FOR {d_for:.4f} "
                   f"(gating {g_for:.4f}): " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in checks.items()))
+
+
+def _variant_name(c: CostmapConfig) -> str:
+    """'rule tau noise' label of one CostmapConfig variant in the tables."""
+    noise = "R" if c.match_noise_px is None else f"match {c.match_noise_px:g} px"
+    return f"{c.update_rule} tau {c.tau_r:g} {noise}"
 
 
 def _pipeline_sequences(config, cache: Path):

@@ -109,6 +109,13 @@ class CostmapConfig:
     R 0.68 reaches t_on; eq. (1) would hold it at p = 0.68 < t_on for ever). 'eq1': the paper's eq. (1)
     literally, p <- lambda_dt p + (1 - lambda_dt) w obs (a cell converges to the mean R of its points).
     'gate': Algorithm 1's gate, then w = 1. All three are eq. (1) when w = 1 (naive fusion)."""
+    match_noise_px: float | None = None
+    """Sub-pixel disparity noise (RMS, pixels of the depth image) of a correct match. Set, RGF uses R as the
+    probability of a correct match, ``glaresim.costmap.match_reliability``: min(1, R / c(D)) with c(D) the
+    share of correct matches within DRM-Net's 2 % tolerance at depth D (a far wall's correct pixels read R ~
+    c(D) and would otherwise be gated for range noise alone). None = R as the source gives it."""
+    stereo_baseline_m: float = 0.050
+    """Stereo baseline of the depth camera for ``match_noise_px``, metres (the D435's 50 mm)."""
     forgetting_period_s: float | None = 1.0 / 30.0
     """lambda is the weight of the previous occupancy after this much time: a frame dt after the previous
     one uses lambda_dt = lambda**(dt / period), so a map fused at 5, 10 or 30 Hz follows the same curve in
@@ -144,6 +151,12 @@ class CostmapConfig:
         if self.forgetting_period_s is not None and not self.forgetting_period_s > 0.0:
             msg = f"CostmapConfig forgetting_period_s must be positive or None, got {self.forgetting_period_s}"
             raise ConfigError(msg, key="forgetting_period_s")
+        if self.match_noise_px is not None and not self.match_noise_px > 0.0:
+            msg = f"CostmapConfig match_noise_px must be positive or None, got {self.match_noise_px}"
+            raise ConfigError(msg, key="match_noise_px")
+        if not self.stereo_baseline_m > 0.0:
+            msg = f"CostmapConfig stereo_baseline_m must be positive, got {self.stereo_baseline_m}"
+            raise ConfigError(msg, key="stereo_baseline_m")
         if not self.max_gap_s > 0.0:
             msg = f"CostmapConfig max_gap_s must be positive, got {self.max_gap_s}"
             raise ConfigError(msg, key="max_gap_s")

@@ -329,3 +329,42 @@ def test_update_rejects_bad_shapes():
         m.update(depth, INTR, T, reliability=np.ones((3, 3), np.float32))
     with pytest.raises(ValueError, match="stride"):
         LocalCostmap(CFG, stride=0)
+
+
+def test_match_reliability_divides_out_the_range_share_of_correct_matches():
+    from math import erf, sqrt
+
+    from glaresim.costmap import match_reliability
+
+    fx, b, sigma = 215.0, 0.05, 0.13
+    depth = np.array([[0.0, 0.5, 2.0, 4.5]], np.float32)
+    share = [1.0] + [erf(0.02 * fx * b / (sqrt(2) * sigma * d)) for d in (0.5, 2.0, 4.5)]
+    assert 0.58 < share[2] < 0.60 and 0.28 < share[3] < 0.30  # the figures the docstring quotes
+    rel = np.array([[0.6, 0.5, 0.5, 0.29]], np.float32)
+    out = match_reliability(rel, depth, fx, b, sigma)
+    np.testing.assert_allclose(out[0, :3], [0.6, 0.5 / share[1], 0.5 / share[2]], rtol=1e-5)
+    assert out[0, 3] == 1.0  # 0.29 / 0.287 > 1: capped; a correct far-wall pixel passes tau_R
+    np.testing.assert_array_equal(match_reliability(np.zeros_like(rel), depth, fx, b, sigma), 0.0)
+    with pytest.raises(ValueError, match="same"):
+        match_reliability(rel, depth[:, :2], fx, b, sigma)
+    with pytest.raises(ValueError, match="positive"):
+        match_reliability(rel, depth, fx, b, 0.0)
+
+
+def test_match_noise_lets_rgf_mark_a_far_wall_its_raw_reliability_gates():
+    from glaresim.costmap import Fuser
+    from glaresim.frame import Frame
+
+    wall_x = 4.525
+    depth, T = _scene_depth(wall_x)
+    rel = np.full(depth.shape, 0.25, np.float32)  # what a calibrated R gives correct pixels at 4.5 m (160 px)
+    frames = [Frame(depth, INTR, T, timestamp_s=0.1 * k) for k in range(4)]
+    marked = {}
+    for noise in (None, 0.13):
+        f = Fuser("drm", CostmapConfig(update_rule="gate", match_noise_px=noise), reliability=lambda fr: rel, stride=1)
+        for fr in frames:
+            f.step(fr)
+        i_wall = math.floor((wall_x - f.map.spec.origin_xy_m[0]) / f.map.spec.resolution_m)
+        marked[noise] = int(f.map.occupied[i_wall].sum())
+    assert marked[None] == 0  # R 0.25 <= tau_R: gated, the wall never enters the map
+    assert marked[0.13] > 20  # as a correct-match probability: the visible wall segment is marked

@@ -7,7 +7,13 @@
 - ``write_fuse_outputs``: PNG, map_server YAML + PGM, per-frame CSV, timeline picture.
 """
 
-from glaresim.costmap.filters import RealSenseFilters, median_depth, realsense_available, validity_weights
+from glaresim.costmap.filters import (
+    RealSenseFilters,
+    match_reliability,
+    median_depth,
+    realsense_available,
+    validity_weights,
+)
 from glaresim.costmap.fusion import (
     METHODS,
     BaselineConfig,
@@ -35,6 +41,7 @@ __all__ = [
     "fuse_frames",
     "inflate_cropped",
     "map_sets",
+    "match_reliability",
     "median_depth",
     "realsense_available",
     "validity_weights",

@@ -20,6 +20,7 @@ from glaresim.frame import Intrinsics
 __all__ = [
     "RealSenseFilters",
     "RsTemporalFilterZ16",
+    "match_reliability",
     "median_depth",
     "realsense_available",
     "rs_spatial_filter_z16",
@@ -108,6 +109,44 @@ def validity_weights(depth_m: np.ndarray, depth_min_m: float, depth_max_m: float
         near_hole = ndimage.binary_dilation(hole, structure=np.ones((3, 3), bool), iterations=hole_margin_px)
         valid &= ~near_hole
     return valid.astype(np.float32)
+
+
+def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float, baseline_m: float,
+                      noise_px: float, eps_rel: float = 0.02) -> np.ndarray:
+    """R as the probability of a correct match: R divided by the share of correct matches within eps_rel.
+
+    DRM-Net's R is P(|D - D*| < eps_rel D*) (paper eq. (2)). A correctly matched pixel with sub-pixel
+    disparity noise sigma (``noise_px``, RMS) has depth noise sigma_z = D^2 sigma / (fx B), so it meets that
+    tolerance with probability c(D) = erf(eps_rel fx B / (sqrt(2) sigma D)): 0.59 at 2 m and 0.29 at 4.5 m
+    for fx 215 px, B 50 mm, sigma 0.13 px. A far wall's correct pixels therefore read R ~ c(D) < tau_R and
+    would be gated for their range noise alone, while a costmap cell (5 cm, marked within the mark range)
+    needs only a correct match. Returns min(1, R / c(D)) (R where there is no depth); R = 0 stays 0.
+
+    Args:
+        reliability: (H, W) float R in [0, 1].
+        depth_m: (H, W) float z-depth, metres, 0 = invalid.
+        fx_px: focal length of the depth image, pixels.
+        baseline_m: stereo baseline, metres.
+        noise_px: sub-pixel disparity noise of a correct match (RMS, pixels of this image).
+        eps_rel: the relative tolerance R was trained with (``LabelConfig.eps_rel``).
+    Returns:
+        (H, W) float32 in [0, 1].
+    """
+    from scipy.special import erf
+
+    rel = np.asarray(reliability, dtype=np.float32)
+    depth = np.asarray(depth_m, dtype=np.float32)
+    if rel.shape != depth.shape or rel.ndim != 2:
+        msg = f"reliability and depth_m must have the same (H, W) shape, got {rel.shape} and {depth.shape}"
+        raise ValueError(msg)
+    if not (noise_px > 0 and fx_px > 0 and baseline_m > 0 and eps_rel > 0):
+        msg = f"match_reliability needs positive noise_px, fx_px, baseline_m, eps_rel; got {noise_px}, {fx_px}, " \
+              f"{baseline_m}, {eps_rel}"
+        raise ValueError(msg)
+    k = eps_rel * fx_px * baseline_m / (np.sqrt(2.0) * noise_px)
+    with np.errstate(divide="ignore"):
+        share = erf(np.where(depth > 0, k / np.maximum(depth, 1e-6), np.inf)).astype(np.float32)
+    return np.minimum(rel / np.maximum(share, np.float32(1e-6)), np.float32(1.0)).astype(np.float32)
 
 
 def realsense_available() -> bool:

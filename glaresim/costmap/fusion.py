@@ -9,7 +9,8 @@ Methods (``METHODS``), all with the same projection, clearing, eq. (1) update, h
   consecutive frames with evidence (``BaselineConfig.temporal_frames``), w = 1.
 - ``rs-filters``: librealsense's spatial + temporal filters with their defaults, in the depth domain
   (pyrealsense2 when it imports, else the bit-exact port in ``filters``), then naive.
-- ``drm``: RGF: w = R(u) from a reliability source, gate tau_R, optional K confirmation
+- ``drm``: RGF: w = R(u) from a reliability source (as a correct-match probability when
+  ``CostmapConfig.match_noise_px`` is set: ``match_reliability``), gate tau_R, optional K confirmation
   (``CostmapConfig.confirm_frames``).
 """
 
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from glaresim.config import CostmapConfig
-from glaresim.costmap.filters import RealSenseFilters, median_depth, validity_weights
+from glaresim.costmap.filters import RealSenseFilters, match_reliability, median_depth, validity_weights
 from glaresim.costmap.layer import LocalCostmap
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
@@ -139,6 +140,9 @@ class Fuser:
             if rel.shape != frame.shape or not np.all(np.isfinite(rel)) or rel.min() < 0 or rel.max() > 1:
                 msg = f"reliability source returned {rel.shape} values outside [0, 1]; expected {frame.shape} in [0, 1]"
                 raise ConfigError(msg, key="reliability", frame=frame.meta.get("frame_index"))
+            c = self.config
+            if c.match_noise_px is not None:
+                rel = match_reliability(rel, depth, frame.intrinsics.fx_px, c.stereo_baseline_m, c.match_noise_px)
             rel_ms = (time.perf_counter() - t0) * 1e3
         elif self.method == "median":
             depth = median_depth(depth, self.baseline.median_size_px)
