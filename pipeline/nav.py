@@ -19,6 +19,10 @@ driven / length of the A* path on the ground-truth inflated map between the same
 it enters the goal tolerance, as the trial does), detour (PLR > NavConfig.detour_ratio, 1.2), time to goal.
 Collision = the footprint disc meets a ground-truth occupied cell (not inflated), whatever the method's map
 says. Each scenario writes a picture (pipeline.trial_picture): its methods' costmaps over time with the paths.
+
+Each method's trial is cached on its own (``nav/<level>_s<seed>_<method>.json`` and its picture input ``.npz``;
+only 'drm' has the reliability source in its key), so new DRM weights drive the 'drm' trials alone; the
+scenario's picture ``nav/<level>_s<seed>.png`` is recomposed from every method's input when one of them changed.
 """
 
 from __future__ import annotations
@@ -32,9 +36,11 @@ import numpy as np
 
 from glaresim.frame import Frame
 from glaresim.grid import GridSpec
+from glaresim.jsonutil import json_ready
 from pipeline.config import NAV_CONTROLS, ReproConfig
 from pipeline.scenarios import SCENARIO_VERSION, ScenarioConfig, footprint_collision, lane_endpoints
-from pipeline.stages import Progress, cached_json, content_hash
+from pipeline.stages import Progress, cached_json, content_hash, read_json, write_json
+from pipeline.trial_picture import RunPicture
 
 __all__ = ["FuserCostmap", "nav_config", "nav_stage", "run_nav_trial", "scenario_config", "trial_endpoints"]
 
@@ -115,13 +121,10 @@ def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig)
                               stride=config.costmap_stride))
 
 
-def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
-                  reliability: Callable | None, picture_path: Path | None = None) -> dict:
-    """Drive every method through the scenario of (level, seed); JSON-ready per-method dicts.
-
-    Args:
-        picture_path: where to write the scenario's picture (pipeline.trial_picture); None = none.
-    """
+def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
+           reliability: Callable | None) -> tuple[dict, dict[str, RunPicture]]:
+    """Drive the methods through the scenario of (level, seed), rendering each (pose, step) once for all of them;
+    (JSON-ready trial with per-method dicts and no picture, {method: its picture input})."""
     from types import SimpleNamespace
 
     from glaresim.frame import robot_camera_pose
@@ -131,7 +134,7 @@ def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: Repro
     from glaresim.scene import ground_truth, gt_occupancy
     from pipeline.render import emulator_settings
     from pipeline.scenarios import build_scenario
-    from pipeline.trial_picture import SnapshotCostmap, picture_grid, write_trial_picture
+    from pipeline.trial_picture import SnapshotCostmap, picture_grid
 
     ncfg = nav_config(config)
     scene, scenario = build_scenario(level, int(seed), scenario_config(config), ncfg)
@@ -146,10 +149,14 @@ def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: Repro
         emulator = Emulator(scene, emulator_settings(config, config.nav_width, config.nav_height, config.nav_spp),
                             scene_seed=int(seed))
     pgrid = picture_grid((x0, y0), goal, scene.params["width_m"])
+    occ = obstacle = None
+    if methods:
+        occ = gt_occupancy(scene, pgrid)
+        obstacle = gt_occupancy(SimpleNamespace(meshes=[scene.mesh(n) for n in scenario.obstacle_names]), pgrid)
     cache: dict[tuple[bytes, int], Frame] = {}
 
     out: dict[str, dict] = {}
-    runs = []
+    pictures: dict[str, RunPicture] = {}
     for method in methods:
         step = [0]
 
@@ -185,30 +192,109 @@ def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: Repro
             "costmap_ms_mean": float(np.mean(update_ms)) if update_ms else float("nan"),
             "path_xy_m": np.round(res.path_xy_m, 4).tolist(),
         }
-        runs.append((method, costmap, res.path_xy_m, res.reason))
-    picture = None
-    if picture_path is not None and runs:
-        occ = gt_occupancy(scene, pgrid)
-        obstacle = gt_occupancy(SimpleNamespace(meshes=[scene.mesh(n) for n in scenario.obstacle_names]), pgrid)
-        write_trial_picture(picture_path, runs, occ, obstacle, goal, ncfg.control_dt_s, ncfg.footprint_radius_m,
-                            columns=config.nav_picture_columns, tile_px=config.nav_picture_tile_px)
-        picture = Path(picture_path).name
-    return {"level": level, "seed": int(seed), "start": [x0, y0, yaw0], "goal": list(goal),
-            "scenario": scenario.to_dict(), "picture": picture,
-            "gt_path_length_m": ref_len, "gt_path_xy_m": np.round(ref, 4).tolist() if ref is not None else None,
-            "methods": out}
+        pictures[method] = RunPicture.from_snapshots(costmap, res.path_xy_m, occ, obstacle)
+    trial = {"level": level, "seed": int(seed), "start": [x0, y0, yaw0], "goal": list(goal),
+             "scenario": scenario.to_dict(), "picture": None,
+             "gt_path_length_m": ref_len, "gt_path_xy_m": np.round(ref, 4).tolist() if ref is not None else None,
+             "methods": out}
+    return trial, pictures
+
+
+def _write_picture(path: Path, trial: dict, pictures: dict[str, RunPicture], config: ReproConfig) -> str:
+    """Write the scenario's picture (a row per method, in ``pictures``' order); returns its file name."""
+    from pipeline.trial_picture import write_trial_picture
+
+    ncfg = nav_config(config)
+    runs = [(m, p, p.path_xy_m, trial["methods"][m]["reason"]) for m, p in pictures.items()]
+    first = next(iter(pictures.values()))
+    write_trial_picture(path, runs, first.occupied, first.obstacle, tuple(trial["goal"]), ncfg.control_dt_s,
+                        ncfg.footprint_radius_m, columns=config.nav_picture_columns,
+                        tile_px=config.nav_picture_tile_px)
+    return Path(path).name
+
+
+def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
+                  reliability: Callable | None, picture_path: Path | None = None) -> dict:
+    """Drive every method through the scenario of (level, seed); JSON-ready per-method dicts.
+
+    Args:
+        picture_path: where to write the scenario's picture (pipeline.trial_picture); None = none.
+    """
+    trial, pictures = _drive(level, seed, methods, config, reliability)
+    if picture_path is not None and pictures:
+        trial["picture"] = _write_picture(Path(picture_path), trial, pictures, config)
+    return trial
+
+
+def _method_key(level: str, seed: int, method: str, sub: dict, reliability_key: str) -> str:
+    """Cache key of one method's trial: the reliability source counts only for 'drm', the one method reading it."""
+    return content_hash("nav", level, seed, method, sub, reliability_key if method == "drm" else None)
+
+
+def _cached_method(json_path: Path, npz_path: Path, key: str) -> tuple[dict, RunPicture] | None:
+    """(trial, picture input) of a method cached with ``key``; None when either is missing or stale."""
+    from glaresim.errors import DatasetError
+
+    if not (json_path.is_file() and npz_path.is_file()):
+        return None
+    try:
+        trial = read_json(json_path)
+    except DatasetError:
+        return None
+    if not isinstance(trial, dict) or trial.get("hash") != key:
+        return None
+    picture = RunPicture.load(npz_path, key)
+    return None if picture is None else (trial, picture)
+
+
+_SHARED = ("level", "seed", "start", "goal", "scenario", "picture", "gt_path_length_m", "gt_path_xy_m")
+"""The fields of a scenario's result that no method changes (each method's cached trial repeats them)."""
+
+
+def _nav_scenario(level: str, seed: int, config: ReproConfig, folder: Path, keys: dict[str, str],
+                  reliability: Callable | None) -> tuple[dict, tuple[str, ...]]:
+    """One scenario's result: each method from its cache (``folder/<level>_s<seed>_<method>.json`` and ``.npz``),
+    the others driven together in one call, the picture recomposed from every method's input when it is stale;
+    (result, the methods driven)."""
+    stem = f"{level}_s{seed}"
+    paths = {m: (folder / f"{stem}_{m}.json", folder / f"{stem}_{m}.npz") for m in keys}
+    cached = {m: _cached_method(*paths[m], keys[m]) for m in keys}
+    todo = tuple(m for m, c in cached.items() if c is None)
+    if not keys:  # no method: the scenario alone (cheap)
+        return json_ready(_drive(level, seed, (), config, reliability)[0]), todo
+    if todo:
+        fresh, pictures = _drive(level, seed, todo, config, reliability)
+        for m in todo:
+            pictures[m].save(paths[m][1], keys[m])  # the picture input first: a json without it is recomputed
+            write_json(paths[m][0], {k: fresh[k] for k in _SHARED if k != "picture"}
+                       | {"method": m, "result": fresh["methods"][m], "hash": keys[m]})
+            cached[m] = (read_json(paths[m][0]), pictures[m])
+    base = cached[next(iter(keys))][0]
+    trial = {k: base.get(k) for k in _SHARED} | {"methods": {m: cached[m][0]["result"] for m in keys}}
+    trial["picture"] = _picture(folder / f"{stem}.png", trial, {m: cached[m][1] for m in keys}, keys, config)
+    return trial, todo
+
+
+def _picture(path: Path, trial: dict, pictures: dict[str, RunPicture], keys: dict[str, str],
+             config: ReproConfig) -> str:
+    """The scenario's picture file name, written again unless ``path`` exists and its stamp (``<png>.json``: the
+    methods' keys and the picture settings) matches."""
+    key = content_hash("nav picture", list(keys.items()), config.nav_picture_tile_px, config.nav_picture_columns)
+    stamp = path.with_name(f"{path.name}.json")
+    if not path.is_file():  # deleted since it was stamped: write it again
+        stamp.unlink(missing_ok=True)
+    return cached_json(stamp, key, lambda: {"picture": _write_picture(path, trial, pictures, config)})[0]["picture"]
 
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,
               log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
-    """All closed-loop trials (cached per scenario, with its picture ``out/nav/<level>_s<seed>.png``);
-    returns {level: [per-scenario result]}."""
+    """All closed-loop trials, cached per method (only 'drm' depends on the reliability source), with one picture
+    per scenario ``out/nav/<level>_s<seed>.png``; returns {level: [per-scenario result]}."""
     results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
     total = len(config.levels) * config.nav_trials_per_level
     progress = Progress("nav", total, log)
-    fields = ("preset", "nav_methods", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
-              "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds",
-              "nav_picture_tile_px", "nav_picture_columns")
+    fields = ("preset", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
+              "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
     from pipeline.render import preset_fingerprint
 
     sub = {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
@@ -216,17 +302,10 @@ def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reli
     for k in range(config.nav_trials_per_level):
         seed = config.seed_base + k
         for level in config.levels:
-            key = content_hash("nav", level, seed, sub, reliability_key)
+            keys = {m: _method_key(level, seed, m, sub, reliability_key) for m in config.nav_methods}
             progress.start_item()
-            path, picture = out / "nav" / f"{level}_s{seed}.json", out / "nav" / f"{level}_s{seed}.png"
-
-            def compute(level=level, seed=seed, picture=picture) -> dict:
-                return run_nav_trial(level, seed, config.nav_methods, config, reliability, picture)
-
-            res, reused = cached_json(path, key, compute)
-            if reused and not picture.is_file():  # a result without its picture is recomputed
-                path.unlink()
-                res, reused = cached_json(path, key, compute)
+            res, driven = _nav_scenario(level, seed, config, out / "nav", keys, reliability)
             results[level].append(res)
-            progress.finish_item(f"{level} trial seed {seed} ({(res.get('scenario') or {}).get('kind')})", reused)
+            label = f"{level} trial seed {seed} ({(res.get('scenario') or {}).get('kind')})"
+            progress.finish_item(label + (f": drove {', '.join(driven)}" if driven else ""), not driven)
     return results

@@ -7,12 +7,16 @@ longest run's last; a run that ended earlier shows its last map), each tile ``ti
 corridor) up and y (left) to the left as in glaresim.costmap.costs_picture. Colours: lethal black, inscribed
 dark red, inflated orange, free white, unknown grey; ground-truth obstacle cells that the map does not mark
 lethal light blue; the scenario's obstacle outlined in blue; the driven path green, the robot's footprint red,
-the goal a magenta cross.
+the goal a magenta cross. ``RunPicture`` is what the picture needs of one run, saved beside its cached result
+(an .npz) so that a scenario's picture can be recomposed when only some of its methods were driven again.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import math
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +24,7 @@ import numpy as np
 from glaresim.frame import Frame
 from glaresim.grid import LETHAL, UNKNOWN, GridSpec, take_window
 
-__all__ = ["SnapshotCostmap", "picture_grid", "write_trial_picture"]
+__all__ = ["RunPicture", "SnapshotCostmap", "picture_grid", "write_trial_picture"]
 
 
 def picture_grid(start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float], width_m: float,
@@ -60,6 +64,61 @@ class SnapshotCostmap:
         return self.inner.costs()
 
 
+@dataclasses.dataclass(frozen=True)
+class RunPicture:
+    """What ``write_trial_picture`` needs of one run: its snapshots (``grid``, ``costs_t``, ``xy_t``, as a
+    SnapshotCostmap's), the driven path and the ground truth on the window."""
+
+    grid: GridSpec
+    costs_t: np.ndarray
+    """(steps, *grid.shape) uint8 costs after each update."""
+    xy_t: np.ndarray
+    """(steps, 2) robot position of each update, metres."""
+    path_xy_m: np.ndarray
+    """(n, 2) driven path, metres."""
+    occupied: np.ndarray
+    """grid.shape bool ground-truth occupancy."""
+    obstacle: np.ndarray
+    """grid.shape bool occupancy of the scenario's obstacle only."""
+
+    @classmethod
+    def from_snapshots(cls, snaps: SnapshotCostmap, path_xy_m: np.ndarray, occupied: np.ndarray,
+                       obstacle: np.ndarray) -> RunPicture:
+        """The picture input of a finished run."""
+        costs = np.stack(snaps.costs_t) if snaps.costs_t else np.zeros((0, *snaps.grid.shape), np.uint8)
+        return cls(snaps.grid, costs.astype(np.uint8), np.asarray(snaps.xy_t, float).reshape(-1, 2),
+                   np.asarray(path_xy_m, float).reshape(-1, 2), np.asarray(occupied, bool),
+                   np.asarray(obstacle, bool))
+
+    def save(self, path: str | Path, key: str) -> Path:
+        """Write it as a compressed .npz tagged with ``key`` (the cache key of its run), atomically."""
+        from glaresim.dataset.format import atomic_write_bytes
+
+        buf = io.BytesIO()
+        g = self.grid
+        np.savez_compressed(buf, key=np.asarray(key), origin_xy_m=np.asarray(g.origin_xy_m, float),
+                            shape=np.asarray(g.shape, np.int64), resolution_m=np.asarray(g.resolution_m, float),
+                            costs_t=self.costs_t, xy_t=self.xy_t, path_xy_m=self.path_xy_m, occupied=self.occupied,
+                            obstacle=self.obstacle)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, buf.getvalue())
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, key: str) -> RunPicture | None:
+        """The picture input saved at ``path`` with ``key``; None when missing, unreadable or of another key."""
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                if str(z["key"]) != key:
+                    return None
+                grid = GridSpec(tuple(float(v) for v in z["origin_xy_m"]), tuple(int(v) for v in z["shape"]),
+                                float(z["resolution_m"]))
+                return cls(grid, z["costs_t"], z["xy_t"], z["path_xy_m"], z["occupied"], z["obstacle"])
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+            return None
+
+
 def _pixel(grid: GridSpec, scale: float, xy: np.ndarray) -> np.ndarray:
     """(n, 2) int32 (column, row) pixels of world points in a tile (x up, y left)."""
     xy = np.atleast_2d(np.asarray(xy, float))
@@ -95,7 +154,7 @@ def _tile(costs: np.ndarray, grid: GridSpec, occupied: np.ndarray, obstacle: np.
     return img
 
 
-def write_trial_picture(path: str | Path, runs: list[tuple[str, SnapshotCostmap, np.ndarray, str]],
+def write_trial_picture(path: str | Path, runs: list[tuple[str, SnapshotCostmap | RunPicture, np.ndarray, str]],
                         occupied: np.ndarray, obstacle: np.ndarray, goal_xy_m: tuple[float, float],
                         control_dt_s: float, radius_m: float, columns: int = 5, tile_px: int = 200) -> Path:
     """Write the tiled PNG of one scenario's runs; returns its path.

@@ -158,9 +158,14 @@ def test_nav_stage_pairs_every_method_with_one_scenario(tmp_path, monkeypatch):
     assert all((tmp_path / "nav" / t["picture"]).is_file() for t in out["L1"])
     again = nav.nav_stage(config, tmp_path, None, "oracle")  # cached: the scenarios are not rebuilt
     assert len(calls) == 2 and again["L1"][0]["methods"] == out["L1"][0]["methods"]
-    (tmp_path / "nav" / "L1_s10001.png").unlink()  # a missing picture recomputes its trial
+    (tmp_path / "nav" / "L1_s10001.png").unlink()  # a missing picture is redrawn from its methods' inputs
     nav.nav_stage(config, tmp_path, None, "oracle")
-    assert calls[-1] == ("L1", 10001) and (tmp_path / "nav" / "L1_s10001.png").is_file()
+    assert len(calls) == 2 and (tmp_path / "nav" / "L1_s10001.png").is_file()
+    (tmp_path / "nav" / "L1_s10001_gt.npz").unlink()  # a result without its picture input is driven again, alone
+    log: list[str] = []
+    again = nav.nav_stage(config, tmp_path, None, "oracle", log.append)
+    assert calls[-1] == ("L1", 10001) and len(calls) == 3 and again == out
+    assert [line.split(": drove ")[1].split(" (")[0] for line in log if ": drove " in line] == ["gt"]
 
 
 def test_wilson_interval_hand_values():

@@ -79,7 +79,7 @@ def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
     # rerun: every stage is reused from the caches, the results are the same
     rc, _, stderr2 = _run(["reproduce", "--out", str(out), "--tiny", "--reliability", "oracle"], capsys)
     assert rc == 0
-    assert "0 frames rendered" in stderr2 and "cached" in stderr2
+    assert "0 frames rendered" in stderr2 and "cached" in stderr2 and ": drove " not in stderr2
     again = json.loads((out / "results.json").read_text())
     assert again["L2"]["drm"] == results["L2"]["drm"]
 
@@ -87,9 +87,19 @@ def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
     from glaresim.drm import DRMNet, save_model
 
     weights = save_model(tmp_path / "drm.safetensors", DRMNet())
+    nav_cache = out / "cache" / "nav"
+    stamps = {p.name: p.stat().st_mtime_ns for p in nav_cache.glob("L*_s10000_*.json")}
     rc, _, stderr3 = _run(["reproduce", "--out", str(out), "--tiny", "--model", str(weights)], capsys)
     assert rc == 0, stderr3
     assert "0 frames rendered" in stderr3
+    # only the drm trials are driven again (the other methods do not read R), the pictures still show every method
+    nav_lines = [line for line in stderr3.splitlines() if line.startswith("[nav] ") and " trial seed " in line]
+    assert len(nav_lines) == 3 and all(": drove drm (" in line for line in nav_lines), nav_lines
+    changed = {name for name, t in stamps.items() if (nav_cache / name).stat().st_mtime_ns != t}
+    assert len(stamps) == 3 * 4 and changed == {f"{lv}_s10000_drm.json" for lv in ("L0", "L1", "L2")}
+    import cv2
+
+    assert cv2.imread(str(out / "nav" / "L2_s10000.png")).shape == (4 * 64, 4 * 64, 3)  # a row per nav method
     model_run = json.loads((out / "results.json").read_text())
     assert model_run["meta"]["reliability"].startswith("DRM-Net weights")
     assert model_run["meta"]["reliability_key"].startswith("drm:")
