@@ -42,6 +42,8 @@ def main() -> None:
     parser.add_argument("--preset", default="quick", help="pipeline preset of the renders (quick, full)")
     parser.add_argument("--sequences", type=int, default=2, help="held-out sequences per level")
     parser.add_argument("--spp", type=int, default=None, help="render samples per pixel (default: the preset's)")
+    parser.add_argument("--seed-base", type=int, default=None,
+                        help="first held-out scene seed (default: the preset's, 10000); e.g. 10010 for a second set")
     parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "glaresim" / "bench-rgf")
     parser.add_argument("--rules", default=None, help="comma-separated CostmapConfig.update_rule values "
                         "(default: CostmapConfig's)")
@@ -62,6 +64,8 @@ def main() -> None:
                                  reliability=args.reliability)
     if args.spp is not None:
         config = dataclasses.replace(config, spp=args.spp)
+    if args.seed_base is not None:
+        config = dataclasses.replace(config, seed_base=args.seed_base)
     t0 = time.perf_counter()
     sequences = list(_dataset_sequences(args.dataset) if args.dataset else _pipeline_sequences(config, args.cache))
     render_s = time.perf_counter() - t0

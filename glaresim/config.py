@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from glaresim.errors import ConfigError
 
@@ -98,22 +99,31 @@ class CostmapConfig:
     """Hysteresis: an occupied cell turns free when p < t_off (Table III)."""
     forgetting: float = 0.85
     """lambda of paper eq. (1): weight of the previous occupancy."""
-    tau_r: float = 0.3
-    """Reliability gate tau_R: points with R <= tau_r give no obstacle evidence (Table II)."""
+    tau_r: float = 0.45
+    """Reliability gate tau_R: points with R <= tau_r give no evidence, neither obstacle nor free. Table II
+    gives 0.3 for the paper's R; here R is the correct-match probability (``match_noise_px``), which is >= the
+    raw R, and 0.45 is the gate at which DRM+RGF keeps naive fusion's obstacles (OR within 0.05) at validity
+    gating's FOR or below on 10 held-out sequences per level (benchmarks/bench_rgf.py; 0.3 gave FOR 0.11 /
+    0.12 / 0.11 against gating's 0.08 / 0.09 / 0.08). ``CostmapConfig.paper()`` keeps 0.3."""
     confirm_frames: int = 1
     """K consecutive reliable confirmations before a cell may be inserted (1 = off)."""
-    update_rule: str = "rate"
-    """How a point's weight w = R enters the update (``glaresim.costmap.kernels.RULES``). 'rate' (default):
-    w scales the update's time constant, p <- obs + (p - obs) lambda_dt**w: evidence of R = 1 moves p as eq.
-    (1) does, evidence of R = 0.5 half as fast, and any gated-in evidence converges to obs (a wall seen at
-    R 0.68 reaches t_on; eq. (1) would hold it at p = 0.68 < t_on for ever). 'eq1': the paper's eq. (1)
-    literally, p <- lambda_dt p + (1 - lambda_dt) w obs (a cell converges to the mean R of its points).
-    'gate': Algorithm 1's gate, then w = 1. All three are eq. (1) when w = 1 (naive fusion)."""
-    match_noise_px: float | None = None
+    update_rule: str = "gate"
+    """How a point's weight w = R enters the update (``glaresim.costmap.kernels.RULES``). 'gate' (default):
+    Algorithm 1's gate, then w = 1: R decides whether a pixel counts, not how much (on the held-out corridors
+    it kept more obstacles than 'rate' at the same FOR: OR 0.905 / 0.737 / 0.752 against 0.884 / 0.705 /
+    0.730, FOR 0.040 / 0.048 / 0.031 against 0.030 / 0.036 / 0.025 at tau_R 0.3 on R). 'rate': w scales the
+    update's time constant, p <- obs + (p - obs) lambda_dt**w (evidence of R = 0.5 moves p half as fast;
+    any gated-in evidence converges to obs). 'eq1': the paper's eq. (1) literally, p <- lambda_dt p +
+    (1 - lambda_dt) w obs (a cell converges to the mean R of its points, so a wall seen at R 0.68 never
+    reaches t_on 0.7). All three are eq. (1) when w = 1 (naive fusion)."""
+    match_noise_px: float | None = 0.13
     """Sub-pixel disparity noise (RMS, pixels of the depth image) of a correct match. Set, RGF uses R as the
     probability of a correct match, ``glaresim.costmap.match_reliability``: min(1, R / c(D)) with c(D) the
     share of correct matches within DRM-Net's 2 % tolerance at depth D (a far wall's correct pixels read R ~
-    c(D) and would otherwise be gated for range noise alone). None = R as the source gives it."""
+    c(D) and would otherwise be gated for range noise alone: obstacle recall beyond 4 m was 0.3 against naive
+    fusion's 0.9). 0.13 px is the robust sigma of the disparity error of correct matches (|D - D*| < 10 %)
+    measured on revision-3 held-out corridors at 424x240 beyond 2.5 m (0.13-0.20 px at 848x480); it predicts
+    the measured share within 2 %, 0.63 at 2-2.5 m and 0.27 at 4.5-5 m. None = R as the source gives it."""
     stereo_baseline_m: float = 0.050
     """Stereo baseline of the depth camera for ``match_noise_px``, metres (the D435's 50 mm)."""
     forgetting_period_s: float | None = 1.0 / 30.0
@@ -125,6 +135,13 @@ class CostmapConfig:
     """dt is capped at this many seconds: a frame after a longer gap counts as this much time, so one frame
     alone never inserts an obstacle (w = 1: 1 - 0.85**6 = 0.62 < t_on) and rates from 5 Hz up follow one
     curve. The first frame and frames with a missing or non-increasing timestamp count as one period."""
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> CostmapConfig:
+        """The paper's literal update: eq. (1) with w = R per frame (lambda per frame, whatever the spacing),
+        tau_R 0.3 on the raw R (Table II); every other field as the defaults (Tables II / III)."""
+        fields = {"tau_r": 0.3, "update_rule": "eq1", "match_noise_px": None, "forgetting_period_s": None}
+        return cls(**(fields | overrides))
 
     def __post_init__(self) -> None:
         if self.resolution_m <= 0 or self.size_m <= 0:

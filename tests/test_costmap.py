@@ -90,7 +90,7 @@ def test_zero_weights_give_no_evidence_at_all():
 def test_repeated_observations_follow_the_rate_rule(w):
     """'rate': p_n = 1 - lambda^(n w): w = 1 is eq. (1); any w > tau_R converges to 1, w sets the speed."""
     depth, T = _scene_depth(WALL_X)
-    m = LocalCostmap(CFG, stride=1)
+    m = LocalCostmap(CostmapConfig(update_rule="rate"), stride=1)
     rel = np.full(depth.shape, w, np.float32)
     lam = CFG.forgetting
     for n in range(1, 25):
