@@ -29,7 +29,15 @@ import time
 import numpy as np
 
 from glaresim.config import SensorConfig
-from glaresim.costmap import METHODS, GroundTruthMap, LocalCostmap, NumpyCostmap, fuse_frames, kernels
+from glaresim.costmap import (
+    METHODS,
+    GroundTruthMap,
+    LocalCostmap,
+    NumpyCostmap,
+    fuse_frames,
+    kernels,
+    match_reliability,
+)
 from glaresim.costmap.layer import frame_arrays
 from glaresim.costmap.synthetic import NoisyReliability, corridor_frames, corridor_ground_truth, oracle_reliability
 from glaresim.frame import Frame, Intrinsics
@@ -123,9 +131,13 @@ def part_drm(frames: list[Frame], repeats: int) -> None:
         m.costs()
 
     t_map = _times_ms(step, repeats)
+    c = m.config
+    t_match = _times_ms(lambda: match_reliability(rel, cur.depth_m, cur.intrinsics.fx_px, c.stereo_baseline_m,
+                                                  c.match_noise_px or 0.13), repeats)
     print(f"\n## Online step on 2 cores ({source.backend}, untrained DRMNet, stride 2), ms median / min")
-    print(f"DRM inference {np.median(t_drm):.2f} / {t_drm.min():.2f}; costmap update {np.median(t_map):.2f} / "
-          f"{t_map.min():.2f}; total {np.median(t_drm) + np.median(t_map):.2f} (target <= 12)")
+    print(f"DRM inference {np.median(t_drm):.2f} / {t_drm.min():.2f}; R -> correct-match probability "
+          f"{np.median(t_match):.2f} / {t_match.min():.2f}; costmap update {np.median(t_map):.2f} / "
+          f"{t_map.min():.2f}; total {np.median(t_drm) + np.median(t_match) + np.median(t_map):.2f} (target <= 12)")
 
 
 def _with_grey_rgb(f: Frame) -> Frame:

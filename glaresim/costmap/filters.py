@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
+from scipy import ndimage, special
 
 from glaresim.errors import ConfigError
 from glaresim.frame import Intrinsics
@@ -111,6 +111,31 @@ def validity_weights(depth_m: np.ndarray, depth_min_m: float, depth_max_m: float
     return valid.astype(np.float32)
 
 
+_ERF_X_MAX = 4.0
+_ERF_LUT = np.asarray(special.erf(np.linspace(0.0, _ERF_X_MAX, 4097)), dtype=np.float64)
+"""erf on [0, 4] in 4096 steps (linear interpolation: within 4e-7 of erf; erf(4) = 1 - 1.5e-8)."""
+
+
+@njit(cache=True)
+def _match_kernel(rel, depth, k, lut, out):
+    n = lut.size - 1
+    scale = n / _ERF_X_MAX
+    h, w = rel.shape
+    for v in range(h):
+        for u in range(w):
+            r = np.float64(rel[v, u])
+            d = np.float64(depth[v, u])
+            if d > 0.0:
+                f = k / d * scale
+                if f < n:
+                    i = int(f)
+                    c = lut[i] + (lut[i + 1] - lut[i]) * (f - i)
+                    r = r / c if c > 1e-6 else 1.0
+                    if r > 1.0:
+                        r = 1.0
+            out[v, u] = r
+
+
 def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float, baseline_m: float,
                       noise_px: float, eps_rel: float = 0.02) -> np.ndarray:
     """R as the probability of a correct match: R divided by the share of correct matches within eps_rel.
@@ -132,10 +157,8 @@ def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float
     Returns:
         (H, W) float32 in [0, 1].
     """
-    from scipy.special import erf
-
-    rel = np.asarray(reliability, dtype=np.float32)
-    depth = np.asarray(depth_m, dtype=np.float32)
+    rel = np.ascontiguousarray(reliability, dtype=np.float32)
+    depth = np.ascontiguousarray(depth_m, dtype=np.float32)
     if rel.shape != depth.shape or rel.ndim != 2:
         msg = f"reliability and depth_m must have the same (H, W) shape, got {rel.shape} and {depth.shape}"
         raise ValueError(msg)
@@ -143,10 +166,9 @@ def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float
         msg = f"match_reliability needs positive noise_px, fx_px, baseline_m, eps_rel; got {noise_px}, {fx_px}, " \
               f"{baseline_m}, {eps_rel}"
         raise ValueError(msg)
-    k = eps_rel * fx_px * baseline_m / (np.sqrt(2.0) * noise_px)
-    with np.errstate(divide="ignore"):
-        share = erf(np.where(depth > 0, k / np.maximum(depth, 1e-6), np.inf)).astype(np.float32)
-    return np.minimum(rel / np.maximum(share, np.float32(1e-6)), np.float32(1.0)).astype(np.float32)
+    out = np.empty_like(rel)
+    _match_kernel(rel, depth, float(eps_rel * fx_px * baseline_m / (np.sqrt(2.0) * noise_px)), _ERF_LUT, out)
+    return out
 
 
 def realsense_available() -> bool:
