@@ -63,6 +63,9 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         "- files: `results.json` (results[level][method][metric], with `_ci95` and `_n`), `tables.md`, "
         "`fig3.png`, `fig4.png`, `nav/<level>_s<seed>.png` (a row per method, the costmap over time with the path)",
     ]
+    if not m["config"]["nav_trials_per_level"]:
+        lines.append("- **navigation not run** (`--nav-trials 0`): Table V's navigation columns and Table VI are "
+                     "empty; they say nothing about any method")
     for check in m.get("nav_checks", []):
         lines.append(f"- {check}")
     pictures = m.get("nav_pictures") or {}

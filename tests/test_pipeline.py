@@ -189,3 +189,20 @@ def test_claims_check_reports_margins():
     # without OR figures no claim is met
     assert "NOT beat it (OR" in claims_check({"L0": {"drm": {"FOR": 0.0, "FSR": 1.0},
                                                       "naive": {"FOR": 0.1, "FSR": 0.9}}})[0]
+
+
+def test_readme_says_when_navigation_was_not_run(tmp_path):
+    import dataclasses
+
+    from pipeline.config import PRESETS
+    from pipeline.report import write_readme
+
+    def readme(trials: int) -> str:
+        config = dataclasses.replace(PRESETS["tiny"], nav_trials_per_level=trials)
+        meta = {"command": "glaresim reproduce", "machine": {"cpu": "x", "cores": 2, "os": "y", "python": "3.11"},
+                "config": config.to_dict(), "seeds": [10000], "wall_time_s": 1.0}
+        write_readme(tmp_path / "README.md", meta, "")
+        return (tmp_path / "README.md").read_text()
+
+    assert "navigation not run" in readme(0)
+    assert "navigation not run" not in readme(1)
