@@ -312,3 +312,59 @@ def test_rectification_resample_removes_the_integer_disparity_alias():
     assert out[3.0, "plain"][1] > 0.1 and out[3.0, "plain"][0] < 0.9
     assert out[3.0, "rect"][1] < 0.02 and out[3.0, "rect"][0] > 0.97
     assert out[3.5, "rect"][0] > out[3.5, "plain"][0] - 0.03 and out[3.5, "rect"][0] > 0.94
+
+
+def _loop_direct(tracer, si, weight):
+    """The lamp pass's light as one kernel per (emitter, sample point): the Python loop that
+    ``_LampTracer._emitter_sum``'s symbolic loop replaces, kept here as its reference."""
+    from glaresim.render.projector_pass import _channel0
+
+    dr, mi = tracer.dr, tracer.mi
+    valid = si.is_valid()
+    total = mi.Float(0.0)
+    emitter = si.emitter(tracer.scene)
+    is_emitter = valid & (emitter != None)  # noqa: E711 - drjit's per-lane null-pointer test
+    total += dr.select(is_emitter, _channel0(emitter.eval(si, is_emitter)), 0.0)
+    ctx, bsdf = mi.BSDFContext(), si.bsdf()
+    if tracer.ambient > 0:
+        total += tracer.ambient * _channel0(bsdf.eval_diffuse_reflectance(si, valid))
+    dr.eval(total)
+    for em in tracer.emitters:
+        for u, v in tracer.points:
+            ds, value = em.sample_direction(si, mi.Point2f(dr.opaque(mi.Float, u), dr.opaque(mi.Float, v)), valid)
+            value = _channel0(value)
+            active = valid & (ds.pdf > 0) & (value > 0)
+            f = _channel0(bsdf.eval(ctx, si, si.to_local(ds.d), active))
+            active &= f > 0
+            vis = tracer._visible(si, ds, active)
+            total += dr.select(active, f * value * vis, 0.0) * (1.0 / len(tracer.points))
+            dr.eval(total)
+    out = dr.select(valid, weight * total, 0.0)
+    dr.eval(out)
+    return out
+
+
+def test_emitter_samples_in_one_kernel_give_the_python_loops_bits(mi):
+    """corridor_L2 (seven lamps, a sky panel, the sun; glass, a polished floor) at 48x32, with a uniform
+    environment: the pass that loops over the (emitter, sample) pairs inside one kernel gives the image of
+    one kernel per pair bit for bit."""
+    from glaresim.jobs import emulator_config
+    from glaresim.render.emulator import Emulator
+    from glaresim.render.lamp_pass import LampPassConfig, _LampTracer
+    from glaresim.render.projector_pass import trace_camera
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L2"), 3)
+    em = Emulator(scene, emulator_config(48, 32, 1))
+    T = np.asarray(scene.trajectory[0], dtype=np.float64)
+    mono = em._mono_at(T).scene
+    config = LampPassConfig()
+
+    def render(tracer):
+        return trace_camera(tracer, em.intrinsics, T, config.subpixel, config.rays)
+
+    loop = _LampTracer(mono, config, 0.2)
+    loop.direct = lambda si, weight: _loop_direct(loop, si, weight)
+    reference = render(loop)
+    assert len(loop.emitters) == 9 and (reference > 0).mean() > 0.9
+    np.testing.assert_array_equal(render(_LampTracer(mono, config, 0.2)), reference)

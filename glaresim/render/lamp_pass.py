@@ -60,6 +60,10 @@ class _LampTracer(RayBatches):
         k = config.samples
         grid = (np.arange(k, dtype=np.float32) + 0.5) / k
         self.points = [(float(u), float(v)) for v in grid for u in grid]
+        mi = self.mi
+        self.points_u = mi.Float([u for u, _ in self.points])
+        self.points_v = mi.Float([v for _, v in self.points])
+        self.emitter_ptrs = mi_scene.emitters_dr()
 
     def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2) -> Any:
         """Transmittance of the segment hit -> emitter sample: 0 behind an opaque occluder, times the null
@@ -94,28 +98,52 @@ class _LampTracer(RayBatches):
         is_emitter = valid & (emitter != None)  # noqa: E711 - drjit's per-lane null-pointer test
         own = _channel0(emitter.eval(si, is_emitter))
         total += dr.select(is_emitter, own, 0.0)
-        ctx = mi.BSDFContext()
-        bsdf = si.bsdf()
         if self.ambient > 0:  # a uniform environment, unoccluded: reflected radiance = diffuse albedo x L
-            total += self.ambient * _channel0(bsdf.eval_diffuse_reflectance(si, valid))
-        # One small kernel per (emitter, sample), evaluated as it goes: unrolling them all into one kernel
-        # made drjit's compile time grow with their number (9 lamps x 3 x 3 samples: minutes per view).
-        # The sample point is opaque, so the kernel of one emitter type is compiled once and reused.
+            total += self.ambient * _channel0(si.bsdf().eval_diffuse_reflectance(si, valid))
         dr.eval(total)
-        for em in self.emitters:
-            for u, v in self.points:
-                sample = mi.Point2f(dr.opaque(mi.Float, u), dr.opaque(mi.Float, v))
-                ds, value = em.sample_direction(si, sample, valid)
-                value = _channel0(value)
-                active = valid & (ds.pdf > 0) & (value > 0)
-                f = _channel0(bsdf.eval(ctx, si, si.to_local(ds.d), active))
-                active &= f > 0  # no shadow ray where the BSDF sends nothing (lamp behind the surface)
-                vis = self._visible(si, ds, active)
-                total += dr.select(active, f * value * vis, 0.0) * (1.0 / len(self.points))
-                dr.eval(total)
+        if self.emitters:
+            total = self._emitter_sum(si, total)
         out = dr.select(valid, weight * total, 0.0)
         dr.eval(out)
         return out
+
+    def _emitter_sum(self, si: Any, total: Any) -> Any:
+        """``total`` plus each (emitter, sample point)'s shadowed light at each hit, ``BSDF x radiance x
+        transmittance / samples^2``, added pair after pair (emitter-major) in one kernel.
+
+        The pairs are a symbolic loop (``dr.while_loop``) with the emitter a per-lane call (``EmitterPtr``):
+        Mitsuba's calls are traced in Python and their code generated once per batch of hits. One kernel per
+        pair (corridor_L1 at 32x24: 144 traces and kernels per frame) spent most of a small frame on that, and
+        unrolling the pairs into one kernel made drjit's compile time grow with their number (9 lamps x 3 x 3
+        samples: minutes per view). Each lane adds the same terms in the same order as a loop over the pairs
+        in Python would, so the sums are the same to the bit.
+        """
+        dr, mi = self.dr, self.mi
+        n_points = len(self.points)
+        pairs = len(self.emitters) * n_points
+        valid = si.is_valid()
+        bsdf = si.bsdf()
+        ctx = mi.BSDFContext()
+
+        def cond(pair: Any, total: Any) -> Any:
+            return pair < pairs
+
+        def body(pair: Any, total: Any) -> tuple[Any, Any]:
+            point = pair % n_points
+            em = dr.gather(mi.EmitterPtr, self.emitter_ptrs, pair // n_points, valid)
+            sample = mi.Point2f(dr.gather(mi.Float, self.points_u, point), dr.gather(mi.Float, self.points_v, point))
+            ds, value = em.sample_direction(si, sample, valid)
+            value = _channel0(value)
+            active = valid & (ds.pdf > 0) & (value > 0)
+            f = _channel0(bsdf.eval(ctx, si, si.to_local(ds.d), active))
+            active &= f > 0  # no shadow ray where the BSDF sends nothing (lamp behind the surface)
+            vis = self._visible(si, ds, active)
+            return pair + 1, total + dr.select(active, f * value * vis, 0.0) * (1.0 / n_points)
+
+        _, total = dr.while_loop(state=(dr.zeros(mi.UInt32, dr.width(si)), total), cond=cond, body=body,
+                                 labels=("pair", "total"), label="lamp_pass emitter samples")
+        dr.eval(total)
+        return total
 
 
 def lamp_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,

@@ -170,7 +170,9 @@ class _Tracer(RayBatches):
         Only those lanes (compacted: usually a small share) are traced again, at most ``max_glass`` panes.
         """
         dr, mi = self.dr, self.mi
-        dr.eval(trans, glass)
+        # s2 in the same kernel: gathering from it unevaluated would evaluate each of its fields on its own,
+        # one kernel (and one trace of every shadow ray) per field
+        dr.eval(trans, glass, s2)
         idx = dr.compress(glass)  # lanes of the full batch still crossing glass
         sg = dr.gather(type(s2), s2, idx)  # their glass hits
         for _ in range(max_glass):
@@ -279,8 +281,8 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
     out_o, out_d, out_w, out_p, out_s = [], [], [], [], []
     if is_glass.any():
         gi = np.nonzero(is_glass)[0]
-        p_g = np.array(si.p, dtype=np.float64).reshape(3, -1).T[gi]
-        n_g = np.array(si.n, dtype=np.float64).reshape(3, -1).T[gi]
+        p_g = _rows3(si.p)[gi]
+        n_g = _rows3(si.n)[gi]
         dg = d[gi]
         for wgt, direction in ((weight[gi] * t_null[gi], dg),  # straight through
                                # the nested conductor is a perfect mirror: 1 - null transmission is reflected
@@ -317,8 +319,8 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
         bw = _channel0(bw)
         dr.eval(wo_world, bw, si_r.p)
         bw_np = np.array(bw, dtype=np.float64)
-        wo_np = np.array(wo_world, dtype=np.float64).reshape(3, -1).T
-        p_r = np.array(si_r.p, dtype=np.float64).reshape(3, -1).T
+        wo_np = _rows3(wo_world)
+        p_r = _rows3(si_r.p)
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
         if ok.any():
@@ -331,6 +333,13 @@ def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: n
         return contrib, _empty()
     return contrib, (np.concatenate(out_o), np.concatenate(out_d), np.concatenate(out_w).astype(np.float32),
                      np.concatenate(out_p), np.concatenate(out_s))
+
+
+def _rows3(v: Any) -> np.ndarray:
+    """(N, 3) float64 rows of an evaluated drjit 3-vector, read one component at a time: a whole 3-vector
+    goes to numpy through a packing kernel with its width as a literal, compiled anew for every batch size."""
+    return np.stack([np.array(v.x, dtype=np.float64), np.array(v.y, dtype=np.float64),
+                     np.array(v.z, dtype=np.float64)], axis=1)
 
 
 def _empty() -> tuple:
