@@ -7,6 +7,8 @@ backend and onnxruntime setting (graph optimisation level, intra-op threads, ops
 eager torch measured in the same run, then the whole ``Reliability`` call on an 848x480 frame (prepare,
 network, bilinear upsampling, validity mask), with and without the weight file's native refinement
 (``glaresim.drm.refine``: three box filters and a logistic, at 848x480 and at its 424x240 fit size).
+Last, int8 (``Reliability(precision='int8')``, ``int8_onnx_bytes``) against float, interleaved run by run
+so both see the same load: the network pass and the whole call, each int8 row with its ratio to float.
 Target: <= 5 ms per frame with onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU).
 Weights do not change the cost; without shipped weights a randomly initialised network is timed.
 """
@@ -35,10 +37,32 @@ def _time(fn: Callable[[], object], repeats: int, warmup: int = 5) -> tuple[floa
     return statistics.median(samples), samples[int(0.9 * (len(samples) - 1))]
 
 
+def _interleaved(fns: dict[str, Callable[[], object]], repeats: int,
+                 warmup: int = 5) -> list[tuple[str, float, float, float]]:
+    """(name, median ms, p90 ms, median of per-round ratios to the first fn) with the fns run in turn,
+    round by round, so a change in the machine's load hits all of them alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    samples: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            samples[name].append((time.perf_counter() - t0) * 1e3)
+    base = samples[next(iter(fns))]
+    rows = []
+    for name, ms in samples.items():
+        ratio = statistics.median(a / b for a, b in zip(ms, base, strict=True))
+        ms = sorted(ms)
+        rows.append((name, statistics.median(ms), ms[int(0.9 * (len(ms) - 1))], ratio))
+    return rows
+
+
 def main() -> None:
     import onnxruntime as ort
 
-    from glaresim.drm import DRMNet, Reliability, load_model, onnx_bytes
+    from glaresim.drm import DRMNet, Reliability, int8_onnx_bytes, load_model, onnx_bytes
     from glaresim.drm.weights import default_model_path
     from glaresim.frame import Frame, Intrinsics
 
@@ -92,6 +116,15 @@ def main() -> None:
                 sess = ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
                 label = f"ort opset {opset} opt {name:<8} threads {threads}{'' if spin else ' nospin'}"
                 rows.append((label, *_time(lambda s=sess: s.run(None, {"input": xn}), args.repeats)))
+    int8 = int8_onnx_bytes(model)
+    for threads in sorted({1, args.threads}):
+        so = ort.SessionOptions()
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.intra_op_num_threads = threads
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        sess = ort.InferenceSession(int8, so, providers=["CPUExecutionProvider"])
+        label = f"ort opset 17 int8 opt all threads {threads} nospin"
+        rows.append((label, *_time(lambda s=sess: s.run(None, {"input": xn}), args.repeats)))
     base = rows[0][1]
     print(f"\n{'backend':<42} {'median ms':>10} {'p90 ms':>8} {'vs torch':>9}")
     for name, med, p90 in rows:
@@ -127,6 +160,25 @@ def main() -> None:
                      *_time(lambda r=rel: r(frame, frame), args.repeats)))
     for name, med, p90 in full:
         print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / full[2][1]:>8.2f}x")
+
+    print("\nint8 against float, interleaved (ratio: median over rounds of int8 / float in the same round):")
+    print(f"{'variant':<42} {'median ms':>10} {'p90 ms':>8} {'vs float':>9}")
+    x_real = frame_input(frame, frame, c.norm, c.input_hw)
+    for threads in sorted({args.threads, 1}, reverse=True):
+        rels = {p: Reliability(model=model, backend="onnxruntime", threads=threads, refine=False, precision=p)
+                for p in ("float", "int8")}
+        groups = [{f"network {p} threads {threads}": (lambda r=r: r.predict_input(torch.from_numpy(x_real)))
+                   for p, r in rels.items()},
+                  {f"whole call {w}x{h} {p} threads {threads}": (lambda r=r: r(frame, frame))
+                   for p, r in rels.items()}]
+        if refinement is not None:
+            rels = {p: Reliability(model=model, backend="onnxruntime", threads=threads, refine=refinement,
+                                   precision=p) for p in ("float", "int8")}
+            groups.append({f"whole call + refinement {p} threads {threads}": (lambda r=r: r(frame, frame))
+                           for p, r in rels.items()})
+        for fns in groups:
+            for name, med, p90, ratio in _interleaved(fns, args.repeats):
+                print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {ratio:>8.2f}x")
 
 
 if __name__ == "__main__":

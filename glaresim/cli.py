@@ -428,6 +428,8 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
                    "(scaled, default), on frames of its fit size only (auto), always with the fitted windows, never")
     v.add_argument("--calibrate", choices=("auto", "never"), default="auto",
                    help="the weight file's reliability calibration (R -> P(reliable)): applied (auto) or not")
+    v.add_argument("--precision", choices=("float", "int8"), default="float",
+                   help="network precision (int8: quantised by onnxruntime at load time, onnxruntime backend only)")
     v.add_argument("--png", type=Path, default=None,
                    help="also write DRM's reliability diagram per glare level here (PNG; the model card links it)")
     v.set_defaults(func=_cmd_drm_eval)
@@ -490,7 +492,8 @@ def _cmd_drm_eval(args: argparse.Namespace) -> int:
 
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
     report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau,
-                                refine=_REFINE[args.refine], calibrate=args.calibrate == "auto")
+                                refine=_REFINE[args.refine], calibrate=args.calibrate == "auto",
+                                precision=args.precision)
     methods = tuple(m for m in ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
                     if m in report.get("all", {}))
     print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(

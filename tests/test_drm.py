@@ -242,6 +242,41 @@ def test_onnx_export_is_deterministic_and_checked_against_weights(tmp_path) -> N
         Reliability(model=model, backend="tensorrt")
 
 
+def test_int8_precision_is_close_to_float_on_a_synthetic_frame() -> None:
+    """The shipped weights quantised at load time (``int8_onnx_bytes``, toy calibration) against float.
+
+    Tolerances, on valid pixels of the test frame: the network's R at 320x240 within 0.01 in the mean and
+    0.05 at the 99th percentile (measured 0.002 / 0.02); the whole call (refinement and the isotonic
+    calibration, whose steep steps amplify single pixels: max 0.58 measured) within 0.01 in the mean and
+    0.1 at the 99th percentile (measured 0.003 / 0.04). On held-out frames AUPRC moved by <= 0.0011.
+    """
+    from glaresim.drm.infer import frame_input
+
+    f32 = Reliability(backend="onnxruntime")
+    i8 = Reliability(backend="onnxruntime", precision="int8")
+    assert i8.precision == "int8" and f32.precision == "float"
+    frame = _frame(240, 320)
+    c = f32.model.config
+    x = torch.from_numpy(frame_input(frame, None, c.norm, c.input_hw))
+    net = (i8.predict_input(x) - f32.predict_input(x)).abs()[0, 0].numpy()[frame.valid]
+    assert float(net.mean()) < 0.01 and float(np.quantile(net, 0.99)) < 0.05
+    r32, r8 = f32(frame), i8(frame)
+    assert np.all(r8[~frame.valid] == 0.0) and float(r8.min()) >= 0.0 and float(r8.max()) <= 1.0
+    whole = np.abs(r8 - r32)[frame.valid]
+    assert float(whole.mean()) < 0.01 and float(np.quantile(whole, 0.99)) < 0.1
+
+
+def test_unknown_or_unsupported_precision_is_a_model_error(tmp_path) -> None:
+    model = _randomised_model(seed=6)
+    with pytest.raises(ModelError, match=r"key 'precision': unknown DRM precision 'fp16'; choose one of float, int8"):
+        Reliability(model=model, precision="fp16")
+    with pytest.raises(ModelError, match=r"key 'precision': precision 'int8' runs on onnxruntime only"):
+        Reliability(model=model, backend="torch", precision="int8")
+    onnx_file = export_onnx(model, tmp_path / "drm.onnx")
+    with pytest.raises(ModelError, match=r"key 'precision': .* an onnx_path file runs as it is"):
+        Reliability(model=model, backend="onnxruntime", onnx_path=onnx_file, precision="int8")
+
+
 # ----------------------------------------------------------------------------------------- weight files
 
 

@@ -183,6 +183,11 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     for method in ("drm", "validity", "depth_variance", "depth_residual"):
         assert 0.0 <= report["all"][method]["auprc_valid"] <= 1.0
     assert "drm_network" not in report["all"] and report["_meta"]["refinement"] is None
+    assert report["_meta"]["precision"] == "float"
+    assert cli.main(["drm", "eval", str(data), "--model", str(out), "--scenes", "gloss", "--precision", "int8",
+                     "--out", str(tmp_path / "eval8.json")]) == 0
+    report8 = json.loads((tmp_path / "eval8.json").read_text())
+    assert report8["_meta"]["precision"] == "int8" and 0.0 <= report8["all"]["drm"]["auprc_valid"] <= 1.0
     refined = tmp_path / "wr.safetensors"
     assert cli.main(["drm", "refine", str(data), "--model", str(out), "--out", str(refined), "--windows", "5,11",
                      "--pixels-per-frame", "500"]) == 0

@@ -243,6 +243,7 @@ def evaluate_directory(
     size: tuple[int, int] | None = None,
     refine: bool | str = "scaled",
     calibrate: bool | str = "auto",
+    precision: str = "float",
 ) -> dict[str, dict]:
     """``evaluate_reliability`` of a weight file on a rendered data set folder, at native resolution.
 
@@ -258,6 +259,7 @@ def evaluate_directory(
         calibrate: ``Reliability``'s ``calibrate`` for ``drm`` ('auto'/True: the weight file's calibration;
             False: never); with both a refinement and a calibration, the refined R before the calibration is
             also scored, as ``drm_uncalibrated`` (and the network alone as ``drm_network``).
+        precision: ``Reliability``'s ``precision`` ('float' or 'int8').
     Returns:
         The per-level report of ``evaluate_reliability`` plus ``'_meta'`` (model file, sha256, scenes,
         refinement, calibration and ``calibration_frames_in_sample``: evaluated frames of scenes the
@@ -266,7 +268,7 @@ def evaluate_directory(
     from glaresim.dataset import DRMDataset
     from glaresim.drm.infer import Reliability
 
-    rel = Reliability(model_path, backend=backend, refine=refine, calibrate=calibrate)
+    rel = Reliability(model_path, backend=backend, refine=refine, calibrate=calibrate, precision=precision)
     dataset = DRMDataset(dataset_dir, size=size)
     records = dataset.reader.records
     wanted = None if scenes is None else set(scenes)
@@ -302,6 +304,7 @@ def evaluate_directory(
         "model": str(rel.info.path) if rel.info else None,
         "model_sha256": rel.info.sha256 if rel.info else None,
         "backend": rel.backend,
+        "precision": rel.precision,
         "scenes": sorted({records[i].scene for i in indices}),
         "frames": len(indices),
         "tau": tau,

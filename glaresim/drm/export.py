@@ -6,6 +6,12 @@ output ``reliability`` (N, 1, H, W) float32 in [0, 1]. Upsampling is ONNX ``Resi
 half_pixel), which is PyTorch's bilinear with ``align_corners=False``. The file records the weights'
 ``tensors_sha256`` and the model config in its metadata, so a shipped ONNX file can be checked against
 the weights it came from.
+
+``int8_onnx_bytes`` is the same graph quantised by onnxruntime (static, QDQ: 7-bit int8 weights per
+output channel, uint8 activations with min/max ranges), built in memory from the weights; its default
+calibration inputs are the deterministic toy frames of ``glaresim.drm.toy`` (no data files). On the
+revision-3 held-out frames it kept AUPRC within 0.0011 of the float graph at every level, calibrated on
+those toy frames or on training frames alike (``benchmarks/bench_drm.py`` times it).
 """
 
 from __future__ import annotations
@@ -19,7 +25,15 @@ import torch
 from glaresim.drm.model import DRMNet, fused_conv_params
 from glaresim.drm.weights import state_sha256
 
-__all__ = ["DEFAULT_OPSET", "INPUT_NAME", "OUTPUT_NAME", "export_onnx", "onnx_bytes"]
+__all__ = [
+    "DEFAULT_OPSET",
+    "INPUT_NAME",
+    "OUTPUT_NAME",
+    "export_onnx",
+    "int8_calibration_inputs",
+    "int8_onnx_bytes",
+    "onnx_bytes",
+]
 
 DEFAULT_OPSET = 17
 """ONNX opset of exported graphs (Resize with half_pixel linear: opset >= 13)."""
@@ -114,3 +128,63 @@ def export_onnx(model: DRMNet, out_path: str | Path, opset: int = DEFAULT_OPSET)
     tmp.write_bytes(data)
     os.replace(tmp, out_path)
     return out_path
+
+
+def int8_calibration_inputs(model: DRMNet, n_frames: int = 6) -> np.ndarray:
+    """(n_frames, 5, h, w) float32 network inputs of ``glaresim.drm.toy`` frames (seed 0, L0/L1/L2 in turn)
+    at the model's input size: the default calibration set of ``int8_onnx_bytes``."""
+    from glaresim.drm.model import prepare_input
+    from glaresim.drm.toy import ToyGlareDataset
+
+    h, w = (int(v) for v in model.config.input_hw)
+    toy = ToyGlareDataset(n_frames=n_frames, height=h, width=w, seed=0)
+    c = model.config
+    xs = [prepare_input(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], c.norm, c.input_hw)
+          for it in (toy[i] for i in range(len(toy)))]
+    return torch.cat(xs).numpy()
+
+
+def int8_onnx_bytes(model: DRMNet, calibration: np.ndarray | None = None, opset: int = DEFAULT_OPSET) -> bytes:
+    """``onnx_bytes(model, opset)`` quantised to int8 by ``onnxruntime.quantization.quantize_static``.
+
+    QDQ format, int8 weights per output channel, uint8 activations with min/max ranges over the
+    ``calibration`` inputs ((N, 5, h, w) float32 as ``prepare_input`` gives; None:
+    ``int8_calibration_inputs(model)``). Weights use 7 bits (``reduce_range``): x86 CPUs without VNNI
+    multiply uint8 by int8 in pairs summed into int16, which 8-bit weights can saturate; on the held-out
+    frames 7 bits cost no AUPRC (within 0.0011 of float either way). Deterministic for the same weights
+    and inputs; the metadata (``weights_tensors_sha256``, config) is kept. The quantiser works on files, so
+    it runs in a temporary folder that is removed afterwards.
+    """
+    import tempfile
+
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        CalibrationMethod,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    x = int8_calibration_inputs(model) if calibration is None else np.asarray(calibration, dtype=np.float32)
+    if x.ndim != 4 or x.shape[1] != 5 or len(x) == 0:
+        msg = f"calibration must have shape (N, 5, H, W) with N >= 1, got {x.shape}"
+        raise ValueError(msg)
+
+    class _Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self._items = iter([{INPUT_NAME: np.ascontiguousarray(x[i:i + 1])} for i in range(len(x))])
+
+        def get_next(self) -> dict[str, np.ndarray] | None:
+            return next(self._items, None)
+
+    with tempfile.TemporaryDirectory(prefix="glaresim-drm-int8-") as tmp:
+        float_path, pre_path, int8_path = (Path(tmp) / f"{n}.onnx" for n in ("float", "pre", "int8"))
+        float_path.write_bytes(onnx_bytes(model, opset))
+        quant_pre_process(float_path, pre_path, skip_symbolic_shape=True)  # shape inference for the quantiser
+        quantize_static(
+            pre_path, int8_path, _Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, reduce_range=True,
+            calibrate_method=CalibrationMethod.MinMax,
+        )
+        return int8_path.read_bytes()

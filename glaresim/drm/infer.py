@@ -7,6 +7,7 @@ handling (``native_reliability``: bilinear to the native resolution, R = 0 where
 equal to ``to_native``), so they agree within float rounding. A weight file may carry a fitted
 ``NativeRefinement`` (``glaresim.drm.refine``), applied after that on both backends alike, and a
 ``ReliabilityCalibration`` (``glaresim.drm.calibrate``), the monotone map to P(reliable) applied last.
+On onnxruntime the network can also run quantised to int8 (``precision='int8'``, ``int8_onnx_bytes``).
 """
 
 from __future__ import annotations
@@ -19,17 +20,27 @@ import torch
 
 from glaresim.dataset.torch_dataset import delta_depth_m
 from glaresim.drm.calibrate import ReliabilityCalibration
-from glaresim.drm.export import INPUT_NAME, onnx_bytes
+from glaresim.drm.export import INPUT_NAME, int8_onnx_bytes, onnx_bytes
 from glaresim.drm.model import DRMNet, InputNorm, prepare_input, to_native
 from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import WeightInfo, load_model, state_sha256
 from glaresim.errors import ModelError
 from glaresim.frame import Frame
 
-__all__ = ["BACKENDS", "Reliability", "delta_depth_m", "frame_input", "frame_tensors", "native_reliability"]
+__all__ = [
+    "BACKENDS",
+    "PRECISIONS",
+    "Reliability",
+    "delta_depth_m",
+    "frame_input",
+    "frame_tensors",
+    "native_reliability",
+]
 
 BACKENDS = ("auto", "onnxruntime", "torch")
 """Accepted ``backend`` values: 'auto' = onnxruntime if importable, else torch."""
+PRECISIONS = ("float", "int8")
+"""Accepted ``precision`` values: 'float' = float32 on any backend; 'int8' = onnxruntime only."""
 
 
 def frame_tensors(frame: Frame, previous: Frame | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -124,8 +135,16 @@ class Reliability:
         calibrate: what to do with the weight file's ``ReliabilityCalibration`` (R -> P(reliable), fitted on
             R after the refinement, ``glaresim.drm.calibrate``): 'auto' or True = apply it last, at every
             frame size; False = never. A ``ReliabilityCalibration`` is applied as given.
+        precision: 'float' (default) or 'int8': the graph exported in memory is quantised by onnxruntime at
+            load time (``int8_onnx_bytes``, calibrated on toy frames; about 1 s more to construct). On the
+            revision-3 held-out frames AUPRC moved by at most 0.0011 at every level; R moved by 0.004 in
+            the mean (99th percentile 0.04, single pixels up to 0.2 where the calibration's steep steps
+            amplify a small change). The network pass took 0.85-0.89x the float time and the whole call
+            0.88-0.95x, on 2 loaded cores (benchmarks/bench_drm.py). onnxruntime backend only, not with
+            ``onnx_path``.
     Raises:
-        ModelError: weights missing/corrupt, unknown backend, or an ONNX file from other weights.
+        ModelError: weights missing/corrupt, unknown backend or precision, int8 without onnxruntime or with
+            ``onnx_path``, or an ONNX file from other weights.
     """
 
     def __init__(
@@ -139,10 +158,14 @@ class Reliability:
         max_previous_gap_s: float | None = 0.07,
         refine: bool | str | NativeRefinement = "scaled",
         calibrate: bool | str | ReliabilityCalibration = "auto",
+        precision: str = "float",
     ) -> None:
         if backend not in BACKENDS:
             msg = f"unknown DRM backend {backend!r}; choose one of {', '.join(BACKENDS)}"
             raise ModelError(msg, key="backend")
+        if precision not in PRECISIONS:
+            msg = f"unknown DRM precision {precision!r}; choose one of {', '.join(PRECISIONS)}"
+            raise ModelError(msg, key="precision")
         if model is not None:
             self.model = model.eval()
             self.info: WeightInfo | None = None
@@ -151,6 +174,13 @@ class Reliability:
         if backend == "auto":
             backend = "onnxruntime" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
+        if precision == "int8" and backend != "onnxruntime":
+            msg = f"precision 'int8' runs on onnxruntime only, not on backend {backend!r}"
+            raise ModelError(msg, key="precision")
+        if precision == "int8" and onnx_path is not None:
+            msg = "precision 'int8' quantises the graph exported in memory; an onnx_path file runs as it is"
+            raise ModelError(msg, key="precision")
+        self.precision = precision
         if not (isinstance(refine, (bool, NativeRefinement)) or refine in ("auto", "scaled")):
             msg = f"refine must be 'auto', 'scaled', True, False or a NativeRefinement, got {refine!r}"
             raise ModelError(msg, key="refine")
@@ -197,6 +227,8 @@ class Reliability:
                 msg = "ONNX file was not exported from these weights (weights_tensors_sha256 differs)"
                 raise ModelError(msg, path=onnx_path, key="weights_tensors_sha256")
             data = proto.SerializeToString()
+        elif self.precision == "int8":
+            data = int8_onnx_bytes(self.model)
         else:
             data = onnx_bytes(self.model)
         options = ort.SessionOptions()
