@@ -368,3 +368,36 @@ def test_emitter_samples_in_one_kernel_give_the_python_loops_bits(mi):
     reference = render(loop)
     assert len(loop.emitters) == 9 and (reference > 0).mean() > 0.9
     np.testing.assert_array_equal(render(_LampTracer(mono, config, 0.2)), reference)
+
+
+def test_split_shadow_rays_give_the_one_kernel_bits(mi, monkeypatch):
+    """corridor_L2 at 48x32 (glass, occluders, a polished floor): the pass that traces any-hit shadow rays
+    first and the closest hit only where they are occluded (``_emitter_sum_split``, large batches) gives
+    the one-kernel sum's image bit for bit, as does the glass test by shape pointer (``_is_null``) against
+    the BSDF flags' per-lane call."""
+    import glaresim.render.lamp_pass as lamp_pass
+    from glaresim.jobs import emulator_config
+    from glaresim.render.emulator import Emulator
+    from glaresim.render.lamp_pass import LampPassConfig, _LampTracer
+    from glaresim.render.projector_pass import trace_camera
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L2"), 3)
+    em = Emulator(scene, emulator_config(48, 32, 1))
+    T = np.asarray(scene.trajectory[0], dtype=np.float64)
+    mono = em._mono_at(T).scene
+    config = LampPassConfig()
+
+    def render(split: bool, by_flags: bool = False):
+        monkeypatch.setattr(lamp_pass, "_SPLIT_MIN_LANES", 0 if split else 10**12)
+        tracer = _LampTracer(mono, config, 0.2)
+        assert tracer.null_shapes is not None and len(tracer.null_shapes) == 1
+        if by_flags:
+            tracer.null_shapes = None
+        return trace_camera(tracer, em.intrinsics, T, config.subpixel, config.rays)
+
+    reference = render(split=False, by_flags=True)
+    assert (reference > 0).mean() > 0.9
+    np.testing.assert_array_equal(render(split=False), reference)
+    np.testing.assert_array_equal(render(split=True), reference)
+    np.testing.assert_array_equal(render(split=True, by_flags=True), reference)

@@ -64,6 +64,12 @@ class _LampTracer(RayBatches):
         self.points_u = mi.Float([u for u, _ in self.points])
         self.points_v = mi.Float([v for _, v in self.points])
         self.emitter_ptrs = mi_scene.emitters_dr()
+        shapes = list(mi_scene.shapes())
+        # thin-glass (null-BSDF) shapes as pointers: a hit's shape compared with them instead of a per-lane
+        # call of its BSDF's flags (same answer); None where a shape could stand for others (an instance)
+        plain = all(sh.shape_type() != mi.ShapeType.Invalid for sh in shapes)
+        self.null_shapes = ([mi.ShapePtr(sh) for sh in shapes if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
+                            if plain else None)
 
     def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2) -> Any:
         """Transmittance of the segment hit -> emitter sample: 0 behind an opaque occluder, times the null
@@ -79,7 +85,9 @@ class _LampTracer(RayBatches):
         for _ in range(max_glass + 1):
             pi = self.scene.ray_intersect_preliminary(ray, False, alive)
             hit = alive & pi.is_valid() & (pi.t < ray.maxt * (1.0 - 1e-4))
-            glass = hit & mi.has_flag(pi.shape.bsdf().flags(), mi.BSDFFlags.Null)
+            if self.null_shapes == []:  # no glass: what the loop below gives when no lane meets any
+                return dr.select(hit, 0.0, trans)
+            glass = hit & self._is_null(pi)
             trans = dr.select(hit & ~glass, 0.0, trans)
             s2 = pi.compute_surface_interaction(ray, mi.RayFlags.All, glass)
             t_null = _channel0(s2.bsdf().eval_null_transmission(s2, glass))
@@ -87,6 +95,16 @@ class _LampTracer(RayBatches):
             alive = glass
             ray = s2.spawn_ray_to(ds.p)
         return dr.select(alive, 0.0, trans)
+
+    def _is_null(self, pi: Any) -> Any:
+        """Per lane: the hit shape's BSDF has the Null flag (thin glass)."""
+        dr, mi = self.dr, self.mi
+        if self.null_shapes is None:
+            return mi.has_flag(pi.shape.bsdf().flags(), mi.BSDFFlags.Null)
+        out = dr.zeros(mi.Bool, 1)
+        for ptr in self.null_shapes:
+            out |= pi.shape == ptr
+        return out
 
     def direct(self, si: Any, weight: Any) -> Any:
         """Emitter light leaving each hit towards the ray's origin (and the emitter's own radiance), times
@@ -107,9 +125,26 @@ class _LampTracer(RayBatches):
         dr.eval(out)
         return out
 
+    def _pair_sample(self, si: Any, valid: Any, pair: Any, bsdf: bool = True) -> tuple[Any, Any, Any, Any]:
+        """(emitter sample, its radiance, active, BSDF value) of (emitter, sample point) ``pair`` at each hit;
+        ``bsdf`` False: the BSDF is not evaluated (None) and ``active`` leaves out its ``f > 0`` test."""
+        dr, mi = self.dr, self.mi
+        n_points = len(self.points)
+        point = pair % n_points
+        em = dr.gather(mi.EmitterPtr, self.emitter_ptrs, pair // n_points, valid)
+        sample = mi.Point2f(dr.gather(mi.Float, self.points_u, point), dr.gather(mi.Float, self.points_v, point))
+        ds, value = em.sample_direction(si, sample, valid)
+        value = _channel0(value)
+        active = valid & (ds.pdf > 0) & (value > 0)
+        if not bsdf:
+            return ds, value, active, None
+        f = _channel0(si.bsdf().eval(mi.BSDFContext(), si, si.to_local(ds.d), active))
+        active &= f > 0  # no shadow ray where the BSDF sends nothing (lamp behind the surface)
+        return ds, value, active, f
+
     def _emitter_sum(self, si: Any, total: Any) -> Any:
         """``total`` plus each (emitter, sample point)'s shadowed light at each hit, ``BSDF x radiance x
-        transmittance / samples^2``, added pair after pair (emitter-major) in one kernel.
+        transmittance / samples^2``, added pair after pair (emitter-major).
 
         The pairs are a symbolic loop (``dr.while_loop``) with the emitter a per-lane call (``EmitterPtr``):
         Mitsuba's calls are traced in Python and their code generated once per batch of hits. One kernel per
@@ -117,33 +152,92 @@ class _LampTracer(RayBatches):
         unrolling the pairs into one kernel made drjit's compile time grow with their number (9 lamps x 3 x 3
         samples: minutes per view). Each lane adds the same terms in the same order as a loop over the pairs
         in Python would, so the sums are the same to the bit.
+
+        Batches of at least ``_SPLIT_MIN_LANES`` hits take ``_emitter_sum_split`` (same bits, fewer
+        closest-hit shadow rays).
         """
+        if self.dr.width(si) >= _SPLIT_MIN_LANES:
+            return self._emitter_sum_split(si, total)
         dr, mi = self.dr, self.mi
-        n_points = len(self.points)
-        pairs = len(self.emitters) * n_points
+        pairs = len(self.emitters) * len(self.points)
+        scale = 1.0 / len(self.points)
         valid = si.is_valid()
-        bsdf = si.bsdf()
-        ctx = mi.BSDFContext()
 
         def cond(pair: Any, total: Any) -> Any:
             return pair < pairs
 
         def body(pair: Any, total: Any) -> tuple[Any, Any]:
-            point = pair % n_points
-            em = dr.gather(mi.EmitterPtr, self.emitter_ptrs, pair // n_points, valid)
-            sample = mi.Point2f(dr.gather(mi.Float, self.points_u, point), dr.gather(mi.Float, self.points_v, point))
-            ds, value = em.sample_direction(si, sample, valid)
-            value = _channel0(value)
-            active = valid & (ds.pdf > 0) & (value > 0)
-            f = _channel0(bsdf.eval(ctx, si, si.to_local(ds.d), active))
-            active &= f > 0  # no shadow ray where the BSDF sends nothing (lamp behind the surface)
+            ds, value, active, f = self._pair_sample(si, valid, pair)
             vis = self._visible(si, ds, active)
-            return pair + 1, total + dr.select(active, f * value * vis, 0.0) * (1.0 / n_points)
+            return pair + 1, total + dr.select(active, f * value * vis, 0.0) * scale
 
         _, total = dr.while_loop(state=(dr.zeros(mi.UInt32, dr.width(si)), total), cond=cond, body=body,
                                  labels=("pair", "total"), label="lamp_pass emitter samples")
         dr.eval(total)
         return total
+
+    def _emitter_sum_split(self, si: Any, total: Any) -> Any:
+        """``_emitter_sum`` in three kernels, the same terms added in the same order (the same bits).
+
+        Most shadow rays reach their lamp (corridor_L2: 83 % of the active ones), and for those the
+        transmittance is exactly 1 whatever ``_visible`` would find. So: (1) every (pair, hit)'s
+        ``BSDF x radiance`` (0 where inactive) and an any-hit shadow ray (``ray_test``, cheaper than the closest
+        hit plus its shape's BSDF flags that ``_visible`` needs), written to (pairs x hits) buffers; (2) only the
+        occluded (pair, hit) entries, compacted, times their transmittance from ``_visible`` (glass panes,
+        occluders just short of the lamp); (3) the sum over the pairs in order, each term
+        ``BSDF x radiance x transmittance / samples^2`` as ``_emitter_sum`` forms it. A ray that any-hit finds
+        unoccluded has no closest hit either, so each term is the one ``_emitter_sum`` adds.
+        """
+        dr, mi = self.dr, self.mi
+        n = dr.width(si)
+        pairs = len(self.emitters) * len(self.points)
+        scale = 1.0 / len(self.points)
+        valid = si.is_valid()
+        lane = dr.arange(mi.UInt32, n)
+        width = dr.opaque(mi.UInt32, n)  # not a literal: one kernel for every batch size
+        unshadowed = dr.empty(mi.Float, n * pairs)  # every entry is written below (no memset)
+        occluded = dr.empty(mi.Bool, n * pairs)
+
+        def cond(pair: Any) -> Any:
+            return pair < pairs
+
+        def body(pair: Any) -> tuple[Any]:
+            ds, value, active, f = self._pair_sample(si, valid, pair)
+            at = pair * width + lane
+            dr.scatter(unshadowed, dr.select(active, f * value, 0.0), at)
+            dr.scatter(occluded, active & self.scene.ray_test(si.spawn_ray_to(ds.p), active), at)
+            return (pair + 1,)
+
+        dr.while_loop(state=(dr.zeros(mi.UInt32, n),), cond=cond, body=body, labels=("pair",),
+                      label="lamp_pass unshadowed terms")
+        dr.eval(unshadowed, occluded)
+        at = dr.compress(occluded)
+        if dr.width(at) > 0:
+            # what sampling the emitters and spawning shadow rays read of a hit
+            it = mi.Interaction3f(si.t, si.time, si.wavelengths, si.p, si.n)
+            si_o = dr.gather(mi.Interaction3f, it, at % width)
+            valid_o = si_o.is_valid()
+            ds, _, _, _ = self._pair_sample(si_o, valid_o, at // width, bsdf=False)
+            vis = self._visible(si_o, ds, valid_o)
+            dr.scatter(unshadowed, dr.gather(mi.Float, unshadowed, at) * vis, at)
+            dr.eval(unshadowed)
+
+        def cond_sum(pair: Any, total: Any) -> Any:
+            return pair < pairs
+
+        def body_sum(pair: Any, total: Any) -> tuple[Any, Any]:
+            return pair + 1, total + dr.gather(mi.Float, unshadowed, pair * width + lane) * scale
+
+        _, total = dr.while_loop(state=(dr.zeros(mi.UInt32, n), total), cond=cond_sum, body=body_sum,
+                                 labels=("pair", "total"), label="lamp_pass sum over pairs")
+        dr.eval(total)
+        return total
+
+
+_SPLIT_MIN_LANES = 32768
+"""Batches of hits from which ``_LampTracer._emitter_sum`` splits off the occluded shadow rays: corridor_L2's
+lamp pass at 424x240 (101760 and ~210000 hits) took 0.88x the time of the one-kernel sum, the same at
+212x120 (break-even), 1.1-1.2x at 128x80 (extra kernels, traces and the (pairs x hits) buffers)."""
 
 
 def lamp_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
