@@ -39,6 +39,7 @@ from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import TEMPORAL_REFERENCE_KEY, LabelConfig, compute_labels, temporal_median_reference
 from glaresim.render.ir_sensor import (
     AE_SETPOINT_12BIT,
+    AE_SETPOINT_REVISION2,
     RECTIFY_OFFSETS_PX,
     IRSensorConfig,
     blur,
@@ -700,6 +701,6 @@ def revision2_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     """
     base = config if config is not None else EmulatorConfig()
     return replace(base, ambient_mode="path", projector=replace(base.projector, pattern=None),
-                   ir=replace(base.ir, visible_response=0.0, ae_metering="percentile", ae_mean_setpoint=400.0 / 1023.0,
-                              rectify_offsets_px=None),
+                   ir=replace(base.ir, visible_response=0.0, ae_metering="percentile",
+                              ae_mean_setpoint=AE_SETPOINT_REVISION2, rectify_offsets_px=None),
                    cost_rounding="nearest", census_bit="brighter")
