@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from glaresim.config import CostmapConfig
+from glaresim.config import TAU_R_PAPER
 from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
@@ -421,7 +421,7 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     v.add_argument("--scenes", default=None, help="comma-separated scene names to evaluate (default: all)")
     v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
-    v.add_argument("--tau", type=float, default=CostmapConfig.tau_r)
+    v.add_argument("--tau", type=float, default=TAU_R_PAPER)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
     v.add_argument("--refine", choices=tuple(_REFINE), default="scaled",
                    help="the weight file's native refinement: at every size with windows scaled to the width "

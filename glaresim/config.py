@@ -12,7 +12,7 @@ from typing import Any
 
 from glaresim.errors import ConfigError
 
-__all__ = ["TOL", "CostmapConfig", "SensorConfig"]
+__all__ = ["TAU_R_PAPER", "TOL", "CostmapConfig", "SensorConfig"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,12 @@ class SensorConfig:
     def fx_px(self) -> float:
         """Depth focal length in pixels at this width."""
         return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2.0)
+
+
+TAU_R_PAPER = 0.3
+"""Table II's reliability gate on DRM-Net's raw R: ``CostmapConfig.paper()``'s tau_R, and the threshold of the
+F1 figures that DRM evaluations report (R <= 0.3 = unreliable), so they stay comparable across model cards.
+RGF's default gate (``CostmapConfig.tau_r``) applies to the correct-match probability instead."""
 
 
 @dataclass(frozen=True)
@@ -140,7 +146,7 @@ class CostmapConfig:
     def paper(cls, **overrides: Any) -> CostmapConfig:
         """The paper's literal update: eq. (1) with w = R per frame (lambda per frame, whatever the spacing),
         tau_R 0.3 on the raw R (Table II); every other field as the defaults (Tables II / III)."""
-        fields = {"tau_r": 0.3, "update_rule": "eq1", "match_noise_px": None, "forgetting_period_s": None}
+        fields = {"tau_r": TAU_R_PAPER, "update_rule": "eq1", "match_noise_px": None, "forgetting_period_s": None}
         return cls(**(fields | overrides))
 
     def __post_init__(self) -> None:

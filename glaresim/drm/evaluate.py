@@ -41,7 +41,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from glaresim.config import CostmapConfig
+from glaresim.config import TAU_R_PAPER
 from glaresim.drm.calibrate import ReliabilityHistogram
 from glaresim.drm.refine import local_log_residual
 from glaresim.metrics import BINS, PRHistogram  # re-exported: streaming AUPRC lives with the metrics
@@ -142,7 +142,7 @@ def _method_scores(item: Mapping, predict: Predictor, extra: Mapping[str, Predic
 def evaluate_reliability(
     items: Iterable[Mapping],
     predict: Predictor,
-    tau: float = CostmapConfig.tau_r,
+    tau: float = TAU_R_PAPER,
     baselines: bool = True,
     depth_bands_m: Sequence[float] | None = DEPTH_BANDS_M,
     extra_methods: Mapping[str, Predictor] | None = None,
@@ -239,7 +239,7 @@ def evaluate_directory(
     *,
     scenes: Sequence[str] | None = None,
     backend: str = "auto",
-    tau: float = CostmapConfig.tau_r,
+    tau: float = TAU_R_PAPER,
     size: tuple[int, int] | None = None,
     refine: bool | str = "scaled",
     calibrate: bool | str = "auto",

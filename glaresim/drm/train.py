@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, Subset
 
-from glaresim.config import CostmapConfig
+from glaresim.config import TAU_R_PAPER
 from glaresim.drm.evaluate import evaluate_reliability
 from glaresim.drm.model import DRMConfig, DRMNet, prepare_input, to_native
 from glaresim.drm.weights import read_tensors, save_model, write_tensors
@@ -101,7 +101,7 @@ class TrainConfig:
     """RGB jitter: gamma uniform in [1 - gamma, 1 + gamma]."""
     val_fraction: float = 0.2
     """Share of scenes (per glare level) held out for validation by ``split_by_scene``."""
-    tau: float = CostmapConfig.tau_r
+    tau: float = TAU_R_PAPER
     """Reliability threshold for the validation F1 (Table II: tau_R = 0.3)."""
     max_steps: int | None = None
     """Stop after this many optimizer steps in total (None: ``epochs`` full passes)."""

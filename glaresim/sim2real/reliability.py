@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from glaresim.config import CostmapConfig
+from glaresim.config import TAU_R_PAPER
 from glaresim.frame import Frame
 
 __all__ = [
@@ -55,7 +55,7 @@ class ReliabilityAccumulator:
         tau: the costmap gate tau_R: a pixel is predicted unreliable when R <= tau (Table II: 0.3).
     """
 
-    def __init__(self, methods: Sequence[str] = RELIABILITY_METHODS, tau: float = CostmapConfig.tau_r) -> None:
+    def __init__(self, methods: Sequence[str] = RELIABILITY_METHODS, tau: float = TAU_R_PAPER) -> None:
         from glaresim.drm.evaluate import PRHistogram
 
         self.methods = tuple(methods)

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from glaresim.config import CostmapConfig
+from glaresim.config import TAU_R_PAPER, CostmapConfig
 from glaresim.errors import ConfigError
 from glaresim.jsonutil import json_ready
 from glaresim.labels import LabelConfig
@@ -74,7 +74,7 @@ class ValidateConfig:
     """Pose convention of recordings without poses."""
     methods: tuple[str, ...] = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
     """Costmap methods to run."""
-    tau: float = CostmapConfig.tau_r
+    tau: float = TAU_R_PAPER
     """Gate tau_R for F1 (Table II)."""
     seed: int = 0
     """Seed of the floor-plane fit."""
