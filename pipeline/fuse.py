@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from glaresim.config import CostmapConfig
 from glaresim.frame import Frame
 from pipeline.config import ReproConfig
 from pipeline.stages import Progress, cached_json, content_hash
@@ -116,8 +117,9 @@ def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliabi
     for seed, folder in folders.items():
         for level in config.levels:
             spec = config.spec_of(level)
+            # CostmapConfig() is part of the key: a change of the fusion defaults must not reuse old maps
             key = content_hash("fuse", rcfg, preset_fingerprint(config), spec, seed, list(config.methods),
-                               config.costmap_stride, reliability_key)
+                               config.costmap_stride, reliability_key, CostmapConfig())
             progress.start_item()
 
             def compute(spec: str = spec, seed: int = seed, folder: Path = folder) -> dict:

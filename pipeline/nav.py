@@ -295,10 +295,12 @@ def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reli
     progress = Progress("nav", total, log)
     fields = ("preset", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
               "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
+    from glaresim.config import CostmapConfig
     from pipeline.render import preset_fingerprint
 
+    # the fusion defaults drive every map the robot plans on: a change of them must not reuse old trials
     sub = {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
-                                                     "scenario_version": SCENARIO_VERSION}
+                                                     "scenario_version": SCENARIO_VERSION, "costmap": CostmapConfig()}
     for k in range(config.nav_trials_per_level):
         seed = config.seed_base + k
         for level in config.levels:
