@@ -106,20 +106,26 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
     return out
 
 
+def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str) -> str:
+    """Cache key of one sequence's costmap results. ``CostmapConfig()`` is part of it: a change of the fusion
+    defaults (tau_R, the update rule) must not reuse maps made with the old ones."""
+    from pipeline.render import preset_fingerprint, render_config
+
+    return content_hash("fuse", render_config(config), preset_fingerprint(config), spec, seed, list(config.methods),
+                        config.costmap_stride, reliability_key, CostmapConfig())
+
+
 def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,
                reliability_key: str, log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
     """Evaluate every (level, seed) sequence; returns {level: [per-sequence result]} (cached per sequence)."""
-    from pipeline.render import load_sequence, preset_fingerprint, render_config
+    from pipeline.render import load_sequence
 
     results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
     progress = Progress("costmap", len(config.levels) * len(folders), log)
-    rcfg = render_config(config)
     for seed, folder in folders.items():
         for level in config.levels:
             spec = config.spec_of(level)
-            # CostmapConfig() is part of the key: a change of the fusion defaults must not reuse old maps
-            key = content_hash("fuse", rcfg, preset_fingerprint(config), spec, seed, list(config.methods),
-                               config.costmap_stride, reliability_key, CostmapConfig())
+            key = fuse_key(config, spec, seed, reliability_key)
             progress.start_item()
 
             def compute(spec: str = spec, seed: int = seed, folder: Path = folder) -> dict:

@@ -286,6 +286,21 @@ def _picture(path: Path, trial: dict, pictures: dict[str, RunPicture], keys: dic
     return cached_json(stamp, key, lambda: {"picture": _write_picture(path, trial, pictures, config)})[0]["picture"]
 
 
+def nav_key_fields(config: ReproConfig) -> dict:
+    """What every trial's cache key holds besides level, seed, method and (for 'drm') the reliability key.
+
+    ``CostmapConfig()`` is among them: the fusion defaults drive every map the robot plans on, so a change of
+    them must not reuse trials driven with the old ones.
+    """
+    from glaresim.config import CostmapConfig
+    from pipeline.render import preset_fingerprint
+
+    fields = ("preset", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
+              "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
+    return {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
+                                                      "scenario_version": SCENARIO_VERSION, "costmap": CostmapConfig()}
+
+
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,
               log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
     """All closed-loop trials, cached per method (only 'drm' depends on the reliability source), with one picture
@@ -293,14 +308,7 @@ def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reli
     results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
     total = len(config.levels) * config.nav_trials_per_level
     progress = Progress("nav", total, log)
-    fields = ("preset", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
-              "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
-    from glaresim.config import CostmapConfig
-    from pipeline.render import preset_fingerprint
-
-    # the fusion defaults drive every map the robot plans on: a change of them must not reuse old trials
-    sub = {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
-                                                     "scenario_version": SCENARIO_VERSION, "costmap": CostmapConfig()}
+    sub = nav_key_fields(config)
     for k in range(config.nav_trials_per_level):
         seed = config.seed_base + k
         for level in config.levels:

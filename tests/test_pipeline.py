@@ -206,3 +206,28 @@ def test_readme_says_when_navigation_was_not_run(tmp_path):
 
     assert "navigation not run" in readme(0)
     assert "navigation not run" not in readme(1)
+
+
+def test_stage_keys_change_with_the_fusion_defaults(monkeypatch):
+    """The costmap and nav caches must not reuse results made under other CostmapConfig defaults."""
+    import dataclasses
+
+    import glaresim.config
+    import pipeline.fuse
+    from pipeline.config import PRESETS
+    from pipeline.nav import _method_key, nav_key_fields
+
+    config = PRESETS["tiny"]
+
+    def keys() -> tuple[str, str]:
+        fuse = pipeline.fuse.fuse_key(config, "corridor_L2", 10000, "oracle")
+        nav = _method_key("L2", 10000, "naive", nav_key_fields(config), "oracle")
+        return fuse, nav
+
+    before = keys()
+    assert keys() == before  # deterministic
+    other = dataclasses.replace(glaresim.config.CostmapConfig(), tau_r=0.2)
+    monkeypatch.setattr(pipeline.fuse, "CostmapConfig", lambda: other)
+    monkeypatch.setattr(glaresim.config, "CostmapConfig", lambda: other)
+    after = keys()
+    assert after[0] != before[0] and after[1] != before[1]
