@@ -12,9 +12,46 @@ from __future__ import annotations
 import argparse
 import time
 from collections import defaultdict
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 TARGET_S = 1.0
 """Issue 3's target: one full frame at 848x480 on 2 cores in at most 1 s."""
+
+
+@contextmanager
+def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> Iterator[dict[str, float]]:
+    """Wrap the emulator's stages so that each adds its wall seconds to the yielded {stage: seconds}; the
+    originals are put back on exit. ``path_tracer`` names the ``Emulator._render`` stage."""
+    import glaresim.render.emulator as em_mod
+    import glaresim.render.gt as gt_mod
+    import glaresim.stereo as stereo_mod
+
+    parts: dict[str, float] = defaultdict(float)
+
+    def timed(name: str, fn: Any) -> Any:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                parts[name] += time.perf_counter() - t
+        return wrapper
+
+    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
+                 em_mod.projector_radiance, em_mod.lamp_radiance)
+    emulator._render = timed(path_tracer, emulator._render)
+    em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
+    em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
+    gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
+    stereo_mod.match = timed("matching", stereo_mod.match)
+    em_mod.compute_labels = timed("labels", em_mod.compute_labels)
+    try:
+        yield parts
+    finally:
+        (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
+         em_mod.projector_radiance, em_mod.lamp_radiance) = originals
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
@@ -28,9 +65,6 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     """
     import dataclasses
 
-    import glaresim.render.emulator as em_mod
-    import glaresim.render.gt as gt_mod
-    import glaresim.stereo as stereo_mod
     from glaresim.render.builtin_scenes import mirror_floor_scene
     from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, revision2_config, with_resolution
 
@@ -44,33 +78,11 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     emulator.frame(pose=poses[0], seed=0)  # loads both Mitsuba scenes, compiles kernels
     first_s = time.perf_counter() - t0
 
-    parts: dict[str, float] = defaultdict(float)
-
-    def timed(name, fn):
-        def wrapper(*args, **kwargs):
-            t = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                parts[name] += time.perf_counter() - t
-        return wrapper
-
-    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-                 em_mod.projector_radiance, em_mod.lamp_radiance)
-    emulator._render = timed("path tracer (IR + RGB)", emulator._render)
-    em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
-    em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
-    gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
-    stereo_mod.match = timed("matching", stereo_mod.match)
-    em_mod.compute_labels = timed("labels", em_mod.compute_labels)
-    try:
+    with stage_timers(emulator) as parts:
         t = time.perf_counter()
         for i in range(frames):
             emulator.frame(pose=poses[(3 * (i + 1)) % len(poses)], seed=i + 1, frame_index=i + 1)
         total = (time.perf_counter() - t) / frames
-    finally:
-        (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-         em_mod.projector_radiance, em_mod.lamp_radiance) = originals
     out = {"seconds_per_frame": total, "first_frame_s": first_s, "spp": emulator.spp,
            "width": width, "height": height}
     out.update({k: v / frames for k, v in parts.items()})

@@ -63,9 +63,9 @@ def measure(spec: str = "corridor_L1", width: int = 32, height: int = 24, frames
             scene_seed: int = 3) -> dict[str, Any]:
     """Time ``frames`` frames (every ``POSE_STRIDE``-th pose) after one warm-up frame; mean seconds per frame,
     per stage, and the kernel statistics per frame (``_kernel_stats``)."""
+    from bench_emulate import stage_timers  # the same stage wrappers as the full-frame benchmark
+
     import glaresim.render.emulator as em_mod
-    import glaresim.render.gt as gt_mod
-    import glaresim.stereo as stereo_mod
 
     em_mod._use_variant("mono")  # picks the libLLVM before drjit is imported
     import drjit as dr
@@ -76,27 +76,8 @@ def measure(spec: str = "corridor_L1", width: int = 32, height: int = 24, frames
     emulator.frame(poses[0], seed=0)  # loads the Mitsuba scenes, compiles the kernels
     first_s = time.perf_counter() - t0
 
-    parts: dict[str, float] = defaultdict(float)
-
-    def timed(name: str, fn: Any) -> Any:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            t = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                parts[name] += time.perf_counter() - t
-        return wrapper
-
-    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-                 em_mod.projector_radiance, em_mod.lamp_radiance)
-    emulator._render = timed("path tracer (RGB)", emulator._render)
-    em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
-    em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
-    gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
-    stereo_mod.match = timed("matching", stereo_mod.match)
-    em_mod.compute_labels = timed("labels", em_mod.compute_labels)
     kernels: dict[str, float] = defaultdict(float)
-    try:
+    with stage_timers(emulator, "path tracer (RGB)") as parts:
         dr.kernel_history_clear()
         with dr.scoped_set_flag(dr.JitFlag.KernelHistory, True):
             t = time.perf_counter()
@@ -105,9 +86,6 @@ def measure(spec: str = "corridor_L1", width: int = 32, height: int = 24, frames
             total = (time.perf_counter() - t) / frames
             for key, value in _kernel_stats(dr.kernel_history()).items():
                 kernels[key] = value / frames
-    finally:
-        (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-         em_mod.projector_radiance, em_mod.lamp_radiance) = originals
     out: dict[str, Any] = {"scene": spec, "width": width, "height": height, "seconds_per_frame": total,
                            "first_frame_s": first_s, "stages": {k: v / frames for k, v in parts.items()},
                            "kernels_per_frame": dict(kernels)}
