@@ -68,8 +68,11 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     from glaresim.render.builtin_scenes import mirror_floor_scene
     from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, revision2_config, with_resolution
 
+    # path-traced dots need path-traced lamps too (EmulatorConfig refuses an analytic lamp pass beside them),
+    # as `glaresim emulate --projector-mode path` sets them
     config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp,
-                                 projector=ProjectorConfig(mode=projector_mode))
+                                 projector=ProjectorConfig(mode=projector_mode),
+                                 ambient_mode="analytic" if projector_mode == "analytic" else "path")
     if revision2:
         config = revision2_config(config)
     t0 = time.perf_counter()
@@ -116,7 +119,8 @@ def main() -> None:
     parser.add_argument("--spp", type=int, default=None)
     parser.add_argument("--scene", default=None, help="shipped scene name (default: built-in mirror floor)")
     parser.add_argument("--no-baseline", action="store_true",
-                        help="skip the baseline run (path-traced dots: Mitsuba's projector emitter, same spp)")
+                        help="skip the baseline run (path-traced dots and lamps: Mitsuba's projector emitter, "
+                             "same spp)")
     parser.add_argument("--revision2", action="store_true",
                         help="time revision 3 (the default) against revision 2 (revision2_config) in the same run")
     args = parser.parse_args()
