@@ -16,6 +16,7 @@ from scipy import ndimage, special
 
 from glaresim.errors import ConfigError
 from glaresim.frame import Intrinsics
+from glaresim.labels import LabelConfig
 
 __all__ = [
     "RealSenseFilters",
@@ -137,7 +138,7 @@ def _match_kernel(rel, depth, k, lut, out):
 
 
 def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float, baseline_m: float,
-                      noise_px: float, eps_rel: float = 0.02) -> np.ndarray:
+                      noise_px: float, eps_rel: float = LabelConfig.eps_rel) -> np.ndarray:
     """R as the probability of a correct match: R divided by the share of correct matches within eps_rel.
 
     DRM-Net's R is P(|D - D*| < eps_rel D*) (paper eq. (2)). A correctly matched pixel with sub-pixel
@@ -153,7 +154,7 @@ def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float
         fx_px: focal length of the depth image, pixels.
         baseline_m: stereo baseline, metres.
         noise_px: sub-pixel disparity noise of a correct match (RMS, pixels of this image).
-        eps_rel: the relative tolerance R was trained with (``LabelConfig.eps_rel``).
+        eps_rel: the relative tolerance R was trained with (default ``LabelConfig.eps_rel``, eq. (2)'s 2 %).
     Returns:
         (H, W) float32 in [0, 1].
     """
