@@ -90,13 +90,13 @@ def main() -> None:
         baseline_rows: dict[str, dict] = {}  # the baselines use no R: tau_R and the rule leave them unchanged
         for rule, cmap in zip(rules, variants, strict=True):
             for m in methods:
-                if m == "drm" or m not in baseline_rows:
-                    res = fuse_frames(frames, m, cmap, reliability=source if m == "drm" else None, gt=gt,
-                                      stride=config.costmap_stride)
-                    last = res.rows[-1]
-                    if m != "drm":
-                        baseline_rows[m] = last
-                last = baseline_rows.get(m, last)
+                if m == "drm":
+                    last = fuse_frames(frames, m, cmap, reliability=source, gt=gt,
+                                       stride=config.costmap_stride).rows[-1]
+                else:
+                    if m not in baseline_rows:
+                        baseline_rows[m] = fuse_frames(frames, m, cmap, gt=gt, stride=config.costmap_stride).rows[-1]
+                    last = baseline_rows[m]
                 cell = table.setdefault((level, rule, m), {"FOR": [], "FSR": [], "OR": [], "OR_glass": []})
                 for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass")):
                     cell[name].append(float(last.get(key, float("nan"))))
