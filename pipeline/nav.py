@@ -295,8 +295,8 @@ def nav_key_fields(config: ReproConfig) -> dict:
     from glaresim.config import CostmapConfig
     from pipeline.render import preset_fingerprint
 
-    fields = ("preset", "nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m",
-              "nav_control_dt_s", "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
+    fields = ("nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m", "nav_control_dt_s",
+              "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
     return {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
                                                       "scenario_version": SCENARIO_VERSION, "costmap": CostmapConfig()}
 
