@@ -34,6 +34,7 @@ __all__ = [
     "plan_path",
     "pose_frame",
     "run_trial",
+    "shortcut_path",
 ]
 
 
@@ -190,6 +191,38 @@ def plan_path(costs: np.ndarray, spec: GridSpec, start_xy_m: tuple[float, float]
         cells.append(tuple(parent[cells[-1]]))
     ij = np.array(cells[::-1], dtype=np.float64)
     return np.asarray(spec.origin_xy_m) + (ij + 0.5) * spec.resolution_m
+
+
+def _segment_free(free: np.ndarray, spec: GridSpec, a_xy_m: np.ndarray, b_xy_m: np.ndarray) -> bool:
+    """True when every cell that the segment a-b crosses (sampled every quarter cell) is free in ``free``."""
+    n = max(2, math.ceil(4.0 * np.linalg.norm(b_xy_m - a_xy_m) / spec.resolution_m) + 1)
+    ij = spec.cell_of(a_xy_m + np.linspace(0.0, 1.0, n)[:, None] * (b_xy_m - a_xy_m))
+    return bool(spec.inside(ij).all() and free[ij[:, 0], ij[:, 1]].all())
+
+
+def shortcut_path(xy_m: np.ndarray, costs: np.ndarray, spec: GridSpec) -> np.ndarray:
+    """The taut version of a grid path: greedy line-of-sight shortcuts through cells costing < 253.
+
+    An 8-connected A* path is a staircase that is up to 8 % longer than the shortest way a robot that cuts corners
+    drives; the shortcut path is the reference a path length ratio is measured against.
+
+    Args:
+        xy_m: (n, 2) world waypoints (plan_path's output), metres.
+        costs: spec.shape uint8 Nav2 costs; unknown counts as free.
+    Returns:
+        (m, 2) waypoints, a subset of ``xy_m`` with the same first and last point.
+    """
+    xy_m = np.asarray(xy_m, dtype=np.float64)
+    costs = np.asarray(costs)
+    free = (costs < INSCRIBED) | (costs == UNKNOWN)
+    keep, i = [0], 0
+    while i < len(xy_m) - 1:
+        j = len(xy_m) - 1
+        while j > i + 1 and not _segment_free(free, spec, xy_m[i], xy_m[j]):
+            j -= 1
+        keep.append(j)
+        i = j
+    return xy_m[keep]
 
 
 def path_length_m(xy_m: np.ndarray) -> float:

@@ -80,6 +80,8 @@ class ReproConfig:
     of every method renders a frame."""
     nav_methods: tuple[str, ...] = METHOD_ORDER + NAV_CONTROLS
     """Methods driven in the closed-loop trials (names from glaresim.costmap.METHODS and NAV_CONTROLS)."""
+    nav_levels: tuple[str, ...] | None = None
+    """Glare levels of the closed-loop trials, a subset of ``levels``; None = all of ``levels``."""
     nav_scenario_kinds: tuple[str, ...] = SCENARIO_KINDS
     """Obstacle kinds the scenario seeds cycle through (pipeline.scenarios.SCENARIO_KINDS)."""
     nav_width: int = 424
@@ -139,6 +141,10 @@ class ReproConfig:
         if bad_levels or not self.levels:
             raise ConfigError(f"levels must be a non-empty subset of L0, L1, L2, got {list(self.levels)}",
                               key="levels")
+        bad_nav = [lv for lv in (self.nav_levels or ()) if lv not in self.levels]
+        if bad_nav or self.nav_levels == ():
+            raise ConfigError(f"nav_levels must be a non-empty subset of levels {list(self.levels)}, got "
+                              f"{list(self.nav_levels)}", key="nav_levels")
         if self.reliability not in ("drm", "oracle"):
             raise ConfigError(f"reliability must be 'drm' or 'oracle', got {self.reliability!r}", key="reliability")
         if self.seed_base in TRAINING_SEEDS or self.seed_base + self.sequences_per_level - 1 in TRAINING_SEEDS:
@@ -147,6 +153,11 @@ class ReproConfig:
             raise ConfigError("nav_goal_distance_m must be in [2, 5.5] m (room to see and pass the scenario's "
                               "obstacle; the goal must stay inside the robot's 12 m local map), got "
                               f"{self.nav_goal_distance_m}", key="nav_goal_distance_m")
+
+    @property
+    def nav_levels_run(self) -> tuple[str, ...]:
+        """The levels the closed-loop trials run at (``nav_levels``, or every level), in ``levels``' order."""
+        return tuple(lv for lv in self.levels if self.nav_levels is None or lv in self.nav_levels)
 
     def spec_of(self, level: str) -> str:
         """The shipped scene spec of a glare level."""

@@ -15,7 +15,8 @@ performs an emergency stop when a lethal cell lies within its stopping distance 
 
 Reported per trial: the outcome (``reason``: 'goal', 'collision' or 'timeout'; success = goal reached without
 collision within the time limit), emergency stops and stops per 10 m driven, path length ratio PLR = distance
-driven / length of the A* path on the ground-truth inflated map between the same start and goal (up to where
+driven / length of the A* path on the ground-truth inflated map between the same start and goal, pulled taut by
+line-of-sight shortcuts (glaresim.nav.shortcut_path: a robot cutting the staircase's corners scores >= ~1; up to where
 it enters the goal tolerance, as the trial does), detour (PLR > NavConfig.detour_ratio, 1.2), time to goal.
 Collision = the footprint disc meets a ground-truth occupied cell (not inflated), whatever the method's map
 says. Each scenario writes a picture (pipeline.trial_picture): its methods' costmaps over time with the paths.
@@ -129,7 +130,7 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
 
     from glaresim.frame import robot_camera_pose
     from glaresim.jobs import frame_seed
-    from glaresim.nav import RobotState, plan_path, pose_frame, run_trial
+    from glaresim.nav import RobotState, plan_path, pose_frame, run_trial, shortcut_path
     from glaresim.render.emulator import Emulator
     from glaresim.scene import ground_truth, gt_occupancy
     from pipeline.render import emulator_settings
@@ -141,6 +142,8 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
     gt = ground_truth(scene, poses=[])  # occupancy and inflated costs (no visibility needed here)
     (x0, y0, yaw0), goal = scenario.start, scenario.goal_xy_m
     ref = plan_path(gt.costs, gt.grid, (x0, y0), goal, ncfg)
+    if ref is not None:  # the taut path: a robot cutting the staircase's corners must not score PLR < 1
+        ref = shortcut_path(ref, gt.costs, gt.grid)
     ref_len = _length_to_tolerance(ref, goal, ncfg.goal_tolerance_m) if ref is not None else float("nan")
     cam = scene.params["camera"]
     collides = _collision_test(gt)
@@ -247,6 +250,10 @@ def _cached_method(json_path: Path, npz_path: Path, key: str) -> tuple[dict, Run
     return None if picture is None else (trial, picture)
 
 
+TRIAL_VERSION = 2
+"""Bumped when what a trial records changes without a config field changing (2: the PLR reference path is the
+taut one); part of every trial's cache key."""
+
 _SHARED = ("level", "seed", "start", "goal", "scenario", "picture", "gt_path_length_m", "gt_path_xy_m")
 """The fields of a scenario's result that no method changes (each method's cached trial repeats them)."""
 
@@ -298,20 +305,22 @@ def nav_key_fields(config: ReproConfig) -> dict:
     fields = ("nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m", "nav_control_dt_s",
               "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
     return {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
-                                                      "scenario_version": SCENARIO_VERSION, "costmap": CostmapConfig()}
+                                                      "scenario_version": SCENARIO_VERSION,
+                                                      "trial_version": TRIAL_VERSION, "costmap": CostmapConfig()}
 
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,
               log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
     """All closed-loop trials, cached per method (only 'drm' depends on the reliability source), with one picture
     per scenario ``out/nav/<level>_s<seed>.png``; returns {level: [per-scenario result]}."""
-    results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
-    total = len(config.levels) * config.nav_trials_per_level
+    levels = config.nav_levels_run
+    results: dict[str, list[dict]] = {lv: [] for lv in levels}
+    total = len(levels) * config.nav_trials_per_level
     progress = Progress("nav", total, log)
     sub = nav_key_fields(config)
     for k in range(config.nav_trials_per_level):
         seed = config.seed_base + k
-        for level in config.levels:
+        for level in levels:
             keys = {m: _method_key(level, seed, m, sub, reliability_key) for m in config.nav_methods}
             progress.start_item()
             res, driven = _nav_scenario(level, seed, config, out / "nav", keys, reliability)

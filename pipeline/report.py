@@ -56,7 +56,8 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         f"- sequences: {m['config']['sequences_per_level']} per level x {m['config']['frames_per_sequence']} "
         f"frames (pose stride {m['config']['pose_stride']}) at {m['config']['width']}x{m['config']['height']}, "
         f"{m['config']['spp']} spp",
-        f"- navigation: {m['config']['nav_trials_per_level']} scenario(s) per level (an obstacle in the way: "
+        f"- navigation: {m['config']['nav_trials_per_level']} scenario(s) per level at "
+        f"{', '.join(m['config'].get('nav_levels') or m['config']['levels'])} (an obstacle in the way: "
         f"{', '.join(m['config'].get('nav_scenario_kinds', []))}), each driven by every method, "
         f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "
         f"control period {m['config']['nav_control_dt_s']} s",

@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
 from glaresim.frame import Frame, Intrinsics
 from glaresim.grid import LETHAL, GridSpec, inflate
-from glaresim.nav import NavConfig, RobotState, estop_triggered, path_length_m, plan_path, run_trial
+from glaresim.nav import (
+    NavConfig,
+    RobotState,
+    estop_triggered,
+    path_length_m,
+    plan_path,
+    run_trial,
+    shortcut_path,
+)
 
 SPEC = GridSpec((-1.0, -1.5), (160, 60), 0.05)  # 8 m along x, 3 m along y
 
@@ -39,6 +48,31 @@ def test_path_goes_around_blob_and_none_when_blocked() -> None:
     occ = _corridor()
     occ[70:72, :] = True
     assert plan_path(inflate(occ, SPEC.resolution_m), SPEC, (0.0, 0.0), (5.0, 0.0)) is None
+
+
+def test_shortcut_path_is_the_taut_way_round_a_wall_end() -> None:
+    # A wall from y = -1.5 to y = 0.5 at x = 2.5 m: the shortest way from (0, 0) to (5, 0) passes its inflated
+    # end (inscribed radius 0.22 m + half-cell rounding) at y ~ 0.75; the taut polyline is two straight legs.
+    occ = _corridor()
+    i = SPEC.cell_of(np.array([[2.5, 0.0]]))[0, 0]
+    occ[i - 1:i + 1, :40] = True  # y < 0.5
+    costs = inflate(occ, SPEC.resolution_m)
+    path = plan_path(costs, SPEC, (0.0, 0.0), (5.0, 0.0), NavConfig(cost_weight=0.0))
+    taut = shortcut_path(path, costs, SPEC)
+    corner_y = 0.5 + 0.22
+    two_legs = 2 * math.hypot(2.5, corner_y)
+    assert path_length_m(taut) < path_length_m(path) - 0.05  # the staircase is longer
+    assert two_legs - 0.02 < path_length_m(taut) < two_legs + 0.15
+    assert np.allclose(taut[0], path[0]) and np.allclose(taut[-1], path[-1])
+    # every leg stays clear of the inscribed zone
+    for a, b in itertools.pairwise(taut):
+        pts = a + np.linspace(0, 1, 200)[:, None] * (b - a)
+        ij = SPEC.cell_of(pts)
+        assert (costs[ij[:, 0], ij[:, 1]] < 253).all()
+    # in an empty corridor the straight line survives: two points
+    free_costs = inflate(_corridor(), SPEC.resolution_m)
+    straight = shortcut_path(plan_path(free_costs, SPEC, (0.0, 0.0), (5.0, 0.3)), free_costs, SPEC)
+    assert len(straight) == 2 and abs(path_length_m(straight) - math.hypot(5.0, 0.3)) < 0.08
 
 
 def test_estop_corridor_geometry() -> None:

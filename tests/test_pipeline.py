@@ -66,6 +66,17 @@ def test_config_file_errors_name_the_file(tmp_path):
         load_config("quick", methods=["naive", "tsdf"])
 
 
+def test_nav_levels_are_a_subset_of_the_levels(tmp_path):
+    assert load_config("quick").nav_levels_run == ("L0", "L1", "L2")
+    path = tmp_path / "nav.json"
+    path.write_text('{"nav_levels": ["L2", "L0"]}')
+    assert load_config("quick", path).nav_levels_run == ("L0", "L2")  # in the levels' order
+    with pytest.raises(ConfigError, match=r"key 'nav_levels': nav_levels must be a non-empty subset of levels"):
+        load_config("quick", levels=["L0", "L1"], nav_levels=["L2"])
+    with pytest.raises(ConfigError, match="nav_levels"):
+        load_config("quick", nav_levels=[])
+
+
 def test_sequence_pose_indices_deterministic_and_in_range():
     a = sequence_pose_indices(1000, 10003, 20, 6)
     b = sequence_pose_indices(1000, 10003, 20, 6)
