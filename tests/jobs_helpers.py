@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -67,6 +68,26 @@ def plane_frame(spec: str, seed: int, frame_index: int, config: PlaneConfig) -> 
                  rgb=rgb, ir_left=ir_l, ir_right=ir_r, depth_gt_m=gt, labels=compute_labels(depth, gt),
                  extras={"normals_cam": normals, "material_id": material},
                  meta={"scene": spec, "glare_level": level, "source": "tests.plane"})
+
+
+def plane_dataset(root, scenes: tuple[str, ...] = ("plane", "gloss"), frames: int = 3,
+                  config: PlaneConfig = PlaneConfig()) -> Path:
+    """Render a data set folder of ``plane_frame`` scenes in this process (one seed each); returns ``root``."""
+    from glaresim.jobs import render_dataset
+
+    render_dataset(list(scenes), root, frames, config, workers=0, producer="jobs_helpers:plane_frame",
+                   progress="off")
+    return Path(root)
+
+
+def train_tiny(datasets, out, *extra: str) -> Path:
+    """``glaresim train DATASETS --out OUT`` for one step on half the scenes (a weight file, not a model)."""
+    from glaresim import cli
+
+    args = ["train", *map(str, datasets), "--out", str(out), "--epochs", "1", "--batch-size", "2",
+            "--max-steps", "1", "--val-fraction", "0.5", *extra]
+    assert cli.main(args) == 0
+    return Path(out)
 
 
 def plane_config(width: int, height: int, spp: int | None = None) -> PlaneConfig:

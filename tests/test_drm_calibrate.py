@@ -205,16 +205,10 @@ def test_reliability_diagram_png(tmp_path) -> None:
 
 
 def test_calibrate_cli_fits_on_held_out_scenes_and_the_card_shows_ece(tmp_path, capsys) -> None:
-    from jobs_helpers import PlaneConfig
+    from jobs_helpers import plane_dataset, train_tiny
 
-    from glaresim.jobs import render_dataset
-
-    data = tmp_path / "ds"
-    render_dataset(["plane", "gloss"], data, 3, PlaneConfig(width=64, height=48), workers=0,
-                   producer="jobs_helpers:plane_frame", progress="off")
-    weights = tmp_path / "w.safetensors"
-    assert cli.main(["train", str(data), "--out", str(weights), "--epochs", "1", "--batch-size", "2",
-                     "--max-steps", "1", "--val-fraction", "0.5"]) == 0
+    data = plane_dataset(tmp_path / "ds")
+    weights = train_tiny([data], tmp_path / "w.safetensors")
     _, info = load_model(weights)
     capsys.readouterr()
     png = tmp_path / "calibration.png"
@@ -251,9 +245,7 @@ def test_calibrate_cli_fits_on_held_out_scenes_and_the_card_shows_ece(tmp_path, 
     capsys.readouterr()
     assert cli.main(["drm", "calibrate", str(weights), str(tmp_path / "missing")]) == 2
     assert "missing" in capsys.readouterr().err
-    only_train = tmp_path / "train_only"
-    render_dataset([info.info["train_scenes"][0].split("/")[0]], only_train, 2, PlaneConfig(width=64, height=48),
-                   workers=0, producer="jobs_helpers:plane_frame", progress="off")
+    only_train = plane_dataset(tmp_path / "train_only", (info.info["train_scenes"][0].split("/")[0],), 2)
     assert cli.main(["drm", "calibrate", str(weights), str(only_train)]) == 2
     assert "scenes the weights were trained on" in capsys.readouterr().err
     assert cli.main(["drm", "refine", str(data), "--model", str(weights), "--windows", "5",

@@ -160,16 +160,10 @@ def test_flip_keeps_pixels_paired_and_fixes_intrinsics() -> None:
 
 def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> None:
     """``glaresim train DATASET`` and ``glaresim drm eval`` on a real dataset folder (analytic producer)."""
-    from jobs_helpers import PlaneConfig
+    from jobs_helpers import plane_dataset, train_tiny
 
-    from glaresim.jobs import render_dataset
-
-    data = tmp_path / "ds"
-    render_dataset(["plane", "gloss"], data, 4, PlaneConfig(width=64, height=48), workers=0,
-                   producer="jobs_helpers:plane_frame", progress="off")
-    out = tmp_path / "w.safetensors"
-    assert cli.main(["train", str(data), "--out", str(out), "--epochs", "1", "--batch-size", "2",
-                     "--max-steps", "1", "--val-fraction", "0.5"]) == 0
+    data = plane_dataset(tmp_path / "ds", frames=4)
+    out = train_tiny([data], tmp_path / "w.safetensors")
     _, info = load_model(out)
     assert len(info.info["train_scenes"]) == 1 and len(info.info["val_scenes"]) == 1
     assert set(info.info["train_scenes"]) | set(info.info["val_scenes"]) == {"plane/seed0", "gloss/seed0"}
@@ -220,24 +214,14 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
 def test_two_dataset_folders_pool_and_init_fine_tunes_from_weights(tmp_path, capsys) -> None:
     """``glaresim train A B --init W``: frames of both folders, split by scene; lr 0 keeps W's weights
     (the learnt parameters; batch-norm running statistics still move in training mode)."""
-    from jobs_helpers import PlaneConfig
+    from jobs_helpers import plane_dataset, train_tiny
 
-    from glaresim.jobs import render_dataset
-
-    a, b = tmp_path / "a", tmp_path / "b"
-    render_dataset(["plane"], a, 2, PlaneConfig(width=64, height=48), workers=0,
-                   producer="jobs_helpers:plane_frame", progress="off")
-    render_dataset(["gloss"], b, 2, PlaneConfig(width=64, height=48), workers=0,
-                   producer="jobs_helpers:plane_frame", progress="off")
-    first = tmp_path / "first.safetensors"
-    assert cli.main(["train", str(a), str(b), "--out", str(first), "--epochs", "1", "--batch-size", "2",
-                     "--max-steps", "1", "--val-fraction", "0.5", "--cache"]) == 0
+    a, b = plane_dataset(tmp_path / "a", ("plane",), 2), plane_dataset(tmp_path / "b", ("gloss",), 2)
+    first = train_tiny([a, b], tmp_path / "first.safetensors", "--cache")
     first_model, first_info = load_model(first)
     assert first_info.info["frames"] == 4 and len(first_info.info["dataset"]) == 2
     assert set(first_info.info["train_scenes"]) | set(first_info.info["val_scenes"]) == {"plane/seed0", "gloss/seed0"}
-    tuned = tmp_path / "tuned.safetensors"
-    assert cli.main(["train", str(a), str(b), "--out", str(tuned), "--epochs", "1", "--batch-size", "2",
-                     "--max-steps", "1", "--val-fraction", "0.5", "--lr", "0", "--init", str(first)]) == 0
+    tuned = train_tiny([a, b], tmp_path / "tuned.safetensors", "--lr", "0", "--init", str(first))
     tuned_model, tuned_info = load_model(tuned)
     assert tuned_info.info["init_weights"]["sha256"] == first_info.sha256
     tuned_params = dict(tuned_model.named_parameters())
@@ -251,13 +235,11 @@ def test_two_dataset_folders_pool_and_init_fine_tunes_from_weights(tmp_path, cap
 
 
 def test_cached_items_are_read_once_and_equal_fresh_reads(tmp_path) -> None:
-    from jobs_helpers import PlaneConfig
+    from jobs_helpers import plane_dataset
 
     from glaresim.dataset import DRMDataset
-    from glaresim.jobs import render_dataset
 
-    render_dataset(["plane"], tmp_path / "d", 2, PlaneConfig(width=64, height=48), workers=0,
-                   producer="jobs_helpers:plane_frame", progress="off")
+    plane_dataset(tmp_path / "d", ("plane",), 2)
     cached, fresh = DRMDataset(tmp_path / "d", cache=True), DRMDataset(tmp_path / "d")
     first = cached[1]
     assert cached[1] is first and fresh[1] is not fresh[1]
