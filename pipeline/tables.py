@@ -349,4 +349,27 @@ def nav_checks(results: dict, majority: float = 0.5) -> list[str]:
             if gt["successes"] < gt["nav_trials"]:
                 line += " (a scenario the ground truth cannot solve fails every method: check the placement)"
             out.append(line)
+        claim = _closed_loop_claim(lv, rows)
+        if claim:
+            out.append(claim)
     return out
+
+
+def _closed_loop_claim(level: str, rows: dict) -> str | None:
+    """The paper's closed-loop claim at one level, as issue 17 states it: DRM+RGF succeeds at least as often as
+    naive fusion and validity gating, with no more emergency stops per 10 m than naive fusion; None when DRM+RGF
+    or naive fusion was not driven."""
+    drm, naive = rows.get("drm") or {}, rows.get("naive") or {}
+    if not (drm.get("nav_trials") and naive.get("nav_trials")):
+        return None
+    rivals = [(m, rows[m]) for m in ("naive", "gating") if (rows.get(m) or {}).get("nav_trials")]
+    parts = [f"{METHOD_LABELS[m]} {r['successes']}/{r['nav_trials']}" for m, r in rivals]
+    misses = [f"fewer successes than {METHOD_LABELS[m].lower()}" for m, r in rivals
+              if drm["success_rate"] < r["success_rate"]]
+    d_stops, n_stops = drm.get("stops_per_10m", math.nan), naive.get("stops_per_10m", math.nan)
+    if not d_stops <= n_stops:
+        misses.append("more stops / 10 m than naive fusion")
+    verdict = "met" if not misses else "NOT met (" + "; ".join(misses) + ")"
+    return (f"{level}: DRM+RGF reached the goal in {drm['successes']}/{drm['nav_trials']} trials vs "
+            f"{', '.join(parts)}; stops / 10 m {_f(d_stops, 2)} vs naive fusion's {_f(n_stops, 2)}: closed-loop "
+            f"claim {verdict}")

@@ -209,6 +209,26 @@ def test_aggregate_counts_outcomes_and_flags_too_easy_scenarios():
     assert "scenario set TOO EASY" in nav_checks(res_easy)[0] and "TOO EASY" in render_tables(res_easy, {})
 
 
+def test_closed_loop_claim_compares_drm_with_naive_and_gating():
+    naive = _runs(["goal"] * 3 + ["timeout"] * 7, [2] * 10)  # 5 stops / 10 m
+    gating = _runs(["goal"] * 8 + ["collision"] * 2, [0] * 10)
+    better = _runs(["goal"] * 8 + ["collision"] * 2, [0] * 9 + [1])  # 0.25 stops / 10 m
+    worse = _runs(["goal"] * 7 + ["collision"] * 3, [0] * 10)
+
+    def claim(drm: list[dict]) -> str:
+        trials = [{"methods": {"naive": naive[k], "gating": gating[k], "drm": drm[k]}} for k in range(10)]
+        return next(c for c in nav_checks(aggregate({}, {"L2": trials})) if "closed-loop claim" in c)
+
+    assert claim(better) == ("L2: DRM+RGF reached the goal in 8/10 trials vs Naive fusion 3/10, Validity/range "
+                             "gating 8/10; stops / 10 m 0.25 vs naive fusion's 5.00: closed-loop claim met")
+    assert claim(worse).endswith("NOT met (fewer successes than validity/range gating)")
+    many_stops = _runs(["goal"] * 8 + ["collision"] * 2, [3] * 10)  # 7.5 stops / 10 m
+    assert claim(many_stops).endswith("NOT met (more stops / 10 m than naive fusion)")
+    # without DRM+RGF's trials there is no claim to check
+    assert not [c for c in nav_checks(aggregate({}, {"L2": [{"methods": {"naive": r}} for r in naive]}))
+                if "claim" in c]
+
+
 def test_config_defaults_and_validation():
     assert FULL.nav_trials_per_level == 10 and (FULL.nav_width, FULL.nav_height) == (424, 240)
     assert {"none", "gt"} <= set(FULL.nav_methods) and FULL.nav_scenario_kinds == SCENARIO_KINDS
