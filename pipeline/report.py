@@ -57,7 +57,7 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         f"frames (pose stride {m['config']['pose_stride']}) at {m['config']['width']}x{m['config']['height']}, "
         f"{m['config']['spp']} spp",
         f"- navigation: {m['config']['nav_trials_per_level']} scenario(s) per level at "
-        f"{', '.join(m['config'].get('nav_levels') or m['config']['levels'])} (an obstacle in the way: "
+        f"{', '.join(m.get('nav_levels') or m['config']['levels'])} (an obstacle in the way: "
         f"{', '.join(m['config'].get('nav_scenario_kinds', []))}), each driven by "
         f"{', '.join(m['config'].get('nav_methods') or ['every method'])}, "
         f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "

@@ -89,6 +89,7 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
         "reliability": source_text, "reliability_key": rel_key, "runtime": runtime,
         "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
         "nav_seeds": [config.seed_base + k for k in range(config.nav_trials_per_level)],
+        "nav_levels": list(config.nav_levels_run),
         "nav_pictures": pictures, "nav_checks": nav_checks(results), "nav_too_easy_levels": too_easy,
         "stage_seconds": seconds,
     }
