@@ -122,6 +122,11 @@ def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig)
                               stride=config.costmap_stride))
 
 
+RGB_METHODS = ("drm",)
+"""Methods whose map reads ``Frame.rgb`` (DRM-Net's input); the others' frames are rendered without the RGB
+camera, about a third of a frame's time."""
+
+
 def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
            reliability: Callable | None) -> tuple[dict, dict[str, RunPicture]]:
     """Drive the methods through the scenario of (level, seed), rendering each (pose, step) once for all of them;
@@ -162,14 +167,16 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
     pictures: dict[str, RunPicture] = {}
     for method in methods:
         step = [0]
+        needs_rgb = method in RGB_METHODS
 
-        def sense(state, step=step) -> Frame:
+        def sense(state, step=step, needs_rgb=needs_rgb) -> Frame:
             pose = robot_camera_pose(state.x_m, state.y_m, cam["mount_height_m"], cam["pitch_down_deg"],
                                      math.degrees(state.yaw_rad))
             key = (np.round(pose, 9).tobytes(), step[0])
-            if key not in cache:
+            if key not in cache or (needs_rgb and cache[key].rgb is None):
+                # the RGB camera only for the methods that read it: depth and IR are the same bytes without it
                 cache[key] = emulator.frame(pose, seed=frame_seed(seed, step[0]), frame_index=step[0],
-                                            timestamp_s=step[0] * ncfg.control_dt_s)
+                                            timestamp_s=step[0] * ncfg.control_dt_s, rgb=needs_rgb)
             step[0] += 1
             return cache[key]
 

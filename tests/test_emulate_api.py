@@ -71,6 +71,18 @@ def test_same_seed_same_bytes_other_seed_other_noise():
     assert a.rgb is None
 
 
+def test_rgb_off_per_frame_leaves_depth_and_ir_bytes_unchanged(dict_frame):
+    """pipeline.nav renders the RGB camera only for DRM+RGF: the other methods must see the same depth."""
+    pose = wall_scene(1.5).trajectory[0]
+    em = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY))
+    plain = em.frame(pose, seed=7, rgb=False)
+    assert plain.rgb is None
+    for name in ("depth_m", "ir_left", "ir_right", "depth_gt_m"):
+        assert getattr(plain, name).tobytes() == getattr(dict_frame, name).tobytes(), name
+    assert np.array_equal(plain.labels.hole, dict_frame.labels.hole)
+    assert np.array_equal(em.frame(pose, seed=7, rgb=True).rgb, dict_frame.rgb)
+
+
 def test_scene_errors():
     with pytest.raises(ConfigError, match="no trajectory: pass a pose"):
         glaresim.emulate(_dict_scene(), None, EmulatorConfig(sensor=TINY))

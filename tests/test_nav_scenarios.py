@@ -254,3 +254,35 @@ def test_footprint_collision_known_distances():
     assert hit(-0.1, 1.0)  # off the grid
     assert not footprint_collision(np.zeros(grid.shape, bool), grid, 0.22)(1.0, 1.0)
     assert math.isclose(0.22 - 0.5 * grid.resolution_m, 0.195)
+
+
+def test_only_drm_trials_render_the_rgb_camera(monkeypatch):
+    """The RGB camera costs about a third of a frame and only DRM-Net reads it: the other methods' frames go
+    without it (their depth is the same bytes, tests/test_emulate_api.py), DRM+RGF's always carry it."""
+    from glaresim.render.emulator import Emulator
+
+    class Enough(Exception):
+        pass
+
+    real_frame = Emulator.frame
+    config = dataclasses.replace(FULL, nav_width=32, nav_height=24, nav_spp=1)
+    for method in ("naive", "drm"):
+        seen: list[tuple[str, bool]] = []
+
+        def recording(self, *args, rgb=None, seen=seen, **kw):
+            if len([k for k, _ in seen if k == "frame"]) == 3:
+                raise Enough  # three control steps tell: the trial need not reach its end
+            seen.append(("frame", bool(rgb)))
+            return real_frame(self, *args, rgb=rgb, **kw)
+
+        def reliability(frame, previous=None, seen=seen):
+            seen.append(("drm input", frame.rgb is not None))
+            return np.ones(frame.depth_m.shape, np.float32)
+
+        monkeypatch.setattr(Emulator, "frame", recording)
+        with pytest.raises(Enough):
+            run_nav_trial("L0", 10000, (method,), config, reliability)
+        wants = method == "drm"
+        assert seen[0::2 if wants else 1][:3] == [("frame", wants)] * 3, method
+        if wants:  # every frame DRM-Net saw had its RGB
+            assert [s for s in seen if s[0] == "drm input"] == [("drm input", True)] * 3

@@ -586,13 +586,15 @@ class Emulator:
         return np.asarray(self.source.trajectory[0], dtype=np.float64)
 
     def frame(self, pose: np.ndarray | None = None, seed: int = 0, frame_index: int = 0,
-              timestamp_s: float | None = None) -> Frame:
+              timestamp_s: float | None = None, rgb: bool | None = None) -> Frame:
         """Emulate one D435 frame at ``pose`` (default: the scene's first pose).
 
         Args:
             pose: (4, 4) T_world_from_camera of the left-IR (depth) optical frame.
             seed: seeds the render samplers and the sensor noise (same seed, same bytes).
             frame_index: recorded in ``meta`` and mixed into the seeds.
+            rgb: render the RGB camera (None: ``config.render_rgb``). Each render has its own seed, so
+                depth, IR and labels are the same bytes either way; only ``Frame.rgb`` differs (None).
 
         With ``config.reference_renders`` > 0 the frame also carries the temporal reference in
         ``extras['depth_ref_temporal_m']`` (``temporal_reference``) and its render count in
@@ -604,18 +606,18 @@ class Emulator:
         T = check_pose(self.default_pose() if pose is None else pose, "pose")
         seeds = _seeds(seed, frame_index, 4)
 
-        rgb_scene = self._load("rgb")[1] if cfg.render_rgb else None
+        rgb_scene = self._load("rgb")[1] if (cfg.render_rgb if rgb is None else rgb) else None
         mono = self._mono_at(T)
         radiance = self._ir_radiance(mono, T, seeds[:3])
         depth_m, ir_left, ir_right, exposure, result = self._measure(mono, T, seeds[:3], radiance)
         gt = cast_ground_truth(mono.scene, self.intrinsics, T)
         ids = shape_ids(mono.scene)
 
-        rgb = None
+        rgb_srgb8 = None
         if rgb_scene is not None:
             self._place(rgb_scene, {"d435_rgb": T @ _translate(s.rgb_offset_m)})
             rgb_linear = self._render(rgb_scene, 0, self.rgb_spp, seeds[3])
-            rgb = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
+            rgb_srgb8 = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
                              np.asarray(s.rgb_offset_m, dtype=np.float64))
 
         labels = compute_labels(depth_m, gt.depth_m, cfg.labels)
@@ -641,8 +643,8 @@ class Emulator:
             timestamp_s = (float(self.source.timestamps_s[frame_index])
                            if frame_index < len(self.source.timestamps_s) else frame_index / s.fps)
         return Frame(
-            depth_m=depth_m, intrinsics=self.intrinsics, T_world_from_camera=T, timestamp_s=timestamp_s, rgb=rgb,
-            ir_left=(ir_left >> shift).astype(out_dtype), ir_right=(ir_right >> shift).astype(out_dtype),
+            depth_m=depth_m, intrinsics=self.intrinsics, T_world_from_camera=T, timestamp_s=timestamp_s,
+            rgb=rgb_srgb8, ir_left=(ir_left >> shift).astype(out_dtype), ir_right=(ir_right >> shift).astype(out_dtype),
             depth_gt_m=gt.depth_m, labels=labels, extras=extras, meta=meta,
         )
 
