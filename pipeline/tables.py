@@ -55,8 +55,10 @@ PAPER: dict = {
 """The paper's reported figures (paper.md Tables IV-VII)."""
 
 
-def mean_ci(values: Sequence[float]) -> tuple[float, float, float, int]:
-    """(mean, low, high, n) of the finite values: 95 % Student-t interval (NaN bounds when n < 2)."""
+def mean_ci(values: Sequence[float], floor: float | None = None) -> tuple[float, float, float, int]:
+    """(mean, low, high, n) of the finite values: 95 % Student-t interval (NaN bounds when n < 2), its low end
+    clipped at ``floor`` where the quantity cannot go below it (stops per 10 m: 0; a t-interval over a few
+    large values and many zeros reaches below)."""
     from scipy import stats
 
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
@@ -67,7 +69,8 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, float, int]:
     if n < 2:
         return m, float("nan"), float("nan"), n
     half = float(stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n))
-    return m, m - half, m + half, n
+    low = m - half if floor is None else max(m - half, float(floor))
+    return m, low, m + half, n
 
 
 def wilson_ci(successes: int, n: int) -> tuple[float, float, float, int]:
@@ -117,7 +120,7 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
                 r.get("stops_per_10m") or 0.0) > 0) for r in runs]
             counts = {"successes": len(ok), "collisions": reasons.count("collision"),
                       "timeouts": reasons.count("timeout"), "estop_trials": sum(estops)}
-            _put(row, "stops_per_10m", mean_ci([r["stops_per_10m"] for r in runs]))
+            _put(row, "stops_per_10m", mean_ci([r["stops_per_10m"] for r in runs], floor=0.0))
             _put(row, "success_rate", wilson_ci(len(ok), len(runs)))
             _put(row, "collision_rate", wilson_ci(counts["collisions"], len(runs)))
             _put(row, "timeout_rate", wilson_ci(counts["timeouts"], len(runs)))

@@ -21,6 +21,14 @@ from pipeline.stages import cached_json, content_hash  # noqa: E402
 from pipeline.tables import aggregate, mean_ci, render_tables, wilson_ci  # noqa: E402
 
 
+def test_mean_ci_floor_clips_only_the_low_end():
+    values = [0.0] * 8 + [10.0, 16.7]  # stops per 10 m: mostly none, two bad trials
+    m, lo, hi, n = mean_ci(values)
+    assert lo < 0 and n == 10
+    assert mean_ci(values, floor=0.0) == (m, 0.0, hi, n)
+    assert mean_ci([4.0, 5.0, 6.0], floor=0.0) == mean_ci([4.0, 5.0, 6.0])  # above the floor: unchanged
+
+
 def test_mean_ci_matches_hand_computed_t_interval():
     m, lo, hi, n = mean_ci([1.0, 2.0, 3.0, float("nan")])
     # s = 1, n = 3, t_{0.975, 2} = 4.302652729749464
