@@ -124,7 +124,8 @@ def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig)
 
 RGB_METHODS = ("drm",)
 """Methods whose map reads ``Frame.rgb`` (DRM-Net's input); the others' frames are rendered without the RGB
-camera, about a third of a frame's time."""
+camera: 0.66x / 0.83x the time of a corridor_L0 / corridor_L2 frame with it at 424x240, 4 spp (measured
+interleaved in one run on 2 cores)."""
 
 
 def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,

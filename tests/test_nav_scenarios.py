@@ -257,7 +257,7 @@ def test_footprint_collision_known_distances():
 
 
 def test_only_drm_trials_render_the_rgb_camera(monkeypatch):
-    """The RGB camera costs about a third of a frame and only DRM-Net reads it: the other methods' frames go
+    """The RGB camera costs a sixth to a third of a nav frame and only DRM-Net reads it: the other methods' frames go
     without it (their depth is the same bytes, tests/test_emulate_api.py), DRM+RGF's always carry it."""
     from glaresim.render.emulator import Emulator
 
@@ -283,6 +283,6 @@ def test_only_drm_trials_render_the_rgb_camera(monkeypatch):
         with pytest.raises(Enough):
             run_nav_trial("L0", 10000, (method,), config, reliability)
         wants = method == "drm"
-        assert seen[0::2 if wants else 1][:3] == [("frame", wants)] * 3, method
+        assert [has for kind, has in seen if kind == "frame"] == [wants] * 3, method
         if wants:  # every frame DRM-Net saw had its RGB
-            assert [s for s in seen if s[0] == "drm input"] == [("drm input", True)] * 3
+            assert [has for kind, has in seen if kind == "drm input"] == [True] * 3

@@ -618,7 +618,7 @@ class Emulator:
             self._place(rgb_scene, {"d435_rgb": T @ _translate(s.rgb_offset_m)})
             rgb_linear = self._render(rgb_scene, 0, self.rgb_spp, seeds[3])
             rgb_srgb8 = _align_rgb(_to_srgb8(rgb_linear), self.rgb_intrinsics, self.intrinsics, gt.depth_m,
-                             np.asarray(s.rgb_offset_m, dtype=np.float64))
+                                   np.asarray(s.rgb_offset_m, dtype=np.float64))
 
         labels = compute_labels(depth_m, gt.depth_m, cfg.labels)
 
