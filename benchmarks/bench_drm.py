@@ -1,6 +1,7 @@
 """DRM-Net per-frame latency on CPU: onnxruntime variants against eager PyTorch, in one run.
 
     .venv/bin/python benchmarks/bench_drm.py [--threads 2] [--repeats 50] [--model models/drm.safetensors]
+        [--json models/latency.json]
 
 Prints median and 90th-percentile latency of one 320x240 network pass (input prepared beforehand), per
 backend and onnxruntime setting (graph optimisation level, intra-op threads, opset), each as a ratio to
@@ -11,12 +12,15 @@ Last, int8 (``Reliability(precision='int8')``, ``int8_onnx_bytes``) against floa
 so both see the same load: the network pass and the whole call, each int8 row with its ratio to float.
 Target: <= 5 ms per frame with onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU).
 Weights do not change the cost; without shipped weights a randomly initialised network is timed.
+``--json`` also writes every row (``glaresim.drm.card.LATENCY_SCHEMA``), with the machine, for
+``glaresim drm card --latency``; rows marked ``card`` are the ones the model card shows.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -59,10 +63,24 @@ def _interleaved(fns: dict[str, Callable[[], object]], repeats: int,
     return rows
 
 
+def _section(title: str, rows: list[tuple], card: set[str] | None = None, ratio_to: str | None = None) -> dict:
+    """A titled table of (name, median ms, p90 ms, ratio) rows for the JSON report; the ratio is to the first
+    row unless ``ratio_to`` names what else; ``card``: the names (spaces collapsed) the model card shows
+    (None: all)."""
+    named = [(" ".join(str(n).split()), m, p, r) for n, m, p, r in rows]  # the sweep pads names to columns
+    section = {"title": title, "rows": [{"name": n, "median_ms": round(m, 3), "p90_ms": round(p, 3),
+                                         "ratio": round(r, 3), "card": card is None or n in card}
+                                        for n, m, p, r in named]}
+    if ratio_to is not None:
+        section["ratio_to"] = ratio_to
+    return section
+
+
 def main() -> None:
     import onnxruntime as ort
 
     from glaresim.drm import DRMNet, Reliability, int8_onnx_bytes, load_model, onnx_bytes
+    from glaresim.drm.card import LATENCY_SCHEMA
     from glaresim.drm.weights import default_model_path
     from glaresim.frame import Frame, Intrinsics
 
@@ -70,6 +88,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2, help="intra-op threads (default 2 cores)")
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--model", type=Path, default=None, help="weight file (default: shipped, else random)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows here (for `drm card --latency`)")
     args = parser.parse_args()
 
     path = args.model or default_model_path()
@@ -88,6 +107,7 @@ def main() -> None:
     import os
 
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    sections: list[dict] = []
     print(f"torch {torch.__version__}, onnxruntime {ort.__version__}, {os.cpu_count()} CPUs, load average {load}")
 
     rows = []
@@ -129,6 +149,12 @@ def main() -> None:
     print(f"\n{'backend':<42} {'median ms':>10} {'p90 ms':>8} {'vs torch':>9}")
     for name, med, p90 in rows:
         print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / base:>8.2f}x")
+    t = args.threads
+    card_rows = {f"torch eager threads {t}", "torch eager threads 1", f"ort opset 17 opt all threads {t}",
+                 f"ort opset 17 opt all threads {t} nospin", "ort opset 17 opt all threads 1",
+                 f"ort opset 17 int8 opt all threads {t} nospin", "ort opset 17 int8 opt all threads 1 nospin"}
+    sections.append(_section("Network pass, 1 x 5 x 240 x 320 (input prepared beforehand)",
+                             [(n, m, p, m / base) for n, m, p in rows], card_rows))
 
     h, w = 480, 848
     rng = np.random.default_rng(0)
@@ -160,6 +186,8 @@ def main() -> None:
                      *_time(lambda r=rel: r(frame, frame), args.repeats)))
     for name, med, p90 in full:
         print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {med / full[2][1]:>8.2f}x")
+    sections.append(_section(f"Whole Reliability call on a {w}x{h} frame (prepare + network + upsample + mask)",
+                             [(n, m, p, m / full[2][1]) for n, m, p in full[2:] + full[:2]]))
 
     print("\nint8 against float, interleaved (ratio: median over rounds of int8 / float in the same round):")
     print(f"{'variant':<42} {'median ms':>10} {'p90 ms':>8} {'vs float':>9}")
@@ -176,9 +204,34 @@ def main() -> None:
                                    precision=p) for p in ("float", "int8")}
             groups.append({f"whole call + refinement {p} threads {threads}": (lambda r=r: r(frame, frame))
                            for p, r in rels.items()})
+        measured = []
         for fns in groups:
-            for name, med, p90, ratio in _interleaved(fns, args.repeats):
+            measured += _interleaved(fns, args.repeats)
+            for name, med, p90, ratio in measured[-len(fns):]:
                 print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {ratio:>8.2f}x")
+        sections.append(_section(f"int8 against float, run in turn round by round, {threads} "
+                                 f"thread{'s' * (threads > 1)}", measured, ratio_to="float in the same rounds"))
+    if args.json is not None:
+        import datetime
+        import json
+        import platform
+
+        cpu = platform.processor() or platform.machine()
+        try:
+            cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                       if line.startswith("model name"))
+        except (OSError, StopIteration):
+            pass
+        report = {"schema": LATENCY_SCHEMA, "command": "benchmarks/bench_drm.py " + " ".join(sys.argv[1:]),
+                  "machine": {"date": datetime.date.today().isoformat(), "cpu": cpu, "cpus": os.cpu_count(),
+                              "load_average": load, "torch": torch.__version__, "onnxruntime": ort.__version__,
+                              "threads": args.threads, "repeats": args.repeats,
+                              "weights": source.replace(str(path.parent) + "/", "")},
+                  "targets": ["issue 20: the network <= 5 ms at 320x240 with 2 threads; the whole Reliability "
+                              "call at 848x480 <= 8 ms"],
+                  "sections": sections}
+        args.json.write_text(json.dumps(report, indent=1) + "\n")
+        print(f"\nwrote {args.json}")
 
 
 if __name__ == "__main__":

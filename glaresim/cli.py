@@ -471,6 +471,8 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--eval", type=Path, default=None, help="JSON report of `glaresim drm eval --out`")
     c.add_argument("--notes", type=Path, default=None,
                    help="Markdown file appended to the card (how the data was made, status against targets)")
+    c.add_argument("--latency", type=Path, default=None,
+                   help="JSON report of `benchmarks/bench_drm.py --json` (latency per backend)")
     c.add_argument("--out", type=Path, default=Path("models/MODEL_CARD.md"))
     c.set_defaults(func=_cmd_drm_card)
 
@@ -593,7 +595,7 @@ def _cmd_drm_calibrate(args: argparse.Namespace) -> int:
 def _cmd_drm_card(args: argparse.Namespace) -> int:
     import json
 
-    from glaresim.drm.card import write_model_card
+    from glaresim.drm.card import check_latency_report, write_model_card
     from glaresim.drm.weights import default_model_path
 
     def read(path: Path | None, parse: Callable[[str], Any]) -> Any:
@@ -605,8 +607,14 @@ def _cmd_drm_card(args: argparse.Namespace) -> int:
 
     report = read(args.eval, json.loads)
     notes = read(args.notes, str)
+    latency = read(args.latency, json.loads)
+    if latency is not None:
+        try:
+            check_latency_report(latency, args.latency.name)
+        except ValueError as err:
+            raise ConfigError(str(err), path=args.latency) from err
     model = None if args.no_model else (args.model or default_model_path())
-    print(f"wrote {write_model_card(args.out, model, report, notes)}")
+    print(f"wrote {write_model_card(args.out, model, report, notes, latency)}")
     return 0
 
 

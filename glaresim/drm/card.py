@@ -20,7 +20,10 @@ from glaresim.drm.model import DRMNet, block_parameter_counts
 from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
 
-__all__ = ["TABLE_I", "measured_macs", "model_card", "write_model_card"]
+__all__ = ["LATENCY_SCHEMA", "TABLE_I", "check_latency_report", "measured_macs", "model_card", "write_model_card"]
+
+LATENCY_SCHEMA = "glaresim.bench_drm/1"
+"""``schema`` of the latency report that ``benchmarks/bench_drm.py --json`` writes."""
 
 TABLE_I = {"Stem": 720, "Enc1-4": 22_864, "Dec0-3": 38_336, "Head": 16, "Total": 61_936, "GMAC": 0.344}
 """The paper's Table I: parameters per block, total, and cost at 320x240 (0.69 GFLOPs = 0.344 GMAC)."""
@@ -260,11 +263,54 @@ def _evaluation(report: Mapping[str, Any], card_dir: Path | None = None) -> list
     return lines + _evaluation_calibration(levels, meta, card_dir)
 
 
+def check_latency_report(report: Any, source: str = "latency report") -> Mapping[str, Any]:
+    """``report`` if it is a ``bench_drm.py --json`` report (``LATENCY_SCHEMA``), else ValueError naming
+    ``source`` and what is wrong."""
+    if not isinstance(report, Mapping) or report.get("schema") != LATENCY_SCHEMA:
+        got = report.get("schema") if isinstance(report, Mapping) else type(report).__name__
+        msg = f"{source} is not a benchmarks/bench_drm.py --json report (schema {got!r}, expected {LATENCY_SCHEMA!r})"
+        raise ValueError(msg)
+    for section in report.get("sections", ()):
+        for row in section.get("rows", ()):
+            if not {"name", "median_ms", "p90_ms", "ratio"} <= set(row):
+                msg = f"{source}: a row of section {section.get('title')!r} lacks name/median_ms/p90_ms/ratio"
+                raise ValueError(msg)
+    return report
+
+
+def _latency(report: Mapping[str, Any]) -> list[str]:
+    """Latency per backend from a ``bench_drm.py --json`` report: the machine, then the rows it marks for
+    the card (``card``: true), per section, with their ratios to the section's baseline (its first row, or
+    what its ``ratio_to`` names)."""
+    m = report.get("machine", {})
+    lines = ["## Latency per backend", "",
+             f"`{report.get('command', 'benchmarks/bench_drm.py')}`, run {m.get('date', '?')} on {m.get('cpu', '?')} "
+             f"({m.get('cpus', '?')} CPUs, load average {m.get('load_average', '?')} before the run), "
+             f"torch {m.get('torch', '?')}, onnxruntime {m.get('onnxruntime', '?')}; weights {m.get('weights', '?')}. "
+             "Median and 90th percentile over the repeats; the ratio is to the section's first row, measured in "
+             "the same run (machines are noisy: compare ratios, not milliseconds across runs). "
+             "The full sweep (graph optimisation levels, opsets, spinning) is in the report.", ""]
+    for section in report.get("sections", ()):
+        rows = [r for r in section.get("rows", ()) if r.get("card", True)]
+        if not rows:
+            continue
+        ratio_to = section.get("ratio_to", rows[0]["name"])
+        lines += [f"{section.get('title', '')}:", "", f"| variant | median ms | p90 ms | vs {ratio_to} |",
+                  "|---|---|---|---|"]
+        lines += [f"| {r['name']} | {r['median_ms']:.2f} | {r['p90_ms']:.2f} | {r['ratio']:.2f}x |" for r in rows]
+        lines.append("")
+    for target in report.get("targets", ()):
+        lines.append(f"- {target}")
+    return lines
+
+
 def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | None = None,
-               notes: str | None = None, *, card_dir: str | Path | None = None) -> str:
+               notes: str | None = None, *, card_dir: str | Path | None = None,
+               latency: Mapping[str, Any] | None = None) -> str:
     """Markdown model card of a weight file (None: architecture only, no weights shipped); ``notes``
     (Markdown: how the data was rendered, status against targets) is appended as written; ``card_dir``: the
-    folder the card goes to (the reliability diagram PNG of the report is linked relative to it)."""
+    folder the card goes to (the reliability diagram PNG of the report is linked relative to it); ``latency``:
+    a ``bench_drm.py --json`` report (``check_latency_report``), shown per backend."""
     import glaresim
 
     lines = ["# DRM-Net model card", ""]
@@ -274,7 +320,10 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
                   "`glaresim train DATASET --out models/drm.safetensors` makes them, and "
                   "`glaresim drm card --model models/drm.safetensors --eval REPORT.json` rewrites this card.",
                   "", f"glaresim {glaresim.__version__}; card written {_dt.date.today().isoformat()}.", ""]
-        return "\n".join(lines + _architecture(model)) + "\n"
+        lines += _architecture(model)
+        if latency is not None:
+            lines += ["", *_latency(check_latency_report(latency))]
+        return "\n".join(lines) + "\n"
     model, winfo = load_model(model_path)
     size = Path(winfo.path).stat().st_size
     lines += [
@@ -289,6 +338,8 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
               *_training(winfo.info)]
     if eval_report is not None:
         lines += ["", *_evaluation(eval_report, None if card_dir is None else Path(card_dir))]
+    if latency is not None:
+        lines += ["", *_latency(check_latency_report(latency))]
     lines += ["", "## Limitations", "",
               "Trained on emulated D435 frames (glaresim's renderer and matcher); real-sensor quality is "
               "not measured here. Isolated holes are handled by the native validity mask, not the network."]
@@ -298,9 +349,10 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
 
 
 def write_model_card(out_path: str | Path, model_path: str | Path | None,
-                     eval_report: Mapping[str, Any] | None = None, notes: str | None = None) -> Path:
+                     eval_report: Mapping[str, Any] | None = None, notes: str | None = None,
+                     latency: Mapping[str, Any] | None = None) -> Path:
     """Write ``model_card(...)`` to ``out_path``; returns the path."""
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(model_card(model_path, eval_report, notes, card_dir=out_path.parent))
+    out_path.write_text(model_card(model_path, eval_report, notes, card_dir=out_path.parent, latency=latency))
     return out_path
