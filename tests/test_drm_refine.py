@@ -11,7 +11,13 @@ import torch
 
 from glaresim.drm import DRMNet, Reliability, load_model, save_model
 from glaresim.drm.evaluate import PRHistogram, evaluate_reliability
-from glaresim.drm.refine import NativeRefinement, fit_refinement, local_log_residual, refinement_features
+from glaresim.drm.refine import (
+    NativeRefinement,
+    _feature_terms,
+    fit_refinement,
+    local_log_residual,
+    refinement_features,
+)
 from glaresim.drm.weights import read_tensors, set_refinement, write_tensors
 from glaresim.errors import ModelError
 from glaresim.frame import Frame, Intrinsics
@@ -76,6 +82,41 @@ def _items(seeds: range) -> list[dict]:
             "reliability_binary": torch.from_numpy((valid & ~off).astype(np.float32))[None], "glare_level": "L1",
         })
     return items
+
+
+def _apply_numpy(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``apply`` as NumPy operations on whole frames: the float32 features, weighted and summed in order."""
+    z = np.full(r_drm.shape, ref.bias, dtype=np.float32)
+    for weight, term in zip(ref.weights, _feature_terms(r_drm, np.where(valid, depth_m, 0.0), ref.windows_px,
+                                                         np.float32), strict=True):
+        z += np.float32(weight) * term
+    return np.where(valid, 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0))), 0.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("case", ["float32", "nan_inf_and_r_outside_0_1", "float64"])
+def test_fused_apply_gives_the_numpy_sequence_bit_for_bit(case: str) -> None:
+    """The fused kernels do the same float32 operations in the same order as the whole-frame NumPy steps."""
+    rng = np.random.default_rng(3)
+    h, w = 60, 90
+    depth = rng.uniform(0.3, 8.0, (h, w)).astype(np.float32)
+    depth[rng.random((h, w)) < 0.1] = 0.0
+    r = rng.uniform(0.0, 1.0, (h, w)).astype(np.float32)
+    if case == "nan_inf_and_r_outside_0_1":
+        depth[rng.random((h, w)) < 0.02] = np.nan
+        depth[rng.random((h, w)) < 0.02] = np.inf
+        r = (1.4 * r - 0.2).astype(np.float32)
+        r[0, :5] = np.nan
+    if case == "float64":
+        depth, r = depth.astype(np.float64), r.astype(np.float64)
+    ref = NativeRefinement(windows_px=(5, 11, 21), bias=-0.4, drm_weight=0.32,
+                           residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
+    for valid in ((np.nan_to_num(depth) > 0) & (r > 0), np.nan_to_num(depth) > 1.0):
+        fused = ref.apply(r, depth, valid)
+        assert fused.dtype == np.float32
+        np.testing.assert_array_equal(fused, _apply_numpy(ref, r, depth, valid))
+        assert 0.0 < fused[valid & np.isfinite(depth) & np.isfinite(r)].min() and fused[~valid].max() == 0.0
+    with pytest.raises(ValueError, match=r"valid must be \(H, W\) like r_drm \(60, 90\), got \(60, 89\)"):
+        ref.apply(r, depth, np.ones((h, w - 1), bool))
 
 
 def test_fit_learns_that_a_pixel_off_its_neighbours_is_unreliable() -> None:

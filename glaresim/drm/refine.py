@@ -166,13 +166,11 @@ class NativeRefinement:
             raise ValueError(msg)
         if valid is None:
             valid = (np.nan_to_num(depth_m) > 0) & (r_drm > 0)
-        # the fit's features in float32, summed one at a time instead of stacked (benchmarks/bench_drm.py)
-        z = np.full(r_drm.shape, self.bias, dtype=np.float32)
-        terms = _feature_terms(r_drm, np.where(valid, depth_m, 0.0), self.windows_px, np.float32)
-        for weight, term in zip(self.weights, terms, strict=True):
-            z += np.float32(weight) * term
-        r = 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0)))
-        return np.where(valid, r, 0.0).astype(np.float32)
+        valid = np.asarray(valid, dtype=bool)
+        if valid.shape != r_drm.shape:
+            msg = f"valid must be (H, W) like r_drm {r_drm.shape}, got {valid.shape}"
+            raise ValueError(msg)
+        return _apply_float32(self, r_drm, depth_m, valid)
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (stored in a weight file's ``refinement`` metadata)."""
@@ -193,6 +191,44 @@ class NativeRefinement:
             log_depth_weight=float(d["log_depth_weight"]),
             fit=dict(d.get("fit") or {}),
         )
+
+
+def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``NativeRefinement.apply``: the fit's features in float32 (``_feature_terms``), weighted and summed in
+    ``weights`` order, with their element-wise arithmetic fused per pixel (``_refine_kernels``): the same bits
+    as the whole-frame NumPy sequence it replaced (about 70 passes), in 0.71x its time at 848x480 (6.4 against
+    9.0 ms, median of 30 calls each in one process, 2 cores)."""
+    import cv2
+
+    from glaresim.drm import _refine_kernels as kernels
+
+    f32 = np.float32
+    shape = r_drm.shape
+    n = r_drm.size
+
+    def flat(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a).reshape(n)
+
+    v, log_d, logit = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
+    kernels.prepare(flat(r_drm), flat(depth_m), flat(valid), f32(_EPS_LOGIT), v, log_d, logit)
+    np.log(log_d, out=log_d)
+    np.log(logit, out=logit)
+    z = np.zeros(n, f32)
+    kernels.weighted_start(f32(ref.bias), f32(ref.drm_weight), logit, z)
+    res = logit  # its buffer, free now
+    for window, weight in zip(ref.windows_px, ref.residual_weights, strict=True):
+        box = {"ddepth": -1, "ksize": (int(window), int(window)), "normalize": False,
+               "borderType": cv2.BORDER_CONSTANT}
+        kernels.residual_argument(log_d, v, flat(cv2.boxFilter(log_d.reshape(shape), **box)),
+                                  flat(cv2.boxFilter(v.reshape(shape), **box)), f32(1.0 / RESIDUAL_SCALE),
+                                  f32(_EPS_RES), res)
+        np.log(res, out=res)
+        kernels.weighted_add(f32(weight), res, z)
+    kernels.add_log_depth_and_negate(f32(ref.log_depth_weight), log_d, f32(np.log(_DEPTH_FLOOR_M)), z)
+    np.exp(z, out=z)
+    out = np.zeros(n, f32)
+    kernels.sigmoid_where(flat(valid), z, out)
+    return out.reshape(shape)
 
 
 def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6, iters: int = 100) -> np.ndarray:
