@@ -8,8 +8,9 @@ the same process, their ratio, and the numba path's parts. Target: <= 5 ms (the 
 Jetson Orin Nano).
 
 Part 2 (when glaresim.drm imports): the full online step on 2 cores: DRM-Net inference
-(``glaresim.drm.infer.Reliability`` around an untrained ``DRMNet``: timing does not depend on the
-weights) + the update. Target <= 12 ms.
+(``glaresim.drm.infer.Reliability`` around an untrained ``DRMNet``, the network alone: its timing does not
+depend on the weights; then, where models/drm.safetensors exists, the shipped weights with the native
+refinement and calibration they carry, the default) + the update. Target <= 12 ms.
 
 Part 3 (``--table``): FOR / FSR of every method on the synthetic L2 corridor (a scripted stand-in), plus
 obstacle recall OR (``glaresim.metrics.obstacle_recall`` over the visible obstacle cells), which FOR/FSR
@@ -118,7 +119,17 @@ def part_drm(frames: list[Frame], repeats: int) -> None:
     os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0) | set(range(os.cpu_count() or 1)))[:2]))
     torch.manual_seed(0)
     frames = [f if f.rgb is not None else _with_grey_rgb(f) for f in frames]
-    source = Reliability(model=DRMNet(), threads=2)
+    from glaresim.drm.weights import default_model_path
+
+    sources = [("untrained DRMNet: the network alone", Reliability(model=DRMNet(), threads=2))]
+    if default_model_path().exists():  # the shipped weights add their native refinement and calibration
+        sources.append(("shipped weights: network + native refinement + calibration", Reliability(threads=2)))
+    for label, source in sources:
+        _online_step(frames, source, label, repeats)
+
+
+def _online_step(frames: list[Frame], source, label: str, repeats: int) -> None:
+    """Time one online step (R of the last frame, R -> correct-match probability, one costmap update)."""
     m = LocalCostmap(stride=2)
     for a, b in itertools.pairwise(frames):
         m.update_frame(b, reliability=source(b, previous=a))
@@ -134,7 +145,7 @@ def part_drm(frames: list[Frame], repeats: int) -> None:
     c = m.config
     t_match = _times_ms(lambda: match_reliability(rel, cur.depth_m, cur.intrinsics.fx_px, c.stereo_baseline_m,
                                                   c.match_noise_px or 0.13), repeats)
-    print(f"\n## Online step on 2 cores ({source.backend}, untrained DRMNet, stride 2), ms median / min")
+    print(f"\n## Online step on 2 cores ({source.backend}, {label}, stride 2), ms median / min")
     print(f"DRM inference {np.median(t_drm):.2f} / {t_drm.min():.2f}; R -> correct-match probability "
           f"{np.median(t_match):.2f} / {t_match.min():.2f}; costmap update {np.median(t_map):.2f} / "
           f"{t_map.min():.2f}; total {np.median(t_drm) + np.median(t_match) + np.median(t_map):.2f} (target <= 12)")
