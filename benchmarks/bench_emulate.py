@@ -55,13 +55,15 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
-            projector_mode: str = "analytic", scene: str | None = None, revision2: bool = False) -> dict:
+            projector_mode: str = "analytic", scene: str | None = None, revision2: bool = False,
+            rgb_width: int | None = None) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
     floor (poses along its trajectory); ``revision2``: revision 2's emulator (``revision2_config``: its lamps
-    are path traced rather than taken from the deterministic lamp pass).
+    are path traced rather than taken from the deterministic lamp pass); ``rgb_width``: the RGB camera's
+    rendered width (``EmulatorConfig.rgb_width``; None: the depth's).
     """
     import dataclasses
 
@@ -75,6 +77,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
                                  ambient_mode="analytic" if projector_mode == "analytic" else "path")
     if revision2:
         config = revision2_config(config)
+    config = dataclasses.replace(config, rgb_width=rgb_width)
     t0 = time.perf_counter()
     emulator = Emulator(scene if scene else mirror_floor_scene(), config)
     poses = list(emulator.source.trajectory) or [None]
@@ -123,7 +126,19 @@ def main() -> None:
                              "same spp)")
     parser.add_argument("--revision2", action="store_true",
                         help="time revision 3 (the default) against revision 2 (revision2_config) in the same run")
+    parser.add_argument("--rgb-width", type=int, default=None, metavar="W",
+                        help="time the RGB camera rendered W pixels wide (EmulatorConfig.rgb_width) against the "
+                             "default (the depth's width) in the same run")
     args = parser.parse_args()
+    if args.rgb_width is not None:
+        results = {}
+        for name, width in (("RGB at the depth's size", None), (f"RGB {args.rgb_width} wide", args.rgb_width)):
+            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
+                                        rgb_width=width)
+            _print(name, r)
+        a, b = (r["seconds_per_frame"] for r in results.values())
+        print(f"RGB {args.rgb_width} wide / at the depth's size, time per frame (same run): {b / a:.2f} x")
+        return
     if args.revision2:
         results = {}
         for name, flag in (("revision 2", True), ("revision 3", False)):

@@ -94,6 +94,10 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reference-renders", type=int, default=0, metavar="N",
                    help="store in every frame the temporally filtered reference depth (median of N more renders "
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
+    p.add_argument("--rgb-width", type=int, default=None, metavar="W",
+                   help="render the RGB camera W pixels wide (height in proportion), then align it to the depth "
+                        "as always; DRM-Net sees 320x240, so 320 saves most of the RGB's cost (default: the "
+                        "depth's width); part of the config hash")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -116,6 +120,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
+    config = jobs.with_rgb_width(config, args.rgb_width)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

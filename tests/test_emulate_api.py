@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -81,6 +82,25 @@ def test_rgb_off_per_frame_leaves_depth_and_ir_bytes_unchanged(dict_frame):
         assert getattr(plain, name).tobytes() == getattr(dict_frame, name).tobytes(), name
     assert np.array_equal(plain.labels.hole, dict_frame.labels.hole)
     assert np.array_equal(em.frame(pose, seed=7, rgb=True).rgb, dict_frame.rgb)
+
+
+def test_rgb_rendered_smaller_keeps_the_frame_size_and_the_depth_bytes(dict_frame):
+    """EmulatorConfig.rgb_width renders the RGB camera smaller, then aligns it to the depth pixels as always."""
+    pose = wall_scene(1.5).trajectory[0]
+    small = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY, rgb_width=64)).frame(pose, seed=7)
+    assert small.rgb.shape == (96, 160, 3) and small.rgb.dtype == np.uint8
+    assert small.meta["rgb_intrinsics"][0] == pytest.approx(dict_frame.meta["rgb_intrinsics"][0] * 64 / 160)
+    for name in ("depth_m", "ir_left", "ir_right", "depth_gt_m"):
+        assert getattr(small, name).tobytes() == getattr(dict_frame, name).tobytes(), name
+    assert small.rgb[:, :8].max() == 0 and small.rgb[:, -8:].max() == 0  # the same colour field
+    # the same picture, blurred: inside the colour field (mean ~134 grey levels) 7.0 levels apart on average,
+    # 3.5 after both are reduced to 40x24 as DRM-Net would (another noise seed alone: 5.6 and 1.6)
+    diff = np.abs(small.rgb.astype(int) - dict_frame.rgb.astype(int))[:, 24:136]
+    reduced = [cv2.resize(f.rgb, (40, 24), interpolation=cv2.INTER_AREA).astype(int) for f in (small, dict_frame)]
+    assert diff.mean() < 10.0 and np.abs(reduced[0] - reduced[1])[:, 6:34].mean() < 5.0
+    assert not np.array_equal(small.rgb, dict_frame.rgb)
+    with pytest.raises(ConfigError, match=r"rgb_width must be an integer >= 8 or None, got 4"):
+        EmulatorConfig(rgb_width=4)
 
 
 def test_scene_errors():

@@ -28,6 +28,7 @@ from glaresim.jobs.producer import (
     resolve_producer,
     spec_hash,
     with_reference_renders,
+    with_rgb_width,
 )
 from glaresim.jobs.render import JobResult, render_dataset
 from glaresim.jobs.runner import ShardResult, run_shard
@@ -51,4 +52,5 @@ __all__ = [
     "run_shard",
     "spec_hash",
     "with_reference_renders",
+    "with_rgb_width",
 ]

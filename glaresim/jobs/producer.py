@@ -27,6 +27,7 @@ __all__ = [
     "resolve_producer",
     "spec_hash",
     "with_reference_renders",
+    "with_rgb_width",
 ]
 
 
@@ -174,11 +175,27 @@ def with_reference_renders(config: Any, renders: int) -> Any:
         raise ConfigError(msg, key="reference_renders")
     if renders == 0:
         return config
-    if not (dataclasses.is_dataclass(config) and "reference_renders" in {f.name for f in dataclasses.fields(config)}):
-        msg = (f"reference_renders needs a config with a 'reference_renders' field (an EmulatorConfig); "
-               f"{type(config).__name__} has none")
-        raise ConfigError(msg, key="reference_renders")
-    return dataclasses.replace(config, reference_renders=renders)
+    return _with_field(config, "reference_renders", renders)
+
+
+def with_rgb_width(config: Any, width: int | None) -> Any:
+    """``config`` with the RGB camera rendered ``width`` pixels wide (``EmulatorConfig.rgb_width``; part of
+    the config hash); None returns ``config`` unchanged.
+
+    Raises:
+        ConfigError: a config without an ``rgb_width`` field (a custom producer's), or a bad width.
+    """
+    if width is None:
+        return config
+    return _with_field(config, "rgb_width", int(width))
+
+
+def _with_field(config: Any, name: str, value: Any) -> Any:
+    """``dataclasses.replace(config, name=value)``, or ConfigError where ``config`` has no such field."""
+    if not (dataclasses.is_dataclass(config) and name in {f.name for f in dataclasses.fields(config)}):
+        msg = f"{name} needs a config with a {name!r} field (an EmulatorConfig); {type(config).__name__} has none"
+        raise ConfigError(msg, key=name)
+    return dataclasses.replace(config, **{name: value})
 
 
 def resolve_producer(ref: str | FrameProducer) -> FrameProducer:

@@ -124,6 +124,11 @@ class EmulatorConfig:
     """Sampling of the analytic lamp pass."""
     rgb_spp: int | None = None
     """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
+    rgb_width: int | None = field(default=None, metadata={"jsonable_omit_default": True})
+    """Width in pixels the RGB camera is rendered at (its height in proportion, its field of view unchanged);
+    None: the depth's width. The image is then aligned to the depth pixels as always (bilinear), so
+    ``Frame.rgb`` keeps the depth's size. DRM-Net sees RGB at 320x240, so 320 renders 7x fewer RGB pixels
+    at 848x480 and gives it much the same input (``benchmarks/bench_emulate.py --rgb-width``)."""
     max_depth: int = 5
     """Longest light path (Mitsuba max_depth): 3 already shows dots mirrored by a floor; 5 adds two more."""
     psf_in_film: bool = False
@@ -154,6 +159,9 @@ class EmulatorConfig:
             raise ConfigError(f"EmulatorConfig.spp must be >= 1, got {self.spp}", key="spp")
         if self.rgb_spp is not None and self.rgb_spp < 1:
             raise ConfigError(f"EmulatorConfig.rgb_spp must be >= 1, got {self.rgb_spp}", key="rgb_spp")
+        if self.rgb_width is not None and not (isinstance(self.rgb_width, (int, np.integer)) and self.rgb_width >= 8):
+            raise ConfigError(f"EmulatorConfig.rgb_width must be an integer >= 8 or None, got {self.rgb_width!r}",
+                              key="rgb_width")
         from glaresim.stereo.matcher import CENSUS_BITS, COST_ROUNDINGS
 
         if self.cost_rounding not in COST_ROUNDINGS:
@@ -384,7 +392,8 @@ class Emulator:
         self.source = resolve_scene(scene, scene_seed, self.config.ir.visible_response)
         s = self.config.sensor
         self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
-        self.rgb_intrinsics = Intrinsics.from_hfov(s.width, s.height, s.rgb_hfov_deg)
+        rgb_w = int(self.config.rgb_width or s.width)
+        self.rgb_intrinsics = Intrinsics.from_hfov(rgb_w, max(1, round(s.height * rgb_w / s.width)), s.rgb_hfov_deg)
         self.spp = self.config.spp or auto_spp(s.width, s.height)
         self.rgb_spp = self.config.rgb_spp or DEFAULT_RGB_SPP
         from glaresim.stereo import get_preset
