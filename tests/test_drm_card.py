@@ -72,3 +72,22 @@ def test_cli_card_with_latency(tmp_path: Path, capsys: pytest.CaptureFixture[str
     latency.write_text("{")
     assert main(["drm", "card", "--no-model", "--latency", str(latency), "--out", str(out)]) == 2
     assert "latency.json: cannot read latency.json" in capsys.readouterr().err
+
+
+def test_shipped_card_is_what_its_shipped_inputs_give(tmp_path: Path) -> None:
+    """models/MODEL_CARD.md is `glaresim drm card` of the files beside it (weights, eval report, latency report,
+    notes): a figure changed by hand, or an input changed without rewriting the card, fails here."""
+    models = Path(__file__).resolve().parents[1] / "models"
+    inputs = [models / n for n in ("drm.safetensors", "eval.json", "latency.json", "card-notes.md")]
+    if not all(p.exists() for p in inputs):
+        pytest.skip("no shipped weights and card inputs in models/")
+    out = tmp_path / "models" / "MODEL_CARD.md"
+    (tmp_path / "models" / "reliability_diagram.png").parent.mkdir(parents=True)
+    (tmp_path / "models" / "reliability_diagram.png").write_bytes((models / "reliability_diagram.png").read_bytes())
+    assert main(["drm", "card", "--model", str(inputs[0]), "--eval", str(inputs[1]), "--latency", str(inputs[2]),
+                 "--notes", str(inputs[3]), "--out", str(out)]) == 0
+
+    def body(text: str) -> list[str]:  # the date the card was written is the one line allowed to differ
+        return [line for line in text.splitlines() if not line.startswith("- written by glaresim")]
+
+    assert body(out.read_text()) == body((models / "MODEL_CARD.md").read_text())

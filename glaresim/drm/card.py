@@ -196,8 +196,12 @@ def _evaluation_calibration(levels: Sequence[tuple[str, Mapping[str, Any]]], met
         lines += ["", f"Note: {in_sample} of the evaluated frames come from scenes the calibration was fitted on, "
                   "so these ECE figures are partly in-sample."]
     png = meta.get("reliability_png")
-    if png and Path(png).is_file():
+    link = None
+    if png and card_dir is not None and (card_dir / Path(png).name).is_file():
+        link = Path(png).name  # beside the card (models/): the report's path is the machine's that wrote it
+    elif png and Path(png).is_file():
         link = os.path.relpath(png, card_dir) if card_dir is not None else str(png)
+    if link is not None:
         lines += ["", f"![Reliability diagram of DRM's R per glare level]({Path(link).as_posix()})"]
     rows = dict(levels).get("all", {}).get("drm", {}).get("reliability_diagram")
     if rows:
