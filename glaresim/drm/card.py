@@ -291,8 +291,8 @@ def _latency(report: Mapping[str, Any]) -> list[str]:
              f"`{report.get('command', 'benchmarks/bench_drm.py')}`, run {m.get('date', '?')} on {m.get('cpu', '?')} "
              f"({m.get('cpus', '?')} CPUs, load average {m.get('load_average', '?')} before the run), "
              f"torch {m.get('torch', '?')}, onnxruntime {m.get('onnxruntime', '?')}; weights {m.get('weights', '?')}. "
-             "Median and 90th percentile over the repeats; the ratio is to the section's first row, measured in "
-             "the same run (machines are noisy: compare ratios, not milliseconds across runs). "
+             "Median and 90th percentile over the repeats; the ratio is to the baseline its column names, "
+             "measured in the same run (machines are noisy: compare ratios, not milliseconds across runs). "
              "The full sweep (graph optimisation levels, opsets, spinning) is in the report.", ""]
     for section in report.get("sections", ()):
         rows = [r for r in section.get("rows", ()) if r.get("card", True)]
@@ -317,6 +317,7 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
     a ``bench_drm.py --json`` report (``check_latency_report``), shown per backend."""
     import glaresim
 
+    latency_lines = [] if latency is None else ["", *_latency(check_latency_report(latency))]
     lines = ["# DRM-Net model card", ""]
     if model_path is None:
         model = DRMNet()
@@ -324,10 +325,7 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
                   "`glaresim train DATASET --out models/drm.safetensors` makes them, and "
                   "`glaresim drm card --model models/drm.safetensors --eval REPORT.json` rewrites this card.",
                   "", f"glaresim {glaresim.__version__}; card written {_dt.date.today().isoformat()}.", ""]
-        lines += _architecture(model)
-        if latency is not None:
-            lines += ["", *_latency(check_latency_report(latency))]
-        return "\n".join(lines) + "\n"
+        return "\n".join(lines + _architecture(model) + latency_lines) + "\n"
     model, winfo = load_model(model_path)
     size = Path(winfo.path).stat().st_size
     lines += [
@@ -342,8 +340,7 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
               *_training(winfo.info)]
     if eval_report is not None:
         lines += ["", *_evaluation(eval_report, None if card_dir is None else Path(card_dir))]
-    if latency is not None:
-        lines += ["", *_latency(check_latency_report(latency))]
+    lines += latency_lines
     lines += ["", "## Limitations", "",
               "Trained on emulated D435 frames (glaresim's renderer and matcher); real-sensor quality is "
               "not measured here. Isolated holes are handled by the native validity mask, not the network."]

@@ -209,8 +209,9 @@ def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray
     def flat(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a).reshape(n)
 
+    valid = flat(valid)
     v, log_d, logit = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
-    kernels.prepare(flat(r_drm), flat(depth_m), flat(valid), f32(_EPS_LOGIT), v, log_d, logit)
+    kernels.prepare(flat(r_drm), flat(depth_m), valid, f32(_EPS_LOGIT), v, log_d, logit)
     np.log(log_d, out=log_d)
     np.log(logit, out=logit)
     z = np.zeros(n, f32)
@@ -227,7 +228,7 @@ def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray
     kernels.add_log_depth_and_negate(f32(ref.log_depth_weight), log_d, f32(np.log(_DEPTH_FLOOR_M)), z)
     np.exp(z, out=z)
     out = np.zeros(n, f32)
-    kernels.sigmoid_where(flat(valid), z, out)
+    kernels.sigmoid_where(valid, z, out)
     return out.reshape(shape)
 
 
