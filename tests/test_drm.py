@@ -391,6 +391,26 @@ def test_local_depth_residual_baseline_on_planes_with_a_spike() -> None:
         local_depth_residual_reliability(depth, window_px=4)
 
 
+def test_realisation_frequency_oracle_known_counts() -> None:
+    from glaresim.drm.evaluate import realisation_frequency_reliability
+
+    # 4 realisations of 3 pixels: always reliable; unreliable in 2 of 4; valid only in realisation 0
+    unreliable = np.array([[0, 1, 0], [0, 1, 0], [0, 0, 0], [0, 0, 0]], bool)[:, None, :]
+    valid = np.array([[1, 1, 1], [1, 1, 0], [1, 1, 0], [1, 1, 0]], bool)[:, None, :]
+    r = realisation_frequency_reliability(unreliable, valid, prior=0.0)
+    assert r.shape == (4, 1, 3)
+    np.testing.assert_allclose(r[:, 0, 0], 1.0)
+    # leave one out: realisation 0 sees the others' 1 bad of 3, realisation 2 sees 2 bad of 3
+    np.testing.assert_allclose(r[:, 0, 1], [2 / 3, 2 / 3, 1 / 3, 1 / 3])
+    # realisation 0 has no other valid one to learn from; the others see realisation 0 reliable
+    np.testing.assert_allclose(r[:, 0, 2], [0.5, 1.0, 1.0, 1.0])
+    smoothed = realisation_frequency_reliability(unreliable, valid, prior=1.0)
+    assert smoothed[0, 0, 1] == pytest.approx((2 + 1) / (3 + 2))
+    assert smoothed[0, 0, 2] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="K >= 2"):
+        realisation_frequency_reliability(unreliable[:1], valid[:1])
+
+
 def test_evaluate_reliability_oracle_and_baselines() -> None:
     from glaresim.drm.toy import ToyGlareDataset
 

@@ -229,6 +229,16 @@ def test_reference_is_deterministic_and_has_its_own_seeds() -> None:
     assert (one != plain_em.temporal_reference(renders=1, seed=5, frame_index=2)).mean() > 0.01
     with pytest.raises(ConfigError, match="renders >= 1, got 0"):
         plain_em.temporal_reference(renders=0)
+    # the measurements are the reference's inputs: the first is the one-render reference, their median the
+    # reference, and each is a new noise realisation
+    many = plain_em.measurements(renders=3, seed=5, frame_index=1)
+    assert many.shape == (3, *plain.shape) and many.dtype == np.float32
+    assert many[0].tobytes() == one.tobytes()
+    ref3 = plain_em.temporal_reference(renders=3, seed=5, frame_index=1)
+    assert temporal_median_reference(many).tobytes() == ref3.tobytes()
+    assert (many[1] != many[2]).mean() > 0.01
+    with pytest.raises(ConfigError, match="renders >= 1, got 0"):
+        plain_em.measurements(renders=0)
 
 
 @pytest.mark.slow

@@ -54,6 +54,7 @@ __all__ = [
     "evaluate_reliability",
     "local_depth_residual_reliability",
     "local_depth_variance_reliability",
+    "realisation_frequency_reliability",
 ]
 
 DEPTH_BANDS_M = (0.0, 2.0, 3.0, 4.0, 6.0, math.inf)
@@ -120,6 +121,41 @@ def local_depth_residual_reliability(
         valid = np.isfinite(d[i, 0]) & (d[i, 0] > 0)
         out[i, 0] = np.where(valid, 1.0 - r / (r + scale_rel), 0.0)
     return torch.from_numpy(out)
+
+
+def realisation_frequency_reliability(unreliable: np.ndarray, valid: np.ndarray, prior: float = 0.5) -> np.ndarray:
+    """Leave-one-out oracle R of K noise realisations of one pose: for realisation k, a pixel's R is the
+    share of the *other* realisations in which it was valid and reliable, among those where it was valid.
+
+    This is what a method would score if it knew the pose's geometry and the camera's noise model exactly
+    but not the noise of the frame in front of it: how often this pixel's label comes out reliable. Its
+    AUPRC against realisation k's labels measures how much of the label is predictable from the scene at
+    all (benchmarks/drm_ceiling.py). It is not a strict upper bound: a method that sees the frame's own
+    depth can catch an error that the other realisations do not share.
+
+    Args:
+        unreliable: (K, H, W) bool, eq. (2) target R* = 0 of each realisation.
+        valid: (K, H, W) bool, the realisation has depth there.
+        prior: pseudo-count added to reliable and to unreliable (a pixel valid in no other realisation gets
+            R = 0.5; with 0, R = 0.5 there too and a share otherwise).
+    Returns:
+        (K, H, W) float64 R in [0, 1].
+    Raises:
+        ValueError: shapes differ, not (K, H, W), K < 2 or a negative prior.
+    """
+    unreliable, valid = np.asarray(unreliable, bool), np.asarray(valid, bool)
+    if unreliable.shape != valid.shape or unreliable.ndim != 3 or unreliable.shape[0] < 2:
+        msg = f"unreliable and valid must be (K, H, W) of one shape with K >= 2, got {unreliable.shape}, {valid.shape}"
+        raise ValueError(msg)
+    if prior < 0:
+        raise ValueError(f"prior must be >= 0, got {prior}")
+    bad = (unreliable & valid).astype(np.float64)
+    seen = valid.astype(np.float64)
+    bad_others = bad.sum(axis=0, keepdims=True) - bad
+    seen_others = seen.sum(axis=0, keepdims=True) - seen
+    den = seen_others + 2.0 * prior
+    good = seen_others - bad_others + prior
+    return np.where(den > 0, good / np.where(den > 0, den, 1.0), 0.5)
 
 
 Predictor = Callable[[Mapping[str, torch.Tensor]], torch.Tensor]

@@ -575,6 +575,29 @@ class Emulator:
                             radiance: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """``temporal_reference`` at a checked pose; ``radiance``: the pair's radiance at T when the caller
         already rendered it (used only where it does not depend on the seeds)."""
+        return temporal_median_reference(self._measurements(T, renders, seed, frame_index, radiance),
+                                         config=self.config.labels)
+
+    def measurements(self, pose: np.ndarray | None = None, renders: int = 5, seed: int = 0,
+                     frame_index: int = 0) -> np.ndarray:
+        """``renders`` independent depth measurements of one pose: the ones ``temporal_reference`` takes the
+        median of (IR render + match, each with its own path-tracer and sensor-noise seeds from (seed,
+        frame_index, k), none of them the seeds of ``frame(pose, seed, frame_index)``).
+
+        What differs between them is what differs between two captures of a static scene by a still camera
+        (with the deterministic lamp and projector passes of revision 3, the sensor noise alone), so a pixel's
+        share of unreliable measurements estimates how predictable its label is (benchmarks/drm_ceiling.py).
+
+        Returns:
+            (renders, H, W) float32 metres, 0 = invalid.
+        """
+        if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
+            raise ConfigError(f"measurements needs renders >= 1, got {renders!r}", key="renders")
+        T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        return self._measurements(T, renders, seed, frame_index)
+
+    def _measurements(self, T: np.ndarray, renders: int, seed: int, frame_index: int,
+                      radiance: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         mono = self._mono_at(T)
         if not self._radiance_is_deterministic(mono):
             radiance = None
@@ -582,9 +605,8 @@ class Emulator:
             # deterministic passes: one render, independent sensor noise per measurement (same bytes as
             # re-rendering)
             radiance = self._ir_radiance(mono, T, [0, 0])
-        depths = [self._measure(mono, T, _reference_seeds(seed, frame_index, k), radiance).depth_m
-                  for k in range(renders)]
-        return temporal_median_reference(np.stack(depths), config=self.config.labels)
+        return np.stack([self._measure(mono, T, _reference_seeds(seed, frame_index, k), radiance).depth_m
+                         for k in range(renders)])
 
     # -- one frame ------------------------------------------------------------------------------------------
     def default_pose(self) -> np.ndarray:
