@@ -449,6 +449,12 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--every", type=int, default=1, help="use every k-th frame")
     r.add_argument("--target", choices=("soft", "binary"), default="soft")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--tables", type=int, default=0, metavar="BINS",
+                   help="also fit a lookup table per pair of features with BINS bins each, on top of the logistic "
+                   "(glaresim.drm.refine; the shipped weights use 16); 0: the logistic alone (default)")
+    r.add_argument("--table-features", default=None, metavar="I,J,...",
+                   help="features whose pairs get tables, as indices: 0 logit R_drm, 1.. one residual per window, "
+                   "last ln D (default: all but 0)")
     r.add_argument("--remove", action="store_true", help="remove the refinement from the weight file instead")
     r.set_defaults(func=_cmd_drm_refine)
     k = dsub.add_parser("calibrate", help="fit the map from DRM's final R to P(reliable) (isotonic, eq. 2) on "
@@ -547,6 +553,12 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
     except ValueError as err:
         msg = f"--windows must be comma-separated odd integers, got {args.windows!r}"
         raise ConfigError(msg, key="windows") from err
+    try:
+        table_features = (None if args.table_features is None else
+                          tuple(int(f) for f in args.table_features.split(",") if f.strip()))
+    except ValueError as err:
+        msg = f"--table-features must be comma-separated feature indices, got {args.table_features!r}"
+        raise ConfigError(msg, key="table_features") from err
     if args.every < 1 or args.pixels_per_frame < 1:
         msg = "--every and --pixels-per-frame must be >= 1"
         raise ConfigError(msg, key="every")
@@ -559,15 +571,17 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
 
     try:
         ref = fit_refinement(items, predict, windows, pixels_per_frame=args.pixels_per_frame, target=args.target,
-                             seed=args.seed, provenance={
+                             seed=args.seed, table_bins=args.tables, table_features=table_features, provenance={
                                  "datasets": [str(d.resolve()) for d in args.datasets], "every": args.every})
     except ValueError as err:
-        raise ConfigError(str(err), key="windows" if "window" in str(err) else "datasets") from err
+        key = "windows" if "window" in str(err) else "tables" if "table" in str(err) else "datasets"
+        raise ConfigError(str(err), key=key) from err
     note = dropped()
     out = set_refinement(model_path, ref, args.out)
     print(f"fitted on {ref.fit['frames']} frames, {ref.fit['pixels']} pixels: bias {ref.bias:+.3f}, "
           f"drm {ref.drm_weight:+.3f}, residuals {', '.join(f'{w:+.3f}' for w in ref.residual_weights)} "
-          f"(windows {list(ref.windows_px)} px), log depth {ref.log_depth_weight:+.3f}")
+          f"(windows {list(ref.windows_px)} px), log depth {ref.log_depth_weight:+.3f}"
+          + (f"; {len(ref.tables)} pair tables of {ref.table_bins}x{ref.table_bins}" if ref.table_bins else ""))
     print(f"wrote {out}{note}")
     return 0
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from glaresim.drm.evaluate import PRHistogram, evaluate_reliability
 from glaresim.drm.refine import (
     NativeRefinement,
     _feature_terms,
+    _table_bins_of,
     fit_refinement,
     local_log_residual,
     refinement_features,
@@ -87,13 +89,31 @@ def _items(seeds: range) -> list[dict]:
 def _apply_numpy(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """``apply`` as NumPy operations on whole frames: the float32 features, weighted and summed in order."""
     z = np.full(r_drm.shape, ref.bias, dtype=np.float32)
-    for weight, term in zip(ref.weights, _feature_terms(r_drm, np.where(valid, depth_m, 0.0), ref.windows_px,
-                                                         np.float32), strict=True):
+    terms = list(_feature_terms(r_drm, np.where(valid, depth_m, 0.0), ref.windows_px, np.float32))
+    for weight, term in zip(ref.weights[:-1], terms[:-1], strict=True):
         z += np.float32(weight) * term
+    if ref.table_bins:  # the pair tables come before the log-depth term, as in the kernels
+        lo, hi = (np.array([r[k] for r in ref.table_ranges], np.float32) for k in (0, 1))
+        b = _table_bins_of(np.stack(terms, axis=-1).reshape(-1, len(terms)), lo, hi, ref.table_bins)
+        for (p, q), table in zip(ref.table_pairs, ref.tables, strict=True):
+            z += np.asarray(table, np.float32)[b[:, p] * ref.table_bins + b[:, q]].reshape(z.shape)
+    z += np.float32(ref.weights[-1]) * terms[-1]
     return np.where(valid, 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0))), 0.0).astype(np.float32)
 
 
-@pytest.mark.parametrize("case", ["float32", "nan_inf_and_r_outside_0_1", "float64"])
+def _tabled(windows: tuple[int, ...] = (5, 11, 21), bins: int = 4, seed: int = 0, **weights: float) -> NativeRefinement:
+    """A refinement with random pair tables over every pair of its features."""
+    rng = np.random.default_rng(seed)
+    n = 2 + len(windows)
+    pairs = tuple((p, q) for p in range(n) for q in range(p + 1, n))
+    residual = weights.pop("residual_weights", (-0.1,) * len(windows))
+    return NativeRefinement(windows_px=windows, residual_weights=residual,
+                            table_bins=bins, table_ranges=((-6.0, 6.0), *((-4.0, 5.0),) * len(windows), (-1.0, 2.0)),
+                            table_pairs=pairs, tables=tuple(tuple(rng.normal(0, 0.5, bins * bins)) for _ in pairs),
+                            **weights)
+
+
+@pytest.mark.parametrize("case", ["float32", "nan_inf_and_r_outside_0_1", "float64", "tables"])
 def test_fused_apply_gives_the_numpy_sequence_bit_for_bit(case: str) -> None:
     """The fused kernels do the same float32 operations in the same order as the whole-frame NumPy steps."""
     rng = np.random.default_rng(3)
@@ -110,6 +130,10 @@ def test_fused_apply_gives_the_numpy_sequence_bit_for_bit(case: str) -> None:
         depth, r = depth.astype(np.float64), r.astype(np.float64)
     ref = NativeRefinement(windows_px=(5, 11, 21), bias=-0.4, drm_weight=0.32,
                            residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
+    if case == "tables":
+        ref = _tabled(bias=-0.4, drm_weight=0.32, residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
+        assert not np.array_equal(ref.apply(r, depth), replace(ref, table_bins=0, table_ranges=(), table_pairs=(),
+                                                               tables=()).apply(r, depth))
     for valid in ((np.nan_to_num(depth) > 0) & (r > 0), np.nan_to_num(depth) > 1.0):
         fused = ref.apply(r, depth, valid)
         assert fused.dtype == np.float32
@@ -229,3 +253,72 @@ def test_scaled_refinement_keeps_each_window_s_field_of_view(tmp_path) -> None:
     np.testing.assert_allclose(scaled(f), ref.scaled_to_width(256).apply(
         Reliability(path, backend="torch", refine=False)(f), depth), atol=1e-6)
     assert not np.allclose(scaled(f), Reliability(path, backend="torch", refine=True)(f))  # other windows
+
+
+def test_pair_tables_learn_what_the_logistic_cannot() -> None:
+    """Near (1.5 m) a pixel 6 % off its neighbours is wrong; far (3 m) every pixel is 3 % noisy and right: the
+    residual's meaning flips with range, which one linear logit cannot say and a (residual, depth) table can."""
+    def items(seeds: range) -> list[dict]:
+        out = []
+        for s in seeds:
+            rng = np.random.default_rng(s)
+            h, w = 48, 64
+            depth = np.where(np.arange(w) < w // 2, 1.5, 3.0)[None, :] * np.ones((h, 1))
+            far = depth > 2.0
+            depth = depth * (1.0 + np.where(far, 0.03, 0.002) * rng.standard_normal((h, w)))
+            off = (rng.random((h, w)) < 0.1) & ~far
+            depth[off] *= 1.06
+            depth = depth.astype(np.float32)
+            valid = np.ones((h, w), bool)
+            out.append({"depth_m": torch.from_numpy(depth)[None], "valid": torch.ones(1, h, w),
+                        "reliability_soft": torch.from_numpy(np.where(off, 0.05, 0.95).astype(np.float32))[None],
+                        "reliability_binary": torch.from_numpy((valid & ~off).astype(np.float32))[None],
+                        "rgb": torch.zeros(3, h, w), "delta_depth_m": torch.zeros(1, h, w), "glare_level": "L1"})
+        return out
+
+    def blind(it: dict) -> torch.Tensor:
+        return 0.5 * it["valid"][None]
+
+    train, test = items(range(8)), items(range(100, 103))
+    plain = fit_refinement(train, blind, (5,), pixels_per_frame=3000)
+    tabled = fit_refinement(train, blind, (5,), pixels_per_frame=3000, table_bins=8)
+    # by default the tables leave the network's R (feature 0) alone: (residual, ln D) is the one pair
+    assert tabled.table_bins == 8 and tabled.table_pairs == ((1, 2),) and len(tabled.tables[0]) == 64
+    every = fit_refinement(train, blind, (5,), pixels_per_frame=3000, table_bins=8, table_features=(0, 1, 2))
+    assert every.table_pairs == ((0, 1), (0, 2), (1, 2))
+    assert tabled.bias == plain.bias and tabled.residual_weights == plain.residual_weights  # the offset
+    again = fit_refinement(train, blind, (5,), pixels_per_frame=3000, table_bins=8)
+    assert again == tabled  # seeded
+
+    def ap(ref: NativeRefinement) -> float:
+        return evaluate_reliability(test, lambda it: torch.from_numpy(
+            ref.apply(blind(it)[0, 0].numpy(), it["depth_m"][0].numpy()))[None, None],
+            baselines=False)["L1"]["drm"]["auprc_valid"]
+
+    assert ap(tabled) > 0.95 and ap(plain) < 0.6, (ap(tabled), ap(plain))  # measured: 0.99 and 0.43
+    with pytest.raises(ValueError, match="table_bins must be 0"):
+        fit_refinement(train, blind, (5,), table_bins=1)
+    with pytest.raises(ValueError, match=r"table_features must name at least two of the features 0-2, got \[1, 3\]"):
+        fit_refinement(train, blind, (5,), table_bins=8, table_features=(1, 3))
+
+
+def test_tabled_refinement_round_trips_and_checks_its_tables(tmp_path) -> None:
+    ref = _tabled(windows=(5, 11), bins=3, bias=0.2)
+    back = NativeRefinement.from_dict(json.loads(json.dumps(ref.to_dict())))
+    assert back == ref
+    plain = NativeRefinement(windows_px=(5,), residual_weights=(-0.4,))
+    assert "tables" not in plain.to_dict() and NativeRefinement.from_dict(plain.to_dict()) == plain
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {})
+    set_refinement(path, ref)
+    assert load_model(path)[1].refinement == ref
+    good = ref.to_dict()
+    for change, match in (({"table_bins": 1}, "0 or 2-256"), ({"table_bins": 300}, "0 or 2-256"),
+                          ({"table_ranges": good["table_ranges"][:-1]}, "must be 4 finite"),
+                          ({"table_ranges": [[1.0, 0.0]] * 4}, "lo < hi"),
+                          ({"tables": good["tables"][:-1]}, "one table per pair"),
+                          ({"table_pairs": [[1, 0]] * len(good["table_pairs"])}, "0 <= p < q < 4"),
+                          ({"tables": [[0.0] * 8] * len(good["tables"])}, "9 finite values"),
+                          ({"table_bins": 0}, "but table_bins 0")):
+        with pytest.raises(ValueError, match=match):
+            NativeRefinement.from_dict({**good, **change})

@@ -193,6 +193,13 @@ def test_train_and_eval_cli_on_a_rendered_dataset_folder(tmp_path, capsys) -> No
     assert refined_report["_meta"]["refinement"]["windows_px"] == [5, 11]
     assert cli.main(["drm", "refine", str(data), "--model", str(out), "--windows", "4"]) == 2
     assert "window_px must be an odd number" in capsys.readouterr().err
+    tabled = tmp_path / "wt.safetensors"
+    assert cli.main(["drm", "refine", str(data), "--model", str(out), "--out", str(tabled), "--windows", "5,11",
+                     "--pixels-per-frame", "500", "--tables", "4", "--table-features", "1,2,3"]) == 0
+    assert "; 3 pair tables of 4x4" in capsys.readouterr().out
+    assert load_model(tabled)[1].refinement.table_pairs == ((1, 2), (1, 3), (2, 3))
+    assert cli.main(["drm", "refine", str(data), "--model", str(out), "--tables", "1"]) == 2
+    assert "key 'tables': table_bins must be 0 (no tables) or 2-256, got 1" in capsys.readouterr().err
     assert cli.main(["drm", "info", "--model", str(out)]) == 0
     assert "Enc1-4  weights  22864" in capsys.readouterr().out
     card = tmp_path / "MODEL_CARD.md"

@@ -300,6 +300,12 @@ def test_cli_drm_refine_windows(capsys: pytest.CaptureFixture[str], tmp_path: Pa
            r"key 'windows': --windows must be comma-separated odd integers, got '5,x'")
 
 
+def test_cli_drm_refine_table_features(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    _fails(["drm", "refine", str(tmp_path), "--tables", "8", "--table-features", "1,d", "--out",
+            str(tmp_path / "w.safetensors")], capsys,
+           r"key 'table_features': --table-features must be comma-separated feature indices, got '1,d'")
+
+
 def test_cli_drm_refine_every(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     _fails(["drm", "refine", str(tmp_path), "--every", "0", "--out", str(tmp_path / "w.safetensors")], capsys,
            r"key 'every': --every and --pixels-per-frame must be >= 1")

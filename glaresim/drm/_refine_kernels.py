@@ -95,3 +95,30 @@ def sigmoid_where(valid, exp_neg_z, out):
     for i in range(valid.shape[0]):
         s = one / (one + exp_neg_z[i])
         out[i] = s if valid[i] else zero
+
+
+@njit(cache=True)
+def add_tables(feats, lo, inv_width, pairs, tables, z):
+    """z += sum over pairs (p, q) of tables[k, bin_p * bins + bin_q], bin_f = clip(floor((f - lo_f) x
+    inv_width_f), 0, bins - 1) (NaN to bin 0); ``feats`` (F, N) float32, ``tables`` (P, bins x bins).
+
+    The bins first, one feature at a time (a branch-free loop that vectorises), then the table terms pair by
+    pair in pair order (each table, bins x bins floats, stays in the L1 cache; per pixel with all pairs in
+    the inner loop took 2.5x as long)."""
+    n_feat, n = feats.shape
+    bins = np.int64(np.sqrt(tables.shape[1]) + 0.5)
+    top = np.float32(bins - 1)
+    zero = np.float32(0.0)
+    b = np.zeros((n_feat, n), np.uint8)  # bins <= 256 (NativeRefinement checks)
+    for f in range(n_feat):
+        lo_f, inv_f = lo[f], inv_width[f]
+        row, out = feats[f], b[f]
+        for i in range(n):
+            t = (row[i] - lo_f) * inv_f
+            t = t if t > zero else zero  # NaN fails the test: bin 0
+            t = t if t < top else top
+            out[i] = np.uint8(t)
+    for k in range(pairs.shape[0]):
+        bp, bq, table = b[pairs[k, 0]], b[pairs[k, 1]], tables[k]
+        for i in range(n):
+            z[i] = z[i] + table[np.int64(bp[i]) * bins + np.int64(bq[i])]

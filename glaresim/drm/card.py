@@ -135,6 +135,12 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
     terms = " ".join(f"{w:+.3f} ln(r{k} / 0.02 + 1e-4)" for k, w in zip(ref.windows_px, ref.residual_weights,
                                                                           strict=True))
     fit = dict(ref.fit)
+    names = ["logit(R_net)", *(f"ln r{k}" for k in ref.windows_px), "ln D"]
+    tables = "" if not ref.table_bins else (
+        f"plus, inside the sigmoid, one {ref.table_bins}x{ref.table_bins} lookup table per pair of "
+        f"{', '.join(sorted({names[i] for pair in ref.table_pairs for i in pair}, key=names.index))} "
+        f"({len(ref.table_pairs)} tables; bins even over each feature's 0.5-99.5 % range on the fit's pixels), "
+        "fitted after the logistic with its logit held fixed; ")
     return [
         "## Native refinement", "",
         "`Reliability` applies, after the upsampling, the fitted fusion stored in this file (`glaresim.drm.refine`) "
@@ -142,6 +148,7 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
         "frame's width (`refine='scaled'`, the default; `'auto'` only at the fit size, `refine=True` with the fitted "
         "windows at any size, `refine=False` never): R = sigmoid("
         f"{ref.bias:+.3f} {ref.drm_weight:+.3f} logit(R_net) {terms} {ref.log_depth_weight:+.3f} ln max(D, 0.1 m)), "
+        f"{tables}"
         "r_k = |ln D - mean ln D of the other valid pixels in a k x k window (at the fit size); R = 0 where depth is "
         f"invalid. Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, native size "
         f"{fit.get('native_size')}, {fit.get('target')} target) of {fit.get('datasets')}.", "",
@@ -226,7 +233,8 @@ def _evaluation(report: Mapping[str, Any], card_dir: Path | None = None) -> list
     if network and ref:
         lines += ["", f"DRM = the network's upsampled R refined at the native resolution with log-depth residuals "
                   f"(windows {ref.get('windows_px')} px; `glaresim.drm.refine`, fitted on "
-                  f"{ref.get('fit', {}).get('frames')} training frames, {ref.get('fit', {}).get('target')} target); "
+                  f"{ref.get('fit', {}).get('frames')} frames, {ref.get('fit', {}).get('target')} target"
+                  f"{', with pair tables' if ref.get('table_bins') else ''}); "
                   "'network alone' = the same weights without it."]
     if network and meta.get("calibration"):
         lines += ["", "DRM's R is then calibrated (see Reliability calibration); 'network alone' is neither refined "

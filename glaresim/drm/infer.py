@@ -71,27 +71,33 @@ def frame_input(frame: Frame, previous: Frame | None, norm: InputNorm, input_hw:
 
     h, w = frame.shape
     wh = (int(input_hw[1]), int(input_hw[0]))
+    f32 = np.float32
     if frame.rgb is None:
         rgb = np.zeros((*wh[::-1], 3), np.float32)
     else:
-        rgb = frame.rgb.astype(np.float32) / np.float32(255.0)
+        rgb = frame.rgb.astype(np.float32)
         if (w, h) != wh:
             shrink = wh[0] <= w and wh[1] <= h
             rgb = cv2.resize(rgb, wh, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
-    prev = None if previous is None else previous.depth_m
-    delta = delta_depth_m(frame.depth_m, prev)
-    depth = frame.depth_m
+        # scaled to [0, 1] after the (linear) resize, on 6x fewer values at 848x480: the same as scaling
+        # first to float rounding (~1e-7)
+        rgb *= f32(1.0 / 255.0)
+    depth, prev = frame.depth_m, None if previous is None else previous.depth_m
+    if prev is not None and prev.shape != depth.shape:
+        msg = f"previous depth must have shape {depth.shape}, got {prev.shape}"
+        raise ValueError(msg)
     if (w, h) != wh:
+        # nearest sampling picks pixels, so |D_t - D_t-1| of the picked pixels is that of the full frames
         depth = cv2.resize(depth, wh, interpolation=cv2.INTER_NEAREST_EXACT)
-        delta = cv2.resize(delta, wh, interpolation=cv2.INTER_NEAREST_EXACT)
-    f32 = np.float32
+        if prev is not None:
+            prev = cv2.resize(np.ascontiguousarray(prev, np.float32), wh, interpolation=cv2.INTER_NEAREST_EXACT)
     valid = (depth >= f32(norm.depth_min_m)) & (depth <= f32(norm.depth_max_m))
     x = np.zeros((1, 5, *wh[::-1]), np.float32)
     x[0, :3] = ((np.clip(rgb, 0.0, 1.0) - f32(norm.rgb_mean)) / f32(norm.rgb_std)).transpose(2, 0, 1)
     x[0, 3] = np.where(valid, f32(norm.valid_offset) + f32(1.0 - norm.valid_offset) * depth / f32(norm.depth_max_m),
                        f32(0.0))
-    if norm.temporal:
-        x[0, 4] = np.tanh(np.abs(delta) / f32(norm.delta_scale_m))
+    if norm.temporal and prev is not None:
+        x[0, 4] = np.tanh(np.abs(delta_depth_m(depth, prev)) / f32(norm.delta_scale_m))
     return x
 
 

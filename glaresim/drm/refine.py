@@ -16,6 +16,17 @@ regression on the soft target (eq. 3) of training frames (``fit_refinement``; ``
 R keeps the meaning DRM-Net was trained for, and are stored in the weight file next to the network.
 Windows are in native pixels (the matcher's noise is correlated over its census window, a fixed pixel
 size): refit at another depth resolution.
+
+Optionally (``table_bins`` > 0, ``glaresim drm refine --tables``) the logit also gets one lookup table per
+pair of features, added to the linear sum above:
+
+    z += sum_{(p, q)} T_pq[bin(f_p), bin(f_q)],  bin(f) = clip(floor((f - lo) / (hi - lo) * bins), 0, bins - 1)
+
+with [lo, hi] each feature's 0.5-99.5 % range on the fit's pixels. The tables are fitted after the
+logistic, with its logit as a fixed offset (one boosting stage, ``_fit_tables``). They add what a linear
+logit cannot say: on revision-3 frames the chance that a pixel with a given residual is wrong depends on
+its range and on what DRM-Net said (a residual of 2 % means little at 5 m, where the matcher's noise is
+larger, and much at 1 m). A model card's figures say what they are worth (models/card-notes.md).
 """
 
 from __future__ import annotations
@@ -118,6 +129,14 @@ class NativeRefinement:
     """Weight of ln(r_k / 0.02 + 1e-4) per window (negative: a larger residual, a lower R)."""
     log_depth_weight: float = 0.0
     """Weight of ln(max(D, 0.1 m))."""
+    table_bins: int = 0
+    """Bins per feature of the pair tables (0: no tables, the logistic alone)."""
+    table_ranges: tuple[tuple[float, float], ...] = ()
+    """(lo, hi) of each feature, in ``refinement_features`` order, that its bins split evenly."""
+    table_pairs: tuple[tuple[int, int], ...] = ()
+    """Feature index pairs (p, q) with a table, p < q."""
+    tables: tuple[tuple[float, ...], ...] = ()
+    """Per pair, table_bins x table_bins logit terms, row-major: [bin(f_p) * table_bins + bin(f_q)]."""
     fit: Mapping[str, Any] = field(default_factory=dict)
     """Provenance of the fit: data, frames, pixels, target, native size."""
 
@@ -133,6 +152,44 @@ class NativeRefinement:
         if not all(np.isfinite(float(x)) for x in values):
             msg = f"NativeRefinement weights must be finite, got {values}"
             raise ValueError(msg)
+        self._check_tables()
+        if self.table_bins:
+            lo = np.array([r[0] for r in self.table_ranges], np.float32)
+            hi = np.array([r[1] for r in self.table_ranges], np.float32)
+            arrays = (lo, (np.float32(self.table_bins) / (hi - lo)).astype(np.float32),
+                      np.array(self.table_pairs, np.int64).reshape(-1, 2), np.array(self.tables, np.float32))
+            for a in arrays:
+                a.setflags(write=False)
+            object.__setattr__(self, "_table_arrays", arrays)
+
+    @property
+    def n_features(self) -> int:
+        """Number of features: logit R_drm, one residual per window, ln D."""
+        return 2 + len(self.windows_px)
+
+    def _check_tables(self) -> None:
+        bins, n = int(self.table_bins), self.n_features
+        if bins == 0:
+            if self.table_ranges or self.table_pairs or self.tables:
+                raise ValueError("NativeRefinement has table_ranges, table_pairs or tables but table_bins 0")
+            return
+        if not 2 <= bins <= 256:  # the kernel keeps bins as uint8
+            raise ValueError(f"NativeRefinement.table_bins must be 0 or 2-256, got {self.table_bins}")
+        if len(self.table_ranges) != n or any(len(r) != 2 or not float(r[0]) < float(r[1])
+                                              or not np.isfinite(np.asarray(r, float)).all()
+                                              for r in self.table_ranges):
+            msg = f"NativeRefinement.table_ranges must be {n} finite (lo, hi) with lo < hi, got {self.table_ranges}"
+            raise ValueError(msg)
+        if len(self.tables) != len(self.table_pairs) or not self.table_pairs:
+            msg = (f"NativeRefinement needs one table per pair, at least one; got {len(self.tables)} tables for "
+                   f"{len(self.table_pairs)} pairs")
+            raise ValueError(msg)
+        for p, q in self.table_pairs:
+            if not 0 <= int(p) < int(q) < n:
+                raise ValueError(f"NativeRefinement.table_pairs must be (p, q) with 0 <= p < q < {n}, got {(p, q)}")
+        for t in self.tables:
+            if len(t) != bins * bins or not np.isfinite(np.asarray(t, float)).all():
+                raise ValueError(f"NativeRefinement tables must hold {bins * bins} finite values each")
 
     def scaled_to_width(self, width_px: int) -> NativeRefinement:
         """This refinement for frames ``width_px`` wide: windows scaled by width / the fit's native width (the
@@ -178,6 +235,13 @@ class NativeRefinement:
         d["windows_px"] = [int(w) for w in self.windows_px]
         d["residual_weights"] = [float(w) for w in self.residual_weights]
         d["fit"] = dict(self.fit)
+        if not self.table_bins:  # a logistic alone keeps the six-number form older readers know
+            for key in ("table_bins", "table_ranges", "table_pairs", "tables"):
+                d.pop(key)
+        else:
+            d["table_ranges"] = [[float(a), float(b)] for a, b in self.table_ranges]
+            d["table_pairs"] = [[int(a), int(b)] for a, b in self.table_pairs]
+            d["tables"] = [[float(v) for v in t] for t in self.tables]
         return d
 
     @classmethod
@@ -189,6 +253,10 @@ class NativeRefinement:
             drm_weight=float(d["drm_weight"]),
             residual_weights=tuple(float(w) for w in d["residual_weights"]),
             log_depth_weight=float(d["log_depth_weight"]),
+            table_bins=int(d.get("table_bins", 0)),
+            table_ranges=tuple((float(a), float(b)) for a, b in d.get("table_ranges", ())),
+            table_pairs=tuple((int(a), int(b)) for a, b in d.get("table_pairs", ())),
+            tables=tuple(tuple(float(v) for v in t) for t in d.get("tables", ())),
             fit=dict(d.get("fit") or {}),
         )
 
@@ -210,14 +278,17 @@ def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray
         return np.ascontiguousarray(a).reshape(n)
 
     valid = flat(valid)
-    v, log_d, logit = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
+    tabled = bool(ref.table_bins)
+    # with tables every feature is kept (rows of ``feats``) for the table lookups; without, one buffer serves
+    feats = np.zeros((ref.n_features if tabled else 1, n), f32)
+    v, log_d, logit = np.zeros(n, f32), np.zeros(n, f32), feats[0]
     kernels.prepare(flat(r_drm), flat(depth_m), valid, f32(_EPS_LOGIT), v, log_d, logit)
     np.log(log_d, out=log_d)
     np.log(logit, out=logit)
     z = np.zeros(n, f32)
     kernels.weighted_start(f32(ref.bias), f32(ref.drm_weight), logit, z)
-    res = logit  # its buffer, free now
-    for window, weight in zip(ref.windows_px, ref.residual_weights, strict=True):
+    for k, (window, weight) in enumerate(zip(ref.windows_px, ref.residual_weights, strict=True)):
+        res = feats[1 + k] if tabled else logit  # without tables: logit's buffer, free now
         box = {"ddepth": -1, "ksize": (int(window), int(window)), "normalize": False,
                "borderType": cv2.BORDER_CONSTANT}
         kernels.residual_argument(log_d, v, flat(cv2.boxFilter(log_d.reshape(shape), **box)),
@@ -225,6 +296,9 @@ def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray
                                   f32(_EPS_RES), res)
         np.log(res, out=res)
         kernels.weighted_add(f32(weight), res, z)
+    if tabled:
+        np.maximum(log_d, f32(np.log(_DEPTH_FLOOR_M)), out=feats[-1])
+        kernels.add_tables(feats, *ref._table_arrays, z)
     kernels.add_log_depth_and_negate(f32(ref.log_depth_weight), log_d, f32(np.log(_DEPTH_FLOOR_M)), z)
     np.exp(z, out=z)
     out = np.zeros(n, f32)
@@ -250,6 +324,59 @@ def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6, iters: int 
     return np.r_[w[0] - float(coef @ mu), coef]
 
 
+TABLE_RANGE_QUANTILES = (0.005, 0.995)
+"""Quantiles of each feature on the fit's pixels that bound its table bins."""
+
+
+def _table_bins_of(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, bins: int) -> np.ndarray:
+    """(N, F) int64 bin of each feature, as ``_refine_kernels.add_tables`` computes it (float32)."""
+    f32 = np.float32
+    inv = (f32(bins) / (hi.astype(f32) - lo.astype(f32))).astype(f32)
+    t = (x.astype(f32) - lo.astype(f32)) * inv
+    t = np.where(t > 0, t, f32(0.0))
+    return np.minimum(t, f32(bins - 1)).astype(np.int64)
+
+
+def _fit_tables(x: np.ndarray, y: np.ndarray, offset: np.ndarray, bins: int, features: Sequence[int], seed: int,
+                epochs: int = 4, batch: int = 16384, lr: float = 0.03, min_steps: int = 400,
+                ridge: float = 1e-4) -> tuple[tuple[tuple[float, float], ...], tuple[tuple[int, int], ...],
+                                              tuple[tuple[float, ...], ...]]:
+    """Pair tables over the pairs of ``features`` (indices into x's columns) on top of a fixed logit
+    ``offset``: (ranges of every feature, pairs, tables), fitted by Adam (NumPy, so the
+    same bits on any thread count: the gradient's scatter-add is ``np.bincount``) on the cross-entropy of
+    sigmoid(offset + sum of table terms) against ``y`` in [0, 1], with a small L2 on the table values (empty
+    cells stay 0); ``epochs`` passes, more when that is under ``min_steps`` steps (a small fit set)."""
+    import itertools
+
+    lo, hi = np.quantile(x, TABLE_RANGE_QUANTILES, axis=0)
+    hi = np.where(hi > lo, hi, lo + 1e-3)
+    pairs = tuple(itertools.combinations(sorted({int(f) for f in features}), 2))
+    b = _table_bins_of(x, lo, hi, bins)
+    cells = bins * bins
+    index = np.stack([k * cells + b[:, p] * bins + b[:, q] for k, (p, q) in enumerate(pairs)], axis=1)
+    values = np.zeros(len(pairs) * cells)
+    m, v = np.zeros_like(values), np.zeros_like(values)
+    beta1, beta2, eps = 0.9, 0.999, 1e-8
+    rng = np.random.default_rng(seed)
+    step = 0
+    per_epoch = -(-len(y) // batch)
+    for _ in range(max(epochs, -(-min_steps // per_epoch))):
+        order = rng.permutation(len(y))
+        for start in range(0, len(y), batch):
+            pick = order[start:start + batch]
+            idx = index[pick]
+            logit = offset[pick] + values[idx].sum(axis=1)
+            d_logit = (1.0 / (1.0 + np.exp(-np.clip(logit, -60.0, 60.0))) - y[pick]) / len(pick)
+            grad = np.bincount(idx.ravel(), weights=np.repeat(d_logit, len(pairs)), minlength=values.size)
+            grad += 2.0 * ridge * values / values.size
+            step += 1
+            m = beta1 * m + (1.0 - beta1) * grad
+            v = beta2 * v + (1.0 - beta2) * grad * grad
+            values -= lr * (m / (1.0 - beta1**step)) / (np.sqrt(v / (1.0 - beta2**step)) + eps)
+    ranges = tuple((float(a), float(c)) for a, c in zip(lo, hi, strict=True))
+    return ranges, pairs, tuple(tuple(float(t) for t in row) for row in values.reshape(len(pairs), cells))
+
+
 def fit_refinement(
     items: Iterable[Mapping[str, Any]],
     predict: Callable[[Mapping[str, Any]], torch.Tensor],
@@ -258,6 +385,8 @@ def fit_refinement(
     pixels_per_frame: int = 20000,
     target: str = "soft",
     seed: int = 0,
+    table_bins: int = 0,
+    table_features: Sequence[int] | None = None,
     provenance: Mapping[str, Any] | None = None,
 ) -> NativeRefinement:
     """Fit a ``NativeRefinement`` on dataset items at their native resolution.
@@ -269,13 +398,27 @@ def fit_refinement(
         windows_px: residual windows (odd, native pixels).
         pixels_per_frame: valid pixels sampled per frame (uniformly, seeded).
         target: 'soft' (eq. 3, default: R keeps DRM-Net's meaning) or 'binary' (eq. 2).
-        seed: pixel sampling seed.
+        seed: pixel sampling seed (and the table fit's).
+        table_bins: > 0: also fit pair tables with that many bins per feature (module docstring), after
+            the logistic and with its logit held fixed; 0: the logistic alone.
+        table_features: the features (``refinement_features`` indices) whose pairs get tables; None = all
+            but logit R_drm (0), i.e. the residuals and ln D: tables on the network's R fitted the emulator
+            better and real ClearGrasp glass worse (models/card-notes.md).
         provenance: extra fields for ``fit`` (data set paths...).
     Raises:
-        ValueError: no valid pixels, or an unknown target.
+        ValueError: no valid pixels, an unknown target, table_bins outside 0 and 2-256, or fewer than two
+            table features (or one out of range).
     """
     if target not in ("soft", "binary"):
         msg = f"target must be 'soft' or 'binary', got {target!r}"
+        raise ValueError(msg)
+    if not (table_bins == 0 or 2 <= table_bins <= 256):
+        msg = f"table_bins must be 0 (no tables) or 2-256, got {table_bins}"
+        raise ValueError(msg)
+    n_feat = 2 + len(windows_px)
+    features = tuple(range(1, n_feat)) if table_features is None else tuple(int(f) for f in table_features)
+    if table_bins and (len(set(features)) < 2 or not all(0 <= f < n_feat for f in features)):
+        msg = f"table_features must name at least two of the features 0-{n_feat - 1}, got {list(features)}"
         raise ValueError(msg)
     rng = np.random.default_rng(seed)
     xs, ys = [], []
@@ -301,12 +444,21 @@ def fit_refinement(
     x, y = np.concatenate(xs), np.concatenate(ys)
     w = _logistic_fit(x, y)
     n = len(windows_px)
+    tables: dict[str, Any] = {}
+    if table_bins:
+        # the offset as apply computes it: float32 features, weighted and summed in order
+        offset = np.full(len(y), np.float32(w[0]), np.float32)
+        for k in range(x.shape[1]):
+            offset += np.float32(w[1 + k]) * x[:, k].astype(np.float32)
+        ranges, pairs, values = _fit_tables(x, y, offset, int(table_bins), features, seed)
+        tables = {"table_bins": int(table_bins), "table_ranges": ranges, "table_pairs": pairs, "tables": values}
     return NativeRefinement(
         windows_px=tuple(int(k) for k in windows_px),
         bias=float(w[0]),
         drm_weight=float(w[1]),
         residual_weights=tuple(float(v) for v in w[2:2 + n]),
         log_depth_weight=float(w[2 + n]),
+        **tables,
         fit={"frames": frames, "pixels": len(y), "target": target, "native_size": size, "seed": seed,
              **dict(provenance or {})},
     )
