@@ -10,6 +10,7 @@ checks of the RGF issue: DRM+RGF OR >= naive OR - 0.05 and >= validity gating's 
     .venv/bin/python benchmarks/bench_rgf.py --preset full --spp 4 --sequences 10 --cache /work/data/repro-cache
     .venv/bin/python benchmarks/bench_rgf.py --rules rate,eq1,gate --methods naive,gating,drm
     .venv/bin/python benchmarks/bench_rgf.py --rules gate --tau 0.3,0.5 --match-noise none,0.13
+    .venv/bin/python benchmarks/bench_rgf.py --model other.safetensors          # another DRM weight file
     .venv/bin/python benchmarks/bench_rgf.py --dataset data/glass_partition   # every sequence of a dataset
 
 ``--dataset DIR`` evaluates every (spec, seed) sequence of a ``glaresim render`` folder instead (ground truth
@@ -53,6 +54,7 @@ def main() -> None:
                              "(default: CostmapConfig's)")
     parser.add_argument("--methods", default="naive,gating,median,temporal,rs-filters,drm")
     parser.add_argument("--reliability", default="drm", choices=("drm", "oracle"))
+    parser.add_argument("--model", default=None, help="DRM weight file for 'drm' (default: the shipped one)")
     parser.add_argument("--dataset", type=Path, default=None, help="evaluate a glaresim render folder instead")
     args = parser.parse_args()
 
@@ -61,7 +63,7 @@ def main() -> None:
     from pipeline.fuse import reliability_source
 
     config = dataclasses.replace(PRESETS[args.preset], sequences_per_level=args.sequences,
-                                 reliability=args.reliability)
+                                 reliability=args.reliability, model_path=args.model)
     if args.spp is not None:
         config = dataclasses.replace(config, spp=args.spp)
     if args.seed_base is not None:

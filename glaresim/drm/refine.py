@@ -25,8 +25,10 @@ pair of features, added to the linear sum above:
 with [lo, hi] each feature's 0.5-99.5 % range on the fit's pixels. The tables are fitted after the
 logistic, with its logit as a fixed offset (one boosting stage, ``_fit_tables``). They add what a linear
 logit cannot say: on revision-3 frames the chance that a pixel with a given residual is wrong depends on
-its range and on what DRM-Net said (a residual of 2 % means little at 5 m, where the matcher's noise is
-larger, and much at 1 m). A model card's figures say what they are worth (models/card-notes.md).
+its range and on the residuals at the other scales (a residual of 2 % means little at 5 m, where the
+matcher's noise is larger, and much at 1 m). By default only the depth map's own features get tables, not
+logit R_drm: tables on the network's R fitted the emulator better and real glass worse. The model card's
+figures say what they are worth (models/card-notes.md).
 """
 
 from __future__ import annotations
