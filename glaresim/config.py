@@ -105,12 +105,13 @@ class CostmapConfig:
     """Hysteresis: an occupied cell turns free when p < t_off (Table III)."""
     forgetting: float = 0.85
     """lambda of paper eq. (1): weight of the previous occupancy."""
-    tau_r: float = 0.45
+    tau_r: float = 0.55
     """Reliability gate tau_R: points with R <= tau_r give no evidence, neither obstacle nor free. Table II
     gives 0.3 for the paper's R; here R is the correct-match probability (``match_noise_px``), which is >= the
-    raw R, and 0.45 is the gate at which DRM+RGF keeps naive fusion's obstacles (OR within 0.05) at validity
-    gating's FOR or below on 10 held-out sequences per level (benchmarks/bench_rgf.py; 0.3 gave FOR 0.11 /
-    0.12 / 0.11 against gating's 0.08 / 0.09 / 0.08). ``CostmapConfig.paper()`` keeps 0.3."""
+    raw R, and 0.55 is the gate at which DRM+RGF with the shipped DRM-Net v3.1 keeps naive fusion's obstacles
+    (OR within 0.05) at validity gating's FOR or below on 10 held-out sequences per level
+    (benchmarks/bench_rgf.py; 0.45, chosen so for v3, gave v3.1 FOR 0.091 / 0.104 at L0 / L1 against gating's
+    0.082 / 0.093; 0.3 gave v3 FOR 0.11 / 0.12 / 0.11). ``CostmapConfig.paper()`` keeps 0.3."""
     confirm_frames: int = 1
     """K consecutive reliable confirmations before a cell may be inserted (1 = off)."""
     update_rule: str = "gate"

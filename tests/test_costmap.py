@@ -86,7 +86,7 @@ def test_zero_weights_give_no_evidence_at_all():
     np.testing.assert_array_equal(ev.free_w[ev.free], above)
 
 
-@pytest.mark.parametrize("w", [1.0, 0.8, 0.5])
+@pytest.mark.parametrize("w", [1.0, 0.8, 0.6])
 def test_repeated_observations_follow_the_rate_rule(w):
     """'rate': p_n = 1 - lambda^(n w): w = 1 is eq. (1); any w > tau_R converges to 1, w sets the speed."""
     depth, T = _scene_depth(WALL_X)
@@ -99,7 +99,7 @@ def test_repeated_observations_follow_the_rate_rule(w):
         want = 1 - lam ** (n * w)
         np.testing.assert_allclose(m.prob[wall], want, rtol=2e-6)
         assert m.occupied[wall].all() == (want >= CFG.t_on)
-    assert m.occupied[wall].all()  # 1 - 0.85^12 = 0.86 even at w = 0.5
+    assert m.occupied[wall].all()  # 1 - 0.85^14.4 = 0.90 even at w = 0.6 (just above tau_R 0.55)
 
 
 @pytest.mark.parametrize("w", [1.0, 0.8])

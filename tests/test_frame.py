@@ -55,9 +55,9 @@ def test_costmap_defaults_are_tables_ii_iii() -> None:
     c = CostmapConfig()
     assert (c.resolution_m, c.z_min_m, c.z_max_m, c.inflation_radius_m, c.mark_range_m) == (0.05, 0.1, 2.0, 0.55, 5.0)
     assert (c.t_on, c.t_off, c.forgetting, c.cells) == (0.7, 0.5, 0.85, 240)
-    # RGF's gate reads R as a correct-match probability (match_noise_px) at 0.45; the paper's literal update
+    # RGF's gate reads R as a correct-match probability (match_noise_px) at 0.55; the paper's literal update
     # (eq. (1) per frame, tau_R 0.3 on the raw R) stays available by name
-    assert (c.update_rule, c.tau_r, c.match_noise_px) == ("gate", 0.45, 0.13)
+    assert (c.update_rule, c.tau_r, c.match_noise_px) == ("gate", 0.55, 0.13)
     p = CostmapConfig.paper()
     assert (p.update_rule, p.tau_r, p.match_noise_px, p.forgetting_period_s) == ("eq1", 0.3, None, None)
     assert (p.resolution_m, p.t_on, p.forgetting) == (c.resolution_m, c.t_on, c.forgetting)
