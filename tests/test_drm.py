@@ -459,6 +459,8 @@ def test_numpy_frame_path_equals_the_torch_functions() -> None:
     norm = InputNorm()
     x_np = frame_input(frame, prev, norm, (240, 320))
     x_t = prepare_input(*frame_tensors(frame, prev), norm)
+    with pytest.raises(ValueError, match=r"previous depth must have shape \(480, 848\), got \(96, 160\)"):
+        frame_input(frame, _frame(96, 160, seed=1), norm, (240, 320))
     np.testing.assert_allclose(x_np, x_t.numpy(), atol=1e-6, rtol=0)
     r = torch.rand(1, 1, 240, 320)
     d = torch.from_numpy(frame.depth_m)[None, None]

@@ -63,9 +63,13 @@ def frame_tensors(frame: Frame, previous: Frame | None = None) -> tuple[torch.Te
 def frame_input(frame: Frame, previous: Frame | None, norm: InputNorm, input_hw: tuple[int, int]) -> np.ndarray:
     """The (1, 5, h, w) float32 network input of a frame, with NumPy and OpenCV only (no torch threads).
 
-    The same numbers as ``prepare_input(*frame_tensors(frame, previous), norm, input_hw)`` (same
-    resizing as the dataset items, same channel formulas), computed without torch so the onnxruntime
-    path does not pay for torch's thread pool on a shared CPU.
+    The same numbers as ``prepare_input(*frame_tensors(frame, previous), norm, input_hw)`` to float
+    rounding (same resizing as the dataset items, same channel formulas),
+    computed without torch so the onnxruntime path does not pay for torch's thread pool on a shared CPU,
+    and with the per-pixel work at the network's size where it commutes with the resize.
+
+    Raises:
+        ValueError: ``previous`` has another shape.
     """
     import cv2
 
