@@ -14,6 +14,7 @@ from glaresim.drm import DRMNet, Reliability, load_model, save_model
 from glaresim.drm.evaluate import PRHistogram, evaluate_reliability
 from glaresim.drm.refine import (
     NativeRefinement,
+    _dense_table,
     _feature_terms,
     _table_bins_of,
     fit_refinement,
@@ -93,12 +94,23 @@ def _apply_numpy(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray, 
     for weight, term in zip(ref.weights[:-1], terms[:-1], strict=True):
         z += np.float32(weight) * term
     if ref.table_bins:  # the pair tables come before the log-depth term, as in the kernels
-        lo, hi = (np.array([r[k] for r in ref.table_ranges], np.float32) for k in (0, 1))
-        b = _table_bins_of(np.stack(terms, axis=-1).reshape(-1, len(terms)), lo, hi, ref.table_bins)
-        for (p, q), table in zip(ref.table_pairs, ref.tables, strict=True):
-            z += np.asarray(table, np.float32)[b[:, p] * ref.table_bins + b[:, q]].reshape(z.shape)
+        for term in _table_terms(ref, terms, dense=_dense_table(ref) is not None):
+            z += term
     z += np.float32(ref.weights[-1]) * terms[-1]
     return np.where(valid, 1.0 / (1.0 + np.exp(-np.clip(z, -60.0, 60.0))), 0.0).astype(np.float32)
+
+
+def _table_terms(ref: NativeRefinement, terms: list[np.ndarray], dense: bool) -> list[np.ndarray]:
+    """The pair tables' logit terms, to be added to z in order: one per pair, or the one lookup in the dense
+    table they are summed into (``_dense_table``)."""
+    lo, hi = (np.array([r[k] for r in ref.table_ranges], np.float32) for k in (0, 1))
+    b = _table_bins_of(np.stack(terms, axis=-1).reshape(-1, len(terms)), lo, hi, ref.table_bins)
+    if dense:
+        features, table = _dense_table(ref)
+        index = np.ravel_multi_index(tuple(b[:, f] for f in features), (ref.table_bins,) * len(features))
+        return [table[index].reshape(terms[0].shape)]
+    return [np.asarray(table, np.float32)[b[:, p] * ref.table_bins + b[:, q]].reshape(terms[0].shape)
+            for (p, q), table in zip(ref.table_pairs, ref.tables, strict=True)]
 
 
 def _tabled(windows: tuple[int, ...] = (5, 11, 21), bins: int = 4, seed: int = 0, **weights: float) -> NativeRefinement:
@@ -113,7 +125,7 @@ def _tabled(windows: tuple[int, ...] = (5, 11, 21), bins: int = 4, seed: int = 0
                             **weights)
 
 
-@pytest.mark.parametrize("case", ["float32", "nan_inf_and_r_outside_0_1", "float64", "tables"])
+@pytest.mark.parametrize("case", ["float32", "nan_inf_and_r_outside_0_1", "float64", "tables", "tables_pairwise"])
 def test_fused_apply_gives_the_numpy_sequence_bit_for_bit(case: str) -> None:
     """The fused kernels do the same float32 operations in the same order as the whole-frame NumPy steps."""
     rng = np.random.default_rng(3)
@@ -130,8 +142,15 @@ def test_fused_apply_gives_the_numpy_sequence_bit_for_bit(case: str) -> None:
         depth, r = depth.astype(np.float64), r.astype(np.float64)
     ref = NativeRefinement(windows_px=(5, 11, 21), bias=-0.4, drm_weight=0.32,
                            residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
-    if case == "tables":
-        ref = _tabled(bias=-0.4, drm_weight=0.32, residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
+    if case.startswith("tables"):
+        # 4 bins over 5 features fit one dense table (1024 cells); 16 bins (16 ** 5 cells) go pair by pair
+        ref = _tabled(bins=4 if case == "tables" else 16, bias=-0.4, drm_weight=0.32,
+                      residual_weights=(-0.1, -0.24, -0.33), log_depth_weight=-0.05)
+        assert (_dense_table(ref) is None) == (case == "tables_pairwise")
+        if case == "tables":  # the dense table holds the pair tables' sum (to float32 rounding)
+            terms = list(_feature_terms(r, np.where(np.isfinite(depth), depth, 0.0), ref.windows_px, np.float32))
+            np.testing.assert_allclose(_table_terms(ref, terms, dense=True)[0],
+                                       np.sum(_table_terms(ref, terms, dense=False), axis=0), atol=1e-5)
         assert not np.array_equal(ref.apply(r, depth), replace(ref, table_bins=0, table_ranges=(), table_pairs=(),
                                                                tables=()).apply(r, depth))
     for valid in ((np.nan_to_num(depth) > 0) & (r > 0), np.nan_to_num(depth) > 1.0):

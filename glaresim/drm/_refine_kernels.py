@@ -122,3 +122,24 @@ def add_tables(feats, lo, inv_width, pairs, tables, z):
         bp, bq, table = b[pairs[k, 0]], b[pairs[k, 1]], tables[k]
         for i in range(n):
             z[i] = z[i] + table[np.int64(bp[i]) * bins + np.int64(bq[i])]
+
+
+@njit(cache=True)
+def add_dense_table(feats, lo, inv_width, features, table, bins, z):
+    """z += table[index], index the C-order position of (bin_f for f in ``features``) in a bins ** k table
+    (``refine._dense_table``: the pair tables summed into one); bins as in ``add_tables``."""
+    n = z.shape[0]
+    top = np.float32(bins - 1)
+    zero = np.float32(0.0)
+    index = np.zeros(n, np.int32)
+    for j in range(features.shape[0]):
+        f = features[j]
+        lo_f, inv_f = lo[f], inv_width[f]
+        row = feats[f]
+        for i in range(n):
+            t = (row[i] - lo_f) * inv_f
+            t = t if t > zero else zero  # NaN fails the test: bin 0
+            t = t if t < top else top
+            index[i] = index[i] * np.int32(bins) + np.int32(t)
+    for i in range(n):
+        z[i] = z[i] + table[index[i]]

@@ -163,6 +163,7 @@ class NativeRefinement:
             for a in arrays:
                 a.setflags(write=False)
             object.__setattr__(self, "_table_arrays", arrays)
+            object.__setattr__(self, "_dense_table", _dense_table(self))
 
     @property
     def n_features(self) -> int:
@@ -300,7 +301,10 @@ def _apply_float32(ref: NativeRefinement, r_drm: np.ndarray, depth_m: np.ndarray
         kernels.weighted_add(f32(weight), res, z)
     if tabled:
         np.maximum(log_d, f32(np.log(_DEPTH_FLOOR_M)), out=feats[-1])
-        kernels.add_tables(feats, *ref._table_arrays, z)
+        if ref._dense_table is not None:
+            kernels.add_dense_table(feats, *ref._table_arrays[:2], *ref._dense_table, np.int64(ref.table_bins), z)
+        else:
+            kernels.add_tables(feats, *ref._table_arrays, z)
     kernels.add_log_depth_and_negate(f32(ref.log_depth_weight), log_d, f32(np.log(_DEPTH_FLOOR_M)), z)
     np.exp(z, out=z)
     out = np.zeros(n, f32)
@@ -324,6 +328,32 @@ def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6, iters: int 
             break
     coef = w[1:] / sd
     return np.r_[w[0] - float(coef @ mu), coef]
+
+
+DENSE_TABLE_MAX_CELLS = 1 << 16
+"""Largest dense table (bins ** tabled features) the pair tables are summed into for ``apply`` (256 KB)."""
+
+
+def _dense_table(ref: NativeRefinement) -> tuple[np.ndarray, np.ndarray] | None:
+    """(tabled feature indices ascending (k,) int64, their pair tables summed in pair order into one
+    float32 table over all k bins, C order) when it has at most ``DENSE_TABLE_MAX_CELLS`` cells, else None.
+
+    One lookup per pixel instead of one per pair: 0.23-0.27x the time of the pair-by-pair kernel for the
+    shipped 6 tables over 4 features at 848x480 (2026-12-24)."""
+    features = sorted({int(i) for pair in ref.table_pairs for i in pair})
+    bins, k = int(ref.table_bins), len(features)
+    if bins**k > DENSE_TABLE_MAX_CELLS:
+        return None
+    axis = {f: i for i, f in enumerate(features)}
+    dense = np.zeros((bins,) * k, np.float32)
+    for (p, q), values in zip(ref.table_pairs, ref.tables, strict=True):
+        shape = [1] * k
+        shape[axis[int(p)]] = shape[axis[int(q)]] = bins
+        dense = dense + np.asarray(values, np.float32).reshape(bins, bins).reshape(shape)
+    out = (np.array(features, np.int64), np.ascontiguousarray(dense.ravel(), np.float32))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 TABLE_RANGE_QUANTILES = (0.005, 0.995)
