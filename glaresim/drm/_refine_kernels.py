@@ -97,6 +97,15 @@ def sigmoid_where(valid, exp_neg_z, out):
         out[i] = s if valid[i] else zero
 
 
+@njit(cache=True, inline="always")
+def _bin(x, lo, inv_width, top):
+    """A feature value's table bin as float32: clip((x - lo) x inv_width, 0, top), NaN to 0 (floor it to get
+    the bin; ``refine._table_bins_of`` is the NumPy twin)."""
+    t = (x - lo) * inv_width
+    t = t if t > np.float32(0.0) else np.float32(0.0)  # NaN fails the test: bin 0
+    return t if t < top else top
+
+
 @njit(cache=True)
 def add_tables(feats, lo, inv_width, pairs, tables, z):
     """z += sum over pairs (p, q) of tables[k, bin_p * bins + bin_q], bin_f = clip(floor((f - lo_f) x
@@ -108,16 +117,12 @@ def add_tables(feats, lo, inv_width, pairs, tables, z):
     n_feat, n = feats.shape
     bins = np.int64(np.sqrt(tables.shape[1]) + 0.5)
     top = np.float32(bins - 1)
-    zero = np.float32(0.0)
     b = np.zeros((n_feat, n), np.uint8)  # bins <= 256 (NativeRefinement checks)
     for f in range(n_feat):
         lo_f, inv_f = lo[f], inv_width[f]
         row, out = feats[f], b[f]
         for i in range(n):
-            t = (row[i] - lo_f) * inv_f
-            t = t if t > zero else zero  # NaN fails the test: bin 0
-            t = t if t < top else top
-            out[i] = np.uint8(t)
+            out[i] = np.uint8(_bin(row[i], lo_f, inv_f, top))
     for k in range(pairs.shape[0]):
         bp, bq, table = b[pairs[k, 0]], b[pairs[k, 1]], tables[k]
         for i in range(n):
@@ -130,16 +135,12 @@ def add_dense_table(feats, lo, inv_width, features, table, bins, z):
     (``refine._dense_table``: the pair tables summed into one); bins as in ``add_tables``."""
     n = z.shape[0]
     top = np.float32(bins - 1)
-    zero = np.float32(0.0)
     index = np.zeros(n, np.int32)
     for j in range(features.shape[0]):
         f = features[j]
         lo_f, inv_f = lo[f], inv_width[f]
         row = feats[f]
         for i in range(n):
-            t = (row[i] - lo_f) * inv_f
-            t = t if t > zero else zero  # NaN fails the test: bin 0
-            t = t if t < top else top
-            index[i] = index[i] * np.int32(bins) + np.int32(t)
+            index[i] = index[i] * np.int32(bins) + np.int32(_bin(row[i], lo_f, inv_f, top))
     for i in range(n):
         z[i] = z[i] + table[index[i]]

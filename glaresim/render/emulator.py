@@ -566,9 +566,7 @@ class Emulator:
             (H, W) float32 metres, 0 where fewer than half the renders gave a valid depth
             (``glaresim.labels.temporal_median_reference``).
         """
-        if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
-            raise ConfigError(f"temporal_reference needs renders >= 1, got {renders!r}", key="reference_renders")
-        T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        T = self._checked_pose(pose, renders, "temporal_reference", "reference_renders")
         return self._temporal_reference(T, renders, seed, frame_index)
 
     def _temporal_reference(self, T: np.ndarray, renders: int, seed: int, frame_index: int,
@@ -591,10 +589,15 @@ class Emulator:
         Returns:
             (renders, H, W) float32 metres, 0 = invalid.
         """
-        if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
-            raise ConfigError(f"measurements needs renders >= 1, got {renders!r}", key="renders")
-        T = check_pose(self.default_pose() if pose is None else pose, "pose")
+        T = self._checked_pose(pose, renders, "measurements", "renders")
         return self._measurements(T, renders, seed, frame_index)
+
+    def _checked_pose(self, pose: np.ndarray | None, renders: Any, caller: str, key: str) -> np.ndarray:
+        """The checked pose (default: the scene's first) of a call that takes ``renders`` measurements;
+        ConfigError (naming ``caller`` and ``key``) unless renders is an int >= 1."""
+        if isinstance(renders, bool) or not isinstance(renders, (int, np.integer)) or renders < 1:
+            raise ConfigError(f"{caller} needs renders >= 1, got {renders!r}", key=key)
+        return check_pose(self.default_pose() if pose is None else pose, "pose")
 
     def _measurements(self, T: np.ndarray, renders: int, seed: int, frame_index: int,
                       radiance: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
