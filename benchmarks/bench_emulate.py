@@ -39,11 +39,14 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
                 parts[name] += time.perf_counter() - t
         return wrapper
 
+    shared = getattr(em_mod, "trace_lights", None)  # absent in a --baseline revision before the shared trace
     originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-                 em_mod.projector_radiance, em_mod.lamp_radiance)
+                 em_mod.projector_radiance, em_mod.lamp_radiance, shared)
     emulator._render = timed(path_tracer, emulator._render)
     em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
     em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
+    if shared is not None:
+        em_mod.trace_lights = timed("lamp + projector pass, shared rays (IR pair)", shared)
     gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
     stereo_mod.match = timed("matching", stereo_mod.match)
     em_mod.compute_labels = timed("labels", em_mod.compute_labels)
@@ -51,7 +54,9 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
         yield parts
     finally:
         (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-         em_mod.projector_radiance, em_mod.lamp_radiance) = originals
+         em_mod.projector_radiance, em_mod.lamp_radiance, shared) = originals
+        if shared is not None:
+            em_mod.trace_lights = shared
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,

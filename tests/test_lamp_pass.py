@@ -401,3 +401,58 @@ def test_split_shadow_rays_give_the_one_kernel_bits(mi, monkeypatch):
     np.testing.assert_array_equal(render(split=False), reference)
     np.testing.assert_array_equal(render(split=True), reference)
     np.testing.assert_array_equal(render(split=True, by_flags=True), reference)
+
+
+def test_opaque_and_glass_occluders_give_the_whole_scene_image(mi, monkeypatch):
+    """corridor_L2 at 48x32 (a glass partition, boxes, a polished floor): shadow rays tested against the
+    opaque shapes first and the glass alone after (``split_occluders``) give the image of shadow rays through
+    the whole scene (at 848x480: at most 5 pixels of a view differ, at shape edges where the two
+    acceleration structures disagree on a grazing ray); the shapes keep their ids."""
+    import glaresim.render.lamp_pass as lamp_pass
+    from glaresim.jobs import emulator_config
+    from glaresim.render.emulator import Emulator
+    from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance, split_occluders
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L2"), 3)
+    em = Emulator(scene, emulator_config(48, 32, 1))
+    T = np.asarray(scene.trajectory[0], dtype=np.float64)
+    mono = em._mono_at(T).scene
+    ids = [sh.id() for sh in mono.shapes()]
+    occluders = split_occluders(mono)
+    assert [sh.id() for sh in mono.shapes()] == ids
+    assert occluders is not None and occluders.glass is not None
+    assert len(occluders.opaque.shapes()) + len(occluders.glass.shapes()) == len(ids)
+    monkeypatch.setattr(lamp_pass, "_SPLIT_MIN_LANES", 0)
+    whole = lamp_radiance(mono, em.intrinsics, T, LampPassConfig(), 0.2)
+    split = lamp_radiance(mono, em.intrinsics, T, LampPassConfig(), 0.2, occluders)
+    assert (whole > 0).mean() > 0.9
+    assert (split != whole).mean() <= 0.002
+    np.testing.assert_allclose(split, whole, rtol=0.05)
+
+
+def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
+    """corridor_L1 at 64x40: the lamp and projector passes traced together (``trace_lights``, one set of
+    camera rays and continuations) give the images of their own traces bit for bit."""
+    from glaresim.jobs import emulator_config
+    from glaresim.render.emulator import Emulator, _translate
+    from glaresim.render.lamp_pass import LampPassConfig, lamp_tracer
+    from glaresim.render.projector_pass import projector_tracer, trace_camera, trace_lights
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L1"), 3)
+    em = Emulator(scene, emulator_config(64, 40, 1))
+    T = np.asarray(scene.trajectory[0], dtype=np.float64)
+    mono = em._mono_at(T).scene
+    pattern, hfov = em._pattern()
+    T_proj = T @ _translate(em.config.sensor.projector_offset_m)
+    config = LampPassConfig()
+
+    def tracers():
+        return (lamp_tracer(mono, config, 0.2),
+                projector_tracer(mono, T_proj, pattern, hfov, em.config.projector.power))
+
+    lamps, dots = trace_lights(tracers(), em.intrinsics, T, 1, config.rays)
+    assert (lamps > 0).mean() > 0.9 and (dots > 0).mean() > 0.1
+    np.testing.assert_array_equal(lamps, trace_camera(tracers()[0], em.intrinsics, T, 1, config.rays))
+    np.testing.assert_array_equal(dots, trace_camera(tracers()[1], em.intrinsics, T, 1, config.rays))

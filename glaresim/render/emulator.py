@@ -48,9 +48,15 @@ from glaresim.render.ir_sensor import (
     digitize_rectified,
     exposure_e_per_radiance,
 )
-from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance
+from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance, lamp_tracer, split_occluders
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig, pattern_for
-from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance
+from glaresim.render.projector_pass import (
+    ProjectorPassConfig,
+    projector_radiance,
+    projector_tracer,
+    subpixel_side,
+    trace_lights,
+)
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
 __all__ = [
@@ -352,6 +358,8 @@ class _Loaded:
     """The variant's compiled module (ScalarTransform4f, UInt32 of the scene's variant)."""
     has_emitters: bool = True
     """The scene holds emitters (lamps, sun, ambient, the path-traced projector): render the path tracer."""
+    occluders: Any = None
+    """``glaresim.render.lamp_pass.split_occluders`` of the scene, made on the first lamp pass."""
 
 
 def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
@@ -479,24 +487,43 @@ class Emulator:
         return setup is None or not setup.variant.startswith("scalar")
 
     def _ir_radiance(self, mono: _Loaded, T: np.ndarray, seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        """(H, W) float32 radiance of the left and right IR views: path-traced emitters + analytic dots."""
+        """(H, W) float32 radiance of the left and right IR views: the lamps' light (deterministic pass or path
+        traced) + the analytic dots. Where both passes trace the same camera rays (848x480: one ray per
+        pixel each), they share one trace (``trace_lights``: the same images, to the bit)."""
         cfg, s = self.config, self.config.sensor
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
         out = []
         for i, T_view in enumerate(views):
+            lamps = occluders = None
             if cfg.ambient_mode == "analytic":
-                rad = lamp_radiance(mono.scene, self.intrinsics, T_view, cfg.lamp_pass, cfg.ambient_ir_radiance)
+                if mono.occluders is None:
+                    mono.occluders = split_occluders(mono.scene) or False  # False: cannot split (instances)
+                occluders = mono.occluders or None
+                lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, occluders)
+            if not self._analytic_projector():
+                dots = None
+            else:
+                pattern, hfov = self._pattern()
+                dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
+                T_proj = T @ _translate(s.projector_offset_m)
+                rays = cfg.projector.sampling
+                n = rays.subpixel or subpixel_side(dot_px)
+                same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
+                if lamps is not None and n == cfg.lamp_pass.subpixel and same_rays:
+                    proj = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
+                    rad, dots = trace_lights([lamps, proj], self.intrinsics, T_view, n, rays)
+                    out.append((rad + dots).astype(np.float32))
+                    continue
+                dots = projector_radiance(mono.scene, self.intrinsics, T_view, T_proj, pattern, hfov,
+                                          cfg.projector.power, rays, dot_px)
+            if cfg.ambient_mode == "analytic":
+                rad = lamp_radiance(mono.scene, self.intrinsics, T_view, cfg.lamp_pass, cfg.ambient_ir_radiance,
+                                    occluders)
             elif not mono.has_emitters:
                 rad = np.zeros(self.intrinsics.shape, np.float32)
             else:
                 rad = self._render(mono, i, self.spp, seeds[i])[..., 0]
-            if self._analytic_projector():
-                pattern, hfov = self._pattern()
-                dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
-                rad = rad + projector_radiance(mono.scene, self.intrinsics, T_view,
-                                               T @ _translate(s.projector_offset_m), pattern, hfov,
-                                               cfg.projector.power, cfg.projector.sampling, dot_px)
-            out.append(rad.astype(np.float32))
+            out.append((rad if dots is None else rad + dots).astype(np.float32))
         return out[0], out[1]
 
     def _pattern(self) -> tuple[np.ndarray, float]:

@@ -30,7 +30,7 @@ from glaresim.errors import ConfigError, RenderError
 from glaresim.frame import Intrinsics, check_pose
 from glaresim.render.projector_pass import ProjectorPassConfig, RayBatches, _channel0, trace_camera
 
-__all__ = ["LampPassConfig", "lamp_radiance"]
+__all__ = ["LampPassConfig", "Occluders", "lamp_radiance", "lamp_tracer", "split_occluders"]
 
 
 @dataclass(frozen=True)
@@ -50,11 +50,47 @@ class LampPassConfig:
             raise ConfigError("LampPassConfig.samples and subpixel must be >= 1", key="lamp_pass.samples")
 
 
+@dataclass(frozen=True)
+class Occluders:
+    """A loaded scene's shapes in two more Mitsuba scenes, for shadow rays: ``opaque`` (every shape whose BSDF
+    is not thin glass) and ``glass`` (the thin-glass ``mask`` shapes; None where there are none). The shape
+    objects are shared with the scene they come from; only the ray-tracing acceleration structures are new.
+    """
+
+    opaque: Any
+    glass: Any | None
+
+
+def split_occluders(mi_scene: Any) -> Occluders | None:
+    """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
+    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
+    import mitsuba as mi
+
+    shapes = list(mi_scene.shapes())
+    if any(sh.shape_type() == mi.ShapeType.Invalid for sh in shapes):
+        return None
+    glass = [sh for sh in shapes if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
+    opaque = [sh for sh in shapes if not mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
+
+    def scene_of(group: list) -> Any:
+        # the loader renames each object to its key: the shapes keep their ids (the exact pass's material
+        # and shape ids read them), whatever keys the dict needs
+        ids = [sh.id() for sh in group]
+        scene = mi.load_dict({"type": "scene", **{f"shape_{i}": sh for i, sh in enumerate(group)}})
+        for sh, shape_id in zip(group, ids, strict=True):
+            sh.set_id(shape_id)
+        return scene
+
+    return Occluders(scene_of(opaque), scene_of(glass) if glass else None)
+
+
 class _LampTracer(RayBatches):
     """Direct emitter light at batches of hits (the ``trace_camera`` tracer interface)."""
 
-    def __init__(self, mi_scene: Any, config: LampPassConfig, ambient_radiance: float = 0.0) -> None:
+    def __init__(self, mi_scene: Any, config: LampPassConfig, ambient_radiance: float = 0.0,
+                 occluders: Occluders | None = None) -> None:
         super().__init__(mi_scene)
+        self.occluders = occluders
         self.emitters = list(mi_scene.emitters())
         self.ambient = float(ambient_radiance)
         k = config.samples
@@ -71,20 +107,22 @@ class _LampTracer(RayBatches):
         self.null_shapes = ([mi.ShapePtr(sh) for sh in shapes if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
                             if plain else None)
 
-    def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2) -> Any:
+    def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2, scene: Any = None) -> Any:
         """Transmittance of the segment hit -> emitter sample: 0 behind an opaque occluder, times the null
-        transmission of each thin-glass pane crossed (at most ``max_glass``).
+        transmission of each thin-glass pane crossed (at most ``max_glass``). ``scene``: the shapes traced
+        (default the whole scene; ``Occluders.glass`` for segments that no opaque shape blocks).
 
         Shadow rays take the preliminary intersection (distance and shape) and build the full surface
         interaction only where they cross glass (the same result as ``ray_intersect``). With the lanes whose
         BSDF is 0 left out (``direct``), corridor_L2's lamp pass takes ~22 % less time per view."""
         dr, mi = self.dr, self.mi
+        scene = self.scene if scene is None else scene
         trans = mi.Float(1.0)
         ray = si.spawn_ray_to(ds.p)
         alive = mi.Bool(active)
         for _ in range(max_glass + 1):
-            pi = self.scene.ray_intersect_preliminary(ray, False, alive)
-            hit = alive & pi.is_valid() & (pi.t < ray.maxt * (1.0 - 1e-4))
+            pi = scene.ray_intersect_preliminary(ray, False, alive)
+            hit = alive & pi.is_valid() & (pi.t < ray.maxt * _SHADOW_END)
             if self.null_shapes == []:  # no glass: what the loop below gives when no lane meets any
                 return dr.select(hit, 0.0, trans)
             glass = hit & self._is_null(pi)
@@ -187,6 +225,13 @@ class _LampTracer(RayBatches):
         occluders just short of the lamp); (3) the sum over the pairs in order, each term
         ``BSDF x radiance x transmittance / samples^2`` as ``_emitter_sum`` forms it. A ray that any-hit finds
         unoccluded has no closest hit either, so each term is the one ``_emitter_sum`` adds.
+
+        With ``Occluders`` (the emulator's default) step (1) tests each shadow ray against the opaque shapes
+        only: a segment that an opaque shape blocks has transmittance 0 whatever glass it also crosses, so
+        its term is 0 at once, and only the segments that cross glass alone (a thin-glass any-hit test,
+        a scene of a few quads) go through step (2), which then traces the glass shapes only. On
+        corridor_L1 at 848x480, 18-29 % of the active shadow rays were occluded, nearly all by walls and
+        boxes, and step (2) cost as much as step (1) for them.
         """
         dr, mi = self.dr, self.mi
         n = dr.width(si)
@@ -201,11 +246,21 @@ class _LampTracer(RayBatches):
         def cond(pair: Any) -> Any:
             return pair < pairs
 
+        occ = self.occluders
+
         def body(pair: Any) -> tuple[Any]:
             ds, value, active, f = self._pair_sample(si, valid, pair)
             at = pair * width + lane
-            dr.scatter(unshadowed, dr.select(active, f * value, 0.0), at)
-            dr.scatter(occluded, active & self.scene.ray_test(si.spawn_ray_to(ds.p), active), at)
+            ray = si.spawn_ray_to(ds.p)
+            if occ is None:
+                dr.scatter(unshadowed, dr.select(active, f * value, 0.0), at)
+                dr.scatter(occluded, active & self.scene.ray_test(ray, active), at)
+                return (pair + 1,)
+            ray.maxt = ray.maxt * _SHADOW_END  # _visible's end of the segment
+            clear = active & ~occ.opaque.ray_test(ray, active)
+            dr.scatter(unshadowed, dr.select(clear, f * value, 0.0), at)
+            glass = clear & occ.glass.ray_test(ray, clear) if occ.glass is not None else mi.Bool(False)
+            dr.scatter(occluded, glass, at)
             return (pair + 1,)
 
         dr.while_loop(state=(dr.zeros(mi.UInt32, n),), cond=cond, body=body, labels=("pair",),
@@ -218,7 +273,7 @@ class _LampTracer(RayBatches):
             si_o = dr.gather(mi.Interaction3f, it, at % width)
             valid_o = si_o.is_valid()
             ds, _, _, _ = self._pair_sample(si_o, valid_o, at // width, bsdf=False)
-            vis = self._visible(si_o, ds, valid_o)
+            vis = self._visible(si_o, ds, valid_o, scene=None if occ is None else occ.glass)
             dr.scatter(unshadowed, dr.gather(mi.Float, unshadowed, at) * vis, at)
             dr.eval(unshadowed)
 
@@ -234,6 +289,10 @@ class _LampTracer(RayBatches):
         return total
 
 
+_SHADOW_END = 1.0 - 1e-4
+"""Shadow-ray hits beyond this fraction of the segment (the emitter's own surface, a lamp's mounting) do
+not occlude it."""
+
 _SPLIT_MIN_LANES = 32768
 """Batches of hits from which ``_LampTracer._emitter_sum`` splits off the occluded shadow rays: corridor_L2's
 lamp pass at 424x240 (101760 and ~210000 hits) took 0.88x the time of the one-kernel sum, the same at
@@ -241,7 +300,8 @@ lamp pass at 424x240 (101760 and ~210000 hits) took 0.88x the time of the one-ke
 
 
 def lamp_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
-                  config: LampPassConfig = LampPassConfig(), ambient_radiance: float = 0.0) -> np.ndarray:
+                  config: LampPassConfig = LampPassConfig(), ambient_radiance: float = 0.0,
+                  occluders: Occluders | None = None) -> np.ndarray:
     """(H, W) float32 radiance of the scene's emitters' direct light seen by one camera (module docstring).
 
     Args:
@@ -250,6 +310,8 @@ def lamp_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np
         T_world_from_camera: (4, 4) optical-frame pose.
         ambient_radiance: radiance of a uniform environment (the emulator's ``ambient_ir_radiance``), added
             as diffuse albedo x radiance without occlusion (no ambient-occlusion shadows).
+        occluders: ``split_occluders(mi_scene)``, made once per loaded scene (an acceleration structure
+            build each); None: shadow rays test the whole scene (the same image, see ``_emitter_sum_split``).
     """
     import mitsuba as mi
 
@@ -257,7 +319,16 @@ def lamp_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np
         msg = f"the deterministic lamp pass needs a vectorised Mitsuba variant (llvm_*), not {mi.variant()}"
         raise RenderError(msg)
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
-    tracer = _LampTracer(mi_scene, config, ambient_radiance)
-    if not tracer.emitters and ambient_radiance <= 0:
+    tracer = lamp_tracer(mi_scene, config, ambient_radiance, occluders)
+    if tracer is None:
         return np.zeros(intrinsics.shape, np.float32)
     return trace_camera(tracer, intrinsics, Tc, config.subpixel, config.rays)
+
+
+def lamp_tracer(mi_scene: Any, config: LampPassConfig = LampPassConfig(), ambient_radiance: float = 0.0,
+                occluders: Occluders | None = None) -> RayBatches | None:
+    """The lamps' light as a ``glaresim.render.projector_pass.trace_lights`` tracer (arguments as
+    :func:`lamp_radiance`'s; its rays are ``config.subpixel`` and ``config.rays``); None where the scene has
+    no emitter and no ambient light (the image is 0)."""
+    tracer = _LampTracer(mi_scene, config, ambient_radiance, occluders)
+    return tracer if tracer.emitters or ambient_radiance > 0 else None

@@ -24,6 +24,7 @@ Frames: the world frame of the scene dict (x forward, y left, z up); poses are o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,7 +33,8 @@ import numpy as np
 from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["ProjectorPassConfig", "RayBatches", "projector_radiance", "subpixel_side", "trace_camera"]
+__all__ = ["ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer", "subpixel_side",
+           "trace_camera", "trace_lights"]
 
 
 @dataclass(frozen=True)
@@ -213,11 +215,16 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
                "use ProjectorConfig(mode='path')")
         raise RenderError(msg)
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
+    tracer = projector_tracer(mi_scene, T_world_from_projector, pattern, pattern_hfov_deg, power)
+    return trace_camera(tracer, intrinsics, Tc, config.subpixel or subpixel_side(dot_sigma_px), config)
+
+
+def projector_tracer(mi_scene: Any, T_world_from_projector: np.ndarray, pattern: np.ndarray,
+                     pattern_hfov_deg: float, power: float) -> RayBatches:
+    """The projector's light as a :func:`trace_lights` tracer (arguments as :func:`projector_radiance`'s)."""
     Tp = check_pose(T_world_from_projector, "T_world_from_projector")
-    pattern = np.ascontiguousarray(pattern, dtype=np.float32)
-    n = config.subpixel or subpixel_side(dot_sigma_px)
-    tracer = _Tracer(mi_scene, pattern, pattern_hfov_deg, Tp[:3, 3], Tp[:3, :3], power)
-    return trace_camera(tracer, intrinsics, Tc, n, config)
+    return _Tracer(mi_scene, np.ascontiguousarray(pattern, dtype=np.float32), pattern_hfov_deg, Tp[:3, 3],
+                   Tp[:3, :3], power)
 
 
 def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
@@ -228,6 +235,14 @@ def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
     ``tracer`` is a :class:`RayBatches` with a ``direct`` (the projector's ``_Tracer``;
     ``glaresim.render.lamp_pass``: the scene's lamps). Tc: (4, 4) T_world_from_camera, optical frame.
     """
+    return trace_lights([tracer], intrinsics, Tc, n, config)[0]
+
+
+def trace_lights(tracers: Sequence[Any], intrinsics: Intrinsics, Tc: np.ndarray, n: int,
+                 config: ProjectorPassConfig = ProjectorPassConfig()) -> list[np.ndarray]:
+    """:func:`trace_camera` for several lights of one scene at once: one (H, W) float32 image per tracer,
+    each the same to the bit as its own ``trace_camera``, from one set of camera rays, intersections and
+    continuations (what the lights share; only ``direct`` is per light)."""
     h, w = intrinsics.shape
     # camera rays on a fixed sub-pixel grid; pixel index of each ray
     offs = (np.arange(n, dtype=np.float64) + 0.5) / n - 0.5  # pixel centres at integers (Intrinsics)
@@ -242,33 +257,38 @@ def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
     d_world /= np.linalg.norm(d_world, axis=1, keepdims=True)
     o_world = np.broadcast_to(Tc[:3, 3], d_world.shape).copy()
     weight = np.ones(len(pix), dtype=np.float32)
-    radiance = np.zeros(h * w, dtype=np.float64)
+    radiance = [np.zeros(h * w, dtype=np.float64) for _ in tracers]
     for bounce in range(config.max_bounces + 1):
         if len(pix) == 0:
             break
-        contrib, cont = _shade(tracer, o_world, d_world, weight, pix, sub, n * n, config, bounce,
-                               last=bounce == config.max_bounces)
-        radiance += np.bincount(pix, weights=contrib, minlength=h * w)
+        contribs, cont = _shade(tracers, o_world, d_world, weight, pix, sub, n * n, config, bounce,
+                                last=bounce == config.max_bounces)
+        for total, contrib in zip(radiance, contribs, strict=True):
+            total += np.bincount(pix, weights=contrib, minlength=h * w)
         o_world, d_world, weight, pix, sub = cont
-    return (radiance / (n * n)).reshape(h, w).astype(np.float32)
+    return [(total / (n * n)).reshape(h, w).astype(np.float32) for total in radiance]
 
 
-def _shade(tr: _Tracer, o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: np.ndarray, sub: np.ndarray,
-           strata: int, config: ProjectorPassConfig, bounce: int, last: bool) -> tuple[np.ndarray, tuple]:
-    """Direct projector light at the rays' hits (per ray) and the continued rays (mirror/glossy lobes, glass)."""
+def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: np.ndarray,
+           sub: np.ndarray, strata: int, config: ProjectorPassConfig, bounce: int,
+           last: bool) -> tuple[list[np.ndarray], tuple]:
+    """Each light's direct light at the rays' hits (per ray) and the continued rays (mirror/glossy lobes,
+    glass)."""
+    tr = tracers[0]
     dr, mi = tr.dr, tr.mi
     si = tr.intersect(o, d)
-    direct = tr.direct(si, mi.Float(weight))
+    weight_dr = mi.Float(weight)
+    direct = [t.direct(si, weight_dr) for t in tracers]
     if last:
-        dr.eval(direct)
-        return np.array(direct, dtype=np.float64), _empty()
+        dr.eval(*direct)
+        return [np.array(x, dtype=np.float64) for x in direct], _empty()
     bsdf = si.bsdf()
     valid = si.is_valid()
     flags_dr = bsdf.flags()
     t_null_dr = bsdf.eval_null_transmission(si, valid)
     t_null_dr = _channel0(t_null_dr)
-    dr.eval(direct, flags_dr, t_null_dr)
-    contrib = np.array(direct, dtype=np.float64)
+    dr.eval(*direct, flags_dr, t_null_dr)
+    contrib = [np.array(x, dtype=np.float64) for x in direct]
     valid_np = np.array(valid, dtype=bool)
     flags = np.array(flags_dr, dtype=np.uint32)
     t_null = np.array(t_null_dr, dtype=np.float64)
