@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--revision2]``
+[--scene NAME] [--revision2 | --revision3 | --rgb-width W | --lamp-samples N]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -61,19 +61,28 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
             projector_mode: str = "analytic", scene: str | None = None, revision2: bool = False,
-            rgb_width: int | None = None) -> dict:
+            rgb_width: int | None = None, lamp_samples: int | None = None, revision3: bool = False) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
     floor (poses along its trajectory); ``revision2``: revision 2's emulator (``revision2_config``: its lamps
     are path traced rather than taken from the deterministic lamp pass); ``rgb_width``: the RGB camera's
-    rendered width (``EmulatorConfig.rgb_width``; None: the depth's).
+    rendered width (``EmulatorConfig.rgb_width``; None: the depth's); ``lamp_samples``: the lamp pass's points
+    per emitter axis (``LampPassConfig.samples``; None: the default, 1); ``revision3``: revision 3's emulator
+    (``revision3_config``: 2 x 2 lamp points, the RGB at the depth's width).
     """
     import dataclasses
 
     from glaresim.render.builtin_scenes import mirror_floor_scene
-    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, revision2_config, with_resolution
+    from glaresim.render.emulator import (
+        Emulator,
+        EmulatorConfig,
+        ProjectorConfig,
+        revision2_config,
+        revision3_config,
+        with_resolution,
+    )
 
     # path-traced dots need path-traced lamps too (EmulatorConfig refuses an analytic lamp pass beside them),
     # as `glaresim emulate --projector-mode path` sets them
@@ -82,7 +91,12 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
                                  ambient_mode="analytic" if projector_mode == "analytic" else "path")
     if revision2:
         config = revision2_config(config)
-    config = dataclasses.replace(config, rgb_width=rgb_width)
+    elif revision3:
+        config = revision3_config(config)
+    if rgb_width is not None:
+        config = dataclasses.replace(config, rgb_width=rgb_width)
+    if lamp_samples is not None:
+        config = dataclasses.replace(config, lamp_pass=dataclasses.replace(config.lamp_pass, samples=lamp_samples))
     t0 = time.perf_counter()
     emulator = Emulator(scene if scene else mirror_floor_scene(), config)
     poses = list(emulator.source.trajectory) or [None]
@@ -131,10 +145,29 @@ def main() -> None:
                              "same spp)")
     parser.add_argument("--revision2", action="store_true",
                         help="time revision 3 (the default) against revision 2 (revision2_config) in the same run")
+    parser.add_argument("--revision3", action="store_true",
+                        help="time revision 4 (the default) against revision 3 (revision3_config) in the same run")
     parser.add_argument("--rgb-width", type=int, default=None, metavar="W",
                         help="time the RGB camera rendered W pixels wide (EmulatorConfig.rgb_width) against the "
-                             "default (the depth's width) in the same run")
+                             "default (the depth's width up to 424) in the same run")
+    parser.add_argument("--lamp-samples", type=int, default=None, metavar="N",
+                        help="time the lamp pass with N x N points per emitter (LampPassConfig.samples) against the "
+                             "default (1) in the same run; with --rgb-width W, both levers together")
     args = parser.parse_args()
+    if args.lamp_samples is not None:
+        results = {}
+        runs = (("default", None, None), (f"lamp samples {args.lamp_samples}", args.lamp_samples, None))
+        if args.rgb_width is not None:
+            runs += ((f"lamp samples {args.lamp_samples}, RGB {args.rgb_width} wide", args.lamp_samples,
+                      args.rgb_width),)
+        for name, samples, width in runs:
+            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
+                                        rgb_width=width, lamp_samples=samples)
+            _print(name, r)
+        base = results["default"]["seconds_per_frame"]
+        for name, r in list(results.items())[1:]:
+            print(f"{name} / default, time per frame (same run): {r['seconds_per_frame'] / base:.2f} x")
+        return
     if args.rgb_width is not None:
         results = {}
         for name, width in (("RGB at the depth's size", None), (f"RGB {args.rgb_width} wide", args.rgb_width)):
@@ -144,14 +177,15 @@ def main() -> None:
         a, b = (r["seconds_per_frame"] for r in results.values())
         print(f"RGB {args.rgb_width} wide / at the depth's size, time per frame (same run): {b / a:.2f} x")
         return
-    if args.revision2:
+    if args.revision2 or args.revision3:
+        old = 2 if args.revision2 else 3
         results = {}
-        for name, flag in (("revision 2", True), ("revision 3", False)):
+        for name, flag in ((f"revision {old}", True), ("revision 4 (default)", False)):
             r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
-                                        revision2=flag)
+                                        revision2=flag and old == 2, revision3=flag and old == 3)
             _print(name, r)
-        ratio = results["revision 3"]["seconds_per_frame"] / results["revision 2"]["seconds_per_frame"]
-        print(f"revision 3 / revision 2 time per frame (same run): {ratio:.2f} x")
+        a, b = (r["seconds_per_frame"] for r in results.values())
+        print(f"revision 4 / revision {old} time per frame (same run): {b / a:.2f} x")
         return
     runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}

@@ -181,13 +181,26 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(cost_rounding="down")
 
 
-def test_revision_3_is_the_default_and_revision2_config_undoes_it():
+def test_revision_4_is_the_default_and_revision3_config_undoes_it():
     from glaresim.jobs import EMULATOR_REVISION
+    from glaresim.render.emulator import DEFAULT_RGB_WIDTH, Emulator, EmulatorConfig, revision3_config, with_resolution
+
+    c = with_resolution(EmulatorConfig(), 848, 480)
+    assert EMULATOR_REVISION == 4
+    assert (c.lamp_pass.samples, c.rgb_width, DEFAULT_RGB_WIDTH) == (1, None, 424)
+    assert Emulator("builtin:wall", c).rgb_intrinsics.shape == (240, 424)
+    assert Emulator("builtin:wall", with_resolution(EmulatorConfig(), 212, 120)).rgb_intrinsics.shape == (120, 212)
+    r3 = revision3_config(c)
+    assert (r3.lamp_pass.samples, r3.rgb_width) == (2, 848)
+    assert Emulator("builtin:wall", r3).rgb_intrinsics.shape == (480, 848)
+    assert revision3_config(EmulatorConfig(rgb_width=320)).rgb_width == 320
+
+
+def test_revision_3_is_in_the_default_and_revision2_config_undoes_it():
     from glaresim.render.emulator import AE_SETPOINT_12BIT, RECTIFY_OFFSETS_PX, EmulatorConfig, revision2_config
     from glaresim.render.pattern import REFERENCE_MATCHED
 
     c = EmulatorConfig()
-    assert EMULATOR_REVISION == 3
     assert (c.ir.visible_response, c.ir.ae_metering, c.ambient_mode) == (1.0, "mean", "analytic")
     assert (c.cost_rounding, c.census_bit) == ("up", "darker")
     assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default

@@ -62,6 +62,7 @@ from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_d
 __all__ = [
     "AE_SETPOINT_12BIT",
     "DEFAULT_RGB_SPP",
+    "DEFAULT_RGB_WIDTH",
     "RECTIFY_OFFSETS_PX",
     "Emulator",
     "EmulatorConfig",
@@ -71,6 +72,7 @@ __all__ = [
     "emulate",
     "resolve_scene",
     "revision2_config",
+    "revision3_config",
     "with_resolution",
 ]
 
@@ -132,9 +134,11 @@ class EmulatorConfig:
     """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
     rgb_width: int | None = field(default=None, metadata={"jsonable_omit_default": True})
     """Width in pixels the RGB camera is rendered at (its height in proportion, its field of view unchanged);
-    None: the depth's width. The image is then aligned to the depth pixels as always (bilinear), so
-    ``Frame.rgb`` keeps the depth's size. DRM-Net sees RGB at 320x240, so 320 renders 7x fewer RGB pixels
-    at 848x480 and gives it much the same input (``benchmarks/bench_emulate.py --rgb-width``)."""
+    None: the depth's width up to ``DEFAULT_RGB_WIDTH`` (revision 4; revision 3 rendered it at the depth's
+    width). The image is then aligned to the depth pixels as always (bilinear), so ``Frame.rgb`` keeps the
+    depth's size. DRM-Net sees RGB at 320x240, so at 848x480 the default renders 4x fewer RGB pixels and
+    gives it the input of the 424x240 frames it was trained on (``benchmarks/bench_emulate.py --rgb-width``);
+    ask for the depth's width to get the full-resolution RGB."""
     max_depth: int = 5
     """Longest light path (Mitsuba max_depth): 3 already shows dots mirrored by a floor; 5 adds two more."""
     psf_in_film: bool = False
@@ -207,6 +211,9 @@ class EmulatorConfig:
 _REFERENCE_PIXELS = 848 * 480
 DEFAULT_RGB_SPP = 4
 """RGB samples per pixel when ``EmulatorConfig.rgb_spp`` is None (the RGB only feeds DRM-Net's input)."""
+DEFAULT_RGB_WIDTH = 424
+"""Widest the RGB camera is rendered when ``EmulatorConfig.rgb_width`` is None (revision 4): DRM-Net's
+training frames' width, above its 320x240 input."""
 
 
 def auto_spp(width: int, height: int) -> int:
@@ -400,7 +407,7 @@ class Emulator:
         self.source = resolve_scene(scene, scene_seed, self.config.ir.visible_response)
         s = self.config.sensor
         self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
-        rgb_w = int(self.config.rgb_width or s.width)
+        rgb_w = int(self.config.rgb_width or min(s.width, DEFAULT_RGB_WIDTH))
         self.rgb_intrinsics = Intrinsics.from_hfov(rgb_w, max(1, round(s.height * rgb_w / s.width)), s.rgb_hfov_deg)
         self.spp = self.config.spp or auto_spp(s.width, s.height)
         self.rgb_spp = self.config.rgb_spp or DEFAULT_RGB_SPP
@@ -753,16 +760,26 @@ def with_resolution(config: EmulatorConfig, width: int, height: int) -> Emulator
     return replace(config, sensor=replace(config.sensor, width=width, height=height))
 
 
+def revision3_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
+    """``config`` (default ``EmulatorConfig()``) with revision 3's emulator: the lamp pass with 2 x 2 points
+    per emitter and, where ``rgb_width`` is None, the RGB rendered at the depth's width. Revision 4 changed
+    only these two (for speed; docs/emulator-revisions.md); DRM-Net v3/v3.1 was trained on revision 3."""
+    base = config if config is not None else EmulatorConfig()
+    return replace(base, lamp_pass=replace(base.lamp_pass, samples=2),
+                   rgb_width=base.rgb_width or base.sensor.width)
+
+
 def revision2_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     """``config`` (default ``EmulatorConfig()``) with revision 2's emulator, for comparisons and old datasets.
 
     Revision 2 had an 850 nm-only IR imager (``IRSensorConfig.visible_response`` 0) whose lamps were path
     traced (``ambient_mode='path'``) and metered at the 99.5th percentile, matcher costs rounded to nearest,
     census bits "neighbour brighter than the centre", both views digitised on the rectified grid, and the
-    sensor's 5000-dot pattern. Frames it makes are not revision 3's: jobs still hash ``EMULATOR_REVISION``,
-    so keep them out of revision-3 datasets (docs/emulator-revisions.md has both revisions' figures).
+    sensor's 5000-dot pattern. Frames it makes are not the current revision's: jobs still hash
+    ``EMULATOR_REVISION``, so keep them out of newer datasets (docs/emulator-revisions.md has every
+    revision's figures).
     """
-    base = config if config is not None else EmulatorConfig()
+    base = revision3_config(config)
     return replace(base, ambient_mode="path", projector=replace(base.projector, pattern=None),
                    ir=replace(base.ir, visible_response=0.0, ae_metering="percentile",
                               ae_mean_setpoint=AE_SETPOINT_REVISION2, rectify_offsets_px=None),

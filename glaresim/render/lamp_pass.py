@@ -37,8 +37,11 @@ __all__ = ["LampPassConfig", "Occluders", "lamp_radiance", "lamp_tracer", "split
 class LampPassConfig:
     """Sampling of the deterministic lamp pass."""
 
-    samples: int = 2
-    """Fixed points per emitter along each axis of its sample square (samples^2 shadow rays per emitter)."""
+    samples: int = 1
+    """Fixed points per emitter along each axis of its sample square (samples^2 shadow rays per emitter).
+    1 (revision 4: the centre of each lamp) against revision 3's 2 (2 x 2): half the frame time at 848x480,
+    and HR/SR within 0.16 points of revision 3 at every level (``benchmarks/bench_fidelity.py
+    --lamp-samples``), less than 2 x 2 itself is off a converged 4 x 4 (0.2-0.3 points at L2)."""
     subpixel: int = 1
     """Camera rays per pixel along each axis (1: the pixel centre; lamp light has no sub-pixel detail
     except texture, which the lens blur softens anyway)."""
