@@ -25,7 +25,7 @@ import threading
 import time
 from pathlib import Path
 
-from glaresim.jobs import emulator_config, render_dataset
+from glaresim.jobs import EMULATOR_REVISION, emulator_config, render_dataset
 
 
 def _tree_rss_bytes(root_pid: int) -> int:
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}, "
-          f"emulator: {'revision 2 (--revision2)' if args.revision2 else 'default (revision 3)'}")
+          f"emulator: {'revision 2 (--revision2)' if args.revision2 else f'default (revision {EMULATOR_REVISION})'}")
     with tempfile.TemporaryDirectory(prefix="bench_jobs_") as tmp:
         tmp_path = Path(tmp)
         for size in args.sizes.split(","):
