@@ -63,13 +63,15 @@ def subpixel_side(dot_sigma_px: float) -> int:
 
 
 def _hash01(index: np.ndarray, salt: int) -> np.ndarray:
-    """Deterministic per-index numbers in [0, 1) (a 32-bit integer hash, no generator state)."""
-    x = (index.astype(np.uint64) * np.uint64(0x9E3779B1) + np.uint64(salt * 0x85EBCA77)) & np.uint64(0xFFFFFFFF)
-    x ^= x >> np.uint64(16)
-    x = (x * np.uint64(0x7FEB352D)) & np.uint64(0xFFFFFFFF)
-    x ^= x >> np.uint64(15)
-    x = (x * np.uint64(0x846CA68B)) & np.uint64(0xFFFFFFFF)
-    x ^= x >> np.uint64(16)
+    """Deterministic per-index numbers in [0, 1) (a 32-bit integer hash, no generator state).
+
+    uint32 arithmetic wraps modulo 2^32, which is the hash's own modulus."""
+    x = index.astype(np.uint32) * np.uint32(0x9E3779B1) + np.uint32((salt * 0x85EBCA77) & 0xFFFFFFFF)
+    x ^= x >> np.uint32(16)
+    x *= np.uint32(0x7FEB352D)
+    x ^= x >> np.uint32(15)
+    x *= np.uint32(0x846CA68B)
+    x ^= x >> np.uint32(16)
     return (x.astype(np.float64) / 4294967296.0).astype(np.float32)
 
 
@@ -301,8 +303,9 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
     out_o, out_d, out_w, out_p, out_s = [], [], [], [], []
     if is_glass.any():
         gi = np.nonzero(is_glass)[0]
-        p_g = _rows3(si.p)[gi]
-        n_g = _rows3(si.n)[gi]
+        gi_dr = mi.UInt32(gi.astype(np.uint32))  # read only the glass hits back (usually a small share)
+        p_g = _rows3(dr.gather(mi.Point3f, si.p, gi_dr))
+        n_g = _rows3(dr.gather(mi.Normal3f, si.n, gi_dr))
         dg = d[gi]
         for wgt, direction in ((weight[gi] * t_null[gi], dg),  # straight through
                                # the nested conductor is a perfect mirror: 1 - null transmission is reflected
