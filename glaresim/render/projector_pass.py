@@ -303,9 +303,11 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
     out_o, out_d, out_w, out_p, out_s = [], [], [], [], []
     if is_glass.any():
         gi = np.nonzero(is_glass)[0]
-        gi_dr = mi.UInt32(gi.astype(np.uint32))  # read only the glass hits back (usually a small share)
-        p_g = _rows3(dr.gather(mi.Point3f, si.p, gi_dr))
-        n_g = _rows3(dr.gather(mi.Normal3f, si.n, gi_dr))
+        # read only the glass hits back (usually a small share), gathered in one kernel
+        gi_dr = mi.UInt32(gi.astype(np.uint32))
+        p_g_dr, n_g_dr = dr.gather(mi.Point3f, si.p, gi_dr), dr.gather(mi.Normal3f, si.n, gi_dr)
+        dr.eval(p_g_dr, n_g_dr)
+        p_g, n_g = _rows3(p_g_dr), _rows3(n_g_dr)
         dg = d[gi]
         for wgt, direction in ((weight[gi] * t_null[gi], dg),  # straight through
                                # the nested conductor is a perfect mirror: 1 - null transmission is reflected
