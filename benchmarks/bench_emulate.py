@@ -155,38 +155,35 @@ def main() -> None:
                              "default (1) in the same run; with --rgb-width W, both levers together")
     args = parser.parse_args()
     if args.lamp_samples is not None:
-        results = {}
-        runs = (("default", None, None), (f"lamp samples {args.lamp_samples}", args.lamp_samples, None))
+        runs = [("default", {}), (f"lamp samples {args.lamp_samples}", {"lamp_samples": args.lamp_samples})]
         if args.rgb_width is not None:
-            runs += ((f"lamp samples {args.lamp_samples}, RGB {args.rgb_width} wide", args.lamp_samples,
-                      args.rgb_width),)
-        for name, samples, width in runs:
-            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
-                                        rgb_width=width, lamp_samples=samples)
-            _print(name, r)
-        base = results["default"]["seconds_per_frame"]
-        for name, r in list(results.items())[1:]:
-            print(f"{name} / default, time per frame (same run): {r['seconds_per_frame'] / base:.2f} x")
-        return
-    if args.rgb_width is not None:
-        results = {}
-        for name, width in (("RGB at the depth's size", None), (f"RGB {args.rgb_width} wide", args.rgb_width)):
-            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
-                                        rgb_width=width)
-            _print(name, r)
-        a, b = (r["seconds_per_frame"] for r in results.values())
-        print(f"RGB {args.rgb_width} wide / at the depth's size, time per frame (same run): {b / a:.2f} x")
-        return
-    if args.revision2 or args.revision3:
+            runs.append((f"lamp samples {args.lamp_samples}, RGB {args.rgb_width} wide",
+                         {"lamp_samples": args.lamp_samples, "rgb_width": args.rgb_width}))
+        _compare(args, runs)
+    elif args.rgb_width is not None:
+        _compare(args, [("RGB at the default width", {}),
+                        (f"RGB {args.rgb_width} wide", {"rgb_width": args.rgb_width})])
+    elif args.revision2 or args.revision3:
         old = 2 if args.revision2 else 3
-        results = {}
-        for name, flag in ((f"revision {old}", True), ("revision 4 (default)", False)):
-            r = results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene,
-                                        revision2=flag and old == 2, revision3=flag and old == 3)
-            _print(name, r)
-        a, b = (r["seconds_per_frame"] for r in results.values())
-        print(f"revision 4 / revision {old} time per frame (same run): {b / a:.2f} x")
-        return
+        _compare(args, [(f"revision {old}", {f"revision{old}": True}), ("revision 4 (default)", {})])
+    else:
+        _projector_modes(args)
+
+
+def _compare(args: argparse.Namespace, runs: list[tuple[str, dict]]) -> None:
+    """Time each (name, ``measure`` keywords) in turn in this run; print each and its ratio to the first."""
+    results = {}
+    for name, kwargs in runs:
+        results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene, **kwargs)
+        _print(name, results[name])
+    (base_name, base), *rest = results.items()
+    for name, r in rest:
+        print(f"{name} / {base_name}, time per frame (same run): "
+              f"{r['seconds_per_frame'] / base['seconds_per_frame']:.2f} x")
+
+
+def _projector_modes(args: argparse.Namespace) -> None:
+    """Analytic against path-traced dots (and lamps), the same spp, in this run."""
     runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}
     for name, mode in runs:

@@ -366,7 +366,8 @@ class _Loaded:
     has_emitters: bool = True
     """The scene holds emitters (lamps, sun, ambient, the path-traced projector): render the path tracer."""
     occluders: Any = None
-    """``glaresim.render.lamp_pass.split_occluders`` of the scene, made on the first lamp pass."""
+    """``glaresim.render.lamp_pass.split_occluders`` of the scene, made on the first lamp pass by
+    ``Emulator._occluders`` (False: the scene cannot be split)."""
 
 
 def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
@@ -501,22 +502,18 @@ class Emulator:
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
         out = []
         for i, T_view in enumerate(views):
-            lamps = occluders = None
-            if cfg.ambient_mode == "analytic":
-                if mono.occluders is None:
-                    mono.occluders = split_occluders(mono.scene) or False  # False: cannot split (instances)
-                occluders = mono.occluders or None
-                lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, occluders)
-            if not self._analytic_projector():
-                dots = None
-            else:
+            dots = None
+            if self._analytic_projector():
                 pattern, hfov = self._pattern()
                 dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
                 T_proj = T @ _translate(s.projector_offset_m)
                 rays = cfg.projector.sampling
                 n = rays.subpixel or subpixel_side(dot_px)
                 same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
-                if lamps is not None and n == cfg.lamp_pass.subpixel and same_rays:
+                lamps = None
+                if cfg.ambient_mode == "analytic" and n == cfg.lamp_pass.subpixel and same_rays:
+                    lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
+                if lamps is not None:
                     proj = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
                     rad, dots = trace_lights([lamps, proj], self.intrinsics, T_view, n, rays)
                     out.append((rad + dots).astype(np.float32))
@@ -525,13 +522,21 @@ class Emulator:
                                           cfg.projector.power, rays, dot_px)
             if cfg.ambient_mode == "analytic":
                 rad = lamp_radiance(mono.scene, self.intrinsics, T_view, cfg.lamp_pass, cfg.ambient_ir_radiance,
-                                    occluders)
+                                    self._occluders(mono))
             elif not mono.has_emitters:
                 rad = np.zeros(self.intrinsics.shape, np.float32)
             else:
                 rad = self._render(mono, i, self.spp, seeds[i])[..., 0]
             out.append((rad if dots is None else rad + dots).astype(np.float32))
         return out[0], out[1]
+
+    @staticmethod
+    def _occluders(mono: _Loaded) -> Any:
+        """The loaded IR scene's ``split_occluders``, split on first use (``_Loaded.occluders`` keeps False
+        where the scene cannot be split); None: shadow rays trace the whole scene."""
+        if mono.occluders is None:
+            mono.occluders = split_occluders(mono.scene) or False
+        return mono.occluders or None
 
     def _pattern(self) -> tuple[np.ndarray, float]:
         if self._pattern_cache is None:

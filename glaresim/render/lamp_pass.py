@@ -64,16 +64,30 @@ class Occluders:
     glass: Any | None
 
 
-def split_occluders(mi_scene: Any) -> Occluders | None:
-    """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
-    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
+def _thin_glass_split(mi_scene: Any) -> tuple[list, list] | None:
+    """(thin-glass shapes, the other shapes) of a loaded scene: a thin pane is a shape whose BSDF has the
+    Null flag (``glaresim.render.scene_dict``'s ``mask``); None where a shape could stand for others (an
+    instance), whose BSDF cannot be read from the shape."""
     import mitsuba as mi
 
     shapes = list(mi_scene.shapes())
     if any(sh.shape_type() == mi.ShapeType.Invalid for sh in shapes):
         return None
-    glass = [sh for sh in shapes if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
-    opaque = [sh for sh in shapes if not mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
+    glass, opaque = [], []
+    for sh in shapes:
+        (glass if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null) else opaque).append(sh)
+    return glass, opaque
+
+
+def split_occluders(mi_scene: Any) -> Occluders | None:
+    """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
+    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
+    import mitsuba as mi
+
+    split = _thin_glass_split(mi_scene)
+    if split is None:
+        return None
+    glass, opaque = split
 
     def scene_of(group: list) -> Any:
         # the loader renames each object to its key: the shapes keep their ids (the exact pass's material
@@ -103,12 +117,10 @@ class _LampTracer(RayBatches):
         self.points_u = mi.Float([u for u, _ in self.points])
         self.points_v = mi.Float([v for _, v in self.points])
         self.emitter_ptrs = mi_scene.emitters_dr()
-        shapes = list(mi_scene.shapes())
         # thin-glass (null-BSDF) shapes as pointers: a hit's shape compared with them instead of a per-lane
         # call of its BSDF's flags (same answer); None where a shape could stand for others (an instance)
-        plain = all(sh.shape_type() != mi.ShapeType.Invalid for sh in shapes)
-        self.null_shapes = ([mi.ShapePtr(sh) for sh in shapes if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null)]
-                            if plain else None)
+        split = _thin_glass_split(mi_scene)
+        self.null_shapes = [mi.ShapePtr(sh) for sh in split[0]] if split is not None else None
 
     def _visible(self, si: Any, ds: Any, active: Any, max_glass: int = 2, scene: Any = None) -> Any:
         """Transmittance of the segment hit -> emitter sample: 0 behind an opaque occluder, times the null
