@@ -97,7 +97,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rgb-width", type=int, default=None, metavar="W",
                    help="render the RGB camera W pixels wide (height in proportion), then align it to the depth "
                         "as always; DRM-Net sees 320x240, so 320 saves most of the RGB's cost (default: the "
-                        "depth's width); part of the config hash")
+                        "depth's width up to 424, emulator revision 4); part of the config hash")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -358,6 +358,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=2e-3, help="peak AdamW learning rate")
     p.add_argument("--target", choices=("soft", "binary"), default="soft",
                    help="reliability target: soft (paper eq. 3) or binary (eq. 2)")
+    p.add_argument("--loss", choices=("l1", "bce"), default="l1",
+                   help="per-pixel loss: l1 (paper eq. 4) or bce (binary cross-entropy of R against the target)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.2, help="share of scenes held out per glare level")
     p.add_argument("--no-temporal", action="store_true",
@@ -390,8 +392,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     config = TrainConfig(
-        epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, target=args.target, seed=args.seed,
-        val_fraction=args.val_fraction, max_steps=args.max_steps, device=args.device,
+        epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, target=args.target, loss=args.loss,
+        seed=args.seed, val_fraction=args.val_fraction, max_steps=args.max_steps, device=args.device,
     )
     if args.no_temporal:
         from glaresim.drm.model import DRMConfig, InputNorm

@@ -12,7 +12,7 @@ import torch
 from glaresim import cli
 from glaresim.drm import DRMConfig, Reliability, TrainConfig, load_model, onnx_bytes, split_by_scene, train
 from glaresim.drm.toy import MIRROR_RGB, ToyGlareDataset
-from glaresim.drm.train import augment_item, hflip_item
+from glaresim.drm.train import augment_item, hflip_item, pixel_loss
 from glaresim.errors import ConfigError
 from glaresim.frame import Intrinsics
 from glaresim.metrics import auprc
@@ -34,6 +34,32 @@ def test_a_few_steps_lower_the_loss_of_the_paper_network(tmp_path) -> None:
     model, info = load_model(tmp_path / "w.safetensors")
     assert model.config.input_hw == (240, 320)
     assert info.info["steps"] == 3 and len(info.info["history"]) == 3
+
+
+def test_pixel_losses_have_their_closed_forms() -> None:
+    pred = torch.tensor([[0.5, 0.9], [0.0, 0.2]])
+    target = torch.tensor([[1.0, 1.0], [0.0, 0.5]])
+    assert float(pixel_loss(pred, target, "l1")) == pytest.approx((0.5 + 0.1 + 0.0 + 0.3) / 4)
+    bce = (np.log(2) - np.log(0.9) + 0.0 - 0.5 * np.log(0.2) - 0.5 * np.log(0.8)) / 4
+    assert float(pixel_loss(pred, target, "bce")) == pytest.approx(bce, abs=1e-5)  # R = R* = 0 adds ~1e-6
+    # Cross-entropy is minimised at R = the soft target itself; L1 anywhere between, at 0 or 1 for a mix.
+    r = torch.linspace(0.01, 0.99, 99, requires_grad=False)
+    t = torch.full_like(r, 0.3)
+    per_r = [float(pixel_loss(x.reshape(1, 1), y.reshape(1, 1), "bce")) for x, y in zip(r, t, strict=True)]
+    assert float(r[int(np.argmin(per_r))]) == pytest.approx(0.3, abs=0.011)
+
+
+def test_cross_entropy_training_lowers_its_loss_and_is_logged(tmp_path) -> None:
+    data = ToyGlareDataset(2, 60, 80, n_scenes=2, seed=0)
+    config = TrainConfig(epochs=3, batch_size=2, lr=1e-2, warmup_steps=0, lr_min_ratio=1.0, val_fraction=0.0,
+                         loss="bce", target="binary", **NO_AUG)
+    result = train(data, None, config, tmp_path / "w.safetensors", progress="none")
+    losses = [h["train_loss"] for h in result.history]
+    assert losses[2] < losses[1] < losses[0]
+    assert all(h["loss"] == "bce" for h in result.history)
+    assert load_model(tmp_path / "w.safetensors")[1].info["train_config"]["loss"] == "bce"
+    with pytest.raises(ConfigError, match="loss must be one of"):
+        TrainConfig(loss="mse")
 
 
 def test_toy_problem_reaches_auprc_095_on_unseen_frames(tmp_path) -> None:

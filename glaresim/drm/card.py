@@ -111,7 +111,9 @@ def _training(info: Mapping[str, Any]) -> list[str]:
         if key in info:
             lines.append(f"- {label}: {info[key]}")
     if cfg:
-        lines.append(f"- loss: L1 (eq. 4) on the {cfg.get('target')} target; AdamW lr {cfg.get('lr')} "
+        loss = {"l1": "L1 (eq. 4)", "bce": "binary cross-entropy (not the paper's eq. 4)"}.get(
+            cfg.get("loss", "l1"), str(cfg.get("loss")))
+        lines.append(f"- loss: {loss} on the {cfg.get('target')} target; AdamW lr {cfg.get('lr')} "
                      f"(warm-up {cfg.get('warmup_steps')} steps, cosine decay), weight decay "
                      f"{cfg.get('weight_decay')}, batch {cfg.get('batch_size')}, epochs {cfg.get('epochs')}, "
                      f"seed {cfg.get('seed')}, device {cfg.get('device')}")

@@ -1,4 +1,4 @@
-"""Training DRM-Net: L1 on reliability targets (paper eq. 4), AdamW, honest augmentation, scene split.
+"""Training DRM-Net: L1 on reliability targets (paper eq. 4) or cross-entropy, AdamW, honest augmentation, scene split.
 
 ``train(train_set, val_set, config, out_path)`` takes any torch ``Dataset`` whose items are dicts in
 physical units (``rgb`` (3, H, W) in [0, 1], ``depth_m``, ``delta_depth_m``, ``reliability_soft``,
@@ -8,6 +8,10 @@ physical units (``rgb`` (3, H, W) in [0, 1], ``depth_m``, ``delta_depth_m``, ``r
 - Loss: L1 between R (``to_native``: upsampled to each item's native resolution and 0 where the depth
   is invalid, exactly as at inference) and the
   soft (eq. 3) or binary (eq. 2) target, averaged over the image domain (eq. 4), then over the batch.
+  ``loss='bce'`` takes the binary cross-entropy of the same R instead: a proper scoring rule, so R is
+  pushed towards the probability of the target rather than towards its median (L1's optimum is 0 or 1
+  wherever the target is more often one than the other, which loses the ranking among pixels that
+  AUPRC and RGF's weighting both use).
 - Augmentation: photometric jitter on RGB only (brightness, contrast, per-channel gain, gamma), and
   horizontal flips of RGB, depth, |delta depth|, targets and validity together. A flip mirrors the stereo
   rig (the right IR imager and the projector would sit on the left, and occlusion holes move from the
@@ -48,11 +52,13 @@ from glaresim.frame import Intrinsics
 from glaresim.progress import Progress
 
 __all__ = [
+    "LOSSES",
     "TARGETS",
     "TrainConfig",
     "TrainResult",
     "augment_item",
     "hflip_item",
+    "pixel_loss",
     "plot_log",
     "read_log",
     "split_by_scene",
@@ -64,6 +70,12 @@ log = logging.getLogger("glaresim.drm.train")
 
 TARGETS = ("soft", "binary")
 """Target choices: 'soft' = eq. (3), 'binary' = eq. (2)."""
+
+LOSSES = ("l1", "bce")
+"""Loss choices: 'l1' = the paper's eq. (4), 'bce' = binary cross-entropy of R against the target."""
+
+_BCE_EPS = 1e-6
+"""R is clamped to [eps, 1 - eps] inside the cross-entropy (R is exactly 0 where depth is invalid)."""
 
 _SPATIAL_KEYS = ("rgb", "depth_m", "delta_depth_m", "reliability_soft", "reliability_binary", "valid")
 
@@ -86,7 +98,9 @@ class TrainConfig:
     weight_decay: float = 1e-4
     """AdamW decoupled weight decay."""
     target: str = "soft"
-    """'soft' (eq. 3) or 'binary' (eq. 2) targets for the L1 loss (eq. 4)."""
+    """'soft' (eq. 3) or 'binary' (eq. 2) targets for the loss."""
+    loss: str = "l1"
+    """'l1' (the paper's eq. 4) or 'bce' (binary cross-entropy of R against the target, per pixel)."""
     seed: int = 0
     """Seeds initialisation, data order and augmentation."""
     hflip_p: float = 0.5
@@ -114,6 +128,9 @@ class TrainConfig:
         if self.target not in TARGETS:
             msg = f"TrainConfig.target must be one of {TARGETS}, got {self.target!r}"
             raise ConfigError(msg, key="target")
+        if self.loss not in LOSSES:
+            msg = f"TrainConfig.loss must be one of {LOSSES}, got {self.loss!r}"
+            raise ConfigError(msg, key="loss")
         if self.epochs < 1 or self.batch_size < 1:
             msg = f"TrainConfig needs epochs >= 1 and batch_size >= 1, got {self.epochs} and {self.batch_size}"
             raise ConfigError(msg, key="epochs")
@@ -248,20 +265,32 @@ def _lr_at(step: int, total: int, config: TrainConfig) -> float:
     return config.lr * (config.lr_min_ratio + (1 - config.lr_min_ratio) * 0.5 * (1 + math.cos(math.pi * t)))
 
 
+def pixel_loss(pred: torch.Tensor, target: torch.Tensor, loss: str) -> torch.Tensor:
+    """Mean over the image domain of the per-pixel loss between R and its target, both (H, W) in [0, 1].
+
+    'l1': eq. (4), mean |R - R*|; 'bce': mean -(R* ln R + (1 - R*) ln(1 - R)), R clamped to
+    [1e-6, 1 - 1e-6] (invalid pixels have R = R* = 0 and add ~1e-6).
+    """
+    if loss == "l1":
+        return (pred - target).abs().mean()  # paper eq. (4)
+    p = pred.clamp(_BCE_EPS, 1.0 - _BCE_EPS)
+    return -(target * torch.log(p) + (1.0 - target) * torch.log1p(-p)).mean()
+
+
 def _batch_loss(model: DRMNet, items: Sequence[Mapping], config: TrainConfig) -> torch.Tensor:
-    """Mean over items of eq. (4): (1/|Omega|) sum |R(u) - R*(u)| at each item's native resolution."""
+    """Mean over items of the pixel loss (eq. 4 for 'l1') at each item's native resolution."""
     dev = torch.device(config.device)
     c = model.config
     x = torch.cat([
         prepare_input(it["rgb"], it["depth_m"], it["delta_depth_m"], c.norm, c.input_hw) for it in items
-    ]).to(dev)
+    ]).to(dev).contiguous(memory_format=torch.channels_last)
     r = model(x)
     key = "reliability_soft" if config.target == "soft" else "reliability_binary"
     losses = []
     for i, it in enumerate(items):
         target = it[key].to(dev).float()
         pred = to_native(r[i:i + 1], it["depth_m"][None].to(dev), c.norm)[0]
-        losses.append((pred - target).abs().mean())  # paper eq. (4)
+        losses.append(pixel_loss(pred, target, config.loss))
     return torch.stack(losses).mean()
 
 
@@ -276,7 +305,7 @@ def _validate(model: DRMNet, val_set: Dataset, config: TrainConfig) -> dict[str,
             x = prepare_input(it["rgb"], it["depth_m"], it["delta_depth_m"], c.norm, c.input_hw).to(dev)
             r = to_native(model(x), it["depth_m"][None].to(dev), c.norm).cpu()
             key = "reliability_soft" if config.target == "soft" else "reliability_binary"
-            losses.append(float((r[0] - it[key].float()).abs().mean()))
+            losses.append(float(pixel_loss(r[0], it[key].float(), config.loss)))
             return r
 
     items = (val_set[i] for i in range(len(val_set)))
@@ -390,7 +419,9 @@ def train(
         torch.use_deterministic_algorithms(True)
     try:
         torch.manual_seed(config.seed)
-        model = DRMNet(config.model).to(config.device)
+        # channels-last: 1.3-1.4x faster forward + backward of this depthwise-separable net on CPU
+        # (8 x 5 x 240 x 320, same outputs within 2e-6); the saved weights are contiguous either way.
+        model = DRMNet(config.model).to(config.device, memory_format=torch.channels_last)
         opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
         steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
         total = steps_per_epoch * config.epochs
@@ -432,7 +463,7 @@ def train(
                     bar.update(label=f"epoch {epoch} loss {losses[-1]:.5f}",
                                postfix={"epoch": epoch, "loss": f"{losses[-1]:.4f}"})
                 record: dict[str, Any] = {
-                    "epoch": epoch, "step": step, "train_loss": float(np.mean(losses)),
+                    "epoch": epoch, "step": step, "loss": config.loss, "train_loss": float(np.mean(losses)),
                     "lr": _lr_at(step, total, config), "elapsed_s": round(time.perf_counter() - t0, 3),
                 }
                 if val_set is not None and len(val_set) > 0:
@@ -550,9 +581,10 @@ def plot_log(log_path: str | Path, out_png: str | Path) -> Path:
         raise ModelError(msg, path=log_path)
     ep = [r["epoch"] for r in records]
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4))
-    a0.plot(ep, [r["train_loss"] for r in records], label="train L1 (eq. 4)")
+    name = {"l1": "L1 (eq. 4)", "bce": "cross-entropy"}.get(records[-1].get("loss", "l1"), "loss")
+    a0.plot(ep, [r["train_loss"] for r in records], label=f"train {name}")
     if any(r.get("val_loss") is not None for r in records):
-        a0.plot(ep, [r.get("val_loss") for r in records], label="val L1")
+        a0.plot(ep, [r.get("val_loss") for r in records], label=f"val {name}")
     a0.set_xlabel("epoch")
     a0.set_ylabel("loss")
     a0.legend()
