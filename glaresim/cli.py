@@ -474,6 +474,9 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--seed", type=int, default=0)
     k.add_argument("--out", type=Path, default=None, help="write a copy with the calibration (default: in place)")
     k.add_argument("--remove", action="store_true", help="remove the calibration from the weight file instead")
+    k.add_argument("--per-width", action="store_true",
+                   help="fit a map used only for frames of the data's width (one width required), kept beside "
+                   "the file's general calibration, which must exist; a map of that width is replaced")
     k.set_defaults(func=_cmd_drm_calibrate)
     i = dsub.add_parser("info", help="print a weight file's metadata and Table I parameter counts")
     i.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
@@ -595,6 +598,14 @@ def _cmd_drm_calibrate(args: argparse.Namespace) -> int:
     if args.remove:
         print(f"wrote {set_calibration(args.weights, None, args.out)} (no calibration)")
         return 0
+    general = None
+    if args.per_width:
+        from glaresim.drm.weights import load_model
+
+        general = load_model(args.weights)[1].calibration
+        if general is None:
+            msg = "--per-width needs a general calibration in the weight file first (run without --per-width)"
+            raise ConfigError(msg, path=args.weights)
     cal = calibrate_directory(args.weights, args.datasets, frames=args.frames, target=args.target,
                               pixels_per_frame=args.pixels_per_frame, seed=args.seed, max_knots=args.max_knots)
     fit = cal.fit
@@ -609,6 +620,13 @@ def _cmd_drm_calibrate(args: argparse.Namespace) -> int:
         png = plot_reliability_diagram({"before": fit["diagram_before"], "after": fit["diagram_after"]}, args.png,
                                        title=f"calibration frames ({fit['frames']}), {fit['target']} target")
         print(f"wrote {png}")
+    if general is not None:
+        widths = sorted({w for w, _ in fit["native_sizes"]})
+        if len(widths) != 1:
+            msg = f"--per-width needs frames of one width, got widths {widths}"
+            raise ConfigError(msg, key="datasets")
+        print(f"frames {widths[0]} px wide use this map; other widths keep the general one")
+        cal = general.with_width(widths[0], cal)
     print(f"wrote {set_calibration(args.weights, cal, args.out)}")
     return 0
 

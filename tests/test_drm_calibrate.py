@@ -251,3 +251,53 @@ def test_calibrate_cli_fits_on_held_out_scenes_and_the_card_shows_ece(tmp_path, 
     assert cli.main(["drm", "refine", str(data), "--model", str(weights), "--windows", "5",
                      "--pixels-per-frame", "200"]) == 0
     assert "removed its calibration" in capsys.readouterr().out and load_model(weights)[1].calibration is None
+
+
+def test_per_width_maps_replace_the_general_one_only_at_their_width(tmp_path) -> None:
+    general = ReliabilityCalibration(x=(0.0, 1.0), y=(0.0, 0.5), fit={"frames": 2})
+    at_128 = ReliabilityCalibration(x=(0.0, 1.0), y=(0.0, 0.9), fit={"frames": 1, "native_sizes": [[128, 96]]})
+    cal = general.with_width(128, at_128)
+    assert cal.for_width(128) == at_128 and cal.for_width(96) is cal and general.by_width == {}
+    r = np.full((4, 128), 0.5, np.float32)
+    np.testing.assert_allclose(cal.apply_native(r), 0.45, atol=1e-4)
+    np.testing.assert_allclose(cal.apply_native(r[:, :96]), 0.25, atol=1e-4)
+    np.testing.assert_allclose(cal.apply(r), 0.25, atol=1e-4)  # apply is the general map at any size
+    d = json.loads(json.dumps(cal.to_dict()))
+    assert ReliabilityCalibration.from_dict(d) == cal and list(d["by_width"]) == ["128"]
+    assert "by_width" not in general.to_dict()  # files without per-width maps keep their old bytes
+    for bad, match in (({**d, "by_width": {"wide": d["by_width"]["128"]}}, "widths in pixels"),
+                       ({**d, "by_width": {"0": d["by_width"]["128"]}}, "widths in pixels"),
+                       ({**d, "by_width": {"128": d}}, "without maps of its own"),
+                       ({**d, "by_width": [1]}, "'by_width' must be a JSON object")):
+        with pytest.raises(ValueError, match=match):
+            ReliabilityCalibration.from_dict(bad)
+    # Reliability picks the map of the frame's width
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "w.safetensors", DRMNet(), {"steps": 1})
+    set_calibration(path, cal)
+    assert load_model(path)[1].calibration == cal
+    for w, own in ((128, at_128), (96, general)):
+        frame = _plane_frame(w=w)
+        plain = Reliability(path, backend="torch", calibrate=False)(frame)
+        np.testing.assert_allclose(Reliability(path, backend="torch")(frame), own.apply(plain), atol=1e-6)
+
+
+def test_calibrate_cli_per_width_keeps_the_general_map(tmp_path, capsys) -> None:
+    from jobs_helpers import plane_dataset, train_tiny
+
+    data = plane_dataset(tmp_path / "ds")
+    weights = train_tiny([data], tmp_path / "w.safetensors")
+    capsys.readouterr()
+    assert cli.main(["drm", "calibrate", str(weights), str(data), "--per-width"]) == 2
+    assert "needs a general calibration" in capsys.readouterr().err
+    assert cli.main(["drm", "calibrate", str(weights), str(data)]) == 0
+    general = load_model(weights)[1].calibration
+    assert cli.main(["drm", "calibrate", str(weights), str(data), "--per-width", "--max-knots", "3"]) == 0
+    out = capsys.readouterr().out
+    cal = load_model(weights)[1].calibration
+    (width, own), = cal.by_width.items()
+    assert f"frames {width} px wide use this map" in out and [width] == sorted({w for w, _ in own.fit["native_sizes"]})
+    assert (cal.x, cal.y) == (general.x, general.y) and len(own.x) <= 3
+    card = tmp_path / "MODEL_CARD.md"
+    assert cli.main(["drm", "card", "--model", str(weights), "--out", str(card)]) == 0
+    assert f"Frames {width} px wide use a map of their own" in card.read_text()

@@ -75,6 +75,10 @@ class ReliabilityCalibration:
     """P(reliable) at the knots, non-decreasing, in [0, 1]."""
     fit: Mapping[str, Any] = field(default_factory=dict)
     """Provenance of the fit: frames, pixels, target, ECE before/after, diagrams, data sets, scenes."""
+    by_width: Mapping[int, ReliabilityCalibration] = field(default_factory=dict)
+    """Maps fitted on frames of one width in pixels (``glaresim drm calibrate --per-width``), used instead
+    of this one for frames of exactly that width: R after the size-scaled refinement is not equally
+    confident at every size (the map fitted at 424x240 leaves an ECE of 0.067 at 848x480)."""
 
     def __post_init__(self) -> None:
         x, y = _as_knots(self.x, "x"), _as_knots(self.y, "y")
@@ -97,19 +101,52 @@ class ReliabilityCalibration:
         if not isinstance(self.fit, Mapping):
             msg = f"calibration key 'fit' must be a dict, got {type(self.fit).__name__}"
             raise ValueError(msg)
+        if not isinstance(self.by_width, Mapping):
+            msg = f"calibration key 'by_width' must be a dict, got {type(self.by_width).__name__}"
+            raise ValueError(msg)
+        by_width = {}
+        for width, cal in self.by_width.items():
+            try:
+                w = int(width)
+            except (TypeError, ValueError):
+                w = 0
+            if w < 1 or str(w) != str(width).strip():
+                msg = f"calibration key 'by_width' needs widths in pixels (integers >= 1), got {width!r}"
+                raise ValueError(msg)
+            if not isinstance(cal, ReliabilityCalibration) or cal.by_width:
+                msg = f"calibration 'by_width' entry {w} must be a calibration without maps of its own"
+                raise ValueError(msg)
+            by_width[w] = cal
+        object.__setattr__(self, "by_width", dict(sorted(by_width.items())))
         # the map sampled at LUT_SIZE + 1 points of [0, 1]: on a 848x480 frame np.interp took 5.4 ms and the
         # table 3.0 ms (both under load), and the two differ by at most the map's rise over 1 / (2 LUT_SIZE) of R
         lut = np.interp(np.linspace(0.0, 1.0, LUT_SIZE + 1), xa, ya).astype(np.float32)
         lut[0] = 0.0  # R = 0 is invalid depth (R in (0, 0.5 / LUT_SIZE) rounds here too: negligible)
         object.__setattr__(self, "_lut", lut)
 
+    def for_width(self, width_px: int) -> ReliabilityCalibration:
+        """The map for frames ``width_px`` wide: its own map if ``by_width`` has one, else this one."""
+        return self.by_width.get(int(width_px), self)
+
+    def with_width(self, width_px: int, calibration: ReliabilityCalibration) -> ReliabilityCalibration:
+        """A copy whose frames ``width_px`` wide use ``calibration`` (its own ``by_width`` is dropped)."""
+        own = ReliabilityCalibration(x=calibration.x, y=calibration.y, fit=calibration.fit)
+        return replace(self, by_width={**dict(self.by_width), int(width_px): own})
+
     def apply(self, r: np.ndarray) -> np.ndarray:
-        """Calibrated R of any shape, float32 in [0, 1]; pixels with R <= 0 or NaN (invalid depth) stay 0."""
+        """Calibrated R of any shape, float32 in [0, 1]; pixels with R <= 0 or NaN (invalid depth) stay 0.
+
+        This map for every size; ``apply_native`` picks the map of a frame's width."""
         scaled = np.asarray(r, dtype=np.float32) * np.float32(LUT_SIZE)
         scaled += np.float32(0.5)
         np.fmax(scaled, 0.0, out=scaled)  # fmax/fmin turn NaN into the bound: NaN -> 0
         np.fmin(scaled, LUT_SIZE, out=scaled)
         return self._lut[scaled.astype(np.int32)]
+
+    def apply_native(self, r: np.ndarray) -> np.ndarray:
+        """``apply`` with the map of R's width (its last axis): ``for_width(r.shape[-1])``."""
+        r = np.asarray(r)
+        return self.for_width(r.shape[-1]).apply(r)
 
     def apply_exact(self, r: np.ndarray) -> np.ndarray:
         """``apply`` by exact interpolation between the knots (slower; for checks)."""
@@ -120,7 +157,10 @@ class ReliabilityCalibration:
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (stored in a weight file's ``calibration`` metadata)."""
-        return {"x": list(self.x), "y": list(self.y), "fit": dict(self.fit)}
+        d = {"x": list(self.x), "y": list(self.y), "fit": dict(self.fit)}
+        if self.by_width:  # absent when empty: files written before per-width maps stay byte-identical
+            d["by_width"] = {str(w): cal.to_dict() for w, cal in self.by_width.items()}
+        return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ReliabilityCalibration:
@@ -132,7 +172,12 @@ class ReliabilityCalibration:
             if key not in d:
                 msg = f"calibration has no {key!r} knots"
                 raise ValueError(msg)
-        return cls(x=d["x"], y=d["y"], fit=d.get("fit") or {})
+        by_width = d.get("by_width") or {}
+        if not isinstance(by_width, Mapping):
+            msg = f"calibration key 'by_width' must be a JSON object, got {type(by_width).__name__}"
+            raise ValueError(msg)
+        return cls(x=d["x"], y=d["y"], fit=d.get("fit") or {},
+                   by_width={w: cls.from_dict(c) for w, c in by_width.items()})
 
 
 def _flat(r: np.ndarray, reliable: np.ndarray, weights: np.ndarray | None) -> tuple[np.ndarray, ...]:

@@ -183,6 +183,12 @@ def _calibration(cal: ReliabilityCalibration | None) -> list[str]:
         f"those pixels (in-sample) {_fmt(fit.get('ece_before'), 4)} before, {_fmt(fit.get('ece_after'), 4)} after.",
         "", f"Knots (R, P(reliable)): {knots}.",
     ]
+    for width, own in cal.by_width.items():
+        f = dict(own.fit)
+        lines += ["", f"Frames {width} px wide use a map of their own (`glaresim drm calibrate --per-width`), "
+                  f"fitted on {f.get('frames')} frames ({f.get('pixels')} valid pixels, {f.get('target')} target) "
+                  f"of {f.get('datasets')} at {f.get('native_sizes')}; ECE there (in-sample) "
+                  f"{_fmt(f.get('ece_before'), 4)} before, {_fmt(f.get('ece_after'), 4)} after; {len(own.x)} knots."]
     return [*lines, ""]
 
 

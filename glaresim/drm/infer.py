@@ -144,7 +144,8 @@ class Reliability:
             applied as given.
         calibrate: what to do with the weight file's ``ReliabilityCalibration`` (R -> P(reliable), fitted on
             R after the refinement, ``glaresim.drm.calibrate``): 'auto' or True = apply it last, at every
-            frame size; False = never. A ``ReliabilityCalibration`` is applied as given.
+            frame size, with the map fitted at the frame's width where it has one (``by_width``), else its
+            general map; False = never. A ``ReliabilityCalibration`` is applied as given (the same way).
         precision: 'float' (default) or 'int8': the graph exported in memory is quantised by onnxruntime at
             load time (``int8_onnx_bytes``, calibrated on toy frames; about 1 s more to construct). On the
             revision-3 held-out frames AUPRC moved by at most 0.0011 at every level; R moved by 0.004 in
@@ -284,7 +285,7 @@ class Reliability:
         """R after the refinement -> this source's calibrated R (unchanged without a calibration)."""
         if self.calibration is None:
             return r
-        return torch.from_numpy(self.calibration.apply(torch.as_tensor(r).numpy()))
+        return torch.from_numpy(self.calibration.apply_native(torch.as_tensor(r).numpy()))
 
     def refines(self, height: int, width: int) -> bool:
         """Whether R of a (height, width) frame gets the native refinement."""
@@ -323,4 +324,4 @@ class Reliability:
         r_native = native_reliability(np.ascontiguousarray(r[0, 0]), frame.depth_m, c.norm)
         if self.refines(*r_native.shape):
             r_native = self._refined(r_native, frame.depth_m)
-        return r_native if self.calibration is None else self.calibration.apply(r_native)
+        return r_native if self.calibration is None else self.calibration.apply_native(r_native)
