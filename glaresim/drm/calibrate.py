@@ -78,7 +78,8 @@ class ReliabilityCalibration:
     by_width: Mapping[int, ReliabilityCalibration] = field(default_factory=dict)
     """Maps fitted on frames of one width in pixels (``glaresim drm calibrate --per-width``), used instead
     of this one for frames of exactly that width: R after the size-scaled refinement is not equally
-    confident at every size (the map fitted at 424x240 leaves an ECE of 0.067 at 848x480)."""
+    confident at every size (the map fitted at 424x240 leaves an ECE of 0.067 at 848x480). The shipped
+    weights have none: at 848x480 RGF's tau_R gate did better on the uncalibrated R (models/card-notes.md)."""
 
     def __post_init__(self) -> None:
         x, y = _as_knots(self.x, "x"), _as_knots(self.y, "y")

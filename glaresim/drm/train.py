@@ -9,9 +9,10 @@ physical units (``rgb`` (3, H, W) in [0, 1], ``depth_m``, ``delta_depth_m``, ``r
   is invalid, exactly as at inference) and the
   soft (eq. 3) or binary (eq. 2) target, averaged over the image domain (eq. 4), then over the batch.
   ``loss='bce'`` takes the binary cross-entropy of the same R instead: a proper scoring rule, so R is
-  pushed towards the probability of the target rather than towards its median (L1's optimum is 0 or 1
-  wherever the target is more often one than the other, which loses the ranking among pixels that
-  AUPRC and RGF's weighting both use).
+  pushed towards the probability of the target rather than towards its median (for a binary target L1's
+  optimum is 0 or 1, which could lose the ranking AUPRC and RGF use). Measured on revision-4 data, the two
+  rank alike (validation AUPRC 0.811 against 0.808 after 250 steps; models/card-notes.md), so eq. 4 stays
+  the default.
 - Augmentation: photometric jitter on RGB only (brightness, contrast, per-channel gain, gamma), and
   horizontal flips of RGB, depth, |delta depth|, targets and validity together. A flip mirrors the stereo
   rig (the right IR imager and the projector would sit on the left, and occlusion holes move from the
@@ -266,7 +267,7 @@ def _lr_at(step: int, total: int, config: TrainConfig) -> float:
 
 
 def pixel_loss(pred: torch.Tensor, target: torch.Tensor, loss: str) -> torch.Tensor:
-    """Mean over the image domain of the per-pixel loss between R and its target, both (H, W) in [0, 1].
+    """Mean over the image domain of the per-pixel loss between R and its target (same shape, in [0, 1]).
 
     'l1': eq. (4), mean |R - R*|; 'bce': mean -(R* ln R + (1 - R*) ln(1 - R)), R clamped to
     [1e-6, 1 - 1e-6] (invalid pixels have R = R* = 0 and add ~1e-6).
