@@ -1,6 +1,7 @@
 """Would more depth-only features in the native refinement lift DRM's AUPRC? A probe, not a shipped fit.
 
     .venv/bin/python benchmarks/drm_feature_probe.py FIT_DATASET HELD_OUT_DATASET [--model models/drm.safetensors]
+        [--real ../shared/data/real/cleargrasp-d435]
 
 The shipped refinement (``glaresim.drm.refine``) is a logistic over logit R_net, three log-depth residuals
 (5 / 11 / 21 px) and ln D, plus 16-bin pair tables over the residuals and ln D, fitted on FIT_DATASET's
@@ -13,6 +14,9 @@ and the same recipe with more depth-only features:
 
 Each variant is scored on every valid pixel of HELD_OUT_DATASET (AUPRC of unreliable pixels, per glare
 level). Its own copy of the shipped recipe should match the weight file's figures: that checks the probe.
+With ``--real`` each variant is also scored on real recordings through ``glaresim validate``'s
+reliability accounting (pixels with depth and a reference), its windows scaled to the frame's width as
+the shipped refinement's are (``NativeRefinement.scaled_to_width``).
 It uses the refinement's private fitting helpers. The figures in models/card-notes.md come from the v4-fit
 and v3-heldout (revision 4) commands given there; ~1 min on 2 cores.
 """
@@ -20,6 +24,9 @@ and v3-heldout (revision 4) commands given there; ~1 min on 2 cores.
 from __future__ import annotations
 
 import argparse
+import math
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -44,20 +51,38 @@ VARIANTS = {
 21 px, 8-9 ln D spread 5 / 11 px, 10 gradient); the tables cover all of them but logit R, as shipped."""
 
 
+FIT_WIDTH_PX = 424
+"""Width the windows are given at (the fit sets' native width)."""
+
+
+def _scaled(window_px: int, width_px: int) -> int:
+    """``window_px`` at FIT_WIDTH_PX scaled to ``width_px`` (nearest odd, >= 3), as the shipped refinement."""
+    return max(3, 2 * math.floor(window_px * width_px / FIT_WIDTH_PX / 2.0) + 1)
+
+
 def extra_features(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """(H, W, 6) float64: hole shares (5 / 11 / 21 px), ln D spread (5 / 11 px), ln |grad ln D|, all native."""
+    """(H, W, 6) float64: hole shares (5 / 11 / 21 px), ln D spread (5 / 11 px), ln |grad ln D|, all native
+    (windows scaled from FIT_WIDTH_PX to the frame's width)."""
     v = valid.astype(np.float64)
+    w = depth_m.shape[1]
     box = {"borderType": cv2.BORDER_CONSTANT}
-    out = [1.0 - cv2.boxFilter(v, -1, (k, k), normalize=True, **box) for k in (5, 11, 21)]
+    out = [1.0 - cv2.boxFilter(v, -1, (_scaled(k, w),) * 2, normalize=True, **box) for k in (5, 11, 21)]
     log_d = np.log(np.where(valid, depth_m, 1.0))
-    for k in (5, 11):
+    for k in (_scaled(5, w), _scaled(11, w)):
         n = np.maximum(cv2.boxFilter(v, -1, (k, k), normalize=False, **box), 1.0)
         mean = cv2.boxFilter(log_d * v, -1, (k, k), normalize=False, **box) / n
         var = np.maximum(cv2.boxFilter(log_d * log_d * v, -1, (k, k), normalize=False, **box) / n - mean**2, 0.0)
         out.append(np.log(np.sqrt(var) / 0.02 + 1e-4))
     gy, gx = np.gradient(log_d)
-    out.append(np.log(np.hypot(gx, gy) * v / 0.02 + 1e-4))
+    out.append(np.log(np.hypot(gx, gy) * v * (w / FIT_WIDTH_PX) / 0.02 + 1e-4))  # per fit-size pixel
     return np.stack(out, axis=-1)
+
+
+def pixel_features(r_net: np.ndarray, depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(H, W, 11) features of one frame (the column order of VARIANTS)."""
+    depth = np.where(valid, depth_m, 0.0)
+    windows = tuple(_scaled(k, depth.shape[1]) for k in WINDOWS_PX)
+    return np.concatenate([refinement_features(r_net, depth, windows), extra_features(depth, valid)], -1)
 
 
 def features(rel: Reliability, folder: Path, pixels_per_frame: int | None) -> tuple[np.ndarray, ...]:
@@ -71,8 +96,7 @@ def features(rel: Reliability, folder: Path, pixels_per_frame: int | None) -> tu
             r = rel.predict(item["rgb"][None], item["depth_m"][None], item["delta_depth_m"][None],
                             refine=False)[0, 0].numpy()
         valid = (item["valid"][0].numpy() > 0) & (r > 0)
-        depth = np.where(valid, item["depth_m"][0].numpy(), 0.0)
-        x = np.concatenate([refinement_features(r, depth, WINDOWS_PX), extra_features(depth, valid)], -1)[valid]
+        x = pixel_features(r, item["depth_m"][0].numpy(), valid)[valid]
         y = item["reliability_binary"][0].numpy()[valid].astype(np.float64)
         if pixels_per_frame is not None and len(y) > pixels_per_frame:
             pick = rng.choice(len(y), size=pixels_per_frame, replace=False)
@@ -83,20 +107,39 @@ def features(rel: Reliability, folder: Path, pixels_per_frame: int | None) -> tu
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(levels)
 
 
-def fit_and_score(cols: list[int], fit: tuple[np.ndarray, ...], held: tuple[np.ndarray, ...]) -> dict[str, float]:
-    """Logistic + pair tables (all columns but logit R) on ``fit``; AUPRC of unreliable per level on ``held``."""
+def fit_variant(cols: list[int], fit: tuple[np.ndarray, ...]) -> Callable[[np.ndarray], np.ndarray]:
+    """Logistic + pair tables (all columns but logit R) fitted on ``fit``: (N, 11) features -> (N,) R."""
     xf, yf, _ = fit
-    xh, yh, lh = held
     w = _logistic_fit(xf[:, cols], yf)
     offset = (w[0] + xf[:, cols] @ w[1:]).astype(np.float32)
     ranges, pairs, values = _fit_tables(xf[:, cols], yf, offset, TABLE_BINS, range(1, len(cols)), seed=0)
     lo, hi = (np.array(a) for a in zip(*ranges, strict=True))
-    bins = _table_bins_of(xh[:, cols], lo, hi, TABLE_BINS)
-    logit = w[0] + xh[:, cols] @ w[1:]
-    for k, (p, q) in enumerate(pairs):
-        logit += np.asarray(values[k])[bins[:, p] * TABLE_BINS + bins[:, q]]
-    r = 1.0 / (1.0 + np.exp(-logit))
-    return {lv: auprc(r[lh == lv], yh[lh == lv], positive="unreliable") for lv in sorted(set(lh))}
+
+    def predict(x: np.ndarray) -> np.ndarray:
+        bins = _table_bins_of(x[:, cols], lo, hi, TABLE_BINS)
+        logit = w[0] + x[:, cols] @ w[1:]
+        for k, (p, q) in enumerate(pairs):
+            logit += np.asarray(values[k])[bins[:, p] * TABLE_BINS + bins[:, q]]
+        return 1.0 / (1.0 + np.exp(-logit))
+
+    return predict
+
+
+def real_auprc(predict: Callable[[np.ndarray], np.ndarray], rel: Reliability, recording: Path,
+               out_dir: Path) -> dict[str, float]:
+    """AUPRC of unreliable pixels with depth (and of validity) on a real recording, via ``validate``."""
+    from glaresim.sim2real.inputs import SyntheticConfig
+    from glaresim.sim2real.validate import ValidateConfig, validate_recordings
+
+    def source(frame, previous=None) -> np.ndarray:
+        r_net = rel(frame, previous)
+        valid = (frame.depth_m > 0) & np.isfinite(frame.depth_m) & (r_net > 0)
+        out = np.zeros(frame.shape, np.float32)
+        out[valid] = predict(pixel_features(r_net, frame.depth_m, valid)[valid])
+        return out
+
+    config = ValidateConfig(synthetic=SyntheticConfig(scenes=()), methods=("naive",))
+    return validate_recordings([recording], out_dir, source, config)["overall"]["auprc"]
 
 
 def main() -> None:
@@ -104,14 +147,22 @@ def main() -> None:
     parser.add_argument("fit", type=Path, help="dataset folder to fit on (never the held-out one)")
     parser.add_argument("held_out", type=Path, help="dataset folder to score on")
     parser.add_argument("--model", type=Path, default=None, help="DRM weights (default: the shipped ones)")
+    parser.add_argument("--real", type=Path, default=None, help="also score on this real recording (validate)")
     args = parser.parse_args()
     rel = Reliability(args.model, refine=False, calibrate=False)
     fit = features(rel, args.fit, pixels_per_frame=20000)
-    held = features(rel, args.held_out, pixels_per_frame=None)
-    print(f"fit pixels {len(fit[1])}, held-out valid pixels {len(held[1])}; AUPRC of unreliable, valid pixels")
+    xh, yh, lh = features(rel, args.held_out, pixels_per_frame=None)
+    print(f"fit pixels {len(fit[1])}, held-out valid pixels {len(yh)}; AUPRC of unreliable, valid pixels")
     for name, cols in VARIANTS.items():
-        scores = fit_and_score(cols, fit, held)
-        print(f"{name}: " + " / ".join(f"{lv} {s:.3f}" for lv, s in scores.items()))
+        predict = fit_variant(cols, fit)
+        r = predict(xh)
+        line = " / ".join(f"{lv} {auprc(r[lh == lv], yh[lh == lv], positive='unreliable'):.3f}"
+                          for lv in sorted(set(lh)))
+        if args.real is not None:
+            with tempfile.TemporaryDirectory() as tmp:
+                real = real_auprc(predict, rel, args.real, Path(tmp))
+            line += f"; {args.real.name} {real['drm']:.3f} (validity {real['validity']:.3f})"
+        print(f"{name}: {line}")
 
 
 if __name__ == "__main__":
