@@ -500,24 +500,28 @@ class Emulator:
         pixel each), they share one trace (``trace_lights``: the same images, to the bit)."""
         cfg, s = self.config, self.config.sensor
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
+        analytic_dots = self._analytic_projector()
+        shared = None  # the lamp and projector tracers, where both views trace them together
+        if analytic_dots:
+            # the same for both views: the pattern, the projector's pose and its rays
+            pattern, hfov = self._pattern()
+            dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
+            T_proj = T @ _translate(s.projector_offset_m)
+            rays = cfg.projector.sampling
+            n = rays.subpixel or subpixel_side(dot_px)
+            same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
+            if cfg.ambient_mode == "analytic" and n == cfg.lamp_pass.subpixel and same_rays:
+                lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
+                if lamps is not None:
+                    shared = [lamps, projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)]
         out = []
         for i, T_view in enumerate(views):
+            if shared is not None:
+                rad, dots = trace_lights(shared, self.intrinsics, T_view, n, rays)
+                out.append((rad + dots).astype(np.float32))
+                continue
             dots = None
-            if self._analytic_projector():
-                pattern, hfov = self._pattern()
-                dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
-                T_proj = T @ _translate(s.projector_offset_m)
-                rays = cfg.projector.sampling
-                n = rays.subpixel or subpixel_side(dot_px)
-                same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
-                lamps = None
-                if cfg.ambient_mode == "analytic" and n == cfg.lamp_pass.subpixel and same_rays:
-                    lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
-                if lamps is not None:
-                    proj = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
-                    rad, dots = trace_lights([lamps, proj], self.intrinsics, T_view, n, rays)
-                    out.append((rad + dots).astype(np.float32))
-                    continue
+            if analytic_dots:
                 dots = projector_radiance(mono.scene, self.intrinsics, T_view, T_proj, pattern, hfov,
                                           cfg.projector.power, rays, dot_px)
             if cfg.ambient_mode == "analytic":
