@@ -68,9 +68,10 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
     floor (poses along its trajectory); ``revision2``: revision 2's emulator (``revision2_config``: its lamps
     are path traced rather than taken from the deterministic lamp pass); ``rgb_width``: the RGB camera's
-    rendered width (``EmulatorConfig.rgb_width``; None: the depth's); ``lamp_samples``: the lamp pass's points
-    per emitter axis (``LampPassConfig.samples``; None: the default, 1); ``revision3``: revision 3's emulator
-    (``revision3_config``: 2 x 2 lamp points, the RGB at the depth's width).
+    rendered width (``EmulatorConfig.rgb_width``; None: the default, the depth's width up to 424);
+    ``lamp_samples``: the lamp pass's points per emitter axis (``LampPassConfig.samples``; None: the default,
+    1); ``revision3``: revision 3's emulator (``revision3_config``: 2 x 2 lamp points, the RGB at the depth's
+    width).
     """
     import dataclasses
 

@@ -24,7 +24,6 @@ and v3-heldout (revision 4) commands given there; ~1 min on 2 cores.
 from __future__ import annotations
 
 import argparse
-import math
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -35,7 +34,7 @@ import torch
 
 from glaresim.dataset import DRMDataset
 from glaresim.drm import Reliability
-from glaresim.drm.refine import _fit_tables, _logistic_fit, _table_bins_of, refinement_features
+from glaresim.drm.refine import _fit_tables, _logistic_fit, _table_bins_of, refinement_features, scaled_window_px
 from glaresim.metrics import auprc
 
 WINDOWS_PX = (5, 11, 21)
@@ -56,8 +55,8 @@ FIT_WIDTH_PX = 424
 
 
 def _scaled(window_px: int, width_px: int) -> int:
-    """``window_px`` at FIT_WIDTH_PX scaled to ``width_px`` (nearest odd, >= 3), as the shipped refinement."""
-    return max(3, 2 * math.floor(window_px * width_px / FIT_WIDTH_PX / 2.0) + 1)
+    """``window_px`` at FIT_WIDTH_PX scaled to ``width_px``, as the shipped refinement scales its windows."""
+    return scaled_window_px(window_px, FIT_WIDTH_PX, width_px)
 
 
 def extra_features(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:

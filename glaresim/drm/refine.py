@@ -41,13 +41,20 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refinement_features"]
+__all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refinement_features", "scaled_window_px"]
 
 RESIDUAL_SCALE = 0.02
 """Relative residual the features are measured in (the eq. 2 tolerance, 2 %)."""
 _EPS_LOGIT = 1e-4
 _EPS_RES = 1e-4
 _DEPTH_FLOOR_M = 0.1
+
+
+def scaled_window_px(window_px: int, from_width_px: int, to_width_px: int) -> int:
+    """A window side of a frame ``from_width_px`` wide for a frame ``to_width_px`` wide, the same field of
+    view: the nearest odd size (an even product rounding up), at least 3."""
+    factor = float(to_width_px) / float(from_width_px)
+    return max(3, 2 * math.floor(int(window_px) * factor / 2.0) + 1)
 
 
 def _log_depth(depth_m: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
@@ -201,8 +208,7 @@ class NativeRefinement:
         size = self.fit.get("native_size")
         if not size or int(size[0]) == int(width_px):
             return self
-        factor = float(width_px) / float(size[0])
-        windows = tuple(max(3, 2 * math.floor(int(w) * factor / 2.0) + 1) for w in self.windows_px)  # nearest odd
+        windows = tuple(scaled_window_px(w, size[0], width_px) for w in self.windows_px)
         return replace(self, windows_px=windows, fit={**self.fit, "scaled_from_width": int(size[0]),
                                                       "scaled_to_width": int(width_px)})
 
