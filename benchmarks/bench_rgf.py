@@ -3,7 +3,8 @@
 Renders (or reuses) the reproduction's held-out sequences (``pipeline.render``: corridor_L0/L1/L2, scene
 seeds 10000+, disjoint from training), fuses each with every method and each ``CostmapConfig.update_rule``
 given, and prints per level the mean over sequences (95 % t-interval) of the final map's FOR, FSR, OR
-(obstacle recall of the visible ground-truth obstacle cells) and OR of glass cells, then the acceptance
+(obstacle recall of the visible ground-truth obstacle cells), OR of glass cells and OR of the other visible
+obstacle cells (where the scene knows its glass), then the acceptance
 checks of the RGF issue: DRM+RGF OR >= naive OR - 0.05 and >= validity gating's OR, FOR <= gating's FOR.
 
     .venv/bin/python benchmarks/bench_rgf.py                                  # quick preset (128x72), 2 seeds
@@ -93,14 +94,17 @@ def main() -> None:
         for rule, cmap in zip(rules, variants, strict=True):
             for m in methods:
                 if m == "drm":
-                    last = fuse_frames(frames, m, cmap, reliability=source, gt=gt,
-                                       stride=config.costmap_stride).rows[-1]
+                    last = _final_row(fuse_frames(frames, m, cmap, reliability=source, gt=gt,
+                                                  stride=config.costmap_stride), gt)
                 else:
                     if m not in baseline_rows:
-                        baseline_rows[m] = fuse_frames(frames, m, cmap, gt=gt, stride=config.costmap_stride).rows[-1]
+                        baseline_rows[m] = _final_row(fuse_frames(frames, m, cmap, gt=gt,
+                                                                  stride=config.costmap_stride), gt)
                     last = baseline_rows[m]
-                cell = table.setdefault((level, rule, m), {"FOR": [], "FSR": [], "OR": [], "OR_glass": []})
-                for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass")):
+                cell = table.setdefault((level, rule, m), {k: [] for k in ("FOR", "FSR", "OR", "OR_glass",
+                                                                           "OR_other")})
+                for key, name in (("for", "FOR"), ("fsr", "FSR"), ("or", "OR"), ("or_glass", "OR_glass"),
+                                  ("or_other", "OR_other")):
                     cell[name].append(float(last.get(key, float("nan"))))
     fuse_s = time.perf_counter() - t0
     where = (f"{args.dataset}" if args.dataset else
@@ -108,11 +112,11 @@ def main() -> None:
              f"{config.frames_per_sequence} frames {config.pose_stride} poses apart)")
     print(f"\n## RGF on {n_seq} sequences of {where}")
     print(f"reliability: {text}; render and load {render_s:.0f} s, fusion {fuse_s:.0f} s\n")
-    print("| level | rule | method | FOR (↓) | FSR (↑) | OR (↑) | OR glass (↑) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| level | rule | method | FOR (↓) | FSR (↑) | OR (↑) | OR glass (↑) | OR without glass (↑) |")
+    print("|---|---|---|---|---|---|---|---|")
     for (level, rule, m), cell in sorted(table.items()):
         print(f"| {level} | {rule} | {m} | {_mean_ci(cell['FOR'])} | {_mean_ci(cell['FSR'])} | "
-              f"{_mean_ci(cell['OR'])} | {_mean_ci(cell['OR_glass'])} |")
+              f"{_mean_ci(cell['OR'])} | {_mean_ci(cell['OR_glass'])} | {_mean_ci(cell['OR_other'])} |")
     if not {"naive", "gating", "drm"} <= set(methods):
         return
     print("\n## Acceptance (RGF issue): DRM+RGF OR >= naive - 0.05 and >= gating; FOR <= gating")
@@ -128,6 +132,23 @@ def main() -> None:
                       "FOR <= gating": d_for <= g_for}
             print(f"- {rule} {level}: OR {d_or:.3f} (naive {n_or:.3f}, gating {g_or:.3f}), FOR {d_for:.4f} "
                   f"(gating {g_for:.4f}): " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in checks.items()))
+            d_other, n_other = mean("drm", "OR_other"), mean("naive", "OR_other")
+            if np.isfinite(d_other) and (level, rule, "naive") in table and np.isfinite(mean("naive", "OR_glass")):
+                print(f"  without glass cells (not an acceptance check): OR {d_other:.3f} against naive's {n_other:.3f}"
+                      f" ({d_other - n_other:+.3f})")
+
+
+def _final_row(result, gt) -> dict:
+    """The last frame's row of a ``FuseResult`` plus ``or_other``: obstacle recall of the visible obstacle cells
+    that are not glass (NaN where the scene knows no glass), to tell how much of an OR gap the glass makes."""
+    from glaresim.grid import LETHAL
+    from glaresim.metrics import obstacle_recall
+
+    row = dict(result.rows[-1])
+    vis, glass = gt.recall_sets(result.spec)
+    row["or_other"] = (obstacle_recall(result.costs == LETHAL, vis & ~glass)
+                       if vis is not None and glass is not None else float("nan"))
+    return row
 
 
 def _variant_name(c: CostmapConfig) -> str:
