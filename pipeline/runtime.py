@@ -1,8 +1,10 @@
 """Runtime stage (Table VII analog): DRM latency, costmap update, total, FPS and overhead on this CPU.
 
 One emulated frame of the held-out L2 corridor at ``runtime_width`` x ``runtime_height`` (848x480 by
-default, the paper's resolution) is rendered once; then, each timed ``runtime_repeats`` times after one
-warm-up and reported as the median:
+default, the paper's resolution) is rendered once; then the three figures below are timed in
+``runtime_repeats`` interleaved rounds (one call of each per round, after one warm-up call each) and
+reported as their medians, so that a drift of the machine's speed (1.3x within a day on the 2-core CPU)
+moves all three alike and the overhead ratio stays comparable:
 
 - DRM latency: ``glaresim.drm.Reliability`` on the frame (320x240 network input, output upsampled to the
   frame), with the configured weights; when none are shipped yet, an untrained DRM-Net of the paper's
@@ -33,14 +35,22 @@ from pipeline.stages import cached_json, content_hash
 __all__ = ["measure_runtime", "runtime_stage"]
 
 
-def _median_ms(fn: Callable[[], object], repeats: int) -> float:
-    fn()  # warm-up (numba / torch first-call costs)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+RUNTIME_VERSION = 2
+"""Part of the runtime stage's cache key: 2 = the figures timed in interleaved rounds (1: one after another)."""
+
+
+def _interleaved_median_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median wall time in ms of each of ``fns``, called once each per round for ``repeats`` rounds after one
+    warm-up call each (numba / onnxruntime first-call costs)."""
+    for fn in fns.values():
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return float(np.median(times))
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return {name: float(np.median(t)) for name, t in times.items()}
 
 
 def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
@@ -65,24 +75,24 @@ def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
     except ModelError as err:
         drm = Reliability(model=DRMNet())
         weights = f"untrained DRM-Net of the paper's architecture (no weights: {err.msg})"
-    drm_ms = _median_ms(lambda: drm(frame), config.runtime_repeats)
 
     # The projection's cost grows with the valid pixels; time it on the exact rendered depth (all pixels
     # valid: the upper bound a clean frame costs), as the emulated frame's holes would flatter it.
     dense = dataclasses.replace(frame, depth_m=np.asarray(frame.depth_gt_m, dtype=np.float32))
     ones = np.ones(frame.shape, dtype=np.float32)
 
-    def update_ms(method: str) -> float:
+    def update(method: str) -> Callable[[], None]:
         fuser = Fuser(method, reliability=(lambda _f: ones) if method == "drm" else None)
 
         def once() -> None:
             fuser.step(dense)
             fuser.map.costs()
 
-        return _median_ms(once, config.runtime_repeats)
+        return once
 
-    base_ms = update_ms("naive")
-    rgf_ms = update_ms("drm")
+    ms = _interleaved_median_ms({"drm": lambda: drm(frame), "naive": update("naive"), "rgf": update("drm")},
+                                config.runtime_repeats)
+    drm_ms, base_ms, rgf_ms = ms["drm"], ms["naive"], ms["rgf"]
     total = drm_ms + rgf_ms
     return {
         "resolution": [config.runtime_width, config.runtime_height], "repeats": config.runtime_repeats,
@@ -93,6 +103,7 @@ def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
         "cpu": platform.processor() or platform.machine(),
         "emulated_valid_depth_fraction": float(np.mean(frame.depth_m > 0)),
         "costmap_depth": "exact rendered depth (every pixel valid), R = 1",
+        "timing": f"median of {config.runtime_repeats} interleaved rounds (DRM, naive update, RGF update)",
     }
 
 
@@ -102,7 +113,7 @@ def runtime_stage(config: ReproConfig, out: Path, reliability_key: str) -> dict:
     from pipeline.render import preset_fingerprint
 
     key = content_hash("runtime", {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config)},
-                       reliability_key)
+                       reliability_key, RUNTIME_VERSION)
     res, _ = cached_json(Path(out) / "runtime" / "runtime.json", key,
                          lambda: measure_runtime(config, config.model_path))
     return res

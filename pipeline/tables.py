@@ -235,7 +235,7 @@ def render_tables(results: dict, meta: dict) -> str:
         add("")
         add(f"DRM: {rt['drm_weights']} (backend {rt['drm_backend']}). Baseline = naive costmap update here, "
             "nvblox TSDF on a Jetson Orin Nano in the paper. Costmap timed on the frame's "
-            f"{rt.get('costmap_depth', 'depth')}; median of {rt['repeats']} runs.")
+            f"{rt.get('costmap_depth', 'depth')}; {_runtime_timing(rt)}.")
         add("")
         add("| Figure | Baseline (ours) | DRM+RGF (ours) | Baseline (paper, TSDF) | DRM+RGF (paper) |")
         add("|---|---|---|---|---|")
@@ -376,3 +376,8 @@ def _closed_loop_claim(level: str, rows: dict) -> str | None:
     return (f"{level}: DRM+RGF reached the goal in {drm['successes']}/{drm['nav_trials']} trials vs "
             f"{', '.join(parts)}; stops / 10 m {_f(d_stops, 2)} vs naive fusion's {_f(n_stops, 2)}: closed-loop "
             f"claim {verdict}")
+
+
+def _runtime_timing(rt: dict) -> str:
+    """How Table VII's figures were timed (runs cached before the interleaved timing say 'median of N runs')."""
+    return rt.get("timing") or f"median of {rt['repeats']} runs"

@@ -114,3 +114,14 @@ def test_reproduce_errors(tmp_path, monkeypatch, capsys):
     rc, _, err = _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--resolution", "64by40"], capsys)
     assert rc == 2 and "--resolution must look like" in err
     assert sys.modules.get("pipeline") is not None
+
+
+def test_runtime_figures_are_timed_in_interleaved_rounds() -> None:
+    # Table VII's overhead is a ratio of figures timed at different moments; a drift of the machine's speed
+    # between them would move it, so each round calls every function once.
+    from pipeline.runtime import _interleaved_median_ms
+
+    calls: list[str] = []
+    ms = _interleaved_median_ms({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, repeats=3)
+    assert calls == ["a", "b"] + ["a", "b"] * 3  # one warm-up call each, then the rounds
+    assert set(ms) == {"a", "b"} and all(v >= 0.0 for v in ms.values())
