@@ -94,12 +94,11 @@ def main() -> None:
         for rule, cmap in zip(rules, variants, strict=True):
             for m in methods:
                 if m == "drm":
-                    last = _final_row(fuse_frames(frames, m, cmap, reliability=source, gt=gt,
-                                                  stride=config.costmap_stride), gt)
+                    last = fuse_frames(frames, m, cmap, reliability=source, gt=gt,
+                                       stride=config.costmap_stride).rows[-1]
                 else:
                     if m not in baseline_rows:
-                        baseline_rows[m] = _final_row(fuse_frames(frames, m, cmap, gt=gt,
-                                                                  stride=config.costmap_stride), gt)
+                        baseline_rows[m] = fuse_frames(frames, m, cmap, gt=gt, stride=config.costmap_stride).rows[-1]
                     last = baseline_rows[m]
                 cell = table.setdefault((level, rule, m), {k: [] for k in ("FOR", "FSR", "OR", "OR_glass",
                                                                            "OR_other")})
@@ -136,19 +135,6 @@ def main() -> None:
             if np.isfinite(d_other) and (level, rule, "naive") in table and np.isfinite(mean("naive", "OR_glass")):
                 print(f"  without glass cells (not an acceptance check): OR {d_other:.3f} against naive's {n_other:.3f}"
                       f" ({d_other - n_other:+.3f})")
-
-
-def _final_row(result, gt) -> dict:
-    """The last frame's row of a ``FuseResult`` plus ``or_other``: obstacle recall of the visible obstacle cells
-    that are not glass (NaN where the scene knows no glass), to tell how much of an OR gap the glass makes."""
-    from glaresim.grid import LETHAL
-    from glaresim.metrics import obstacle_recall
-
-    row = dict(result.rows[-1])
-    vis, glass = gt.recall_sets(result.spec)
-    row["or_other"] = (obstacle_recall(result.costs == LETHAL, vis & ~glass)
-                       if vis is not None and glass is not None else float("nan"))
-    return row
 
 
 def _variant_name(c: CostmapConfig) -> str:

@@ -284,7 +284,8 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
     print(f"frames: {len(frames)}  method: {args.method}")
     if gt is not None:
         last = result.rows[-1]
-        recall = "".join(f"  {name}: {last[key]:.4f}" for key, name in (("or", "OR"), ("or_glass", "OR glass"))
+        recall = "".join(f"  {name}: {last[key]:.4f}" for key, name in (("or", "OR"), ("or_glass", "OR glass"),
+                                                                           ("or_other", "OR other"))
                          if key in last)
         print(f"FOR: {last['for']:.4f}  FSR: {last['fsr']:.4f}{recall}  lethal cells: {last['lethal_cells']}"
               "  (final map)")

@@ -5,9 +5,9 @@ Per sequence and method (one cached JSON per sequence):
 - map level (paper eqs. (5)-(6)): FOR and FSR of the map after the sequence's last frame, over the local
   12 m window's cells in F_gt, where F_gt = cells of the scene's free space observed from the sequence's
   poses, minus the inflated ground-truth obstacles (glaresim.scene.ground_truth, same grid and inflation
-  as the evaluated maps); beside them obstacle recall OR (and OR_glass, glass cells only) of the visible
-  ground-truth obstacle cells in the window (glaresim.metrics.obstacle_recall): FOR and FSR alone crown a
-  map that marks nothing;
+  as the evaluated maps); beside them obstacle recall OR (and OR_glass, glass cells only, OR_other, the
+  others) of the visible ground-truth obstacle cells in the window (glaresim.metrics.obstacle_recall): FOR
+  and FSR alone crown a map that marks nothing;
 - sensor level, per frame then averaged over the sequence's frames, against the exact rendered depth D*:
   ``raw``: the sensor's depth as it left the emulated D435 (HR = invalid or out-of-range pixels / all; SR =
   valid pixels with |D - D*| > delta_s(D*) / valid pixels; RMSE over valid pixels); ``evidence``: the depth
@@ -30,9 +30,12 @@ from pipeline.stages import Progress, cached_json, content_hash
 
 __all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "ground_truth_for", "reliability_source"]
 
-FUSE_METRICS = ("FOR", "FSR", "OR", "OR_glass", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence", "SR_evidence",
-                "RMSE_evidence_m")
+FUSE_METRICS = ("FOR", "FSR", "OR", "OR_glass", "OR_other", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence",
+                "SR_evidence", "RMSE_evidence_m")
 """Per-sequence figures of each method."""
+
+FUSE_VERSION = 2
+"""Part of each sequence's cache key: 2 = the rows carry OR_other (obstacle recall of the non-glass cells)."""
 
 _ROW_KEYS = {"HR_raw": "raw_hr", "SR_raw": "raw_sr", "RMSE_raw_m": "raw_rmse_m", "HR_evidence": "evidence_hr",
              "SR_evidence": "evidence_sr", "RMSE_evidence_m": "evidence_rmse_m"}
@@ -94,7 +97,8 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
                           stride=stride)
         last = res.rows[-1]
         row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "OR": float(last.get("or", float("nan"))),
-               "OR_glass": float(last.get("or_glass", float("nan"))), "gt_free_cells": int(last["gt_free_cells"]),
+               "OR_glass": float(last.get("or_glass", float("nan"))),
+               "OR_other": float(last.get("or_other", float("nan"))), "gt_free_cells": int(last["gt_free_cells"]),
                "gt_visible_cells": int(last.get("gt_visible_cells", 0)),
                "gt_visible_glass_cells": int(last.get("gt_visible_glass_cells", 0)),
                "lethal_cells": int(last["lethal_cells"])}
@@ -112,7 +116,7 @@ def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str) ->
     from pipeline.render import preset_fingerprint, render_config
 
     return content_hash("fuse", render_config(config), preset_fingerprint(config), spec, seed, list(config.methods),
-                        config.costmap_stride, reliability_key, CostmapConfig())
+                        config.costmap_stride, reliability_key, CostmapConfig(), FUSE_VERSION)
 
 
 def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,

@@ -85,7 +85,7 @@ def wilson_ci(successes: int, n: int) -> tuple[float, float, float, int]:
     return p, centre - half, centre + half, n
 
 
-_FRACTIONS = {"FOR", "FSR", "OR", "OR_glass", "HR_raw", "SR_raw", "HR_evidence", "SR_evidence"}
+_FRACTIONS = {"FOR", "FSR", "OR", "OR_glass", "OR_other", "HR_raw", "SR_raw", "HR_evidence", "SR_evidence"}
 """Metrics bounded to [0, 1]: their t-intervals are clipped to it."""
 
 
@@ -178,16 +178,18 @@ def render_tables(results: dict, meta: dict) -> str:
     add("## Table V analog: costmap correctness and navigation")
     add("")
     add("OR = obstacle recall (not in the paper): the share of visible ground-truth obstacle cells the map marks; "
-        "FOR and FSR alone are won by a map that marks nothing. OR glass: glass cells only (L1/L2 corridors).")
+        "FOR and FSR alone are won by a map that marks nothing. OR glass: glass cells only (L1/L2 corridors); "
+        "OR other: the visible cells that are not glass.")
     add("")
-    add("| Level | Method | FOR (↓) | paper | FSR (↑) | paper | OR (↑) | OR glass (↑) | stops / 10 m (↓) | paper | "
-        "success (%) (↑) | paper |")
-    add("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    add("| Level | Method | FOR (↓) | paper | FSR (↑) | paper | OR (↑) | OR glass (↑) | OR other (↑) | "
+        "stops / 10 m (↓) | paper | success (%) (↑) | paper |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for lv in levels:
         for m, row in results[lv].items():
             p = PAPER["table5"][lv].get(m, (None,) * 4)
             add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {_ci(row, 'FOR')} | {_f(p[0])} | {_ci(row, 'FSR')} | "
-                f"{_f(p[1])} | {_ci(row, 'OR')} | {_ci(row, 'OR_glass')} | {_ci(row, 'stops_per_10m', 2)} | "
+                f"{_f(p[1])} | {_ci(row, 'OR')} | {_ci(row, 'OR_glass')} | {_ci(row, 'OR_other')} | "
+                f"{_ci(row, 'stops_per_10m', 2)} | "
                 f"{_f(p[2], 2)} | {_ci(row, 'success_rate', 1, 100)} | {_f(p[3], 1)} |")
     add("")
     add("## Table VI analog: path efficiency (successful trials)")
@@ -294,7 +296,8 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
         if not r >= 0.897:
             misses.append(f"FSR {_f(0.897 - r)} below 0.897")
         if not o >= o_naive - or_margin:
-            misses.append(f"OR {_f(o)} below naive fusion's {_f(o_naive)} - {or_margin:g}")
+            naive = results.get("L2", {}).get("naive", {})
+            misses.append(f"OR {_f(o)} below naive fusion's {_f(o_naive)} - {or_margin:g}{_other_cells(l2, naive)}")
         out.append(f"L2 DRM+RGF FOR {_f(f)} (paper 0.056), FSR {_f(r)} (paper 0.897), OR {_f(o)}: "
                    + ("met" if not misses else f"NOT met ({'; '.join(misses)})"))
     for lv in ("L0", "L1", "L2"):
@@ -308,7 +311,7 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
             d_for, d_fsr = drm["FOR"] - row["FOR"], drm["FSR"] - row["FSR"]
             d_or = drm.get("OR", nan) - row.get("OR", nan)
             if not d_or >= -or_margin:
-                verdict = f"does NOT beat it (OR lower by more than {or_margin:g})"
+                verdict = f"does NOT beat it (OR lower by more than {or_margin:g}{_other_cells(drm, row)})"
             elif d_fsr < 0:
                 verdict = "does NOT beat it (FSR worse)"
             elif d_for < 0:
@@ -321,6 +324,14 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
                        f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}), OR "
                        f"{_f(drm.get('OR'))} vs {_f(row.get('OR'))} ({d_or:+.3f}): {verdict}")
     return out
+
+
+def _other_cells(drm: dict, other: dict) -> str:
+    """'; without glass cells OR a vs b' where both rows have OR_other (a note, not part of the verdict)."""
+    a, b = drm.get("OR_other", float("nan")), other.get("OR_other", float("nan"))
+    if not (np.isfinite(a) and np.isfinite(b)):
+        return ""
+    return f"; without glass cells OR {_f(a)} vs {_f(b)}"
 
 
 def too_easy_levels(results: dict, majority: float = 0.5) -> list[str]:

@@ -168,3 +168,27 @@ def test_glass_cells_of_the_ground_truth():
     glass = gt_occupancy(scene, classes=("glass",))
     occ = gt_occupancy(scene)
     assert glass.any() and (glass <= occ).all() and (occ & ~glass).any()
+
+
+def test_or_other_is_the_recall_of_the_visible_cells_that_are_not_glass():
+    """glass_partition: exact depth marks both the panes and the walls; the same pose read through the panes
+    (the wall behind, as clean glass gives) keeps the walls and loses the panes. ``or_other`` follows the walls
+    only, and OR is the cell-weighted mean of ``or_glass`` and ``or_other``."""
+    from glaresim.frame import Frame
+
+    scene = build("glass_partition", 0)
+    T = np.asarray(scene.trajectory[min(200, len(scene.trajectory) - 1)])
+    gt = ground_truth(scene, poses=[T], intrinsics=INTR)
+    rows = {}
+    for label, skip in (("exact", False), ("through", True)):
+        depth = _ray_depth(scene, T, INTR, skip_glass=skip)
+        frames = [Frame(depth_m=depth, intrinsics=INTR, T_world_from_camera=T, timestamp_s=k / 30) for k in range(12)]
+        rows[label] = fuse_frames(frames, "naive", gt=gt, stride=1).rows[-1]
+    for row in rows.values():
+        n_vis, n_glass = row["gt_visible_cells"], row["gt_visible_glass_cells"]
+        assert 10 < n_glass < n_vis
+        recalled = row["or_glass"] * n_glass + row["or_other"] * (n_vis - n_glass)
+        assert row["or"] * n_vis == pytest.approx(recalled)
+    assert rows["exact"]["or_glass"] > 0.9 and rows["exact"]["or_other"] > 0.9, rows["exact"]
+    assert rows["through"]["or_glass"] < 0.2, rows["through"]
+    assert rows["through"]["or_other"] >= rows["exact"]["or_other"] - 0.05, rows

@@ -205,6 +205,11 @@ def test_claims_check_reports_margins():
                                  "naive": {"FOR": 0.05, "FSR": 0.95, "OR": 0.5}}})
     assert "NOT met (OR 0.000 below naive fusion's 0.500 - 0.05)" in blind[0]
     assert "does NOT beat it (OR lower by more than 0.05)" in blind[1]
+    # where the rows know the glass, a miss says what OR the other cells give (a note: the verdict stands)
+    glass = claims_check({"L2": {"drm": {"FOR": 0.05, "FSR": 0.95, "OR": 0.80, "OR_other": 0.94},
+                                 "naive": {"FOR": 0.25, "FSR": 0.75, "OR": 0.87, "OR_other": 0.97}}})
+    assert "NOT met (OR 0.800 below naive fusion's 0.870 - 0.05; without glass cells OR 0.940 vs 0.970)" in glass[0]
+    assert "does NOT beat it (OR lower by more than 0.05; without glass cells OR 0.940 vs 0.970)" in glass[1]
     # without OR figures no claim is met
     assert "NOT beat it (OR" in claims_check({"L0": {"drm": {"FOR": 0.0, "FSR": 1.0},
                                                       "naive": {"FOR": 0.1, "FSR": 0.9}}})[0]

@@ -64,7 +64,8 @@ class FuseResult:
         prob, known, occupied: final p(g) float32, observed-ever and hysteresis state, (X, Y).
         rows: one dict per frame: frame index, timestamp, timings in ms; ``for`` / ``fsr`` when ground truth
             was given, and ``or`` (obstacle recall) / ``or_glass`` when it has visible obstacle cells
-            (``gt_visible_cells`` / ``gt_visible_glass_cells`` count them, ``lethal_cells`` the map's);
+            (``gt_visible_cells`` / ``gt_visible_glass_cells`` count them, ``lethal_cells`` the map's),
+            with ``or_other`` the recall of the visible cells that are not glass where it knows the glass;
             when the frame has a reference depth, ``raw_hr`` / ``raw_sr`` / ``raw_rmse_m`` of the sensor
             depth and ``evidence_hr`` / ``evidence_sr`` / ``evidence_rmse_m`` of the evidence that reached
             the map (the method's filtered depth with gated pixels, w <= tau_R, removed: a gated pixel
@@ -227,6 +228,8 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             if vis_glass is not None:
                 row["or_glass"] = obstacle_recall(lethal, vis_glass)
                 row["gt_visible_glass_cells"] = int(vis_glass.sum())
+                if vis is not None:
+                    row["or_other"] = obstacle_recall(lethal, vis & ~vis_glass)
         if frame.depth_gt_m is not None:
             row.update(_sensor_rows(frame, fuser.evidence_depth_m()))
         rows.append(row)
