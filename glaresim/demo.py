@@ -97,6 +97,7 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
         last = result.rows[-1]
         summary["methods"][method] = {"FOR": _finite(last.get("for")), "FSR": _finite(last.get("fsr")),
                                       "OR": _finite(last.get("or")), "OR_glass": _finite(last.get("or_glass")),
+                                      "OR_other": _finite(last.get("or_other")),
                                       "lethal_cells": int((result.costs == 254).sum()),
                                       "visible_obstacle_cells": last.get("gt_visible_cells")}
         cv2.imwrite(str(out_dir / f"costmap_{method}.png"), costs_picture(result.costs, scale=2))

@@ -35,7 +35,7 @@ def test_demo_writes_its_outputs(demo) -> None:
     assert 0.0 <= s["hole_rate"] <= 1.0
     for method in ("naive", "gating"):
         row = s["methods"][method]
-        assert set(row) == {"FOR", "FSR", "OR", "OR_glass", "lethal_cells", "visible_obstacle_cells"}
+        assert set(row) == {"FOR", "FSR", "OR", "OR_glass", "OR_other", "lethal_cells", "visible_obstacle_cells"}
         assert row["visible_obstacle_cells"] > 0  # the corridor's walls are in view: OR has a denominator
         assert row["OR"] is None or 0.0 <= row["OR"] <= 1.0
 
