@@ -44,15 +44,19 @@ def figure3(results: dict, path: Path) -> Path:
             hi = np.array([_finite((r.get(f"{key}_ci95") or [None, None])[1]) for r in rows]) * scale
             err = np.vstack([np.where(np.isfinite(lo), vals - lo, 0), np.where(np.isfinite(hi), hi - vals, 0)])
             have = np.isfinite(vals)  # a method not run in this stage (e.g. not driven) gets no bar
-            ax.bar((x + (k - (len(methods) - 1) / 2) * width)[have], vals[have], width,
-                   yerr=np.clip(err[:, have], 0, None), capsize=2, label=METHOD_LABELS.get(m, m))
+            ax.bar((x + (k - (len(methods) - 1) / 2) * width)[have], vals[have], width, color=f"C{k % 10}",
+                   yerr=np.clip(err[:, have], 0, None), capsize=2)
         ax.set_xticks(x, levels)
         ax.set_title(title)
         ax.set_ylim(bottom=0)
         ax.grid(axis="y", alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
+    # proxies: a method without bars in a panel (the nav controls have no FOR) would get a colourless entry
+    from matplotlib.patches import Patch
+
+    fig.legend(handles=[Patch(color=f"C{k % 10}", label=METHOD_LABELS.get(m, m)) for k, m in enumerate(methods)],
+               fontsize=8, loc="lower center", ncol=4)  # below the panels: inside one it covered its bars
     fig.suptitle("Fig. 3 analog: costmap correctness (a) and navigation (b) per glare level (95 % CI)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
