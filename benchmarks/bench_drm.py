@@ -45,15 +45,9 @@ def _interleaved(fns: dict[str, Callable[[], object]], repeats: int,
                  warmup: int = 5) -> list[tuple[str, float, float, float]]:
     """(name, median ms, p90 ms, median of per-round ratios to the first fn) with the fns run in turn,
     round by round, so a change in the machine's load hits all of them alike."""
-    for fn in fns.values():
-        for _ in range(warmup):
-            fn()
-    samples: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            samples[name].append((time.perf_counter() - t0) * 1e3)
+    from pipeline.runtime import interleaved_samples_ms
+
+    samples = interleaved_samples_ms(fns, repeats, warmup)
     base = samples[next(iter(fns))]
     rows = []
     for name, ms in samples.items():

@@ -132,7 +132,7 @@ def main() -> None:
             print(f"- {rule} {level}: OR {d_or:.3f} (naive {n_or:.3f}, gating {g_or:.3f}), FOR {d_for:.4f} "
                   f"(gating {g_for:.4f}): " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in checks.items()))
             d_other, n_other = mean("drm", "OR_other"), mean("naive", "OR_other")
-            if np.isfinite(d_other) and (level, rule, "naive") in table and np.isfinite(mean("naive", "OR_glass")):
+            if np.isfinite(d_other) and np.isfinite(mean("naive", "OR_glass")):
                 print(f"  without glass cells (not an acceptance check): OR {d_other:.3f} against naive's {n_other:.3f}"
                       f" ({d_other - n_other:+.3f})")
 

@@ -32,25 +32,33 @@ import numpy as np
 from pipeline.config import ReproConfig
 from pipeline.stages import cached_json, content_hash
 
-__all__ = ["measure_runtime", "runtime_stage"]
+__all__ = ["interleaved_samples_ms", "measure_runtime", "runtime_stage"]
 
 
 RUNTIME_VERSION = 2
 """Part of the runtime stage's cache key: 2 = the figures timed in interleaved rounds (1: one after another)."""
 
 
-def _interleaved_median_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median wall time in ms of each of ``fns``, called once each per round for ``repeats`` rounds after one
-    warm-up call each (numba / onnxruntime first-call costs)."""
+def interleaved_samples_ms(fns: dict[str, Callable[[], object]], repeats: int,
+                           warmup: int = 1) -> dict[str, list[float]]:
+    """Wall time in ms of every call of each of ``fns``, called once each per round for ``repeats`` rounds
+    after ``warmup`` calls each (numba / onnxruntime first-call costs): a drift of the machine's speed
+    moves all of them alike. Also used by benchmarks/bench_drm.py."""
     for fn in fns.values():
-        fn()
+        for _ in range(warmup):
+            fn()
     times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
             t0 = time.perf_counter()
             fn()
             times[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: float(np.median(t)) for name, t in times.items()}
+    return times
+
+
+def _interleaved_median_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median of ``interleaved_samples_ms`` per function, after one warm-up call each."""
+    return {name: float(np.median(t)) for name, t in interleaved_samples_ms(fns, repeats).items()}
 
 
 def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:

@@ -289,14 +289,14 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
     l2 = results.get("L2", {}).get("drm")
     if l2 is not None:
         f, r, o = l2.get("FOR", nan), l2.get("FSR", nan), l2.get("OR", nan)
-        o_naive = results.get("L2", {}).get("naive", {}).get("OR", nan)
+        naive = results.get("L2", {}).get("naive", {})
+        o_naive = naive.get("OR", nan)
         misses = []
         if not f <= 0.056:
             misses.append(f"FOR {_f(f - 0.056)} above 0.056")
         if not r >= 0.897:
             misses.append(f"FSR {_f(0.897 - r)} below 0.897")
         if not o >= o_naive - or_margin:
-            naive = results.get("L2", {}).get("naive", {})
             misses.append(f"OR {_f(o)} below naive fusion's {_f(o_naive)} - {or_margin:g}{_other_cells(l2, naive)}")
         out.append(f"L2 DRM+RGF FOR {_f(f)} (paper 0.056), FSR {_f(r)} (paper 0.897), OR {_f(o)}: "
                    + ("met" if not misses else f"NOT met ({'; '.join(misses)})"))

@@ -228,8 +228,7 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             if vis_glass is not None:
                 row["or_glass"] = obstacle_recall(lethal, vis_glass)
                 row["gt_visible_glass_cells"] = int(vis_glass.sum())
-                if vis is not None:
-                    row["or_other"] = obstacle_recall(lethal, vis & ~vis_glass)
+                row["or_other"] = obstacle_recall(lethal, vis & ~vis_glass)  # vis_glass is a subset of vis
         if frame.depth_gt_m is not None:
             row.update(_sensor_rows(frame, fuser.evidence_depth_m()))
         rows.append(row)
