@@ -18,8 +18,19 @@ _BIG = 1 << 28
 RM_SCALE = 16
 """Fixed-point scale of the Robbins-Monro median (integer steps keep its loop short)."""
 
-_BLOCK = 16
-"""Pixels per block of ``select``'s transposed scans (one int32 vector lane each)."""
+_BLOCK = 64
+"""Pixels per block of ``select``'s transposed scans (one int32 vector lane each). LLVM vectorises a lane loop
+only when its trip count fills the vector width times its interleave (4 x 16 int32 lanes on AVX-512); with
+16 lanes the scans ran as scalar code, 1.6x slower."""
+
+_KEY_BITS = 12
+"""Disparity bits of a right-reference winner key (score << _KEY_BITS) | k: k < 4096 = the largest window."""
+
+_KEY_SCORE_MAX = (1 << (31 - _KEY_BITS)) - 1
+"""Scores are clamped to this in a key (int32); real scores are uint16, so a clamped key marks a padding lane."""
+
+_KEY_NONE = np.int32(0x7FFFFFFF)
+"""Key of a right column without any candidate (above every real or padding key)."""
 
 _PAD16 = 16383
 """Padding of the int16 SGM path buffers (above any path cost, and _PAD16 + MAX_PENALTY fits int16)."""
@@ -109,9 +120,15 @@ def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift,
     h, w = img_l.shape
     ndp = cost.shape[2]
     for y in prange(h):
-        rev_lo = lo_r[y, ::-1].copy()
-        rev_hi = hi_r[y, ::-1].copy()
-        rev_img = img_r[y, ::-1].copy()
+        # reversed right rows, padded by ndp cells so that every pixel's disparity loops run the full padded
+        # depth: LLVM's vector loop takes 64 elements at a time and would leave a 126-long loop's last 62 to
+        # scalar code; the cells past kmax (from the padding or valid columns) are overwritten below
+        rev_lo = np.zeros(w + ndp, np.uint64)
+        rev_hi = np.zeros(w + ndp, np.uint64)
+        rev_img = np.zeros(w + ndp, img_r.dtype)
+        rev_lo[:w] = lo_r[y, ::-1]
+        rev_hi[:w] = hi_r[y, ::-1]
+        rev_img[:w] = img_r[y, ::-1]
         ham = np.zeros(ndp, np.uint32)
         ad = np.zeros(ndp, np.uint32)
         for x in range(w):
@@ -123,14 +140,14 @@ def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift,
             # Views starting at xr = x - shift, reversed: element k is xr - k. Indexing them with the loop
             # variable alone (no wrap-around test on a negative index) lets the first loop vectorise
             # (vector popcount); the LUT gathers of the second stay scalar, with unsigned indices.
-            j0 = w - 1 - x + shift
-            seg_lo = rev_lo[j0 : j0 + kmax + 1]
-            seg_hi = rev_hi[j0 : j0 + kmax + 1]
-            seg_img = rev_img[j0 : j0 + kmax + 1]
-            for k in range(kmax + 1):
+            j0 = min(w - 1 - x + shift, w)  # x - shift < 0 (no candidate): start in the padding
+            seg_lo = rev_lo[j0 : j0 + ndp]
+            seg_hi = rev_hi[j0 : j0 + ndp]
+            seg_img = rev_img[j0 : j0 + ndp]
+            for k in range(ndp):
                 ham[k] = np.uint32(_popcount64(a ^ seg_lo[k]) + _popcount64(b ^ seg_hi[k]))
                 ad[k] = np.uint32(abs(il - seg_img[k]))
-            for k in range(kmax + 1):
+            for k in range(ndp):
                 out[k] = np.uint8(lut_census[ham[k]] + lut_ad[ad[k]])
             for k in range(max(kmax + 1, 0), ndp):
                 out[k] = INVALID_COST
@@ -238,55 +255,123 @@ def _subpixel(sm, s0, sp):
     return (sm - sp) / den
 
 
+LK_STACK = 8
+"""Rows per column of the stacked images of ``_refine_row`` (the 7-row window and one zero row)."""
+
+
+@njit(cache=True, inline="always")
+def _window_correlations(grad, other, y0, y1, xa, n, shift):
+    """X(s) and X(s + 1) of _refine_row's docstring for the n-column window starting at column xa."""
+    x1 = x2 = np.float32(0.0)
+    base = xa + shift
+    for yy in range(y0, y1 + 1):
+        rg = grad[yy]
+        ro = other[yy]
+        for i in range(n):
+            g = rg[xa + i]
+            x1 += g * ro[base + i]
+            x2 += g * ro[base + i + 1]
+    return x1, x2
+
+
+@njit(cache=True, inline="always")
+def _stack_columns(image, y, half_h, out):
+    """out[c * LK_STACK + r] = image[y - half_h + r, c] for r <= 2 half_h (0 for rows outside the image).
+
+    Slot r = LK_STACK - 1 is left as allocated (0): a 7 x 7 window at column c0 is then the contiguous run
+    out[c0 * LK_STACK : (c0 + 8) * LK_STACK] of 8 columns, the last masked out by the caller.
+    """
+    h, w = image.shape
+    for r in range(2 * half_h + 1):
+        yy = y - half_h + r
+        if 0 <= yy < h:
+            row = image[yy]
+            for c in range(w):
+                out[c * LK_STACK + r] = row[c]
+        else:
+            for c in range(w):
+                out[c * LK_STACK + r] = np.float32(0.0)
+
+
+@njit(cache=True, inline="always")
+def _dot64(a, b, mask):
+    """sum(a * b * mask) over 64 float32 (a trip count LLVM vectorises completely, in a fastmath caller)."""
+    s = np.float32(0.0)
+    for q in range(64):
+        s += a[q] * b[q] * mask[q]
+    return s
+
+
 @njit(cache=True, fastmath=True)
-def _refine(ref, other, grad, den_img, gref_img, y, x, d0, direction, half_w, half_h, iters):
-    """Inverse-compositional Lucas-Kanade refinement of the disparity d0 of reference pixel (y, x).
+def _refine_row(ref, other, grad, den_img, gref_img, y, d0_row, active, direction, half_w, half_h, iters, out):
+    """Inverse-compositional Lucas-Kanade refinement of the disparities d0_row of the active pixels of row y.
 
     The match of reference column x sits at x - direction * d in ``other`` (+1: left reference, -1: right).
     Minimises sum_window (ref(q + delta) - other(q - direction d))^2 over delta with the fixed reference
     gradient ``grad`` (central differences) and linearly interpolated samples of ``other``; each iteration
     sets d <- d + direction * delta. With one interpolation fraction f for the whole window, the update
     needs only den = sum grad^2 and sum grad ref (window sums ``den_img``, ``gref_img``) and the
-    correlations X(s) = sum_q grad(q) other(q + s) at two consecutive integer shifts. Returns d0 unchanged when the
-    window leaves the image, has no gradient, or d moves more than 1 px.
+    correlations X(s) = sum_q grad(q) other(q + s) at two consecutive integer shifts. out[x] is d0 unchanged
+    when the window leaves the image, has no gradient, or d moves more than 1 px; inactive pixels are not
+    written.
+
+    The 7 x 7 window (the shipped SUBPIXEL_HALF_WINDOW) reads X from column-stacked copies of the window's
+    rows as one 64-float dot product; other windows sum row by row.
     """
     h, w = ref.shape
     n = 2 * half_w + 1
-    xa = x - half_w
-    if xa < 1 or x + half_w > w - 2:
-        return d0
-    den = den_img[y, x]
-    if den <= 1e-6:
-        return d0
-    g_ref = gref_img[y, x]
     y0 = max(y - half_h, 0)
     y1 = min(y + half_h, h - 1)
-    d = d0
-    s_cached = -(1 << 30)
-    x1 = x2 = np.float32(0.0)
-    for _ in range(iters):
-        pos = x - direction * d
-        i0 = int(np.floor(pos))
-        if i0 - half_w - 1 < 0 or i0 + half_w + 2 > w - 1:
-            return d0
-        shift = i0 - x
-        if shift != s_cached:
-            x1 = x2 = np.float32(0.0)
-            for yy in range(y0, y1 + 1):
-                rg = grad[yy]
-                ro = other[yy]
-                base = xa + shift
-                for i in range(n):
-                    g = rg[xa + i]
-                    x1 += g * ro[base + i]
-                    x2 += g * ro[base + i + 1]
-            s_cached = shift
-        f = pos - i0
-        num = (1.0 - f) * x1 + f * x2 - g_ref
-        d += direction * (num / den)
-        if abs(d - d0) > 1.0:
-            return d0
-    return d
+    stacked = half_w == 3 and half_h == 3 and iters > 0
+    if stacked:
+        g_stack = np.zeros((w + 2) * LK_STACK, np.float32)
+        o_stack = np.zeros((w + 2) * LK_STACK, np.float32)
+        _stack_columns(grad, y, half_h, g_stack)
+        _stack_columns(other, y, half_h, o_stack)
+        mask = np.ones(64, np.float32)
+        mask[n * LK_STACK :] = 0.0
+    else:
+        g_stack = o_stack = mask = np.zeros(0, np.float32)
+    for x in range(w):
+        if not active[x]:
+            continue
+        d0 = d0_row[x]
+        out[x] = d0
+        xa = x - half_w
+        if xa < 1 or x + half_w > w - 2:
+            continue
+        den = den_img[y, x]
+        if den <= 1e-6:
+            continue
+        g_ref = gref_img[y, x]
+        d = d0
+        s_cached = -(1 << 30)
+        x1 = x2 = np.float32(0.0)
+        ok = True
+        for _ in range(iters):
+            pos = x - direction * d
+            i0 = int(np.floor(pos))
+            if i0 - half_w - 1 < 0 or i0 + half_w + 2 > w - 1:
+                ok = False
+                break
+            shift = i0 - x
+            if shift != s_cached:
+                if stacked:
+                    ga = g_stack[xa * LK_STACK : xa * LK_STACK + 64]
+                    ob = (xa + shift) * LK_STACK
+                    x1 = _dot64(ga, o_stack[ob : ob + 64], mask)
+                    x2 = _dot64(ga, o_stack[ob + LK_STACK : ob + LK_STACK + 64], mask)
+                else:
+                    x1, x2 = _window_correlations(grad, other, y0, y1, xa, n, shift)
+                s_cached = shift
+            f = pos - i0
+            num = (1.0 - f) * x1 + f * x2 - g_ref
+            d += direction * (num / den)
+            if abs(d - d0) > 1.0:
+                ok = False
+                break
+        if ok:
+            out[x] = d
 
 
 @njit(parallel=True, cache=True)
@@ -336,11 +421,13 @@ def select(
     rm_inc_q = np.int32(round(rm_inc * RM_SCALE))
     rm_dec_q = np.int32(round(rm_dec * RM_SCALE))
     big = np.int32(_BIG)
+    key_bits = np.int32(_KEY_BITS)
+    key_score_max = np.int32(_KEY_SCORE_MAX)
     nb_max = _BLOCK
     for y in prange(h):
         row = acc[y]
-        # right-reference winners, indexed by right column (nb_max spare cells for the last block's lanes)
-        r_key = np.full(w + nb_max, np.int64(_BIG) << 16, np.int64)
+        # right-reference winner keys, indexed by right column (nb_max spare cells for the last block's lanes)
+        r_key = np.full(w + nb_max, _KEY_NONE, np.int32)
         best_row = np.zeros(w, np.int32)
         kbest_row = np.zeros(w, np.int32)
         med_row = np.zeros(w, np.int32)
@@ -357,12 +444,13 @@ def select(
         # serial chain along d, which per pixel would be latency-bound.
         for x0 in range(0, w, nb_max):
             nb = min(nb_max, w - x0)
-            for k in range(nd):
-                bk = blk[k]
-                for j in range(nb):
-                    bk[j] = row[x0 + j, k]
-                for j in range(nb, nb_max):
-                    bk[j] = big
+            for j in range(nb):  # pixel-major: each pixel's scores are read in one contiguous run
+                px = row[x0 + j]
+                for k in range(nd):
+                    blk[k, j] = px[k]
+            for j in range(nb, nb_max):
+                for k in range(nd):
+                    blk[k, j] = big
             for j in range(nb_max):
                 blk[nd, j] = big
                 st[o_kmax + j] = min(nd - 1, x0 + j - shift)
@@ -370,32 +458,34 @@ def select(
                 st[o_k + j] = 0
                 st[o_med + j] = blk[0, j] * RM_SCALE
             # Scan: winner (first minimum), Robbins-Monro median (fixed point, RM_SCALE per acc unit, run
-            # over the disparity stream k = 0..kmax from m = S(0)) and the right-reference winners.
-            for k in range(1, nd):
+            # over the disparity stream k = 0..kmax from m = S(0)) and the right-reference winners. Right
+            # column xr = x - shift - k is, for fixed k, contiguous in the pixel lane; the key
+            # (min(S, _KEY_SCORE_MAX) << _KEY_BITS) | k makes one min() keep the lowest score and, on ties, the
+            # smallest k, as a scan in x order does. Fused into this loop, the keys' read-modify-write of
+            # overlapping windows costs nothing extra; on its own it stalled on store forwarding.
+            for k in range(nd):
                 brow = blk[k]
+                k32 = np.int32(k)
+                base = x0 - shift - k
+                if base >= 0:
+                    rk = r_key[base : base + nb_max]
+                    for j in range(nb_max):
+                        rk[j] = min(rk[j], (min(brow[j], key_score_max) << key_bits) | k32)
+                else:
+                    for j in range(-base, nb_max):
+                        r_key[base + j] = min(r_key[base + j], (min(brow[j], key_score_max) << key_bits) | k32)
+                if k == 0:
+                    continue
                 for j in range(nb_max):
                     v = brow[j]
                     ok = k <= st[o_kmax + j]
                     bb = st[j]
                     better = ok & (v < bb)
-                    st[o_k + j] = k if better else st[o_k + j]
+                    st[o_k + j] = k32 if better else st[o_k + j]
                     st[j] = v if better else bb
                     m = st[o_med + j]
                     step = rm_inc_q * np.int32(v * RM_SCALE > m) - rm_dec_q * np.int32(v * RM_SCALE < m)
                     st[o_med + j] = m + step if ok else m
-            # Right column xr = x - shift - k: for fixed k contiguous in the pixel lane. The key (S << 16) | k
-            # makes one min() keep the lowest score and, on ties, the smallest k, as a scan in x order does
-            # (k < 2^16; S << 16 < 2^45).
-            for k in range(nd):
-                brow = blk[k]
-                base = x0 - shift - k
-                if base >= 0:
-                    rk = r_key[base : base + nb_max]
-                    for j in range(nb_max):
-                        rk[j] = min(rk[j], (np.int64(brow[j]) << 16) | k)
-                else:
-                    for j in range(-base, nb_max):
-                        r_key[base + j] = min(r_key[base + j], (np.int64(blk[k, j]) << 16) | k)
             # second peak: the lowest local minimum of S farther than 1 px from the winner (window ends
             # count when they are below their one neighbour)
             for j in range(nb_max):
@@ -457,15 +547,14 @@ def select(
                 reason[y, x] = _MEDIAN
                 continue
             disparity[y, x] = shift + kbest + _subpixel(sm, np.float64(best), sp)
-        # right-reference sub-pixel disparities (equiangular now, refined on demand below)
+        # right-reference sub-pixel disparities (equiangular; Lucas-Kanade refined below)
         d_right = np.full(w, -1.0, np.float64)
-        refined = np.zeros(w, np.bool_)
         for xr in range(w):
             key = r_key[xr]
-            if key >= np.int64(_BIG) << 16:
+            if key >> key_bits >= key_score_max:  # no candidate, or only padding lanes
                 continue
-            k = key & 0xFFFF
-            r_best = key >> 16
+            k = np.int64(key & ((1 << _KEY_BITS) - 1))
+            r_best = np.int64(key >> key_bits)
             kmax_r = min(nd - 1, w - 1 - xr - shift)
             off = 0.0
             if 0 < k < kmax_r:
@@ -473,22 +562,32 @@ def select(
                 sp = np.float64(row[xr + shift + k + 1, k + 1])
                 off = _subpixel(sm, np.float64(r_best), sp)
             d_right[xr] = shift + k + off
+        accepted = np.zeros(w, np.bool_)
+        d_left = np.zeros(w, np.float64)
         for x in range(w):
-            if reason[y, x] != _ACCEPTED:
+            if reason[y, x] == _ACCEPTED:
+                accepted[x] = True
+                d_left[x] = disparity[y, x]
+        _refine_row(ref_l, ref_r, grad_l, den_l, gref_l, y, d_left, accepted, 1, lk_half_w, lk_half_h, lk_iters, d_left)
+        d_right_lk = np.zeros(w, np.float64)
+        _refine_row(
+            ref_r, ref_l, grad_r, den_r, gref_r, y, d_right, d_right >= 0.0, -1, lk_half_w, lk_half_h, lk_iters,
+            d_right_lk,
+        )
+        # Left-right check. A right column counts as matched by its equiangular disparity until a left pixel
+        # has used it and by its refined one after (the order of an on-demand refinement, kept exactly).
+        used = np.zeros(w, np.bool_)
+        for x in range(w):
+            if not accepted[x]:
                 continue
-            d0 = np.float64(disparity[y, x])
-            d = _refine(ref_l, ref_r, grad_l, den_l, gref_l, y, x, d0, 1, lk_half_w, lk_half_h, lk_iters)
+            d = d_left[x]
             xr = int(np.floor(x - d + 0.5))
-            if xr < 0 or xr >= w or d_right[xr] < 0.0:
+            if xr < 0 or xr >= w or (d_right_lk[xr] if used[xr] else d_right[xr]) < 0.0:
                 reason[y, x] = _LEFT_RIGHT
                 disparity[y, x] = 0.0
                 continue
-            if not refined[xr]:
-                d_right[xr] = _refine(
-                    ref_r, ref_l, grad_r, den_r, gref_r, y, xr, d_right[xr], -1, lk_half_w, lk_half_h, lk_iters
-                )
-                refined[xr] = True
-            if abs(d - d_right[xr]) > lr_max_px:
+            used[xr] = True
+            if abs(d - d_right_lk[xr]) > lr_max_px:
                 reason[y, x] = _LEFT_RIGHT
                 disparity[y, x] = 0.0
                 continue
