@@ -467,3 +467,59 @@ def test_census_darker_is_brighter_on_the_negated_pair():
     assert not np.array_equal(bright.reject_reason, dark.reject_reason)  # the saturated ties differ
     with pytest.raises(ValueError, match="census_bit must be one of"):
         match(ir_l, ir_r, num_disparities=32, census_bit="equal")
+
+
+def _lk_reference(ref, other, grad, y, x, d0, direction, half_w, half_h, iters):
+    """_refine_row's Lucas-Kanade iteration for one pixel, written out with numpy window sums (float64)."""
+    h, w = ref.shape
+    xa, n = x - half_w, 2 * half_w + 1
+    if xa < 1 or x + half_w > w - 2:
+        return d0
+    rows = slice(max(y - half_h, 0), min(y + half_h, h - 1) + 1)
+    g = grad[rows, xa : xa + n].astype(np.float64)
+    den = np.sum(g * g)
+    if den <= 1e-6:
+        return d0
+    g_ref = np.sum(g * ref[rows, xa : xa + n])
+    d = d0
+    for _ in range(iters):
+        pos = x - direction * d
+        i0 = int(np.floor(pos))
+        if i0 - half_w - 1 < 0 or i0 + half_w + 2 > w - 1:
+            return d0
+        base = xa + i0 - x
+        x1 = np.sum(g * other[rows, base : base + n])
+        x2 = np.sum(g * other[rows, base + 1 : base + 1 + n])
+        f = pos - i0
+        d += direction * ((1.0 - f) * x1 + f * x2 - g_ref) / den
+        if abs(d - d0) > 1.0:
+            return d0
+    return d
+
+
+@pytest.mark.parametrize("half", [(3, 3), (2, 2), (3, 1)])
+def test_lucas_kanade_row_refinement_matches_the_window_sums(half):
+    """The 7x7 window's column-stacked 64-float dot products and the generic row sums give the reference
+    iteration's disparities, and both refine a 3.3 px shift from its integer start to within 0.05 px."""
+    from glaresim.stereo import _kernels
+    from glaresim.stereo.matcher import _window_sum, _x_gradient
+
+    half_w, half_h = half
+    left, right = _pair(96, 40, 3.3, noise=0.0)
+    ref_l, ref_r = left.astype(np.float32), right.astype(np.float32)
+    grad_l = _x_gradient(ref_l)
+    den_l = _window_sum(grad_l * grad_l, half_w, half_h)
+    gref_l = _window_sum(grad_l * ref_l, half_w, half_h)
+    w = left.shape[1]
+    for y in (0, 1, 20, 39):  # the window clipped at the top and bottom rows, and whole
+        d0 = np.full(w, 3.0)
+        active = np.ones(w, np.bool_)
+        active[::5] = False
+        out = np.full(w, -7.0)
+        _kernels._refine_row(ref_l, ref_r, grad_l, den_l, gref_l, y, d0, active, 1, half_w, half_h, 3, out)
+        expected = np.array([_lk_reference(ref_l, ref_r, grad_l, y, x, 3.0, 1, half_w, half_h, 3) for x in range(w)])
+        np.testing.assert_allclose(out[active], expected[active], atol=1e-4)
+        assert np.all(out[~active] == -7.0)  # inactive pixels are not written
+        interior = active.copy()
+        interior[: half_w + 8] = interior[w - half_w - 2 :] = False
+        assert np.median(np.abs(out[interior] - 3.3)) < 0.05

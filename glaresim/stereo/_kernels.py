@@ -120,15 +120,9 @@ def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift,
     h, w = img_l.shape
     ndp = cost.shape[2]
     for y in prange(h):
-        # reversed right rows, padded by ndp cells so that every pixel's disparity loops run the full padded
-        # depth: LLVM's vector loop takes 64 elements at a time and would leave a 126-long loop's last 62 to
-        # scalar code; the cells past kmax (from the padding or valid columns) are overwritten below
-        rev_lo = np.zeros(w + ndp, np.uint64)
-        rev_hi = np.zeros(w + ndp, np.uint64)
-        rev_img = np.zeros(w + ndp, img_r.dtype)
-        rev_lo[:w] = lo_r[y, ::-1]
-        rev_hi[:w] = hi_r[y, ::-1]
-        rev_img[:w] = img_r[y, ::-1]
+        rev_lo = lo_r[y, ::-1].copy()
+        rev_hi = hi_r[y, ::-1].copy()
+        rev_img = img_r[y, ::-1].copy()
         ham = np.zeros(ndp, np.uint32)
         ad = np.zeros(ndp, np.uint32)
         for x in range(w):
@@ -140,14 +134,14 @@ def cost_volume(lo_l, hi_l, lo_r, hi_r, img_l, img_r, lut_census, lut_ad, shift,
             # Views starting at xr = x - shift, reversed: element k is xr - k. Indexing them with the loop
             # variable alone (no wrap-around test on a negative index) lets the first loop vectorise
             # (vector popcount); the LUT gathers of the second stay scalar, with unsigned indices.
-            j0 = min(w - 1 - x + shift, w)  # x - shift < 0 (no candidate): start in the padding
-            seg_lo = rev_lo[j0 : j0 + ndp]
-            seg_hi = rev_hi[j0 : j0 + ndp]
-            seg_img = rev_img[j0 : j0 + ndp]
-            for k in range(ndp):
+            j0 = w - 1 - x + shift
+            seg_lo = rev_lo[j0 : j0 + kmax + 1]
+            seg_hi = rev_hi[j0 : j0 + kmax + 1]
+            seg_img = rev_img[j0 : j0 + kmax + 1]
+            for k in range(kmax + 1):
                 ham[k] = np.uint32(_popcount64(a ^ seg_lo[k]) + _popcount64(b ^ seg_hi[k]))
                 ad[k] = np.uint32(abs(il - seg_img[k]))
-            for k in range(ndp):
+            for k in range(kmax + 1):
                 out[k] = np.uint8(lut_census[ham[k]] + lut_ad[ad[k]])
             for k in range(max(kmax + 1, 0), ndp):
                 out[k] = INVALID_COST
@@ -217,10 +211,12 @@ def aggregate_horizontal(cost, p1, p2, acc, nd):
 def aggregate_vertical(cost, p1, p2, acc, nd):
     """Top-to-bottom and bottom-to-top SGM paths; adds them into acc (H, W, ndp) uint16.
 
-    Columns are split into chunks, one task each, walked row by row so that memory is read in runs.
+    Columns are split into chunks, one task each, walked row by row so that memory is read in runs. A chunk
+    of 4 columns keeps its scores (480 x 4 x 256 B at 848x480) in L2 between the two directions, which
+    16 columns did not: the pass took 0.75-0.9x the time.
     """
     h, w, ndp = cost.shape
-    chunk = 16
+    chunk = 4
     n_chunks = (w + chunk - 1) // chunk
     for c in prange(n_chunks):
         x0 = c * chunk
@@ -413,7 +409,7 @@ def select(
         reason: (H, W) uint8 reject codes (0 = accepted).
         score: (H, W) float32 best aggregated score (acc units), 0 without candidates.
     """
-    h, w = acc.shape[0], acc.shape[1]
+    h, w, ndp = acc.shape
     disparity = np.zeros((h, w), np.float32)
     reason = np.zeros((h, w), np.uint8)
     score = np.zeros((h, w), np.float32)
@@ -434,7 +430,7 @@ def select(
         second_row = np.zeros(w, np.int32)
         sm_row = np.zeros(w, np.int32)
         sp_row = np.zeros(w, np.int32)
-        blk = np.zeros((nd + 1, nb_max), np.int32)
+        blk = np.zeros((max(nd + 1, ndp), nb_max), np.int32)
         # per-lane state in one 1-D array at constant offsets (best, winner k, median, kmax, second peak):
         # separate arrays would need run-time alias checks that stop LLVM from vectorising the lane loops
         st = np.zeros(5 * nb_max, np.int32)
@@ -446,7 +442,7 @@ def select(
             nb = min(nb_max, w - x0)
             for j in range(nb):  # pixel-major: each pixel's scores are read in one contiguous run
                 px = row[x0 + j]
-                for k in range(nd):
+                for k in range(ndp):  # the padded depth (cells >= nd are scratch rows of blk)
                     blk[k, j] = px[k]
             for j in range(nb, nb_max):
                 for k in range(nd):
