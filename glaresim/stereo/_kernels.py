@@ -4,6 +4,12 @@ Private: ``glaresim.stereo.matcher`` checks inputs and documents units. Layout: 
 cost volume (H, W, D) uint8 with D contiguous (index k = disparity - shift), aggregated scores (H, W, D)
 uint16. No Python loop runs per pixel; the kernels are ``@njit(parallel=True, cache=True)`` over rows or
 column chunks.
+
+Speed rule, measured on the 2-core AVX-512 machine: LLVM's vector loop body runs only when a loop's trip
+count reaches the vector width times its interleave factor, 64 float32 or int32 lanes here. A 56-float dot
+product took 36 ns, a 64-float one 3 ns. Loops meant to vectorise therefore run 64 lanes (``_BLOCK``) or the
+padded disparity depth (a multiple of 16, 128 for the 126-disparity window), and fastmath reductions sit in
+a function compiled with fastmath (an ``inline="always"`` callee takes its caller's flags).
 """
 
 from __future__ import annotations
