@@ -278,10 +278,11 @@ def _window_correlations(grad, other, y0, y1, xa, n, shift):
 
 @njit(cache=True, inline="always")
 def _stack_columns(image, y, half_h, out):
-    """out[c * LK_STACK + r] = image[y - half_h + r, c] for r <= 2 half_h (0 for rows outside the image).
+    """out[c * LK_STACK + r] = image[y - half_h + r, c] for the rows r <= 2 half_h inside the image.
 
-    Slot r = LK_STACK - 1 is left as allocated (0): a 7 x 7 window at column c0 is then the contiguous run
-    out[c0 * LK_STACK : (c0 + 8) * LK_STACK] of 8 columns, the last masked out by the caller.
+    ``out`` comes zero-filled: rows outside the image and slot r = LK_STACK - 1 stay 0, so a 7 x 7 window at
+    column c0 is the contiguous run out[c0 * LK_STACK : (c0 + 8) * LK_STACK] of 8 columns, the last masked
+    out by the caller.
     """
     h, w = image.shape
     for r in range(2 * half_h + 1):
@@ -290,9 +291,6 @@ def _stack_columns(image, y, half_h, out):
             row = image[yy]
             for c in range(w):
                 out[c * LK_STACK + r] = row[c]
-        else:
-            for c in range(w):
-                out[c * LK_STACK + r] = np.float32(0.0)
 
 
 @njit(cache=True, inline="always")
@@ -315,7 +313,7 @@ def _refine_row(ref, other, grad, den_img, gref_img, y, d0_row, active, directio
     needs only den = sum grad^2 and sum grad ref (window sums ``den_img``, ``gref_img``) and the
     correlations X(s) = sum_q grad(q) other(q + s) at two consecutive integer shifts. out[x] is d0 unchanged
     when the window leaves the image, has no gradient, or d moves more than 1 px; inactive pixels are not
-    written.
+    written. ``out`` may be ``d0_row`` (each pixel reads its d0 before writing).
 
     The 7 x 7 window (the shipped SUBPIXEL_HALF_WINDOW) reads X from column-stacked copies of the window's
     rows as one 64-float dot product; other windows sum row by row.
