@@ -39,24 +39,25 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
                 parts[name] += time.perf_counter() - t
         return wrapper
 
-    shared = getattr(em_mod, "trace_lights", None)  # absent in a --baseline revision before the shared trace
-    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-                 em_mod.projector_radiance, em_mod.lamp_radiance, shared)
+    # the deterministic passes: trace_views (both views, lamps and dots) here; a --baseline revision from
+    # before it has trace_lights (the shared trace, per view) and projector_radiance / lamp_radiance per view
+    wrapped = {"trace_views": "lamp + projector pass (IR pair)",
+               "trace_lights": "lamp + projector pass, shared rays (IR pair)",
+               "projector_radiance": "projector pass (IR pair)", "lamp_radiance": "lamp pass (IR pair)"}
+    module_originals = {name: getattr(em_mod, name) for name in wrapped if hasattr(em_mod, name)}
+    originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels)
     emulator._render = timed(path_tracer, emulator._render)
-    em_mod.lamp_radiance = timed("lamp pass (IR pair)", em_mod.lamp_radiance)
-    em_mod.projector_radiance = timed("projector pass (IR pair)", em_mod.projector_radiance)
-    if shared is not None:
-        em_mod.trace_lights = timed("lamp + projector pass, shared rays (IR pair)", shared)
+    for name, fn in module_originals.items():
+        setattr(em_mod, name, timed(wrapped[name], fn))
     gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
     stereo_mod.match = timed("matching", stereo_mod.match)
     em_mod.compute_labels = timed("labels", em_mod.compute_labels)
     try:
         yield parts
     finally:
-        (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels,
-         em_mod.projector_radiance, em_mod.lamp_radiance, shared) = originals
-        if shared is not None:
-            em_mod.trace_lights = shared
+        emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels = originals
+        for name, fn in module_originals.items():
+            setattr(em_mod, name, fn)
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,

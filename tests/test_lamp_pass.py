@@ -469,3 +469,34 @@ def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
     assert (lamps > 0).mean() > 0.9 and (dots > 0).mean() > 0.1
     np.testing.assert_array_equal(lamps, trace_camera(tracers()[0], em.intrinsics, T, 1, config.rays))
     np.testing.assert_array_equal(dots, trace_camera(tracers()[1], em.intrinsics, T, 1, config.rays))
+
+
+def test_views_traced_in_one_batch_give_each_view_bits(mi):
+    """corridor_L2 at 64x40 (a glossy floor: hashed lobe samples on every continuation): the stereo pair and a
+    pose 1 m on traced in one batch (``trace_views``) give each view's own ``trace_lights`` images bit for
+    bit, the continuations included."""
+    from dataclasses import replace
+
+    from glaresim.jobs import emulator_config
+    from glaresim.render.emulator import Emulator, _translate
+    from glaresim.render.lamp_pass import LampPassConfig, lamp_tracer
+    from glaresim.render.projector_pass import projector_tracer, trace_lights, trace_views
+    from glaresim.scene import build, load_spec
+
+    scene = build(load_spec("corridor_L2"), 3)
+    em = Emulator(scene, emulator_config(64, 40, 1))
+    T = np.asarray(scene.trajectory[0], dtype=np.float64)
+    mono = em._mono_at(T).scene
+    pattern, hfov = em._pattern()
+    T_proj = T @ _translate(em.config.sensor.projector_offset_m)
+    config = LampPassConfig()
+    tracers = (lamp_tracer(mono, config, 0.2), projector_tracer(mono, T_proj, pattern, hfov, em.config.projector.power))
+    poses = [T, T @ _translate((em.config.sensor.baseline_m, 0.0, 0.0)), T @ _translate((0.0, 0.0, 1.0))]
+
+    batch = trace_views(tracers, em.intrinsics, poses, 1, config.rays)
+    assert len(batch) == 3
+    for pose, images in zip(poses, batch, strict=True):
+        for own, batched in zip(trace_lights(tracers, em.intrinsics, pose, 1, config.rays), images, strict=True):
+            np.testing.assert_array_equal(batched, own)
+    direct_only = trace_lights(tracers, em.intrinsics, poses[1], 1, replace(config.rays, max_bounces=0))
+    assert (direct_only[0] != batch[1][0]).mean() > 0.05  # the floor's continuations are in the images

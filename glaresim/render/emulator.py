@@ -52,10 +52,9 @@ from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance, lamp_tracer
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig, pattern_for
 from glaresim.render.projector_pass import (
     ProjectorPassConfig,
-    projector_radiance,
     projector_tracer,
     subpixel_side,
-    trace_lights,
+    trace_views,
 )
 from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_dict, mitsuba_to_world
 
@@ -214,6 +213,13 @@ DEFAULT_RGB_SPP = 4
 DEFAULT_RGB_WIDTH = 424
 """Widest the RGB camera is rendered when ``EmulatorConfig.rgb_width`` is None (revision 4): DRM-Net's
 training frames' width, above its 320x240 input."""
+
+
+_PAIRED_TRACE_MAX_RAYS = 424 * 240
+"""Camera rays per view up to which the lamp and projector passes trace both views in one batch
+(``trace_views``; the same images either way). Measured against a trace per view, same run: 0.53x the
+time at 32x24 (corridor_L2), 0.72x at 212x120, 0.82-0.92x at 424x240 (L1/L2; L0 0.61x), but 1.28-1.34x
+at 848x480 (corridor_L1), where the batch's buffers outgrow the caches."""
 
 
 def auto_spp(width: int, height: int) -> int:
@@ -497,42 +503,49 @@ class Emulator:
     def _ir_radiance(self, mono: _Loaded, T: np.ndarray, seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """(H, W) float32 radiance of the left and right IR views: the lamps' light (deterministic pass or path
         traced) + the analytic dots. Where both passes trace the same camera rays (848x480: one ray per
-        pixel each), they share one trace (``trace_lights``: the same images, to the bit)."""
+        pixel each), they share one trace (``trace_lights``); small views are traced as a pair in one batch
+        (``trace_views``). The images are the same to the bit either way."""
         cfg, s = self.config, self.config.sensor
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
-        analytic_dots = self._analytic_projector()
-        shared = None  # the lamp and projector tracers, where both views trace them together
-        if analytic_dots:
+        dots: Sequence[np.ndarray | None] = (None, None)
+        if self._analytic_projector():
             # the same for both views: the pattern, the projector's pose and its rays
             pattern, hfov = self._pattern()
             dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * self.intrinsics.fx_px
             T_proj = T @ _translate(s.projector_offset_m)
             rays = cfg.projector.sampling
             n = rays.subpixel or subpixel_side(dot_px)
+            projector = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
             same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
             if cfg.ambient_mode == "analytic" and n == cfg.lamp_pass.subpixel and same_rays:
                 lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
                 if lamps is not None:
-                    shared = [lamps, projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)]
-        out = []
-        for i, T_view in enumerate(views):
-            if shared is not None:
-                rad, dots = trace_lights(shared, self.intrinsics, T_view, n, rays)
-                out.append((rad + dots).astype(np.float32))
-                continue
-            dots = None
-            if analytic_dots:
-                dots = projector_radiance(mono.scene, self.intrinsics, T_view, T_proj, pattern, hfov,
-                                          cfg.projector.power, rays, dot_px)
-            if cfg.ambient_mode == "analytic":
-                rad = lamp_radiance(mono.scene, self.intrinsics, T_view, cfg.lamp_pass, cfg.ambient_ir_radiance,
-                                    self._occluders(mono))
-            elif not mono.has_emitters:
-                rad = np.zeros(self.intrinsics.shape, np.float32)
-            else:
-                rad = self._render(mono, i, self.spp, seeds[i])[..., 0]
-            out.append((rad if dots is None else rad + dots).astype(np.float32))
-        return out[0], out[1]
+                    pair = self._trace_pair([lamps, projector], views, n, rays)
+                    return tuple((rad + dot).astype(np.float32) for rad, dot in pair)
+            dots = [images[0] for images in self._trace_pair([projector], views, n, rays)]
+        if cfg.ambient_mode == "analytic" and self._analytic_projector():
+            lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
+            rads = ([np.zeros(self.intrinsics.shape, np.float32)] * 2 if lamps is None else
+                    [images[0] for images in self._trace_pair([lamps], views, cfg.lamp_pass.subpixel,
+                                                                cfg.lamp_pass.rays)])
+        elif cfg.ambient_mode == "analytic":  # a scalar variant: lamp_radiance says why it cannot
+            rads = [lamp_radiance(mono.scene, self.intrinsics, view, cfg.lamp_pass, cfg.ambient_ir_radiance,
+                                  self._occluders(mono)) for view in views]
+        elif not mono.has_emitters:
+            rads = [np.zeros(self.intrinsics.shape, np.float32)] * 2
+        else:
+            rads = [self._render(mono, i, self.spp, seeds[i])[..., 0] for i in range(2)]
+        left, right = ((rad if dot is None else rad + dot).astype(np.float32) for rad, dot in zip(rads, dots,
+                                                                                                 strict=True))
+        return left, right
+
+    def _trace_pair(self, tracers: Sequence[Any], views: Sequence[np.ndarray], n: int,
+                    rays: ProjectorPassConfig) -> list[list[np.ndarray]]:
+        """``[view][tracer]`` images of the deterministic passes (``trace_views``): both views in one batch up
+        to ``_PAIRED_TRACE_MAX_RAYS`` camera rays per view, one view at a time above (the same bits)."""
+        if self.intrinsics.width * self.intrinsics.height * n * n <= _PAIRED_TRACE_MAX_RAYS:
+            return trace_views(tracers, self.intrinsics, views, n, rays)
+        return [trace_views(tracers, self.intrinsics, [view], n, rays)[0] for view in views]
 
     @staticmethod
     def _occluders(mono: _Loaded) -> Any:

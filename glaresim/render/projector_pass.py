@@ -34,7 +34,7 @@ from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics, check_pose
 
 __all__ = ["ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer", "subpixel_side",
-           "trace_camera", "trace_lights"]
+           "trace_camera", "trace_lights", "trace_views"]
 
 
 @dataclass(frozen=True)
@@ -245,37 +245,57 @@ def trace_lights(tracers: Sequence[Any], intrinsics: Intrinsics, Tc: np.ndarray,
     """:func:`trace_camera` for several lights of one scene at once: one (H, W) float32 image per tracer,
     each the same to the bit as its own ``trace_camera``, from one set of camera rays, intersections and
     continuations (what the lights share; only ``direct`` is per light)."""
+    return trace_views(tracers, intrinsics, [Tc], n, config)[0]
+
+
+def trace_views(tracers: Sequence[Any], intrinsics: Intrinsics, poses: Sequence[np.ndarray], n: int,
+                config: ProjectorPassConfig = ProjectorPassConfig()) -> list[list[np.ndarray]]:
+    """:func:`trace_lights` for several cameras of the same intrinsics (the stereo pair) in one batch:
+    ``[view][tracer]`` (H, W) float32 images, each the same to the bit as that view's own ``trace_lights``.
+
+    One batch halves what a view costs whatever its size (Python tracing of the Mitsuba calls, kernel
+    launches: ~50 ms per view of corridor_L2 at 32x24). Every ray keeps its view's pixel index for the
+    lobe-sample hash, and each pixel sums its rays in the same order as alone.
+    """
     h, w = intrinsics.shape
-    # camera rays on a fixed sub-pixel grid; pixel index of each ray
+    hw = h * w
+    # camera rays on a fixed sub-pixel grid; pixel index of each ray (view-major: view * H * W + pixel)
     offs = (np.arange(n, dtype=np.float64) + 0.5) / n - 0.5  # pixel centres at integers (Intrinsics)
     ys, xs = np.mgrid[0:h, 0:w]
     su = np.broadcast_to(xs[..., None, None] + offs[None, None, None, :], (h, w, n, n)).reshape(-1)
     sv = np.broadcast_to(ys[..., None, None] + offs[None, None, :, None], (h, w, n, n)).reshape(-1)
-    pix = np.repeat(np.arange(h * w), n * n)
-    sub = np.tile(np.arange(n * n), h * w)
     d_cam = np.stack([(su - intrinsics.cx_px) / intrinsics.fx_px, (sv - intrinsics.cy_px) / intrinsics.fy_px,
                       np.ones_like(su)], axis=1)
-    d_world = d_cam @ Tc[:3, :3].T
-    d_world /= np.linalg.norm(d_world, axis=1, keepdims=True)
-    o_world = np.broadcast_to(Tc[:3, 3], d_world.shape).copy()
+    d_views, o_views = [], []
+    for Tc in poses:
+        d_world = d_cam @ Tc[:3, :3].T
+        d_world /= np.linalg.norm(d_world, axis=1, keepdims=True)
+        d_views.append(d_world)
+        o_views.append(np.broadcast_to(Tc[:3, 3], d_world.shape))
+    d_world = np.concatenate(d_views)
+    o_world = np.concatenate(o_views)
+    views = len(poses)
+    pix = np.repeat(np.arange(views * hw), n * n)
+    sub = np.tile(np.arange(n * n), views * hw)
     weight = np.ones(len(pix), dtype=np.float32)
-    radiance = [np.zeros(h * w, dtype=np.float64) for _ in tracers]
+    radiance = [np.zeros(views * hw, dtype=np.float64) for _ in tracers]
     for bounce in range(config.max_bounces + 1):
         if len(pix) == 0:
             break
         contribs, cont = _shade(tracers, o_world, d_world, weight, pix, sub, n * n, config, bounce,
-                                last=bounce == config.max_bounces)
+                                last=bounce == config.max_bounces, hw=hw)
         for total, contrib in zip(radiance, contribs, strict=True):
-            total += np.bincount(pix, weights=contrib, minlength=h * w)
+            total += np.bincount(pix, weights=contrib, minlength=views * hw)
         o_world, d_world, weight, pix, sub = cont
-    return [(total / (n * n)).reshape(h, w).astype(np.float32) for total in radiance]
+    return [[(total[v * hw:(v + 1) * hw] / (n * n)).reshape(h, w).astype(np.float32) for total in radiance]
+            for v in range(views)]
 
 
 def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndarray, pix: np.ndarray,
            sub: np.ndarray, strata: int, config: ProjectorPassConfig, bounce: int,
-           last: bool) -> tuple[list[np.ndarray], tuple]:
+           last: bool, hw: int) -> tuple[list[np.ndarray], tuple]:
     """Each light's direct light at the rays' hits (per ray) and the continued rays (mirror/glossy lobes,
-    glass)."""
+    glass). ``pix``: view * ``hw`` + the ray's pixel index in its view (the lobe samples hash the latter)."""
     tr = tracers[0]
     dr, mi = tr.dr, tr.mi
     si = tr.intersect(o, d)
@@ -330,8 +350,9 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         # stratified lobe samples: stratum = (sub-pixel index, lobe index), rotated per pixel and bounce
         total = strata * m
         stratum = (sub[ridx] * m + k).astype(np.float64)
-        rot_u = _hash01(pix[ridx], 2 * bounce + 1)
-        rot_v = _hash01(pix[ridx], 2 * bounce + 2)
+        pix_view = pix[ridx] % hw
+        rot_u = _hash01(pix_view, 2 * bounce + 1)
+        rot_v = _hash01(pix_view, 2 * bounce + 2)
         side = np.ceil(np.sqrt(total))
         s2u = np.mod((np.mod(stratum, side) + 0.5) / side + rot_u, 1.0)
         s2v = np.minimum(np.mod((np.floor(stratum / side) + 0.5) / side + rot_v, 1.0), 1.0 - 1e-6)
