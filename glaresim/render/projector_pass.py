@@ -369,7 +369,13 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         p_r = _rows3(si_r.p)
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
-        if ok.any():
+        if ok.all():  # usually: no fancy indexing
+            out_o.append(p_r + 1e-4 * wo_np)
+            out_d.append(wo_np)
+            out_w.append(rw.astype(np.float32))
+            out_p.append(pix[ridx])
+            out_s.append(sub[ridx])
+        elif ok.any():
             out_o.append(p_r[ok] + 1e-4 * wo_np[ok])
             out_d.append(wo_np[ok])
             out_w.append(rw[ok].astype(np.float32))
@@ -383,9 +389,14 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
 
 def _rows3(v: Any) -> np.ndarray:
     """(N, 3) float64 rows of an evaluated drjit 3-vector, read one component at a time: a whole 3-vector
-    goes to numpy through a packing kernel with its width as a literal, compiled anew for every batch size."""
-    return np.stack([np.array(v.x, dtype=np.float64), np.array(v.y, dtype=np.float64),
-                     np.array(v.z, dtype=np.float64)], axis=1)
+    goes to numpy through a packing kernel with its width as a literal, compiled anew for every batch size.
+    Each component is cast straight into its column (no float64 copy per component to stack)."""
+    x = np.asarray(v.x)
+    out = np.zeros((len(x), 3), dtype=np.float64)
+    out[:, 0] = x
+    out[:, 1] = np.asarray(v.y)
+    out[:, 2] = np.asarray(v.z)
+    return out
 
 
 def _empty() -> tuple:
