@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -145,3 +147,40 @@ def test_only_system_llvm14_falls_back_to_scalar_without_crash(tmp_path: Path) -
     first, second = out.stdout.splitlines()[:2]
     assert first == "scalar_rgb False 1 2.0"
     assert "karellen-llvm-core" in second and "libllvm19" in second
+
+
+_FAULTS_SCRIPT = """
+import resource
+import numpy as np
+from glaresim.render.backend import tune_allocator
+
+def faults_of_a_frame_like_pattern():
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for size in (1 << 19, 5 << 20, 1 << 22, 3 << 20, 1 << 21) * 4:  # float64 arrays of 1.3-40 MB
+        a, b = np.ones(size), np.ones(size // 3)
+        a.sum(), b.sum()
+        del a, b
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+faults_of_a_frame_like_pattern()
+before = faults_of_a_frame_like_pattern()
+tuned = tune_allocator({})
+faults_of_a_frame_like_pattern()
+print(before, tuned, faults_of_a_frame_like_pattern())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mallopt tuning is glibc's (Linux) only")
+def test_tuned_allocator_reuses_freed_large_blocks_instead_of_faulting_them_in() -> None:
+    """Arrays of 1.3-40 MB allocated and freed in turn, twice over, as a frame's buffers are: with glibc's
+    defaults each round page-faults thousands of pages in again (6,878 when written: fresh mappings, a
+    trimmed heap); after ``tune_allocator`` the freed blocks are reused (0). In a child process, so the
+    allocator starts from glibc's defaults."""
+    from glaresim.render.backend import tune_allocator
+
+    out = subprocess.run([sys.executable, "-c", _FAULTS_SCRIPT], capture_output=True, text=True, check=True)
+    before, tuned, after = out.stdout.split()
+    assert tuned == "True"
+    assert int(before) > 2_000
+    assert int(after) < 200
+    assert tune_allocator({"GLARESIM_MALLOC_TUNING": "0"}) is False
