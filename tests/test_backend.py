@@ -152,7 +152,7 @@ def test_only_system_llvm14_falls_back_to_scalar_without_crash(tmp_path: Path) -
 _FAULTS_SCRIPT = """
 import resource
 import numpy as np
-from glaresim.render.backend import tune_allocator
+from glaresim.allocator import tune_allocator
 
 def faults_of_a_frame_like_pattern():
     f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -176,7 +176,7 @@ def test_tuned_allocator_reuses_freed_large_blocks_instead_of_faulting_them_in()
     defaults each round page-faults thousands of pages in again (6,878 when written: fresh mappings, a
     trimmed heap); after ``tune_allocator`` the freed blocks are reused (0). In a child process, so the
     allocator starts from glibc's defaults."""
-    from glaresim.render.backend import tune_allocator
+    from glaresim.allocator import tune_allocator
 
     out = subprocess.run([sys.executable, "-c", _FAULTS_SCRIPT], capture_output=True, text=True, check=True)
     before, tuned, after = out.stdout.split()

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 
+from glaresim.allocator import tune_allocator
 from glaresim.errors import RenderError
 
 __all__ = [
@@ -29,7 +30,6 @@ __all__ = [
     "find_libllvm",
     "llvm_version",
     "setup_mitsuba",
-    "tune_allocator",
 ]
 
 MIN_LLVM_MAJOR = 16
@@ -170,40 +170,6 @@ class MitsubaSetup:
     warning: str | None = None
     mi: ModuleType | None = field(default=None, repr=False, compare=False)
     """The imported ``mitsuba`` module, set to ``variant``."""
-
-
-ALLOCATOR_TUNING_ENV = "GLARESIM_MALLOC_TUNING"
-"""Set to 0 to keep glibc's default allocator thresholds (``tune_allocator``)."""
-
-_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3  # glibc <malloc.h>
-_KEEP_BYTES = 1 << 30
-
-
-def tune_allocator(env: Mapping[str, str] | None = None) -> bool:
-    """Let glibc's malloc serve and keep large blocks from its heap instead of fresh ``mmap`` pages.
-
-    An emulated frame allocates and frees hundreds of MB of NumPy and numba arrays (the matcher's cost
-    volumes, the deterministic passes' ray batches). Above glibc's mmap threshold (at most 32 MB, adaptive)
-    each such array is a fresh mapping returned to the kernel on free, so every frame page-faults all of it
-    in again: 43,000 minor faults per corridor_L1 frame at 848x480 and 65,000 per corridor_L2 frame at
-    424x240. With blocks up to 1 GB taken from the heap and up to 1 GB of freed heap kept, 30-120 remain;
-    the frames take 0.79x (848x480) and 0.86x (424x240) the time, interleaved in one process, with the same
-    peak memory (2.0 GB for corridor_L2 at 848x480) and the same bytes out. Process-wide and idempotent;
-    ``setup_mitsuba`` calls it. Returns False where the C library is not glibc or ``GLARESIM_MALLOC_TUNING``
-    is 0.
-    """
-    env = os.environ if env is None else env
-    if env.get(ALLOCATOR_TUNING_ENV, "1").strip() == "0" or not sys.platform.startswith("linux"):
-        return False
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # musl and others: no mallopt
-        return False
-    return all(mallopt(param, value) == 1 for param, value in (
-        (_M_MMAP_THRESHOLD, _KEEP_BYTES), (_M_TRIM_THRESHOLD, _KEEP_BYTES), (_M_TOP_PAD, 64 << 20)))
 
 
 def setup_mitsuba(mode: str = "mono", env: MutableMapping[str, str] | None = None,
