@@ -215,11 +215,12 @@ DEFAULT_RGB_WIDTH = 424
 training frames' width, above its 320x240 input."""
 
 
-_PAIRED_TRACE_MAX_RAYS = 424 * 240
+_PAIRED_TRACE_MAX_RAYS = 848 * 480
 """Camera rays per view up to which the lamp and projector passes trace both views in one batch
 (``trace_views``; the same images either way). Measured against a trace per view, same run: 0.53x the
-time at 32x24 (corridor_L2), 0.72x at 212x120, 0.82-0.92x at 424x240 (L1/L2; L0 0.61x), but 1.28-1.34x
-at 848x480 (corridor_L1), where the batch's buffers outgrow the caches."""
+time at 32x24 (corridor_L2), 0.72x at 212x120, 0.82-0.92x at 424x240 (L1/L2; L0 0.61x) and 0.96-0.97x at
+848x480 (L1/L2) with ``glaresim.allocator.tune_allocator``'s malloc settings; under glibc's defaults the
+848x480 batch took 1.28-1.34x (its buffers, above the 32 MB mmap threshold, were fresh pages every time)."""
 
 
 def auto_spp(width: int, height: int) -> int:
