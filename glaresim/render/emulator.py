@@ -496,8 +496,11 @@ class Emulator:
     def _analytic_projector(self) -> bool:
         """Dots from the analytic pass: asked for, and a vectorised variant (the pass needs one)."""
         p = self.config.projector
-        if not (p.enabled and p.power > 0 and p.mode == "analytic"):
-            return False
+        return p.enabled and p.power > 0 and p.mode == "analytic" and self._vectorised()
+
+    @staticmethod
+    def _vectorised() -> bool:
+        """The IR scene's Mitsuba variant is a vectorised one (llvm/cuda), as the deterministic passes need."""
         setup = _SETUPS.get("mono")
         return setup is None or not setup.variant.startswith("scalar")
 
@@ -509,6 +512,9 @@ class Emulator:
         cfg, s = self.config, self.config.sensor
         views = (T, T @ _translate((s.baseline_m, 0.0, 0.0)))
         dots: Sequence[np.ndarray | None] = (None, None)
+        deterministic_lamps = cfg.ambient_mode == "analytic" and self._vectorised()
+        lamps = (lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
+                 if deterministic_lamps else None)  # None also where there is no lamp light (the image is 0)
         if self._analytic_projector():
             # the same for both views: the pattern, the projector's pose and its rays
             pattern, hfov = self._pattern()
@@ -518,14 +524,11 @@ class Emulator:
             n = rays.subpixel or subpixel_side(dot_px)
             projector = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
             same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
-            if cfg.ambient_mode == "analytic" and n == cfg.lamp_pass.subpixel and same_rays:
-                lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
-                if lamps is not None:
-                    pair = self._trace_pair([lamps, projector], views, n, rays)
-                    return tuple((rad + dot).astype(np.float32) for rad, dot in pair)
+            if lamps is not None and n == cfg.lamp_pass.subpixel and same_rays:
+                pair = self._trace_pair([lamps, projector], views, n, rays)
+                return tuple((rad + dot).astype(np.float32) for rad, dot in pair)
             dots = [images[0] for images in self._trace_pair([projector], views, n, rays)]
-        if cfg.ambient_mode == "analytic" and self._analytic_projector():
-            lamps = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, self._occluders(mono))
+        if deterministic_lamps:
             rads = ([np.zeros(self.intrinsics.shape, np.float32)] * 2 if lamps is None else
                     [images[0] for images in self._trace_pair([lamps], views, cfg.lamp_pass.subpixel,
                                                                 cfg.lamp_pass.rays)])

@@ -369,18 +369,13 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         p_r = _rows3(si_r.p)
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
-        if ok.all():  # usually: no fancy indexing
-            out_o.append(p_r + 1e-4 * wo_np)
-            out_d.append(wo_np)
-            out_w.append(rw.astype(np.float32))
-            out_p.append(pix[ridx])
-            out_s.append(sub[ridx])
-        elif ok.any():
-            out_o.append(p_r[ok] + 1e-4 * wo_np[ok])
-            out_d.append(wo_np[ok])
-            out_w.append(rw[ok].astype(np.float32))
-            out_p.append(pix[ridx[ok]])
-            out_s.append(sub[ridx[ok]])
+        if ok.any():
+            keep = slice(None) if ok.all() else ok  # usually all: views, no fancy-indexing copies
+            out_o.append(p_r[keep] + 1e-4 * wo_np[keep])
+            out_d.append(wo_np[keep])
+            out_w.append(rw[keep].astype(np.float32))
+            out_p.append(pix[ridx[keep]])
+            out_s.append(sub[ridx[keep]])
     if not out_o:
         return contrib, _empty()
     return contrib, (np.concatenate(out_o), np.concatenate(out_d), np.concatenate(out_w).astype(np.float32),
