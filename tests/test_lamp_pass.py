@@ -444,16 +444,16 @@ def test_opaque_and_glass_occluders_give_the_whole_scene_image(mi, monkeypatch):
     np.testing.assert_allclose(split, whole, rtol=0.05)
 
 
-def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
-    """corridor_L1 at 64x40: the lamp and projector passes traced together (``trace_lights``, one set of
-    camera rays and continuations) give the images of their own traces bit for bit."""
+def _corridor_lights(spec: str):
+    """(emulator, first pose, a factory of fresh (lamp, projector) tracers at that pose, LampPassConfig()) of
+    ``spec``'s scene (seed 3) at 64x40, the IR scene placed at the pose."""
     from glaresim.jobs import emulator_config
     from glaresim.render.emulator import Emulator, _translate
     from glaresim.render.lamp_pass import LampPassConfig, lamp_tracer
-    from glaresim.render.projector_pass import projector_tracer, trace_camera, trace_lights
+    from glaresim.render.projector_pass import projector_tracer
     from glaresim.scene import build, load_spec
 
-    scene = build(load_spec("corridor_L1"), 3)
+    scene = build(load_spec(spec), 3)
     em = Emulator(scene, emulator_config(64, 40, 1))
     T = np.asarray(scene.trajectory[0], dtype=np.float64)
     mono = em._mono_at(T).scene
@@ -465,6 +465,15 @@ def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
         return (lamp_tracer(mono, config, 0.2),
                 projector_tracer(mono, T_proj, pattern, hfov, em.config.projector.power))
 
+    return em, T, tracers, config
+
+
+def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
+    """corridor_L1 at 64x40: the lamp and projector passes traced together (``trace_lights``, one set of
+    camera rays and continuations) give the images of their own traces bit for bit."""
+    from glaresim.render.projector_pass import trace_camera, trace_lights
+
+    em, T, tracers, config = _corridor_lights("corridor_L1")
     lamps, dots = trace_lights(tracers(), em.intrinsics, T, 1, config.rays)
     assert (lamps > 0).mean() > 0.9 and (dots > 0).mean() > 0.1
     np.testing.assert_array_equal(lamps, trace_camera(tracers()[0], em.intrinsics, T, 1, config.rays))
@@ -477,20 +486,11 @@ def test_views_traced_in_one_batch_give_each_view_bits(mi):
     bit, the continuations included."""
     from dataclasses import replace
 
-    from glaresim.jobs import emulator_config
-    from glaresim.render.emulator import Emulator, _translate
-    from glaresim.render.lamp_pass import LampPassConfig, lamp_tracer
-    from glaresim.render.projector_pass import projector_tracer, trace_lights, trace_views
-    from glaresim.scene import build, load_spec
+    from glaresim.render.emulator import _translate
+    from glaresim.render.projector_pass import trace_lights, trace_views
 
-    scene = build(load_spec("corridor_L2"), 3)
-    em = Emulator(scene, emulator_config(64, 40, 1))
-    T = np.asarray(scene.trajectory[0], dtype=np.float64)
-    mono = em._mono_at(T).scene
-    pattern, hfov = em._pattern()
-    T_proj = T @ _translate(em.config.sensor.projector_offset_m)
-    config = LampPassConfig()
-    tracers = (lamp_tracer(mono, config, 0.2), projector_tracer(mono, T_proj, pattern, hfov, em.config.projector.power))
+    em, T, make_tracers, config = _corridor_lights("corridor_L2")
+    tracers = make_tracers()
     poses = [T, T @ _translate((em.config.sensor.baseline_m, 0.0, 0.0)), T @ _translate((0.0, 0.0, 1.0))]
 
     batch = trace_views(tracers, em.intrinsics, poses, 1, config.rays)
