@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--revision2 | --revision3 | --rgb-width W | --lamp-samples N]``
+[--scene NAME] [--revision2 | --revision3 | --revision4 | --rgb-width W | --lamp-samples N]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -61,18 +61,18 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
-            projector_mode: str = "analytic", scene: str | None = None, revision2: bool = False,
-            rgb_width: int | None = None, lamp_samples: int | None = None, revision3: bool = False) -> dict:
+            projector_mode: str = "analytic", scene: str | None = None, revision: int | None = None,
+            rgb_width: int | None = None, lamp_samples: int | None = None) -> dict:
     """Time ``frames`` frames after one warm-up frame; returns mean seconds per frame and per part.
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
-    floor (poses along its trajectory); ``revision2``: revision 2's emulator (``revision2_config``: its lamps
-    are path traced rather than taken from the deterministic lamp pass); ``rgb_width``: the RGB camera's
-    rendered width (``EmulatorConfig.rgb_width``; None: the default, the depth's width up to 424);
-    ``lamp_samples``: the lamp pass's points per emitter axis (``LampPassConfig.samples``; None: the default,
-    1); ``revision3``: revision 3's emulator (``revision3_config``: 2 x 2 lamp points, the RGB at the depth's
-    width).
+    floor (poses along its trajectory); ``revision``: an older emulator revision, 2, 3 or 4
+    (``revision2_config``: its lamps are path traced rather than taken from the deterministic lamp pass;
+    ``revision3_config``: 2 x 2 lamp points, the RGB at the depth's width; ``revision4_config``: the RGB
+    at most 424 wide with paths of up to 5 segments); ``rgb_width``: the RGB camera's rendered width
+    (``EmulatorConfig.rgb_width``; None: the default, the depth's width up to 320); ``lamp_samples``: the
+    lamp pass's points per emitter axis (``LampPassConfig.samples``; None: the default, 1).
     """
     import dataclasses
 
@@ -83,6 +83,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
         ProjectorConfig,
         revision2_config,
         revision3_config,
+        revision4_config,
         with_resolution,
     )
 
@@ -91,10 +92,11 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     config = dataclasses.replace(with_resolution(EmulatorConfig(), width, height), spp=spp,
                                  projector=ProjectorConfig(mode=projector_mode),
                                  ambient_mode="analytic" if projector_mode == "analytic" else "path")
-    if revision2:
-        config = revision2_config(config)
-    elif revision3:
-        config = revision3_config(config)
+    if revision is not None:
+        older = {2: revision2_config, 3: revision3_config, 4: revision4_config}
+        if revision not in older:
+            raise ValueError(f"revision must be one of {sorted(older)}, got {revision}")
+        config = older[revision](config)
     if rgb_width is not None:
         config = dataclasses.replace(config, rgb_width=rgb_width)
     if lamp_samples is not None:
@@ -146,12 +148,15 @@ def main() -> None:
                         help="skip the baseline run (path-traced dots and lamps: Mitsuba's projector emitter, "
                              "same spp)")
     parser.add_argument("--revision2", action="store_true",
-                        help="time revision 3 (the default) against revision 2 (revision2_config) in the same run")
+                        help="time the default against revision 2 (revision2_config) in the same run")
     parser.add_argument("--revision3", action="store_true",
-                        help="time revision 4 (the default) against revision 3 (revision3_config) in the same run")
+                        help="time the default against revision 3 (revision3_config) in the same run")
+    parser.add_argument("--revision4", action="store_true",
+                        help="time the default against revision 4 (revision4_config: the RGB 424 wide, 5 "
+                             "segments) in the same run")
     parser.add_argument("--rgb-width", type=int, default=None, metavar="W",
                         help="time the RGB camera rendered W pixels wide (EmulatorConfig.rgb_width) against the "
-                             "default (the depth's width up to 424) in the same run")
+                             "default (the depth's width up to 320) in the same run")
     parser.add_argument("--lamp-samples", type=int, default=None, metavar="N",
                         help="time the lamp pass with N x N points per emitter (LampPassConfig.samples) against the "
                              "default (1) in the same run; with --rgb-width W, both levers together")
@@ -165,9 +170,11 @@ def main() -> None:
     elif args.rgb_width is not None:
         _compare(args, [("RGB at the default width", {}),
                         (f"RGB {args.rgb_width} wide", {"rgb_width": args.rgb_width})])
-    elif args.revision2 or args.revision3:
-        old = 2 if args.revision2 else 3
-        _compare(args, [(f"revision {old}", {f"revision{old}": True}), ("revision 4 (default)", {})])
+    elif args.revision2 or args.revision3 or args.revision4:
+        from glaresim.jobs import EMULATOR_REVISION
+
+        old = 2 if args.revision2 else 3 if args.revision3 else 4
+        _compare(args, [(f"revision {old}", {"revision": old}), (f"revision {EMULATOR_REVISION} (default)", {})])
     else:
         _projector_modes(args)
 

@@ -96,8 +96,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
                    "of its pose; N + 1 renders per frame); part of the config hash (default 0: none)")
     p.add_argument("--rgb-width", type=int, default=None, metavar="W",
                    help="render the RGB camera W pixels wide (height in proportion), then align it to the depth "
-                        "as always; DRM-Net sees 320x240, so 320 saves most of the RGB's cost (default: the "
-                        "depth's width up to 424, emulator revision 4); part of the config hash")
+                        "as always (default: the depth's width up to 320, DRM-Net's input, since emulator "
+                        "revision 5; 424 gives revision 4's); part of the config hash")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",

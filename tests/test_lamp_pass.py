@@ -181,19 +181,49 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(cost_rounding="down")
 
 
-def test_revision_4_is_the_default_and_revision3_config_undoes_it():
+def test_revision_5_is_the_default_and_revision4_and_revision3_config_undo_it():
     from glaresim.jobs import EMULATOR_REVISION
-    from glaresim.render.emulator import DEFAULT_RGB_WIDTH, Emulator, EmulatorConfig, revision3_config, with_resolution
+    from glaresim.render.emulator import (
+        DEFAULT_RGB_MAX_DEPTH,
+        DEFAULT_RGB_WIDTH,
+        Emulator,
+        EmulatorConfig,
+        revision3_config,
+        revision4_config,
+        with_resolution,
+    )
 
     c = with_resolution(EmulatorConfig(), 848, 480)
-    assert EMULATOR_REVISION == 4
-    assert (c.lamp_pass.samples, c.rgb_width, DEFAULT_RGB_WIDTH) == (1, None, 424)
-    assert Emulator("builtin:wall", c).rgb_intrinsics.shape == (240, 424)
+    assert EMULATOR_REVISION == 5
+    assert (c.lamp_pass.samples, c.rgb_width, c.rgb_max_depth, c.max_depth) == (1, None, None, 5)
+    assert (DEFAULT_RGB_WIDTH, DEFAULT_RGB_MAX_DEPTH) == (320, 3)
+    em = Emulator("builtin:wall", c)
+    assert (em.rgb_intrinsics.shape, em.rgb_max_depth) == ((181, 320), 3)
     assert Emulator("builtin:wall", with_resolution(EmulatorConfig(), 212, 120)).rgb_intrinsics.shape == (120, 212)
+    r4 = revision4_config(c)
+    assert (r4.lamp_pass.samples, r4.rgb_width, r4.rgb_max_depth) == (1, 424, 5)
+    assert Emulator("builtin:wall", r4).rgb_intrinsics.shape == (240, 424)
+    assert revision4_config(with_resolution(EmulatorConfig(), 212, 120)).rgb_width == 212
     r3 = revision3_config(c)
-    assert (r3.lamp_pass.samples, r3.rgb_width) == (2, 848)
+    assert (r3.lamp_pass.samples, r3.rgb_width, r3.rgb_max_depth) == (2, 848, 5)
     assert Emulator("builtin:wall", r3).rgb_intrinsics.shape == (480, 848)
     assert revision3_config(EmulatorConfig(rgb_width=320)).rgb_width == 320
+    assert revision4_config(EmulatorConfig(rgb_max_depth=4)).rgb_max_depth == 4
+    from glaresim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="rgb_max_depth must be an integer >= 2"):
+        EmulatorConfig(rgb_max_depth=1)
+
+
+def test_rgb_max_depth_reaches_the_rgb_integrator_only():
+    """The RGB scene's path tracer takes ``rgb_max_depth``; the IR scene keeps ``max_depth``."""
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+
+    em = Emulator("builtin:mirror_floor", with_resolution(EmulatorConfig(max_depth=6, rgb_max_depth=2), 32, 24))
+    ir = em._load("mono")[1].scene.integrator()
+    rgb = em._load("rgb")[1].scene.integrator()
+    assert "max_depth = 6," in str(ir)
+    assert "max_depth = 2," in str(rgb)
 
 
 def test_revision_3_is_in_the_default_and_revision2_config_undoes_it():

@@ -33,7 +33,7 @@ __all__ = [
 
 DEFAULT_PRODUCER = "glaresim.jobs:render_frame"
 """The frame producer a job uses unless told otherwise (scene build + emulator)."""
-EMULATOR_REVISION = 4
+EMULATOR_REVISION = 5
 """Revision of what the emulator makes of a given (scene, pose, config); bumped by any change that alters
 frames (renderer physics, matcher calibration). It is part of every job's config hash, so a resumed job
 or a cache never mixes frames of two revisions. 1: up to the score-difference unit 1/16; 2: 1/8
@@ -41,7 +41,9 @@ or a cache never mixes frames of two revisions. 1: up to the score-difference un
 auto-exposure at the D435's set point, Zabih-Woodfill census bits, costs rounded up, views resampled from
 their own raw grids, reference-matched dots (glaresim.render.emulator.revision2_config undoes them;
 docs/emulator-revisions.md); 4: the lamp pass with one point per emitter, the RGB rendered at most 424
-wide (for speed; glaresim.render.emulator.revision3_config undoes them)."""
+wide (for speed; glaresim.render.emulator.revision3_config undoes them); 5: the RGB rendered at most 320
+wide with paths of at most 3 segments (for speed; depth, IR and labels are revision 4's bytes;
+glaresim.render.emulator.revision4_config undoes it)."""
 
 
 class FrameProducer(Protocol):

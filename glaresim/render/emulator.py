@@ -60,6 +60,7 @@ from glaresim.render.scene_dict import clean_scene_dict, material_classes_from_d
 
 __all__ = [
     "AE_SETPOINT_12BIT",
+    "DEFAULT_RGB_MAX_DEPTH",
     "DEFAULT_RGB_SPP",
     "DEFAULT_RGB_WIDTH",
     "RECTIFY_OFFSETS_PX",
@@ -72,6 +73,7 @@ __all__ = [
     "resolve_scene",
     "revision2_config",
     "revision3_config",
+    "revision4_config",
     "with_resolution",
 ]
 
@@ -133,13 +135,18 @@ class EmulatorConfig:
     """RGB samples per pixel; None: ``DEFAULT_RGB_SPP`` (the RGB only feeds DRM-Net's input)."""
     rgb_width: int | None = field(default=None, metadata={"jsonable_omit_default": True})
     """Width in pixels the RGB camera is rendered at (its height in proportion, its field of view unchanged);
-    None: the depth's width up to ``DEFAULT_RGB_WIDTH`` (revision 4; revision 3 rendered it at the depth's
-    width). The image is then aligned to the depth pixels as always (bilinear), so ``Frame.rgb`` keeps the
-    depth's size. DRM-Net sees RGB at 320x240, so at 848x480 the default renders 4x fewer RGB pixels and
-    gives it the input of the 424x240 frames it was trained on (``benchmarks/bench_emulate.py --rgb-width``);
-    ask for the depth's width to get the full-resolution RGB."""
+    None: the depth's width up to ``DEFAULT_RGB_WIDTH`` (320 since revision 5, 424 in revision 4; revision 3
+    rendered it at the depth's width). The image is then aligned to the depth pixels as always (bilinear), so
+    ``Frame.rgb`` keeps the depth's size. DRM-Net sees RGB at 320x240, so the default renders what it
+    sees (``benchmarks/bench_emulate.py --rgb-width``); ask for the depth's width to get the
+    full-resolution RGB."""
     max_depth: int = 5
-    """Longest light path (Mitsuba max_depth): 3 already shows dots mirrored by a floor; 5 adds two more."""
+    """Longest light path (Mitsuba max_depth) of the path-traced IR views (``ambient_mode='path'``, or
+    ``projector.mode='path'``): 3 already shows dots mirrored by a floor; 5 adds two more."""
+    rgb_max_depth: int | None = field(default=None, metadata={"jsonable_omit_default": True})
+    """Longest light path of the RGB camera; None: ``DEFAULT_RGB_MAX_DEPTH`` (revision 5; revision 4 and
+    earlier used ``max_depth``). 3 keeps the lamps, their mirror images in a polished floor and one diffuse
+    bounce; what it drops (two bounces and more) only darkens DRM-Net's RGB input a little."""
     psf_in_film: bool = False
     """Apply the IR lens PSF as the film's reconstruction filter (samples splat into neighbours) instead of
     blurring the rendered image afterwards."""
@@ -188,6 +195,10 @@ class EmulatorConfig:
         if self.max_depth < 2:
             raise ConfigError(f"EmulatorConfig.max_depth must be >= 2 (direct light), got {self.max_depth}",
                               key="max_depth")
+        if self.rgb_max_depth is not None and not (isinstance(self.rgb_max_depth, (int, np.integer))
+                                                   and self.rgb_max_depth >= 2):
+            raise ConfigError("EmulatorConfig.rgb_max_depth must be an integer >= 2 (direct light) or None, "
+                              f"got {self.rgb_max_depth!r}", key="rgb_max_depth")
         if self.num_disparities < 3:
             raise ConfigError(f"EmulatorConfig.num_disparities must be >= 3, got {self.num_disparities}",
                               key="num_disparities")
@@ -210,9 +221,12 @@ class EmulatorConfig:
 _REFERENCE_PIXELS = 848 * 480
 DEFAULT_RGB_SPP = 4
 """RGB samples per pixel when ``EmulatorConfig.rgb_spp`` is None (the RGB only feeds DRM-Net's input)."""
-DEFAULT_RGB_WIDTH = 424
-"""Widest the RGB camera is rendered when ``EmulatorConfig.rgb_width`` is None (revision 4): DRM-Net's
-training frames' width, above its 320x240 input."""
+DEFAULT_RGB_WIDTH = 320
+"""Widest the RGB camera is rendered when ``EmulatorConfig.rgb_width`` is None: DRM-Net's input width
+(revision 5; revision 4 rendered it at most 424 wide, the width of DRM-Net v3.1's training frames)."""
+DEFAULT_RGB_MAX_DEPTH = 3
+"""The RGB camera's longest light path when ``EmulatorConfig.rgb_max_depth`` is None (revision 5; revision
+4 used ``max_depth``, 5)."""
 
 
 _PAIRED_TRACE_MAX_RAYS = 848 * 480
@@ -419,6 +433,7 @@ class Emulator:
         self.rgb_intrinsics = Intrinsics.from_hfov(rgb_w, max(1, round(s.height * rgb_w / s.width)), s.rgb_hfov_deg)
         self.spp = self.config.spp or auto_spp(s.width, s.height)
         self.rgb_spp = self.config.rgb_spp or DEFAULT_RGB_SPP
+        self.rgb_max_depth = self.config.rgb_max_depth or DEFAULT_RGB_MAX_DEPTH
         from glaresim.stereo import get_preset
 
         self.preset = get_preset(self.config.preset)
@@ -443,7 +458,8 @@ class Emulator:
         taken = set(scene_dict)
         if taken & {"d435_left", "d435_right", "d435_rgb", "d435_projector", "d435_ambient"}:
             raise SceneError("scene dict uses a key reserved by the emulator ('d435_*')")
-        scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": cfg.max_depth}
+        max_depth = cfg.max_depth if mode == "mono" else self.rgb_max_depth
+        scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": max_depth}
         projector_key = None
         if mode == "mono":
             psf = self._film_psf_px()
@@ -786,13 +802,24 @@ def with_resolution(config: EmulatorConfig, width: int, height: int) -> Emulator
     return replace(config, sensor=replace(config.sensor, width=width, height=height))
 
 
+def revision4_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
+    """``config`` (default ``EmulatorConfig()``) with revision 4's RGB camera: where ``rgb_width`` is None,
+    rendered at the depth's width up to 424, and where ``rgb_max_depth`` is None, with ``max_depth`` (5).
+    Revision 5 changed only these two (for speed; depth, IR and labels are the same bytes in both;
+    docs/emulator-revisions.md)."""
+    base = config if config is not None else EmulatorConfig()
+    return replace(base, rgb_width=base.rgb_width or min(base.sensor.width, 424),
+                   rgb_max_depth=base.rgb_max_depth or base.max_depth)
+
+
 def revision3_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
     """``config`` (default ``EmulatorConfig()``) with revision 3's emulator: the lamp pass with 2 x 2 points
-    per emitter and, where ``rgb_width`` is None, the RGB rendered at the depth's width. Revision 4 changed
-    only these two (for speed; docs/emulator-revisions.md); DRM-Net v3/v3.1 was trained on revision 3."""
+    per emitter and, where ``rgb_width`` is None, the RGB rendered at the depth's width (and with
+    ``max_depth``, as revision 4). Revision 4 changed only the first two (for speed;
+    docs/emulator-revisions.md); DRM-Net v3/v3.1 was trained on revision 3."""
     base = config if config is not None else EmulatorConfig()
-    return replace(base, lamp_pass=replace(base.lamp_pass, samples=2),
-                   rgb_width=base.rgb_width or base.sensor.width)
+    return revision4_config(replace(base, lamp_pass=replace(base.lamp_pass, samples=2),
+                                    rgb_width=base.rgb_width or base.sensor.width))
 
 
 def revision2_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
