@@ -11,6 +11,7 @@ show that memory stays flat.
     .venv/bin/python benchmarks/bench_jobs.py                       # full run (minutes)
     .venv/bin/python benchmarks/bench_jobs.py --frames 6 --sizes 424x240 --memory-frames 60 --spp 1
     .venv/bin/python benchmarks/bench_jobs.py --revision2 --memory-frames 0   # revision 2's emulator
+    .venv/bin/python benchmarks/bench_jobs.py --revision4 --memory-frames 0   # the default and revision 4, job by job
 
 Linux only (reads /proc for the memory figures).
 """
@@ -52,18 +53,20 @@ def _frame_mtimes(root: Path) -> list[float]:
     return sorted(p.stat().st_mtime for p in root.glob("shards/*/*.exr"))
 
 
-def _config(width: int, height: int, spp: int | None, revision2: bool):
-    """The job's emulator: the default, or ``glaresim.render.emulator.revision2_config`` (``--revision2``)."""
-    from glaresim.render.emulator import revision2_config
+def _config(width: int, height: int, spp: int | None, revision: int | None):
+    """The job's emulator: the default, or an older revision (``glaresim.render.emulator.revision2_config``
+    for ``--revision2``, ``revision4_config`` for ``--revision4``)."""
+    from glaresim.render.emulator import revision2_config, revision4_config
 
     config = emulator_config(width, height, spp)
-    return revision2_config(config) if revision2 else config
+    older = {2: revision2_config, 4: revision4_config}
+    return config if revision is None else older[revision](config)
 
 
 def _run(spec: str, frames: int, width: int, height: int, spp: int | None, workers: int, shard_size: int,
-         out: Path, revision2: bool) -> tuple[float, float]:
+         out: Path, revision: int | None) -> tuple[float, float]:
     """(whole-job frames/s, steady-state frames/s) of one fresh job."""
-    config = _config(width, height, spp, revision2)
+    config = _config(width, height, spp, revision)
     t0 = time.perf_counter()
     res = render_dataset([spec], out, frames, config, workers=workers, shard_size=shard_size, progress="off")
     wall = time.perf_counter() - t0
@@ -82,27 +85,43 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory-frames", type=int, default=200, help="frames of the memory job (0 = skip)")
     ap.add_argument("--memory-size", default="212x120", help="WxH of the memory job (default 212x120)")
     ap.add_argument("--revision2", action="store_true", help="time revision 2's emulator (revision2_config)")
+    ap.add_argument("--revision4", action="store_true",
+                    help="also time revision 4's emulator (revision4_config), each job right after the default's")
     args = ap.parse_args(argv)
+    revisions: list[int | None] = [2] if args.revision2 else [None, 4] if args.revision4 else [None]
+
+    def name(revision: int | None) -> str:
+        return f"default (revision {EMULATOR_REVISION})" if revision is None else f"revision {revision}"
 
     print(f"cores available: {len(os.sched_getaffinity(0))}, load average: {os.getloadavg()}, "
-          f"emulator: {'revision 2 (--revision2)' if args.revision2 else f'default (revision {EMULATOR_REVISION})'}")
+          f"emulator: {', '.join(name(r) for r in revisions)}")
     with tempfile.TemporaryDirectory(prefix="bench_jobs_") as tmp:
         tmp_path = Path(tmp)
         for size in args.sizes.split(","):
             w, h = (int(x) for x in size.lower().split("x"))
-            # warm-up: fills drjit's kernel cache and numba's cache on disk, so neither timed job compiles
-            _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}", args.revision2)
-            rates = {}
+            for revision in revisions:
+                # warm-up: fills drjit's kernel cache and numba's cache on disk, so no timed job compiles
+                _run(args.spec, 1, w, h, args.spp, 1, 1, tmp_path / f"warm_{w}x{h}_{revision}", revision)
+            rates: dict[tuple[int | None, int], tuple[float, float]] = {}
             for workers in (1, 2):
-                # shards of frames/4 so both workers stay busy to the end
-                shard = max(1, args.frames // 4)
-                rates[workers] = _run(args.spec, args.frames, w, h, args.spp, workers, shard,
-                                      tmp_path / f"tp_{w}x{h}_{workers}", args.revision2)
-                print(f"{w}x{h} {args.spec} workers={workers}: {rates[workers][0]:.3f} frames/s whole job "
-                      f"({3600 * rates[workers][0]:.0f} frames/h), {rates[workers][1]:.3f} frames/s steady state "
-                      f"({3600 * rates[workers][1]:.0f} frames/h; {args.frames} frames)", flush=True)
-            print(f"{w}x{h} speed-up 2 vs 1 workers: whole job {rates[2][0] / rates[1][0]:.2f}x, "
-                  f"steady state {rates[2][1] / rates[1][1]:.2f}x (target >= 1.8x on 2 free cores)", flush=True)
+                for revision in revisions:
+                    # shards of frames/4 so both workers stay busy to the end
+                    shard = max(1, args.frames // 4)
+                    r = rates[revision, workers] = _run(args.spec, args.frames, w, h, args.spp, workers, shard,
+                                                        tmp_path / f"tp_{w}x{h}_{workers}_{revision}", revision)
+                    print(f"{w}x{h} {args.spec} {name(revision)} workers={workers}: {r[0]:.3f} frames/s whole job "
+                          f"({3600 * r[0]:.0f} frames/h), {r[1]:.3f} frames/s steady state "
+                          f"({3600 * r[1]:.0f} frames/h; {args.frames} frames)", flush=True)
+            for revision in revisions:
+                one, two = rates[revision, 1], rates[revision, 2]
+                print(f"{w}x{h} {name(revision)} speed-up 2 vs 1 workers: whole job {two[0] / one[0]:.2f}x, "
+                      f"steady state {two[1] / one[1]:.2f}x (target >= 1.8x on 2 free cores)", flush=True)
+            if len(revisions) == 2:
+                for workers in (1, 2):
+                    new, old = rates[None, workers], rates[4, workers]
+                    print(f"{w}x{h} workers={workers}: revision {EMULATOR_REVISION} / revision 4 throughput "
+                          f"(same run): whole job {new[0] / old[0]:.2f}x, steady state {new[1] / old[1]:.2f}x",
+                          flush=True)
 
         if args.memory_frames > 0:
             w, h = (int(x) for x in args.memory_size.lower().split("x"))
@@ -118,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             thread = threading.Thread(target=sample, daemon=True)
             thread.start()
             t0 = time.perf_counter()
-            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp, args.revision2), workers=1,
+            render_dataset([args.spec], out, args.memory_frames, _config(w, h, args.spp, revisions[0]), workers=1,
                            progress="off")
             wall = time.perf_counter() - t0
             stop.set()
