@@ -202,6 +202,9 @@ def test_revision_5_is_the_default_and_revision4_and_revision3_config_undo_it():
     assert Emulator("builtin:wall", with_resolution(EmulatorConfig(), 212, 120)).rgb_intrinsics.shape == (120, 212)
     r4 = revision4_config(c)
     assert (r4.lamp_pass.samples, r4.rgb_width, r4.rgb_max_depth) == (1, 424, 5)
+    for rays in (r4.projector.sampling, r4.lamp_pass.rays):
+        assert (rays.glossy_samples, rays.lobe_key) == (4, "pixel")
+    assert (c.projector.sampling.glossy_samples, c.lamp_pass.rays.lobe_key) == (2, "world")
     assert Emulator("builtin:wall", r4).rgb_intrinsics.shape == (240, 424)
     assert revision4_config(with_resolution(EmulatorConfig(), 212, 120)).rgb_width == 212
     r3 = revision3_config(c)
@@ -213,6 +216,12 @@ def test_revision_5_is_the_default_and_revision4_and_revision3_config_undo_it():
 
     with pytest.raises(ConfigError, match="rgb_max_depth must be an integer >= 2"):
         EmulatorConfig(rgb_max_depth=1)
+    from glaresim.render.projector_pass import ProjectorPassConfig
+
+    with pytest.raises(ConfigError, match="lobe_key must be one of"):
+        ProjectorPassConfig(lobe_key="view")
+    with pytest.raises(ConfigError, match="lobe_cell_m > 0"):
+        ProjectorPassConfig(lobe_cell_m=0.0)
 
 
 def test_rgb_max_depth_reaches_the_rgb_integrator_only():
@@ -510,23 +519,69 @@ def test_lights_sharing_camera_rays_give_each_pass_bits(mi):
     np.testing.assert_array_equal(dots, trace_camera(tracers()[1], em.intrinsics, T, 1, config.rays))
 
 
-def test_views_traced_in_one_batch_give_each_view_bits(mi):
+@pytest.mark.parametrize("lobe_key", ["world", "pixel"])
+def test_views_traced_in_one_batch_give_each_view_bits(mi, lobe_key):
     """corridor_L2 at 64x40 (a glossy floor: hashed lobe samples on every continuation): the stereo pair and a
     pose 1 m on traced in one batch (``trace_views``) give each view's own ``trace_lights`` images bit for
-    bit, the continuations included."""
+    bit, the continuations included, whether the lobe samples hash the hit's cell or the pixel (the view's,
+    not the batch's)."""
     from dataclasses import replace
 
     from glaresim.render.emulator import _translate
     from glaresim.render.projector_pass import trace_lights, trace_views
 
     em, T, make_tracers, config = _corridor_lights("corridor_L2")
+    rays = replace(config.rays, lobe_key=lobe_key)
     tracers = make_tracers()
     poses = [T, T @ _translate((em.config.sensor.baseline_m, 0.0, 0.0)), T @ _translate((0.0, 0.0, 1.0))]
 
-    batch = trace_views(tracers, em.intrinsics, poses, 1, config.rays)
+    batch = trace_views(tracers, em.intrinsics, poses, 1, rays)
     assert len(batch) == 3
     for pose, images in zip(poses, batch, strict=True):
-        for own, batched in zip(trace_lights(tracers, em.intrinsics, pose, 1, config.rays), images, strict=True):
+        for own, batched in zip(trace_lights(tracers, em.intrinsics, pose, 1, rays), images, strict=True):
             np.testing.assert_array_equal(batched, own)
-    direct_only = trace_lights(tracers, em.intrinsics, poses[1], 1, replace(config.rays, max_bounces=0))
+    direct_only = trace_lights(tracers, em.intrinsics, poses[1], 1, replace(rays, max_bounces=0))
     assert (direct_only[0] != batch[1][0]).mean() > 0.05  # the floor's continuations are in the images
+
+
+def test_world_lobe_cells_follow_the_point_not_the_view():
+    """The 'world' lobe key: points of one cell share a key, whichever view's ray found them; a floor at
+    z = 0 hit a little above or below by rounding stays in one cell (the grid's phase); neighbouring cells
+    get different keys."""
+    from glaresim.render.projector_pass import _world_cells
+
+    rng = np.random.default_rng(0)
+    centres = (rng.integers(-500, 500, (400, 3)) + 0.5 - 0.37) * 0.01  # cell centres of a 1 cm grid
+    centres[:, 2] = 0.0  # on the floor plane
+    jitter = rng.uniform(-0.004, 0.004, centres.shape)
+    jitter[:, 2] = rng.choice([-1e-7, 1e-7], len(centres))
+    a, b = _world_cells(centres, 0.01), _world_cells(centres + jitter, 0.01)
+    np.testing.assert_array_equal(a, b)
+    neighbours = _world_cells(centres + np.array([0.01, 0.0, 0.0]), 0.01)
+    assert (neighbours != a).mean() > 0.99
+    assert len(np.unique(a)) > 0.99 * len(np.unique(centres, axis=0))
+
+
+def test_glossy_continuations_hash_the_hit_cell_by_default(mi, monkeypatch):
+    """With the default 'world' key the lobe samples' rotations come from the hits' cells (both views sample
+    one microsurface); with 'pixel' (revision 4) the cells are never asked for."""
+    from dataclasses import replace
+
+    from glaresim.render import projector_pass
+    from glaresim.render.projector_pass import ProjectorPassConfig, trace_views
+
+    assert (ProjectorPassConfig().lobe_key, ProjectorPassConfig().glossy_samples) == ("world", 2)
+    calls = []
+    real = projector_pass._world_cells
+
+    def spy(p, cell_m):
+        calls.append((len(p), cell_m))
+        return real(p, cell_m)
+
+    monkeypatch.setattr(projector_pass, "_world_cells", spy)
+    em, T, make_tracers, config = _corridor_lights("corridor_L2")
+    trace_views(make_tracers(), em.intrinsics, [T], 1, config.rays)
+    assert calls and calls[0][1] == 0.01 and sum(n for n, _ in calls) > 0.2 * 64 * 40
+    calls.clear()
+    trace_views(make_tracers(), em.intrinsics, [T], 1, replace(config.rays, lobe_key="pixel"))
+    assert calls == []

@@ -41,9 +41,9 @@ or a cache never mixes frames of two revisions. 1: up to the score-difference un
 auto-exposure at the D435's set point, Zabih-Woodfill census bits, costs rounded up, views resampled from
 their own raw grids, reference-matched dots (glaresim.render.emulator.revision2_config undoes them;
 docs/emulator-revisions.md); 4: the lamp pass with one point per emitter, the RGB rendered at most 424
-wide (for speed; glaresim.render.emulator.revision3_config undoes them); 5: the RGB rendered at most 320
-wide with paths of at most 3 segments (for speed; depth, IR and labels are revision 4's bytes;
-glaresim.render.emulator.revision4_config undoes it)."""
+wide (for speed; glaresim.render.emulator.revision3_config undoes them); 5: glossy lobe samples shared by
+the IR views (hashed by the hit's world cell, 2 per continuation), the RGB rendered at most 320 wide with
+paths of at most 3 segments (glaresim.render.emulator.revision4_config undoes them)."""
 
 
 class FrameProducer(Protocol):

@@ -803,13 +803,20 @@ def with_resolution(config: EmulatorConfig, width: int, height: int) -> Emulator
 
 
 def revision4_config(config: EmulatorConfig | None = None) -> EmulatorConfig:
-    """``config`` (default ``EmulatorConfig()``) with revision 4's RGB camera: where ``rgb_width`` is None,
-    rendered at the depth's width up to 424, and where ``rgb_max_depth`` is None, with ``max_depth`` (5).
-    Revision 5 changed only these two (for speed; depth, IR and labels are the same bytes in both;
-    docs/emulator-revisions.md)."""
+    """``config`` (default ``EmulatorConfig()``) with revision 4's emulator: glossy continuations of the
+    projector and lamp passes with 4 lobe samples rotated per pixel (``ProjectorPassConfig`` glossy_samples
+    4, lobe_key 'pixel'), and the RGB camera, where ``rgb_width`` is None, rendered at the depth's width up
+    to 424 and, where ``rgb_max_depth`` is None, with ``max_depth`` (5). Revision 5 changed only these
+    (docs/emulator-revisions.md)."""
     base = config if config is not None else EmulatorConfig()
+
+    def rays4(rays: ProjectorPassConfig) -> ProjectorPassConfig:
+        return replace(rays, glossy_samples=4, lobe_key="pixel")
+
     return replace(base, rgb_width=base.rgb_width or min(base.sensor.width, 424),
-                   rgb_max_depth=base.rgb_max_depth or base.max_depth)
+                   rgb_max_depth=base.rgb_max_depth or base.max_depth,
+                   projector=replace(base.projector, sampling=rays4(base.projector.sampling)),
+                   lamp_pass=replace(base.lamp_pass, rays=rays4(base.lamp_pass.rays)))
 
 
 def revision3_config(config: EmulatorConfig | None = None) -> EmulatorConfig:

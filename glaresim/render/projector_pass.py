@@ -11,8 +11,9 @@ MAD on a matte floor at 16 spp). This pass computes the same light transport wit
    Mitsuba (diffuse, rough plastic, conductor: glossy highlights included) and a shadow ray that crosses
    thin glass with its null transmission;
 3. specular continuation: on a surface with a delta or glossy reflection lobe the ray is continued in
-   that lobe with fixed lobe samples (``glossy_samples`` on rough lobes, rotated per pixel by a hash so
-   that neighbours see different directions) and weighted by Mitsuba's sampled BSDF weight; on thin glass
+   that lobe with fixed lobe samples (``glossy_samples`` on rough lobes, rotated by a hash of where the ray
+   hit, so that neighbours see different directions and both views the same ones at the same point:
+   ``lobe_key``) and weighted by Mitsuba's sampled BSDF weight; on thin glass
    (a ``mask``, see ``glaresim.render.scene_dict``) the ray splits into the transmitted and the mirrored
    part. So a mirror floor shows the wall's dots at their mirror depth and glass shows the wall behind.
 
@@ -30,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from glaresim.errors import RenderError
+from glaresim.errors import ConfigError, RenderError
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer", "subpixel_side",
+__all__ = ["LOBE_KEYS", "ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer", "subpixel_side",
            "trace_camera", "trace_lights", "trace_views"]
 
 
@@ -43,12 +44,43 @@ class ProjectorPassConfig:
 
     subpixel: int | None = None
     """Camera rays per pixel along each axis; None: ``subpixel_side`` (sample spacing <= 1.2 dot sigma)."""
-    glossy_samples: int = 4
-    """Lobe samples per continuation on a rough (glossy) surface; delta lobes take one."""
+    glossy_samples: int = 2
+    """Lobe samples per continuation on a rough (glossy) surface; delta lobes take one (revision 5; 4 in
+    revisions 2-4)."""
     max_bounces: int = 3
     """Surface interactions after the first that a camera ray may continue through (mirror, glass)."""
     min_weight: float = 1e-3
     """Continuations carrying less than this throughput are dropped."""
+    lobe_key: str = "world"
+    """What the lobe samples' rotation hashes: 'world' (revision 5), the hit point's cell on a
+    ``lobe_cell_m`` grid of the world, so both IR views sample the same lobe directions where they see the
+    same point, as both cameras of a real rough floor see one microsurface; 'pixel' (revisions 2-4), the
+    ray's pixel index in its view, which makes the estimator's error independent between the views and
+    the matcher turns it into holes (docs/emulator-revisions.md, revision 5)."""
+    lobe_cell_m: float = 0.01
+    """Cell size of the 'world' lobe key, metres (about a pixel's footprint at 2 m at 424x240)."""
+
+    def __post_init__(self) -> None:
+        if self.lobe_key not in LOBE_KEYS:
+            raise ConfigError(f"ProjectorPassConfig.lobe_key must be one of {LOBE_KEYS}, got {self.lobe_key!r}",
+                              key="lobe_key")
+        if not self.lobe_cell_m > 0 or self.glossy_samples < 1:
+            raise ConfigError("ProjectorPassConfig needs lobe_cell_m > 0 and glossy_samples >= 1",
+                              key="lobe_cell_m")
+
+
+LOBE_KEYS = ("world", "pixel")
+"""Accepted ``ProjectorPassConfig.lobe_key`` values."""
+_LOBE_CELL_PHASE = 0.37
+"""Offset of the lobe key's grid, in cells: keeps planes at round coordinates (a floor at z = 0) off a cell
+boundary, where rounding error of the two views' hits would land them in different cells."""
+
+
+def _world_cells(p: np.ndarray, cell_m: float) -> np.ndarray:
+    """(N,) uint32 key of the ``cell_m`` grid cell holding each (N, 3) world point (metres)."""
+    q = np.floor(p / cell_m + _LOBE_CELL_PHASE).astype(np.int64)
+    key = (q[:, 0] * 73856093) ^ (q[:, 1] * 19349663) ^ (q[:, 2] * 83492791)
+    return (key & 0xFFFFFFFF).astype(np.uint32)
 
 
 def subpixel_side(dot_sigma_px: float) -> int:
@@ -254,8 +286,8 @@ def trace_views(tracers: Sequence[Any], intrinsics: Intrinsics, poses: Sequence[
     ``[view][tracer]`` (H, W) float32 images, each the same to the bit as that view's own ``trace_lights``.
 
     One batch halves what a view costs whatever its size (Python tracing of the Mitsuba calls, kernel
-    launches: ~50 ms per view of corridor_L2 at 32x24). Every ray keeps its view's pixel index for the
-    lobe-sample hash, and each pixel sums its rays in the same order as alone.
+    launches: ~50 ms per view of corridor_L2 at 32x24). Every ray keeps its view's pixel index (the
+    lobe-sample hash of ``lobe_key`` 'pixel'), and each pixel sums its rays in the same order as alone.
     """
     h, w = intrinsics.shape
     hw = h * w
@@ -295,7 +327,8 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
            sub: np.ndarray, strata: int, config: ProjectorPassConfig, bounce: int,
            last: bool, hw: int) -> tuple[list[np.ndarray], tuple]:
     """Each light's direct light at the rays' hits (per ray) and the continued rays (mirror/glossy lobes,
-    glass). ``pix``: view * ``hw`` + the ray's pixel index in its view (the lobe samples hash the latter)."""
+    glass). ``pix``: view * ``hw`` + the ray's pixel index in its view (the 'pixel' lobe key hashes the
+    latter; the 'world' key hashes the hit's cell, the same in every view)."""
     tr = tracers[0]
     dr, mi = tr.dr, tr.mi
     si = tr.intersect(o, d)
@@ -347,18 +380,25 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         ridx = np.repeat(idx, reps)
         k = np.arange(len(ridx)) - np.repeat(np.cumsum(reps) - reps, reps)  # lobe index within each ray
         m = np.repeat(reps, reps)
-        # stratified lobe samples: stratum = (sub-pixel index, lobe index), rotated per pixel and bounce
+        # stratified lobe samples: stratum = (sub-pixel index, lobe index), rotated per hit cell (or pixel)
+        # and bounce
         total = strata * m
         stratum = (sub[ridx] * m + k).astype(np.float64)
-        pix_view = pix[ridx] % hw
-        rot_u = _hash01(pix_view, 2 * bounce + 1)
-        rot_v = _hash01(pix_view, 2 * bounce + 2)
+        si_r = dr.gather(type(si), si, mi.UInt32(ridx.astype(np.uint32)))
+        p_r = None
+        if config.lobe_key == "world":
+            dr.eval(si_r.p)
+            p_r = _rows3(si_r.p)
+            key = _world_cells(p_r, config.lobe_cell_m)
+        else:
+            key = pix[ridx] % hw
+        rot_u = _hash01(key, 2 * bounce + 1)
+        rot_v = _hash01(key, 2 * bounce + 2)
         side = np.ceil(np.sqrt(total))
         s2u = np.mod((np.mod(stratum, side) + 0.5) / side + rot_u, 1.0)
         s2v = np.minimum(np.mod((np.floor(stratum / side) + 0.5) / side + rot_v, 1.0), 1.0 - 1e-6)
         sctx = mi.BSDFContext()
         sctx.type_mask = int(mi.BSDFFlags.DeltaReflection | mi.BSDFFlags.GlossyReflection)
-        si_r = dr.gather(type(si), si, mi.UInt32(ridx.astype(np.uint32)))
         bs, bw = si_r.bsdf().sample(sctx, si_r, mi.Float(np.full(len(ridx), 0.5, np.float32)),
                                     mi.Point2f(s2u.astype(np.float32), s2v.astype(np.float32)))
         wo_world = si_r.to_world(bs.wo)
@@ -366,7 +406,7 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         dr.eval(wo_world, bw, si_r.p)
         bw_np = np.array(bw, dtype=np.float64)
         wo_np = _rows3(wo_world)
-        p_r = _rows3(si_r.p)
+        p_r = _rows3(si_r.p) if p_r is None else p_r
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
         if ok.any():
