@@ -385,13 +385,9 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
         total = strata * m
         stratum = (sub[ridx] * m + k).astype(np.float64)
         si_r = dr.gather(type(si), si, mi.UInt32(ridx.astype(np.uint32)))
-        p_r = None
-        if config.lobe_key == "world":
-            dr.eval(si_r.p)
-            p_r = _rows3(si_r.p)
-            key = _world_cells(p_r, config.lobe_cell_m)
-        else:
-            key = pix[ridx] % hw
+        dr.eval(si_r.p)
+        p_r = _rows3(si_r.p)
+        key = _world_cells(p_r, config.lobe_cell_m) if config.lobe_key == "world" else pix[ridx] % hw
         rot_u = _hash01(key, 2 * bounce + 1)
         rot_v = _hash01(key, 2 * bounce + 2)
         side = np.ceil(np.sqrt(total))
@@ -403,10 +399,9 @@ def _shade(tracers: Sequence[Any], o: np.ndarray, d: np.ndarray, weight: np.ndar
                                     mi.Point2f(s2u.astype(np.float32), s2v.astype(np.float32)))
         wo_world = si_r.to_world(bs.wo)
         bw = _channel0(bw)
-        dr.eval(wo_world, bw, si_r.p)
+        dr.eval(wo_world, bw)
         bw_np = np.array(bw, dtype=np.float64)
         wo_np = _rows3(wo_world)
-        p_r = _rows3(si_r.p) if p_r is None else p_r
         rw = weight[ridx] * bw_np / m
         ok = np.isfinite(rw) & (rw > config.min_weight / m)
         if ok.any():
