@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--revision2 | --revision3 | --revision4 | --rgb-width W | --lamp-samples N]``
+[--scene NAME] [--revision2 | --revision3 | --revision4 | --rgb-width W | --lamp-samples N] [--rounds N]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -160,6 +160,9 @@ def main() -> None:
     parser.add_argument("--lamp-samples", type=int, default=None, metavar="N",
                         help="time the lamp pass with N x N points per emitter (LampPassConfig.samples) against the "
                              "default (1) in the same run; with --rgb-width W, both levers together")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="with a comparison: time the configurations this many times in alternation and "
+                             "report the median ratio")
     args = parser.parse_args()
     if args.lamp_samples is not None:
         runs = [("default", {}), (f"lamp samples {args.lamp_samples}", {"lamp_samples": args.lamp_samples})]
@@ -179,24 +182,47 @@ def main() -> None:
         _projector_modes(args)
 
 
+def measure_isolated(**kwargs: Any) -> dict:
+    """``measure(**kwargs)`` in a fresh Python process of its own, one after the other.
+
+    Every Mitsuba scene alive in a process slows each later render there (drjit traces the virtual calls
+    over every registered BSDF and emitter instance): a revision-5 corridor_L2 frame at 424x240 took 0.75 s
+    timed after a revision-4 emulator in the same process and 0.46-0.48 s alone, minutes apart. So each
+    configuration of a comparison runs alone, in turn, in the same run.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(measure, **kwargs).result()
+
+
 def _compare(args: argparse.Namespace, runs: list[tuple[str, dict]]) -> None:
-    """Time each (name, ``measure`` keywords) in turn in this run; print each and its ratio to the first."""
-    results = {}
-    for name, kwargs in runs:
-        results[name] = measure(args.frames, args.width, args.height, args.spp, scene=args.scene, **kwargs)
-        _print(name, results[name])
+    """Time each (name, ``measure`` keywords) in turn in this run, each in a process of its own
+    (``measure_isolated``), ``--rounds`` times in alternation; print each and its ratio to the first (the
+    median over the rounds)."""
+    results: dict[str, list[dict]] = {name: [] for name, _ in runs}
+    for round_index in range(args.rounds):
+        for name, kwargs in runs:
+            r = measure_isolated(frames=args.frames, width=args.width, height=args.height, spp=args.spp,
+                                 scene=args.scene, **kwargs)
+            results[name].append(r)
+            _print(name if args.rounds == 1 else f"{name}, round {round_index + 1}", r)
     (base_name, base), *rest = results.items()
-    for name, r in rest:
-        print(f"{name} / {base_name}, time per frame (same run): "
-              f"{r['seconds_per_frame'] / base['seconds_per_frame']:.2f} x")
+    for name, rs in rest:
+        ratios = sorted(r["seconds_per_frame"] / b["seconds_per_frame"] for r, b in zip(rs, base, strict=True))
+        print(f"{name} / {base_name}, time per frame (same run, each alone in its process): "
+              f"{ratios[len(ratios) // 2]:.2f} x" + (f" (rounds: {', '.join(f'{x:.2f}' for x in ratios)})"
+                                                    if len(ratios) > 1 else ""))
 
 
 def _projector_modes(args: argparse.Namespace) -> None:
-    """Analytic against path-traced dots (and lamps), the same spp, in this run."""
+    """Analytic against path-traced dots (and lamps), the same spp, in this run (each in its own process)."""
     runs = [("analytic dots", "analytic")] + ([] if args.no_baseline else [("path-traced dots", "path")])
     results = {}
     for name, mode in runs:
-        r = measure(args.frames, args.width, args.height, args.spp, projector_mode=mode, scene=args.scene)
+        r = measure_isolated(frames=args.frames, width=args.width, height=args.height, spp=args.spp,
+                             projector_mode=mode, scene=args.scene)
         results[name] = r
         _print(name, r)
     if len(results) == 2:
