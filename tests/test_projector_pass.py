@@ -47,29 +47,6 @@ def test_glass_pane_transmission_matches_mitsuba():
     assert np.corrcoef(reference.ravel(), analytic.ravel())[0, 1] > 0.99
 
 
-def test_split_occluders_give_the_whole_scene_image_through_glass():
-    """Shadow rays tested against the opaque shapes, then the glass alone (``split_occluders``), give the
-    image of closest-hit shadow rays through the whole scene: the wall behind the pane is lit through it
-    (so the glass branch ran), and the glass-free matte wall has no glass scene to test."""
-    from glaresim.render.projector_pass import split_occluders
-
-    for scene, glass in (("builtin:glass_pane", True), ("builtin:wall", False)):
-        cfg = EmulatorConfig(sensor=replace(SensorConfig(), width=96, height=64), render_rgb=False)
-        em = Emulator(scene, cfg)
-        T = em.default_pose()
-        mono = em._mono_at(T).scene
-        occluders = split_occluders(mono)
-        assert occluders is not None and (occluders.glass is not None) == glass
-        pattern, hfov = em._pattern()
-        T_proj = T @ _translate(cfg.sensor.projector_offset_m)
-        args = (mono, em.intrinsics, T, T_proj, pattern, hfov, cfg.projector.power)
-        whole = projector_radiance(*args)
-        split = projector_radiance(*args, occluders=occluders)
-        h, w = whole.shape
-        assert whole[h // 2 - 8:h // 2 + 8, w // 2 - 12:w // 2 + 12].mean() > 0
-        np.testing.assert_array_equal(split, whole)
-
-
 def test_mirror_floor_direct_and_reflected_light():
     # direct light only (Mitsuba max_depth 2 = camera -> surface -> projector): rough plastic highlights too
     reference, analytic = _pair("builtin:mirror_floor", 512, max_depth=2, bounces=0)

@@ -48,12 +48,11 @@ from glaresim.render.ir_sensor import (
     digitize_rectified,
     exposure_e_per_radiance,
 )
-from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance, lamp_tracer
+from glaresim.render.lamp_pass import LampPassConfig, lamp_radiance, lamp_tracer, split_occluders
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig, pattern_for
 from glaresim.render.projector_pass import (
     ProjectorPassConfig,
     projector_tracer,
-    split_occluders,
     subpixel_side,
     trace_views,
 )
@@ -388,8 +387,8 @@ class _Loaded:
     has_emitters: bool = True
     """The scene holds emitters (lamps, sun, ambient, the path-traced projector): render the path tracer."""
     occluders: Any = None
-    """``glaresim.render.projector_pass.split_occluders`` of the scene (the lamp and projector passes' shadow
-    rays), made on the first pass by ``Emulator._occluders`` (False: the scene cannot be split)."""
+    """``glaresim.render.lamp_pass.split_occluders`` of the scene, made on the first lamp pass by
+    ``Emulator._occluders`` (False: the scene cannot be split)."""
 
 
 def _seeds(seed: int, frame_index: int, n: int) -> list[int]:
@@ -539,7 +538,7 @@ class Emulator:
             T_proj = T @ _translate(s.projector_offset_m)
             rays = cfg.projector.sampling
             n = rays.subpixel or subpixel_side(dot_px)
-            projector = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power, self._occluders(mono))
+            projector = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
             same_rays = replace(rays, subpixel=None) == replace(cfg.lamp_pass.rays, subpixel=None)
             if lamps is not None and n == cfg.lamp_pass.subpixel and same_rays:
                 pair = self._trace_pair([lamps, projector], views, n, rays)

@@ -28,15 +28,7 @@ import numpy as np
 
 from glaresim.errors import ConfigError, RenderError
 from glaresim.frame import Intrinsics, check_pose
-from glaresim.render.projector_pass import (
-    Occluders,
-    ProjectorPassConfig,
-    RayBatches,
-    _channel0,
-    _thin_glass_split,
-    split_occluders,
-    trace_camera,
-)
+from glaresim.render.projector_pass import ProjectorPassConfig, RayBatches, _channel0, trace_camera
 
 __all__ = ["LampPassConfig", "Occluders", "lamp_radiance", "lamp_tracer", "split_occluders"]
 
@@ -59,6 +51,54 @@ class LampPassConfig:
     def __post_init__(self) -> None:
         if self.samples < 1 or self.subpixel < 1:
             raise ConfigError("LampPassConfig.samples and subpixel must be >= 1", key="lamp_pass.samples")
+
+
+@dataclass(frozen=True)
+class Occluders:
+    """A loaded scene's shapes in two more Mitsuba scenes, for shadow rays: ``opaque`` (every shape whose BSDF
+    is not thin glass) and ``glass`` (the thin-glass ``mask`` shapes; None where there are none). The shape
+    objects are shared with the scene they come from; only the ray-tracing acceleration structures are new.
+    """
+
+    opaque: Any
+    glass: Any | None
+
+
+def _thin_glass_split(mi_scene: Any) -> tuple[list, list] | None:
+    """(thin-glass shapes, the other shapes) of a loaded scene: a thin pane is a shape whose BSDF has the
+    Null flag (``glaresim.render.scene_dict``'s ``mask``); None where a shape could stand for others (an
+    instance), whose BSDF cannot be read from the shape."""
+    import mitsuba as mi
+
+    shapes = list(mi_scene.shapes())
+    if any(sh.shape_type() == mi.ShapeType.Invalid for sh in shapes):
+        return None
+    glass, opaque = [], []
+    for sh in shapes:
+        (glass if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null) else opaque).append(sh)
+    return glass, opaque
+
+
+def split_occluders(mi_scene: Any) -> Occluders | None:
+    """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
+    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
+    import mitsuba as mi
+
+    split = _thin_glass_split(mi_scene)
+    if split is None:
+        return None
+    glass, opaque = split
+
+    def scene_of(group: list) -> Any:
+        # the loader renames each object to its key: the shapes keep their ids (the exact pass's material
+        # and shape ids read them), whatever keys the dict needs
+        ids = [sh.id() for sh in group]
+        scene = mi.load_dict({"type": "scene", **{f"shape_{i}": sh for i, sh in enumerate(group)}})
+        for sh, shape_id in zip(group, ids, strict=True):
+            sh.set_id(shape_id)
+        return scene
+
+    return Occluders(scene_of(opaque), scene_of(glass) if glass else None)
 
 
 class _LampTracer(RayBatches):

@@ -9,8 +9,7 @@ MAD on a matte floor at 16 spp). This pass computes the same light transport wit
    image plane (bilinear), radiant intensity ``power * E(u, v) / cos^3`` (Mitsuba's ``projector``
    convention: irradiance ``E`` on the plane at z = 1), ``1 / r^2`` fall-off, the BSDF evaluated by
    Mitsuba (diffuse, rough plastic, conductor: glossy highlights included) and a shadow ray that crosses
-   thin glass with its null transmission (with :class:`Occluders`, as the emulator passes them: an any-hit
-   test against the opaque shapes, then the glass shapes alone);
+   thin glass with its null transmission;
 3. specular continuation: on a surface with a delta or glossy reflection lobe the ray is continued in
    that lobe with fixed lobe samples (``glossy_samples`` on rough lobes, rotated by a hash of where the ray
    hit, so that neighbours see different directions and both views the same ones at the same point:
@@ -35,8 +34,8 @@ import numpy as np
 from glaresim.errors import ConfigError, RenderError
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["LOBE_KEYS", "Occluders", "ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer",
-           "split_occluders", "subpixel_side", "trace_camera", "trace_lights", "trace_views"]
+__all__ = ["LOBE_KEYS", "ProjectorPassConfig", "RayBatches", "projector_radiance", "projector_tracer", "subpixel_side",
+           "trace_camera", "trace_lights", "trace_views"]
 
 
 @dataclass(frozen=True)
@@ -141,61 +140,12 @@ class RayBatches:
         return si
 
 
-@dataclass(frozen=True)
-class Occluders:
-    """A loaded scene's shapes in two more Mitsuba scenes, for shadow rays: ``opaque`` (every shape whose BSDF
-    is not thin glass) and ``glass`` (the thin-glass ``mask`` shapes; None where there are none). The shape
-    objects are shared with the scene they come from; only the ray-tracing acceleration structures are new.
-    """
-
-    opaque: Any
-    glass: Any | None
-
-
-def _thin_glass_split(mi_scene: Any) -> tuple[list, list] | None:
-    """(thin-glass shapes, the other shapes) of a loaded scene: a thin pane is a shape whose BSDF has the
-    Null flag (``glaresim.render.scene_dict``'s ``mask``); None where a shape could stand for others (an
-    instance), whose BSDF cannot be read from the shape."""
-    import mitsuba as mi
-
-    shapes = list(mi_scene.shapes())
-    if any(sh.shape_type() == mi.ShapeType.Invalid for sh in shapes):
-        return None
-    glass, opaque = [], []
-    for sh in shapes:
-        (glass if mi.has_flag(sh.bsdf().flags(), mi.BSDFFlags.Null) else opaque).append(sh)
-    return glass, opaque
-
-
-def split_occluders(mi_scene: Any) -> Occluders | None:
-    """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
-    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
-    import mitsuba as mi
-
-    split = _thin_glass_split(mi_scene)
-    if split is None:
-        return None
-    glass, opaque = split
-
-    def scene_of(group: list) -> Any:
-        # the loader renames each object to its key: the shapes keep their ids (the exact pass's material
-        # and shape ids read them), whatever keys the dict needs
-        ids = [sh.id() for sh in group]
-        scene = mi.load_dict({"type": "scene", **{f"shape_{i}": sh for i, sh in enumerate(group)}})
-        for sh, shape_id in zip(group, ids, strict=True):
-            sh.set_id(shape_id)
-        return scene
-
-    return Occluders(scene_of(opaque), scene_of(glass) if glass else None)
-
-
 class _Tracer(RayBatches):
     """The projector's light on batches of hits."""
 
     def __init__(self, mi_scene: Any, pattern: np.ndarray, pattern_hfov_deg: float, p_proj_m: np.ndarray,
-                 R_proj: np.ndarray, power: float, occluders: Occluders | None = None) -> None:
+                 R_proj: np.ndarray, power: float) -> None:
         super().__init__(mi_scene)
-        self.occluders = occluders
         dr, mi = self.dr, self.mi
         hp, wp = pattern.shape
         # Mitsuba's projector samples its irradiance texture at uv = (u_px / W, v_px / H), texel centres at
@@ -243,50 +193,12 @@ class _Tracer(RayBatches):
         f = _channel0(f)
         active = lit & (intensity > 0)
         ray = si.spawn_ray_to(P)
-        if self.occluders is not None:
-            trans = self._split_shadow(si, ray, active, P, max_glass)
-        else:
-            s2 = self.scene.ray_intersect(ray, active)
-            hit = active & s2.is_valid()
-            glass = hit & mi.has_flag(s2.bsdf().flags(), mi.BSDFFlags.Null)
-            trans = dr.select(hit & ~glass, 0.0, 1.0)
-            trans = self._through_glass(s2, glass, trans, P, max_glass)
+        s2 = self.scene.ray_intersect(ray, active)
+        hit = active & s2.is_valid()
+        glass = hit & mi.has_flag(s2.bsdf().flags(), mi.BSDFFlags.Null)
+        trans = dr.select(hit & ~glass, 0.0, 1.0)
+        trans = self._through_glass(s2, glass, trans, P, max_glass)
         return dr.select(lit, weight * f * intensity / dist2 * trans, 0.0)
-
-    def _split_shadow(self, si: Any, ray: Any, active: Any, P: Any, max_glass: int) -> Any:
-        """Transmittance of the shadow rays hit -> projector with ``Occluders``: an any-hit test against the
-        opaque shapes (0 where one blocks, whatever glass the segment also crosses), then, for the segments
-        clear of them that cross glass (compacted), the null transmission of each pane crossed, traced through
-        the glass shapes alone (at most ``max_glass`` panes). The closest-hit trace through the whole scene
-        that ``_through_glass`` starts from gives the same values but for grazing rays, where the two
-        acceleration structures can disagree (glass_partition at 424x240: 4-12 pixels of a view, at the panes'
-        vertical edges, by up to 0.7 %; corridor_L0/L1/L2 bit-identical at 424x240 and 848x480). The any-hit
-        test costs less than a closest hit and its BSDF flags: corridor_L2 at 424x240, the lamp + projector
-        pass 0.220 s against 0.253 s, the frame 0.90x (``bench_lamp_pass.py --baseline``, same run)."""
-        dr, mi = self.dr, self.mi
-        occ = self.occluders
-        clear = active & ~occ.opaque.ray_test(ray, active)
-        trans = dr.select(clear, 1.0, 0.0)
-        if occ.glass is None:
-            return trans
-        glass = clear & occ.glass.ray_test(ray, clear)
-        dr.eval(trans, glass)
-        idx = dr.compress(glass)
-        if dr.width(idx) == 0:
-            return trans
-        sg = occ.glass.ray_intersect(dr.gather(type(si), si, idx).spawn_ray_to(P))
-        dr.eval(sg)
-        for _ in range(max_glass):
-            t_null = _channel0(sg.bsdf().eval_null_transmission(sg, True))
-            s3 = occ.glass.ray_intersect(sg.spawn_ray_to(P))
-            dr.scatter(trans, dr.gather(mi.Float, trans, idx) * t_null, idx)
-            more = s3.is_valid()
-            dr.eval(trans, more, s3)
-            keep = dr.compress(more)
-            if dr.width(keep) == 0:
-                break
-            idx, sg = dr.gather(mi.UInt32, idx, keep), dr.gather(type(s3), s3, keep)
-        return trans
 
     def _through_glass(self, s2: Any, glass: Any, trans: Any, P: Any, max_glass: int) -> Any:
         """Shadow rays that met thin glass: times its null transmission, then on towards the projector.
@@ -318,7 +230,7 @@ class _Tracer(RayBatches):
 def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray,
                        T_world_from_projector: np.ndarray, pattern: np.ndarray, pattern_hfov_deg: float,
                        power: float, config: ProjectorPassConfig = ProjectorPassConfig(),
-                       dot_sigma_px: float = 0.6, occluders: Occluders | None = None) -> np.ndarray:
+                       dot_sigma_px: float = 0.6) -> np.ndarray:
     """(H, W) float32 radiance of the projector's light seen by one camera (module docstring).
 
     Args:
@@ -329,8 +241,6 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
         pattern_hfov_deg: horizontal field of the pattern image across its width.
         power: Mitsuba ``projector`` ``scale``.
         dot_sigma_px: a dot's sigma in camera pixels (picks the sub-pixel grid when ``config.subpixel`` is None).
-        occluders: :func:`split_occluders` of ``mi_scene`` (made once per loaded scene): shadow rays test the
-            opaque shapes, then the glass alone; None: a closest-hit trace through the whole scene.
     """
     import mitsuba as mi
 
@@ -339,17 +249,16 @@ def projector_radiance(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camer
                "use ProjectorConfig(mode='path')")
         raise RenderError(msg)
     Tc = check_pose(T_world_from_camera, "T_world_from_camera")
-    tracer = projector_tracer(mi_scene, T_world_from_projector, pattern, pattern_hfov_deg, power, occluders)
+    tracer = projector_tracer(mi_scene, T_world_from_projector, pattern, pattern_hfov_deg, power)
     return trace_camera(tracer, intrinsics, Tc, config.subpixel or subpixel_side(dot_sigma_px), config)
 
 
 def projector_tracer(mi_scene: Any, T_world_from_projector: np.ndarray, pattern: np.ndarray,
-                     pattern_hfov_deg: float, power: float, occluders: Occluders | None = None) -> RayBatches:
-    """The projector's light as a :func:`trace_lights` tracer (arguments as :func:`projector_radiance`'s;
-    ``occluders``: :func:`split_occluders` of ``mi_scene`` for cheaper shadow rays, or None)."""
+                     pattern_hfov_deg: float, power: float) -> RayBatches:
+    """The projector's light as a :func:`trace_lights` tracer (arguments as :func:`projector_radiance`'s)."""
     Tp = check_pose(T_world_from_projector, "T_world_from_projector")
     return _Tracer(mi_scene, np.ascontiguousarray(pattern, dtype=np.float32), pattern_hfov_deg, Tp[:3, 3],
-                   Tp[:3, :3], power, occluders)
+                   Tp[:3, :3], power)
 
 
 def trace_camera(tracer: Any, intrinsics: Intrinsics, Tc: np.ndarray, n: int,
