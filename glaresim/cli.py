@@ -98,6 +98,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
                    help="render the RGB camera W pixels wide (height in proportion), then align it to the depth "
                         "as always (default: the depth's width up to 320, DRM-Net's input, since emulator "
                         "revision 5; 424 gives revision 4's); part of the config hash")
+    p.add_argument("--rgb-spp", type=int, default=None, metavar="N",
+                   help="the RGB camera's samples per pixel (default: the emulator's, 4); part of the config hash")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -120,7 +122,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s glaresim: %(message)s", stream=sys.stderr)
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
-    config = jobs.with_rgb_width(config, args.rgb_width)
+    config = jobs.with_rgb_spp(jobs.with_rgb_width(config, args.rgb_width), args.rgb_spp)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

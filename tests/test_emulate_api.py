@@ -103,6 +103,28 @@ def test_rgb_rendered_smaller_keeps_the_frame_size_and_the_depth_bytes(dict_fram
         EmulatorConfig(rgb_width=4)
 
 
+def test_rgb_spp_is_the_sample_count_asked_for(dict_frame):
+    """Mitsuba's stratified sampler rounds a count that is not a power of 4 (2 -> 4, with only a log warning):
+    such counts take the multi-jittered sampler, so rgb_spp=2 renders 2 samples; the depth bytes stay."""
+    from glaresim.jobs import emulator_config, with_rgb_spp
+    from glaresim.render.emulator import _sampler_dict
+
+    assert [_sampler_dict(n)["type"] for n in (1, 2, 4, 8, 16, 64)] == [
+        "stratified", "multijitter", "stratified", "multijitter", "stratified", "stratified"]
+    assert _sampler_dict(2)["sample_count"] == 2
+    pose = wall_scene(1.5).trajectory[0]
+    two = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY, rgb_spp=2)).frame(pose, seed=7)
+    four = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY, rgb_spp=4)).frame(pose, seed=7)
+    assert not np.array_equal(two.rgb, four.rgb)
+    assert np.abs(two.rgb.astype(int) - four.rgb.astype(int))[:, 24:136].mean() < 15.0  # the same picture
+    for name in ("depth_m", "ir_left", "ir_right"):
+        assert getattr(two, name).tobytes() == getattr(four, name).tobytes(), name
+    assert with_rgb_spp(emulator_config(64, 40), 2).rgb_spp == 2
+    assert with_rgb_spp(emulator_config(64, 40), None).rgb_spp is None
+    with pytest.raises(ConfigError, match=r"rgb_spp must be >= 1, got 0"):
+        with_rgb_spp(emulator_config(64, 40), 0)
+
+
 def test_scene_errors():
     with pytest.raises(ConfigError, match="no trajectory: pass a pose"):
         glaresim.emulate(_dict_scene(), None, EmulatorConfig(sensor=TINY))

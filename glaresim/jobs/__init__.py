@@ -28,6 +28,7 @@ from glaresim.jobs.producer import (
     resolve_producer,
     spec_hash,
     with_reference_renders,
+    with_rgb_spp,
     with_rgb_width,
 )
 from glaresim.jobs.render import JobResult, render_dataset
@@ -52,5 +53,6 @@ __all__ = [
     "run_shard",
     "spec_hash",
     "with_reference_renders",
+    "with_rgb_spp",
     "with_rgb_width",
 ]

@@ -27,6 +27,7 @@ __all__ = [
     "resolve_producer",
     "spec_hash",
     "with_reference_renders",
+    "with_rgb_spp",
     "with_rgb_width",
 ]
 
@@ -191,6 +192,21 @@ def with_rgb_width(config: Any, width: int | None) -> Any:
     if width is None:
         return config
     return _with_field(config, "rgb_width", int(width))
+
+
+def with_rgb_spp(config: Any, spp: int | None) -> Any:
+    """``config`` with the RGB camera's samples per pixel ``spp`` (``EmulatorConfig.rgb_spp``; part of the
+    config hash); None returns ``config`` unchanged.
+
+    Raises:
+        ConfigError: a config without an ``rgb_spp`` field (a custom producer's), or ``spp`` < 1.
+    """
+    if spp is None:
+        return config
+    if int(spp) < 1:
+        msg = f"rgb_spp must be >= 1, got {spp}"
+        raise ConfigError(msg, key="rgb_spp")
+    return _with_field(config, "rgb_spp", int(spp))
 
 
 def _with_field(config: Any, name: str, value: Any) -> Any:

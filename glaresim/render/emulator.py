@@ -361,8 +361,17 @@ def _sensor_dict(mi: Any, intr: Intrinsics, spp: int, pixel_format: str, offset_
         "to_world": mi.ScalarTransform4f(mitsuba_to_world(_translate(offset_m))),
         "film": {"type": "hdrfilm", "width": intr.width, "height": intr.height, "pixel_format": pixel_format,
                  "rfilter": _rfilter(psf_px)},
-        "sampler": {"type": "stratified", "sample_count": spp},
+        "sampler": _sampler_dict(spp),
     }
+
+
+def _sampler_dict(spp: int) -> dict[str, Any]:
+    """Mitsuba sampler of ``spp`` samples per pixel: ``stratified`` where spp is a power of 4 (1, 4, 16, ...),
+    which it needs (it rounds any other count to one, 2 to 4, with only a log warning); ``multijitter``
+    (correlated multi-jittered, any count) otherwise."""
+    if spp >= 1 and 4 ** round(math.log(spp, 4)) == spp:
+        return {"type": "stratified", "sample_count": spp}
+    return {"type": "multijitter", "sample_count": spp}
 
 
 def _rfilter(psf_px: float) -> dict[str, Any]:
