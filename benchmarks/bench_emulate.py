@@ -107,13 +107,18 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
     emulator.frame(pose=poses[0], seed=0)  # loads both Mitsuba scenes, compiles kernels
     first_s = time.perf_counter() - t0
 
+    per_frame = []
     with stage_timers(emulator) as parts:
         t = time.perf_counter()
         for i in range(frames):
+            t_frame = time.perf_counter()
             emulator.frame(pose=poses[(3 * (i + 1)) % len(poses)], seed=i + 1, frame_index=i + 1)
+            per_frame.append(time.perf_counter() - t_frame)
         total = (time.perf_counter() - t) / frames
+    per_frame.sort()
     out = {"seconds_per_frame": total, "first_frame_s": first_s, "spp": emulator.spp,
-           "width": width, "height": height}
+           "width": width, "height": height, "frame_min_s": per_frame[0],
+           "frame_median_s": per_frame[len(per_frame) // 2]}
     out.update({k: v / frames for k, v in parts.items()})
     return out
 
@@ -131,9 +136,11 @@ def test_emulate_frame(benchmark):
 def _print(name: str, r: dict) -> None:
     total = r["seconds_per_frame"]
     print(f"[{name}] {r['width']}x{r['height']}, spp {r['spp']}: {total:.3f} s/frame "
-          f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target); first frame {r['first_frame_s']:.2f} s")
+          f"({total / TARGET_S:.2f} x the {TARGET_S:.1f} s target; per frame median {r['frame_median_s']:.3f} s, "
+          f"fastest {r['frame_min_s']:.3f} s); first frame {r['first_frame_s']:.2f} s")
     for key, value in r.items():
-        if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height"):
+        if key not in ("seconds_per_frame", "first_frame_s", "spp", "width", "height", "frame_min_s",
+                       "frame_median_s"):
             print(f"  {key:<24} {value:.3f} s  ({value / total:.0%} of the frame)")
 
 
