@@ -35,19 +35,22 @@ NEAR_M = 4.0
 """Also reported: HR and SR over the pixels whose exact depth is within this range (a costmap's reach)."""
 
 
-def _config(width: int, height: int, spp: int | None, revision2: bool, lamp_samples: int | None = None):
+def _config(width: int, height: int, spp: int | None, revision2: bool, lamp_samples: int | None = None,
+            preset: str = "default"):
     """The emulator measured: the default, or ``glaresim.render.emulator.revision2_config`` (``--revision2``);
-    ``lamp_samples``: the lamp pass's points per emitter axis instead of the default's (``--lamp-samples``)."""
+    ``lamp_samples``: the lamp pass's points per emitter axis instead of the default's (``--lamp-samples``);
+    ``preset``: the D4 preset (``glaresim.stereo.PRESETS`` name or a realsense-viewer JSON file, ``--preset``)."""
     from glaresim.render.emulator import EmulatorConfig, revision2_config, with_resolution
 
-    config = dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), width, height), spp=spp)
+    config = dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), width, height), spp=spp,
+                                 preset=preset)
     if lamp_samples is not None:
         config = dataclasses.replace(config, lamp_pass=dataclasses.replace(config.lamp_pass, samples=lamp_samples))
     return revision2_config(config) if revision2 else config
 
 
 def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, seed: int = 3,
-                 revision2: bool = False, lamp_samples: int | None = None) -> list[dict]:
+                 revision2: bool = False, lamp_samples: int | None = None, preset: str = "default") -> list[dict]:
     """Fill, RMS and p99 |error| of a matte wall at each of ``WALL_DISTANCES_M`` (central 80 %, band out)."""
     from glaresim.render.builtin_scenes import wall_scene
     from glaresim.render.emulator import Emulator
@@ -55,7 +58,8 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
     rows = []
     for distance in WALL_DISTANCES_M:
         t = time.perf_counter()
-        frame = Emulator(wall_scene(distance), _config(width, height, spp, revision2, lamp_samples)).frame(seed=seed)
+        config = _config(width, height, spp, revision2, lamp_samples, preset)
+        frame = Emulator(wall_scene(distance), config).frame(seed=seed)
         fx = frame.intrinsics.fx_px
         band = math.ceil(fx * 0.050 / distance) + 2
         h, w = frame.shape
@@ -76,7 +80,7 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
 def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None, seeds: int = 4,
                      poses: int = 2, levels: tuple[str, ...] = ("L0", "L1", "L2"),
                      reference_renders: int = 0, revision2: bool = False,
-                     lamp_samples: int | None = None) -> list[dict]:
+                     lamp_samples: int | None = None, preset: str = "default") -> list[dict]:
     """HR/SR per level over ``seeds`` held-out scene seeds x ``poses`` poses each; with ``reference_renders``
     also SR against the temporally filtered reference (median of that many renders, paper Fig. 2a)."""
     from glaresim.labels import compute_labels
@@ -90,7 +94,8 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
         t = time.perf_counter()
         for k in range(seeds):
             seed = HELD_OUT_SEED0 + k
-            em = Emulator(f"corridor_{level}", _config(width, height, spp, revision2, lamp_samples), scene_seed=seed)
+            em = Emulator(f"corridor_{level}", _config(width, height, spp, revision2, lamp_samples, preset),
+                          scene_seed=seed)
             traj = em.source.trajectory
             for j in range(poses):
                 idx = int(j * (len(traj) - 1) / max(poses, 1))
@@ -152,15 +157,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--revision2", action="store_true", help="measure revision 2's emulator (revision2_config)")
     ap.add_argument("--lamp-samples", type=int, default=None, metavar="N",
                     help="the lamp pass with N x N points per emitter (LampPassConfig.samples; default 1)")
+    ap.add_argument("--preset", default="default",
+                    help="D4 preset: default, high_accuracy or a realsense-viewer JSON file (default: default)")
     ap.add_argument("--reference-renders", type=int, default=0,
                     help="also SR against the temporal reference of this many renders (paper Fig. 2a)")
     args = ap.parse_args(argv)
     parts = args.part.split(",")
     out: dict = {"width": args.width, "height": args.height, "revision2": args.revision2,
-                 "lamp_samples": args.lamp_samples}
+                 "lamp_samples": args.lamp_samples, "preset": args.preset}
     if "wall" in parts:
         out["wall"] = wall_figures(args.width, args.height, args.spp, revision2=args.revision2,
-                                   lamp_samples=args.lamp_samples)
+                                   lamp_samples=args.lamp_samples, preset=args.preset)
         print(f"matte wall at {args.width}x{args.height} (central 80 %, left band out)")
         print("  Z m   fill     RMS mm (limit)    p99 mm (limit 3xRMS limit)")
         for r in out["wall"]:
@@ -169,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     if "corridor" in parts:
         out["corridor"] = corridor_figures(args.width, args.height, args.spp, args.seeds, args.poses,
                                            tuple(args.levels.split(",")), args.reference_renders, args.revision2,
-                                           args.lamp_samples)
+                                           args.lamp_samples, args.preset)
         print(f"corridors at {args.width}x{args.height}, held-out seeds {HELD_OUT_SEED0}+, "
               f"{args.seeds}x{args.poses} poses per level")
         print("  level  HR (band)            SR (band)            HR w/o left band  "
