@@ -199,13 +199,11 @@ def with_rgb_spp(config: Any, spp: int | None) -> Any:
     config hash); None returns ``config`` unchanged.
 
     Raises:
-        ConfigError: a config without an ``rgb_spp`` field (a custom producer's), or ``spp`` < 1.
+        ConfigError: a config without an ``rgb_spp`` field (a custom producer's), or ``spp`` < 1 (the
+            config's own check).
     """
     if spp is None:
         return config
-    if int(spp) < 1:
-        msg = f"rgb_spp must be >= 1, got {spp}"
-        raise ConfigError(msg, key="rgb_spp")
     return _with_field(config, "rgb_spp", int(spp))
 
 
