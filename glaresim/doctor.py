@@ -45,6 +45,9 @@ def _version(module: object) -> str:
 
 def run_checks() -> list[Check]:
     """Collect the report: versions, threads, Mitsuba variant and libLLVM (imports Mitsuba)."""
+    # Mitsuba first: drjit picks its libLLVM when first imported, so the version loop below must not be
+    # the first import (it would load the system's LLVM 14, and later renders in the process abort)
+    mitsuba_checks = _mitsuba_checks()
     checks = [Check("python", f"{platform.python_version()} ({sys.executable})", sys.version_info >= (3, 10))]
     for mod_name, pip_name, required in _PACKAGES:
         try:
@@ -60,12 +63,16 @@ def run_checks() -> list[Check]:
         checks.append(Check("torch threads", str(torch.get_num_threads()), True))
     except ImportError:
         pass
+    return checks + mitsuba_checks
+
+
+def _mitsuba_checks() -> list[Check]:
+    """The libLLVM and Mitsuba variant lines (``setup_mitsuba``, which steers drjit to a usable libLLVM)."""
     try:
         from glaresim.render.backend import setup_mitsuba
 
         setup = setup_mitsuba("mono")
-        checks.append(Check("libLLVM", setup.llvm.describe(), setup.llvm.path is not None, required=False))
-        checks.append(Check("mitsuba variant", setup.variant + ("" if setup.fast else " (slow fallback)"), True))
     except Exception as err:
-        checks.append(Check("mitsuba variant", f"unavailable: {err}", False))
-    return checks
+        return [Check("mitsuba variant", f"unavailable: {err}", False)]
+    return [Check("libLLVM", setup.llvm.describe(), setup.llvm.path is not None, required=False),
+            Check("mitsuba variant", setup.variant + ("" if setup.fast else " (slow fallback)"), True)]
