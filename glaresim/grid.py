@@ -51,10 +51,10 @@ class GridSpec:
     def __post_init__(self) -> None:
         if self.resolution_m <= 0:
             msg = f"GridSpec resolution_m must be positive, got {self.resolution_m}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="resolution_m")
         if len(self.shape) != 2 or min(self.shape) <= 0:
             msg = f"GridSpec shape must be two positive ints, got {self.shape}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="shape")
 
     @classmethod
     def centred(cls, centre_xy_m: tuple[float, float], config: CostmapConfig = CostmapConfig()) -> GridSpec:

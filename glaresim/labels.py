@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.frame import Labels
 
 __all__ = [
@@ -123,7 +124,7 @@ def temporal_median_reference(depths_m: np.ndarray, min_valid_fraction: float = 
         raise ValueError(msg)
     if not 0.0 <= float(min_valid_fraction) <= 1.0:
         msg = f"min_valid_fraction must be in [0, 1], got {min_valid_fraction}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="min_valid_fraction")
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(stack) & (stack >= config.depth_min_m) & (stack <= config.depth_max_m)
     count = valid.sum(axis=0)

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from glaresim.errors import ReaderError
+from glaresim.errors import ConfigError, ReaderError
 from glaresim.grid import GridSpec
 
 __all__ = [
@@ -191,10 +191,10 @@ def write_map(yaml_path: str | Path, grid: OccupancyGrid, mode: str = "trinary",
     """
     if mode not in ("trinary", "raw"):
         msg = f"write_map mode must be 'trinary' or 'raw' (scale needs an alpha channel), got {mode!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, path=yaml_path, key="mode")
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
         msg = f"need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh}, {occupied_thresh}"
-        raise ValueError(msg)
+        raise ConfigError(msg, path=yaml_path, key="free_thresh")
     yaml_path = Path(yaml_path)
     image_path = yaml_path.with_suffix(".pgm")
     v = grid.data.astype(np.int16)[::-1, :]  # image row 0 = top = largest y

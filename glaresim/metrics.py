@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.grid import INSCRIBED
 from glaresim.labels import LabelConfig, spike_threshold_m
 
@@ -123,7 +124,7 @@ def _scores_targets(reliability: np.ndarray, target: np.ndarray, mask: np.ndarra
     if positive == "unreliable":
         return 1.0 - r, ~t
     msg = f"positive must be 'reliable' or 'unreliable', got {positive!r}"
-    raise ValueError(msg)
+    raise ConfigError(msg, key="positive")
 
 
 def auprc(reliability: np.ndarray, target: np.ndarray, mask: np.ndarray | None = None,
@@ -206,7 +207,7 @@ def obstacle_recall(occupied_pred: np.ndarray, visible_gt: np.ndarray, mask: np.
     shape = _same_shape(occupied_pred=occupied_pred, visible_gt=visible_gt)
     if tolerance_cells < 0:
         msg = f"tolerance_cells must be >= 0, got {tolerance_cells}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="tolerance_cells")
     vis = np.asarray(visible_gt, dtype=bool) & _mask(shape, mask)
     occ = np.asarray(occupied_pred, dtype=bool)
     if tolerance_cells:

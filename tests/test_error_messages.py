@@ -163,14 +163,15 @@ def test_pgm_pixels_truncated(tmp_path: Path) -> None:
 
 def test_write_map_mode(tmp_path: Path) -> None:
     grid = occupancy_from_state(np.zeros((4, 3)), np.ones((4, 3)), SPEC)
-    with pytest.raises(ValueError, match=r"write_map mode must be 'trinary' or 'raw' \(scale needs an alpha "
-                                         r"channel\), got 'scale'"):
+    with pytest.raises(ConfigError, match=r"m\.yaml: key 'mode': write_map mode must be 'trinary' or 'raw' "
+                                          r"\(scale needs an alpha channel\), got 'scale'"):
         write_map(tmp_path / "m.yaml", grid, mode="scale")
 
 
 def test_write_map_thresholds(tmp_path: Path) -> None:
     grid = occupancy_from_state(np.zeros((4, 3)), np.ones((4, 3)), SPEC)
-    with pytest.raises(ValueError, match=r"need 0 <= free_thresh < occupied_thresh <= 1, got 0.7, 0.65"):
+    with pytest.raises(ConfigError, match=r"m\.yaml: key 'free_thresh': need 0 <= free_thresh < occupied_thresh "
+                                          r"<= 1, got 0\.7, 0\.65"):
         write_map(tmp_path / "m.yaml", grid, free_thresh=0.7)
 
 

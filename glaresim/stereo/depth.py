@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from glaresim.errors import ConfigError
+
 __all__ = ["depth_m_to_mm", "disparity_to_depth_m"]
 
 
@@ -23,10 +25,10 @@ def disparity_to_depth_m(
     """
     if not (fx_px > 0 and baseline_m > 0):
         msg = f"fx_px and baseline_m must be positive, got {fx_px}, {baseline_m}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="fx_px" if not fx_px > 0 else "baseline_m")
     if not 0 <= depth_min_m <= depth_max_m:
         msg = f"need 0 <= depth_min_m <= depth_max_m, got {depth_min_m}, {depth_max_m}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="depth_min_m")
     d = np.asarray(disparity_px, dtype=np.float64)
     valid = np.isfinite(d) & (d > 0)
     depth = np.zeros(d.shape, np.float64)

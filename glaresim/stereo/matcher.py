@@ -81,6 +81,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.stereo import _kernels
 from glaresim.stereo.preset import PRESETS, Preset
 
@@ -183,7 +184,7 @@ def cost_luts(preset: Preset, census_bits: int, rounding: str = "up") -> tuple[n
     """
     if rounding not in COST_ROUNDINGS:
         msg = f"cost rounding must be one of {COST_ROUNDINGS}, got {rounding!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="cost_rounding")
     quantise = np.rint if rounding == "nearest" else (lambda x: np.ceil(x - 1e-9))
     hamming = np.arange(census_bits + 1, dtype=np.float64)
     ad = np.arange(1024, dtype=np.float64)
@@ -287,11 +288,11 @@ def match(
         raise ValueError(msg)
     if int(num_disparities) != num_disparities or not 3 <= num_disparities <= 4096:
         msg = f"num_disparities must be an integer in 3..4096, got {num_disparities}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="num_disparities")
     num_disparities = int(num_disparities)
     if census_bit not in CENSUS_BITS:
         msg = f"census_bit must be one of {CENSUS_BITS}, got {census_bit!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="census_bit")
     img_l = _as_10bit(left, "ir_left")
     img_r = _as_10bit(right, "ir_right")
     half_w = preset.census_width // 2

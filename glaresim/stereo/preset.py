@@ -111,21 +111,21 @@ class Preset:
             value = getattr(self, name)
             if value < 1 or value > 9 or value % 2 == 0:
                 msg = f"Preset.{name} must be odd and in 1..9, got {value}"
-                raise ValueError(msg)
+                raise ConfigError(msg, key=name)
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name in _NONNEGATIVE and (not math.isfinite(value) or value < 0):
                 msg = f"Preset.{f.name} must be finite and >= 0, got {value}"
-                raise ValueError(msg)
+                raise ConfigError(msg, key=f.name)
         if self.lambda_census <= 0 or self.lambda_ad <= 0:
             msg = f"Preset lambdas must be > 0, got {self.lambda_census}, {self.lambda_ad}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="lambda_census" if self.lambda_census <= 0 else "lambda_ad")
         if max(self.penalty_k1, self.penalty_k2) > MAX_PENALTY_ASIC:
             msg = f"Preset penalties must be <= {MAX_PENALTY_ASIC}, got {self.penalty_k1}, {self.penalty_k2}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="penalty_k1" if self.penalty_k1 > MAX_PENALTY_ASIC else "penalty_k2")
         if self.depth_units_um <= 0:
             msg = f"Preset.depth_units_um must be > 0, got {self.depth_units_um}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="depth_units_um")
 
     @property
     def depth_clamp_m(self) -> tuple[float, float]:
@@ -283,13 +283,13 @@ def preset_from_mapping(
         try:
             dataclasses.replace(base, **{field_name: number})
         except ValueError as err:
-            raise ConfigError(f"invalid value {raw!r}: {err}", path=path, key=key) from err
+            raise ConfigError(f"invalid value {raw!r}: {getattr(err, 'msg', err)}", path=path, key=key) from err
         values[field_name] = number
     unknown = tuple(sorted(k for k in extra if k.lower() not in KNOWN_UNEMULATED_KEYS))
     try:
         return dataclasses.replace(base, name=name, extra=extra, unknown_keys=unknown, **values)
     except ValueError as err:
-        raise ConfigError(f"inconsistent preset: {err}", path=path) from err
+        raise ConfigError(f"inconsistent preset: {getattr(err, 'msg', err)}", path=path) from err
 
 
 def load_preset(path: str | Path) -> Preset:
