@@ -1,6 +1,10 @@
-"""Frames in, a local costmap out, for every method the paper compares (one shared CostmapConfig).
+"""Frames in, a local costmap out, for every registered method (one shared CostmapConfig).
 
-Methods (``METHODS``), all with the same projection, clearing, eq. (1) update, hysteresis and inflation:
+``Fuser`` composes three parts (STYLE.md, Nav2's layered costmap): a method (``glaresim.costmap.methods``:
+the frame -> (depth, weights) step, registered in ``METHODS``), a map backend
+(``glaresim.costmap.backend``: integrates them and gives Nav2 costs; 'grid' = ``LocalCostmap``) and the cost
+layers the method or the caller adds, merged into the backend's costs by max. Every method shares the
+projection, clearing, eq. (1) update, hysteresis and inflation of the backend:
 
 - ``naive``: w = 1 for every valid point (paper: naive fusion).
 - ``gating``: validity/range gating: w = 1 inside a trusted range and away from holes, else 0.
@@ -16,41 +20,20 @@ Methods (``METHODS``), all with the same projection, clearing, eq. (1) update, h
 
 from __future__ import annotations
 
-import inspect
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from glaresim.config import CostmapConfig
-from glaresim.costmap.filters import RealSenseFilters, match_reliability, median_depth, validity_weights
-from glaresim.costmap.layer import LocalCostmap
+from glaresim.costmap.backend import CostLayer, MapBackend, make_backend, merge_max
+from glaresim.costmap.methods import METHODS, BaselineConfig, DepthMethod, ReliabilitySource, get_method
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
 from glaresim.grid import LETHAL, GridSpec, GroundTruthMap
 
 __all__ = ["METHODS", "BaselineConfig", "FuseResult", "Fuser", "fuse_frames"]
-
-METHODS = ("drm", "naive", "gating", "median", "temporal", "rs-filters")
-
-ReliabilitySource = Callable[..., np.ndarray]
-
-
-@dataclass(frozen=True)
-class BaselineConfig:
-    """Settings of the heuristic baselines (everything else comes from the shared CostmapConfig)."""
-
-    median_size_px: int = 5
-    """Side of the spatial median window, pixels."""
-    gating_depth_min_m: float = 0.3
-    """Validity gating: shortest trusted depth (the D435's recommended working range starts at ~0.3 m)."""
-    gating_depth_max_m: float = 4.0
-    """Validity gating: longest trusted depth (D435 depth error grows with z^2; ~2 % at 2 m)."""
-    gating_hole_margin_px: int = 2
-    """Validity gating: distrust pixels within this many pixels of a hole."""
-    temporal_frames: int = 3
-    """Temporal rejection: K consecutive frames of evidence before a cell is updated."""
 
 
 @dataclass
@@ -87,37 +70,59 @@ class Fuser:
     """One method's online costmap: ``step(frame)`` per frame (the online loop of Algorithm 1).
 
     Args:
-        method: one of ``METHODS``.
+        method: a name in ``METHODS``.
         config: the shared costmap configuration.
-        reliability: for 'drm': a callable Frame -> (H, W) float32 R in [0, 1]; if it takes a ``previous``
-            keyword it is given the previous frame too (DRM-Net's |D_t - D_{t-1}| input).
-        baseline: settings of the heuristic baselines.
+        reliability: the reliability source (a callable Frame -> (H, W) float32 R in [0, 1]; if it takes a
+            ``previous`` keyword it is given the previous frame too), handed to a method that
+            ``needs_reliability`` and ignored by the others.
+        baseline: settings of the heuristic baselines (each method reads its ``Params`` from it).
         stride: pixel stride of the projection (see ``LocalCostmap``).
+        params: the method's own ``Params`` instead of the ones read from ``baseline``.
+        backend: a name in ``glaresim.costmap.backend.BACKENDS`` (None = ``config.backend`` where the
+            config has that field, else 'grid').
+        layers: cost layers added after the method's own (``DepthMethod.layers``), merged by max.
+
+    Attributes:
+        method: the method's name; ``depth_method`` the method object; ``backend`` the map (``map`` is
+            the same object); ``layers`` the cost layers.
     """
 
     def __init__(self, method: str, config: CostmapConfig = CostmapConfig(),
                  reliability: ReliabilitySource | None = None, baseline: BaselineConfig = BaselineConfig(),
-                 stride: int = 2) -> None:
-        if method not in METHODS:
-            msg = f"unknown method {method!r}; choose one of {', '.join(METHODS)}"
-            raise ConfigError(msg, key="method")
-        if method == "drm" and reliability is None:
-            msg = "method 'drm' needs a reliability source (a callable Frame -> (H, W) R in [0, 1])"
-            raise ConfigError(msg, key="reliability")
-        self.method = method
+                 stride: int = 2, *, params: object | None = None, backend: str | None = None,
+                 layers: Sequence[CostLayer] = ()) -> None:
+        cls = get_method(method)
+        self.method = cls.name
         self.config = config
         self.baseline = baseline
         self.reliability = reliability
-        self._wants_previous = reliability is not None and _accepts_previous(reliability)
-        confirm = baseline.temporal_frames if method == "temporal" else (
-            config.confirm_frames if method == "drm" else 1)
-        self.map = LocalCostmap(config, confirm_frames=confirm, stride=stride)
-        self._rs: RealSenseFilters | None = None
+        self.depth_method: DepthMethod = cls(config, cls.params_from(baseline) if params is None else params,
+                                             reliability)
+        name = backend if backend is not None else getattr(config, "backend", "grid")
+        self.backend: MapBackend = make_backend(name, config, self.depth_method.confirm_frames(), stride)
+        self.layers: list[CostLayer] = [*self.depth_method.layers(), *layers]
         self._previous: Frame | None = None
         self.last_depth_m: np.ndarray | None = None
         """Depth the last step integrated (after the method's filter)."""
         self.last_weights: np.ndarray | None = None
         """Weights w of the last step (None = 1 everywhere)."""
+
+    @property
+    def map(self) -> MapBackend:
+        """The map backend (the name callers used before backends had a protocol)."""
+        return self.backend
+
+    @property
+    def spec(self) -> GridSpec | None:
+        """The backend's current window."""
+        return self.backend.spec
+
+    def costs(self) -> np.ndarray:
+        """(X, Y) uint8 Nav2 costs: the backend's, with every layer's merged in by max (``merge_max``)."""
+        costs = self.backend.costs()
+        for layer in self.layers:
+            costs = merge_max(costs, layer.costs(self.backend.spec))
+        return costs
 
     def evidence_depth_m(self) -> np.ndarray:
         """(H, W) float32: the last step's depth with gated pixels (w <= tau_R) set to 0: what reached the map."""
@@ -131,38 +136,20 @@ class Fuser:
 
     def step(self, frame: Frame) -> dict:
         """Integrate one frame; returns timings in ms (``reliability_ms``, ``filter_ms``, ``update_ms``)."""
+        timing = {"reliability_ms": 0.0, "filter_ms": 0.0}
         t0 = time.perf_counter()
-        depth, rel = frame.depth_m, None
-        rel_ms = filt_ms = 0.0
-        if self.method == "drm":
-            source = self.reliability
-            rel = (source(frame, previous=self._previous) if self._wants_previous else source(frame))
-            rel = np.asarray(rel, dtype=np.float32)
-            if rel.shape != frame.shape or not np.all(np.isfinite(rel)) or rel.min() < 0 or rel.max() > 1:
-                msg = f"reliability source returned {rel.shape} values outside [0, 1]; expected {frame.shape} in [0, 1]"
-                raise ConfigError(msg, key="reliability", frame=frame.meta.get("frame_index"))
-            c = self.config
-            if c.match_noise_px is not None:
-                rel = match_reliability(rel, depth, frame.intrinsics.fx_px, c.stereo_baseline_m, c.match_noise_px)
-            rel_ms = (time.perf_counter() - t0) * 1e3
-        elif self.method == "median":
-            depth = median_depth(depth, self.baseline.median_size_px)
-            filt_ms = (time.perf_counter() - t0) * 1e3
-        elif self.method == "gating":
-            b = self.baseline
-            rel = validity_weights(depth, b.gating_depth_min_m, b.gating_depth_max_m, b.gating_hole_margin_px)
-            filt_ms = (time.perf_counter() - t0) * 1e3
-        elif self.method == "rs-filters":
-            if self._rs is None:
-                self._rs = RealSenseFilters(frame.intrinsics)
-            depth = self._rs(depth, frame.timestamp_s)
-            filt_ms = (time.perf_counter() - t0) * 1e3
+        depth, weights = self.depth_method.prepare(frame, self._previous)
         t1 = time.perf_counter()
-        self.map.update_frame(frame, reliability=rel, depth_m=depth)
+        key = self.depth_method.timing_key
+        if key is not None:
+            timing[key] = (t1 - t0) * 1e3
+        self.backend.update_frame(frame, reliability=weights, depth_m=depth)
+        for layer in self.layers:
+            layer.update(frame, depth, weights, self.backend.spec)
         t2 = time.perf_counter()
         self._previous = frame
-        self.last_depth_m, self.last_weights = depth, rel
-        return {"reliability_ms": rel_ms, "filter_ms": filt_ms, "update_ms": (t2 - t1) * 1e3}
+        self.last_depth_m, self.last_weights = depth, weights
+        return {**timing, "update_ms": (t2 - t1) * 1e3}
 
 
 def _sensor_rows(frame: Frame, evidence_m: np.ndarray) -> dict:
@@ -178,13 +165,6 @@ def _sensor_rows(frame: Frame, evidence_m: np.ndarray) -> dict:
     }
 
 
-def _accepts_previous(fn: Callable) -> bool:
-    try:
-        return "previous" in inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return False
-
-
 def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = CostmapConfig(),
                 reliability: ReliabilitySource | None = None, gt: GroundTruthMap | None = None, *,
                 baseline: BaselineConfig = BaselineConfig(), stride: int = 2,
@@ -193,8 +173,8 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
 
     Args:
         frames: in time order (poses in one world frame).
-        method: one of ``METHODS``.
-        reliability: the reliability source for 'drm'.
+        method: a name in ``METHODS``.
+        reliability: the reliability source of a method that needs one (ignored by the others).
         gt: ground truth; adds per-frame ``for`` / ``fsr`` (paper eqs. (5)-(6), glaresim.metrics) over the
             window's cells that the ground truth covers, and obstacle recall ``or`` / ``or_glass`` of the
             visible obstacle cells in the window (``glaresim.metrics.obstacle_recall``).
@@ -210,18 +190,19 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
     for index, frame in enumerate(frames):
         timing = fuser.step(frame)
         t0 = time.perf_counter()
-        costs = fuser.map.costs()
+        costs = fuser.costs()
         timing["costs_ms"] = (time.perf_counter() - t0) * 1e3
         row = {"frame": index, "timestamp_s": frame.timestamp_s, **timing}
         if gt is not None:
-            _, free_gt = gt.sets(fuser.map.spec, config)
+            spec = fuser.spec
+            _, free_gt = gt.sets(spec, config)
             occ_hat, free_hat = map_sets(costs)
             row["for"] = false_obstacle_rate(occ_hat, free_gt)
             row["fsr"] = free_space_recall(free_hat, free_gt)
             row["gt_free_cells"] = int(free_gt.sum())
             lethal = costs == LETHAL
             row["lethal_cells"] = int(lethal.sum())
-            vis, vis_glass = gt.recall_sets(fuser.map.spec)
+            vis, vis_glass = gt.recall_sets(spec)
             if vis is not None:
                 row["or"] = obstacle_recall(lethal, vis)
                 row["gt_visible_cells"] = int(vis.sum())
@@ -233,11 +214,11 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             row.update(_sensor_rows(frame, fuser.evidence_depth_m()))
         rows.append(row)
         if snapshot_every and index % snapshot_every == 0:
-            snapshots.append((index, fuser.map.spec, costs.copy()))
+            snapshots.append((index, fuser.spec, costs.copy()))
     if costs is None:
         msg = "fuse_frames got no frames"
         raise ConfigError(msg, key="frames")
     if not snapshots or snapshots[-1][0] != index:
-        snapshots.append((index, fuser.map.spec, costs.copy()))
-    m = fuser.map
+        snapshots.append((index, fuser.spec, costs.copy()))
+    m = fuser.backend
     return FuseResult(method, m.spec, costs, m.prob.copy(), m.known.copy(), m.occupied.copy(), rows, snapshots)
