@@ -258,7 +258,9 @@ def _cmd_scene_show(args: argparse.Namespace) -> int:
 def _add_fuse(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fuse", help="fuse a sequence of frames into a local costmap with one method")
     p.add_argument("input", help="a dataset folder, a real recording, or synthetic:corridor (scripted stand-in)")
-    p.add_argument("--method", required=True, choices=("drm", "naive", "gating", "median", "temporal", "rs-filters"))
+    from glaresim.costmap import METHODS  # the registry: every registered method is a choice
+
+    p.add_argument("--method", required=True, choices=tuple(METHODS))
     p.add_argument("--model", type=Path, default=None, help="DRM weight file for --method drm (default: shipped)")
     p.add_argument("--oracle", action="store_true",
                    help="--method drm with the oracle reliability (soft target vs the frames' reference depth)")
@@ -268,12 +270,12 @@ def _add_fuse(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_fuse(args: argparse.Namespace) -> int:
-    from glaresim.costmap import fuse_frames, write_fuse_outputs
+    from glaresim.costmap import METHODS, fuse_frames, write_fuse_outputs
     from glaresim.sources import load_frames, scene_ground_truth
 
     frames = load_frames(args.input, args.sequence)
     reliability = None
-    if args.method == "drm":
+    if METHODS[args.method].needs_reliability:
         if args.oracle:
             from glaresim.costmap.synthetic import oracle_reliability as reliability
         else:

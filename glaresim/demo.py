@@ -93,7 +93,7 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
         summary["drm"] = f"skipped: {err}"
     methods = ["naive", "gating"] + (["drm"] if reliability is not None else [])
     for method in methods:
-        result = fuse_frames(seq, method, cmap, reliability=reliability if method == "drm" else None, gt=gt)
+        result = fuse_frames(seq, method, cmap, reliability=reliability, gt=gt)  # used by the methods that need one
         last = result.rows[-1]
         summary["methods"][method] = {"FOR": _finite(last.get("for")), "FSR": _finite(last.get("fsr")),
                                       "OR": _finite(last.get("or")), "OR_glass": _finite(last.get("or_glass")),

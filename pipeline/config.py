@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from glaresim.costmap import METHODS
 from glaresim.errors import ConfigError
 from pipeline.scenarios import SCENARIO_KINDS
 
 __all__ = ["EVAL_SEED_BASE", "METHOD_LABELS", "METHOD_ORDER", "NAV_CONTROLS", "PRESETS", "TRAINING_SEEDS",
-           "ReproConfig", "load_config"]
+           "NavControl", "ReproConfig", "load_config"]
 
 EVAL_SEED_BASE = 10000
 """First scene seed of the held-out evaluation scenes. Training data is rendered with seeds 0..999
@@ -26,18 +28,59 @@ EVAL_SEED_BASE = 10000
 TRAINING_SEEDS = range(0, 1000)
 """Scene seeds reserved for DRM training data; evaluation seeds must not fall in this range."""
 
-METHOD_ORDER = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
-"""Methods in table order (glaresim.costmap.METHODS)."""
+METHOD_ORDER = tuple(METHODS)
+"""Methods in table order: glaresim.costmap.METHODS' names when this module was imported."""
 
-NAV_CONTROLS = ("none", "gt")
+
+@dataclass(frozen=True)
+class NavControl:
+    """A costmap the closed-loop trials drive besides the methods, without rendering (an entry of NAV_CONTROLS)."""
+
+    label: str
+    """Table label."""
+    costmap: Callable[[Any], Any]
+    """The scenario's ``glaresim.grid.GroundTruthMap`` -> a glaresim.nav CostmapLike (``update`` + ``costs``)."""
+
+
+def _empty_costmap(gt: Any) -> Any:
+    from glaresim.nav import EmptyCostmap
+
+    return EmptyCostmap()
+
+
+def _ground_truth_costmap(gt: Any) -> Any:
+    from glaresim.nav import StaticCostmap
+
+    return StaticCostmap(gt.costs, gt.grid)
+
+
+NAV_CONTROLS: dict[str, NavControl] = {
+    "none": NavControl("Control: empty map", _empty_costmap),
+    "gt": NavControl("Oracle: ground-truth map", _ground_truth_costmap),
+}
 """Costmaps the closed-loop trials drive besides the methods, without rendering: 'none' marks nothing
 (glaresim.nav.EmptyCostmap: a control that must collide) and 'gt' is the ground truth's inflated map
 (glaresim.nav.StaticCostmap: an oracle that shows the scenario can be solved)."""
 
-METHOD_LABELS = {"naive": "Naive fusion", "gating": "Validity/range gating", "median": "Spatial median",
-                 "temporal": "Temporal rejection", "rs-filters": "librealsense filters", "drm": "DRM+RGF",
-                 "none": "Control: empty map", "gt": "Oracle: ground-truth map"}
-"""Table labels of the methods and nav controls."""
+
+class _Labels(Mapping[str, str]):
+    """Table labels read from the registries: each method's ``label``, then the nav controls'."""
+
+    def __getitem__(self, name: str) -> str:
+        if name in NAV_CONTROLS:
+            return NAV_CONTROLS[name].label
+        return METHODS[name].label
+
+    def __iter__(self) -> Iterator[str]:
+        yield from METHODS
+        yield from NAV_CONTROLS
+
+    def __len__(self) -> int:
+        return len(METHODS) + len(NAV_CONTROLS)
+
+
+METHOD_LABELS: Mapping[str, str] = _Labels()
+"""Table labels of the methods and nav controls (a live view of glaresim.costmap.METHODS and NAV_CONTROLS)."""
 
 
 @dataclass(frozen=True)
@@ -78,7 +121,7 @@ class ReproConfig:
     """Closed-loop scenarios per level (pipeline.scenarios: held-out corridor seed EVAL_SEED_BASE + k with an
     obstacle in the way), each driven by every nav method; fewer than the paper's N >= 20 because every step
     of every method renders a frame."""
-    nav_methods: tuple[str, ...] = METHOD_ORDER + NAV_CONTROLS
+    nav_methods: tuple[str, ...] = METHOD_ORDER + tuple(NAV_CONTROLS)
     """Methods driven in the closed-loop trials (names from glaresim.costmap.METHODS and NAV_CONTROLS)."""
     nav_levels: tuple[str, ...] | None = None
     """Glare levels of the closed-loop trials, a subset of ``levels``; None = all of ``levels``."""
@@ -120,8 +163,6 @@ class ReproConfig:
     """Render processes: 0 = in this process, N = a pool of N (glaresim.jobs)."""
 
     def __post_init__(self) -> None:
-        from glaresim.costmap import METHODS
-
         for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
                      "costmap_stride", "nav_width", "nav_height", "nav_spp", "runtime_width", "runtime_height",
                      "runtime_spp", "runtime_repeats", "nav_picture_tile_px", "nav_picture_columns"):
@@ -129,7 +170,7 @@ class ReproConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}", key=name)
         if self.nav_trials_per_level < 0 or self.workers < 0:
             raise ConfigError("nav_trials_per_level and workers must be >= 0", key="nav_trials_per_level")
-        for key, known in (("methods", METHODS), ("nav_methods", METHODS + NAV_CONTROLS)):
+        for key, known in (("methods", tuple(METHODS)), ("nav_methods", (*METHODS, *NAV_CONTROLS))):
             bad = [m for m in getattr(self, key) if m not in known]
             if bad:
                 raise ConfigError(f"unknown method(s) {bad}; choose from {', '.join(known)}", key=key)

@@ -49,7 +49,7 @@ def _nanmean(values: list[float]) -> float:
 
 
 def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
-    """(R source for 'drm', description for the tables).
+    """(R source of the methods that read one, e.g. 'drm'; description for the tables).
 
     'oracle' is R = the frame's soft target R* (paper eq. (3), from the exact depth): an upper bound.
     'drm' loads DRM-Net (``config.model_path`` or the shipped weights; ModelError if missing).
@@ -93,8 +93,7 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
     gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
     out: dict[str, dict[str, float]] = {}
     for method in methods:
-        res = fuse_frames(frames, method, reliability=reliability if method == "drm" else None, gt=gt_map,
-                          stride=stride)
+        res = fuse_frames(frames, method, reliability=reliability, gt=gt_map, stride=stride)
         last = res.rows[-1]
         row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "OR": float(last.get("or", float("nan"))),
                "OR_glass": float(last.get("or_glass", float("nan"))),

@@ -110,22 +110,23 @@ def _length_to_tolerance(path_xy_m: np.ndarray, goal_xy_m: tuple[float, float], 
 
 
 def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig):
-    """The CostmapLike a method drives on: a Fuser, or a control ('none' empty, 'gt' the ground truth's costs)."""
+    """The CostmapLike a method drives on: a Fuser, or a control of NAV_CONTROLS built from the ground truth."""
     from glaresim.costmap import Fuser
-    from glaresim.nav import EmptyCostmap, StaticCostmap
 
-    if method == "none":
-        return EmptyCostmap()
-    if method == "gt":
-        return StaticCostmap(gt.costs, gt.grid)
-    return FuserCostmap(Fuser(method, reliability=reliability if method == "drm" else None,
-                              stride=config.costmap_stride))
+    control = NAV_CONTROLS.get(method)
+    if control is not None:
+        return control.costmap(gt)
+    return FuserCostmap(Fuser(method, reliability=reliability, stride=config.costmap_stride))
 
 
-RGB_METHODS = ("drm",)
-"""Methods whose map reads ``Frame.rgb`` (DRM-Net's input); the others' frames are rendered without the RGB
-camera: 0.66x / 0.83x the time of a corridor_L0 / corridor_L2 frame with it at 424x240, 4 spp (measured
-interleaved in one run on 2 cores)."""
+def _reads(method: str, need: str) -> bool:
+    """Whether a method's map reads ``need`` ('rgb': ``Frame.rgb``, DRM-Net's input; 'reliability': the
+    reliability source); a control of NAV_CONTROLS reads neither. Frames of the methods that do not read RGB are
+    rendered without the RGB camera: 0.66x / 0.83x the time of a corridor_L0 / corridor_L2 frame with it at
+    424x240, 4 spp (measured interleaved in one run on 2 cores)."""
+    from glaresim.costmap import get_method
+
+    return method not in NAV_CONTROLS and bool(getattr(get_method(method), f"needs_{need}"))
 
 
 def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
@@ -168,7 +169,7 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
     pictures: dict[str, RunPicture] = {}
     for method in methods:
         step = [0]
-        needs_rgb = method in RGB_METHODS
+        needs_rgb = _reads(method, "rgb")
 
         def sense(state, step=step, needs_rgb=needs_rgb) -> Frame:
             pose = robot_camera_pose(state.x_m, state.y_m, cam["mount_height_m"], cam["pitch_down_deg"],
@@ -238,8 +239,8 @@ def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: Repro
 
 
 def _method_key(level: str, seed: int, method: str, sub: dict, reliability_key: str) -> str:
-    """Cache key of one method's trial: the reliability source counts only for 'drm', the one method reading it."""
-    return content_hash("nav", level, seed, method, sub, reliability_key if method == "drm" else None)
+    """Cache key of one method's trial: the reliability source counts only for the methods reading it ('drm')."""
+    return content_hash("nav", level, seed, method, sub, reliability_key if _reads(method, "reliability") else None)
 
 
 def _cached_method(json_path: Path, npz_path: Path, key: str) -> tuple[dict, RunPicture] | None:

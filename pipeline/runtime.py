@@ -90,11 +90,11 @@ def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
     ones = np.ones(frame.shape, dtype=np.float32)
 
     def update(method: str) -> Callable[[], None]:
-        fuser = Fuser(method, reliability=(lambda _f: ones) if method == "drm" else None)
+        fuser = Fuser(method, reliability=lambda _f: ones)  # R = 1 for a method that reads R
 
         def once() -> None:
             fuser.step(dense)
-            fuser.map.costs()
+            fuser.costs()
 
         return once
 

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from glaresim.costmap import PAPER_METHOD
 from pipeline.config import METHOD_LABELS
 from pipeline.fuse import FUSE_METRICS
 
@@ -306,7 +307,7 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
         if drm is None or "FOR" not in drm:
             continue
         for m, row in rows.items():
-            if m == "drm" or "FOR" not in row:
+            if m == PAPER_METHOD or "FOR" not in row:
                 continue
             d_for, d_fsr = drm["FOR"] - row["FOR"], drm["FSR"] - row["FSR"]
             d_or = drm.get("OR", nan) - row.get("OR", nan)

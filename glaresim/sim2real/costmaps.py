@@ -149,9 +149,9 @@ def recording_costmaps(frames: list[Frame], format_name: str, drm: ReliabilitySo
     """Every method's map per sequence, FOR / FSR against the reference-depth map, PNGs in ``out``."""
     import cv2
 
-    from glaresim.costmap import GroundTruthMap, costs_picture, fuse_frames, map_sets
+    from glaresim.costmap import GroundTruthMap, costs_picture, fuse_frames, get_method, map_sets
 
-    methods = tuple(m for m in config.methods if m != "drm" or drm is not None)
+    methods = tuple(m for m in config.methods if drm is not None or not get_method(m).needs_reliability)
     result: dict[str, Any] = {"methods": list(methods), "sequences": []}
     for k, seq in enumerate(_sequences(frames, format_name)):
         posed, info = _posed_sequence(seq, config.pose, config.seed)
@@ -173,7 +173,7 @@ def recording_costmaps(frames: list[Frame], format_name: str, drm: ReliabilitySo
         pics = {"reference": costs_picture(ref.costs, 1)}
         rows: dict[str, Any] = {}
         for m in methods:
-            res = fuse_frames(posed, m, config.costmap, reliability=drm if m == "drm" else None, gt=gt)
+            res = fuse_frames(posed, m, config.costmap, reliability=drm, gt=gt)
             occ, free = map_sets(res.costs)
             last = res.rows[-1]
             rows[m] = {"for": last["for"], "fsr": last["fsr"], "occupied_cells": int(occ.sum()),

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from glaresim.config import TAU_R_PAPER, CostmapConfig
+from glaresim.costmap import METHODS
 from glaresim.errors import ConfigError
 from glaresim.jsonutil import json_ready
 from glaresim.labels import LabelConfig
@@ -72,8 +73,8 @@ class ValidateConfig:
     """The shared costmap configuration."""
     pose: PoseConvention = field(default_factory=PoseConvention)
     """Pose convention of recordings without poses."""
-    methods: tuple[str, ...] = ("naive", "gating", "median", "temporal", "rs-filters", "drm")
-    """Costmap methods to run."""
+    methods: tuple[str, ...] = tuple(METHODS)
+    """Costmap methods to run (names in glaresim.costmap.METHODS; default: every one registered at import)."""
     tau: float = TAU_R_PAPER
     """Gate tau_R for F1 (Table II)."""
     seed: int = 0
