@@ -46,12 +46,13 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
     """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them.
 
     Writes ``side_by_side.png`` (IR | measured depth | exact depth | error of the last frame),
-    ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist), ``scene.png`` (top view with the
-    ground truth) and ``summary.json``.
+    ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist; each with the costs' legend and a 1 m
+    scale bar), ``scene.png`` (top view with the ground truth) and ``summary.json``.
     """
     import cv2
 
     from glaresim.costmap import costs_picture, fuse_frames
+    from glaresim.costmap.output import with_legend
     from glaresim.errors import ModelError
     from glaresim.metrics import hole_rate, rmse_m, spike_rate
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
@@ -100,7 +101,8 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
                                       "OR_other": _finite(last.get("or_other")),
                                       "lethal_cells": int((result.costs == 254).sum()),
                                       "visible_obstacle_cells": last.get("gt_visible_cells")}
-        cv2.imwrite(str(out_dir / f"costmap_{method}.png"), costs_picture(result.costs, scale=2))
+        picture = with_legend(costs_picture(result.costs, scale=2), result.spec.resolution_m, 2)
+        cv2.imwrite(str(out_dir / f"costmap_{method}.png"), picture)
     cv2.imwrite(str(out_dir / "side_by_side.png"), side_by_side(seq[-1]))
     try:
         from glaresim.scene.topdown import render_topdown

@@ -41,7 +41,7 @@ from glaresim.jsonutil import json_ready
 from pipeline.config import NAV_CONTROLS, ReproConfig
 from pipeline.scenarios import SCENARIO_VERSION, ScenarioConfig, footprint_collision, lane_endpoints
 from pipeline.stages import Progress, cached_json, content_hash, read_json, write_json
-from pipeline.trial_picture import RunPicture
+from pipeline.trial_picture import PICTURE_VERSION, RunPicture
 
 __all__ = ["FuserCostmap", "nav_config", "nav_stage", "run_nav_trial", "scenario_config", "trial_endpoints"]
 
@@ -294,8 +294,9 @@ def _nav_scenario(level: str, seed: int, config: ReproConfig, folder: Path, keys
 def _picture(path: Path, trial: dict, pictures: dict[str, RunPicture], keys: dict[str, str],
              config: ReproConfig) -> str:
     """The scenario's picture file name, written again unless ``path`` exists and its stamp (``<png>.json``: the
-    methods' keys and the picture settings) matches."""
-    key = content_hash("nav picture", list(keys.items()), config.nav_picture_tile_px, config.nav_picture_columns)
+    methods' keys, the picture settings and PICTURE_VERSION) matches."""
+    key = content_hash("nav picture", list(keys.items()), config.nav_picture_tile_px, config.nav_picture_columns,
+                       PICTURE_VERSION)
     stamp = path.with_name(f"{path.name}.json")
     if not path.is_file():  # deleted since it was stamped: write it again
         stamp.unlink(missing_ok=True)

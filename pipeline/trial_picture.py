@@ -7,8 +7,10 @@ longest run's last; a run that ended earlier shows its last map), each tile ``ti
 corridor) up and y (left) to the left as in glaresim.costmap.costs_picture. Colours: lethal black, inscribed
 dark red, inflated orange, free white, unknown grey; ground-truth obstacle cells that the map does not mark
 lethal light blue; the scenario's obstacle outlined in blue; the driven path green, the robot's footprint red,
-the goal a magenta cross. ``RunPicture`` is what the picture needs of one run, saved beside its cached result
-(an .npz) so that a scenario's picture can be recomposed when only some of its methods were driven again.
+the goal a magenta cross (glaresim.costmap.output's COST_COLOURS_BGR and OVERLAY_COLOURS_BGR); a legend of all of
+them with a 1 m scale bar fills a white margin to the right of the tiles (``TRIAL_LEGEND``). ``RunPicture`` is
+what the picture needs of one run, saved beside its cached result (an .npz) so that a scenario's picture can be
+recomposed when only some of its methods were driven again.
 """
 
 from __future__ import annotations
@@ -24,7 +26,27 @@ import numpy as np
 from glaresim.frame import Frame
 from glaresim.grid import LETHAL, UNKNOWN, GridSpec, take_window
 
-__all__ = ["RunPicture", "SnapshotCostmap", "picture_grid", "write_trial_picture"]
+__all__ = ["PICTURE_VERSION", "TRIAL_LEGEND", "RunPicture", "SnapshotCostmap", "picture_grid", "write_trial_picture"]
+
+PICTURE_VERSION = 2
+"""Bumped when the drawing of a trial picture changes (2: the legend and the 1 m scale bar), so that the pipeline
+redraws pictures stamped by an older drawing (pipeline.nav's picture stamp holds it)."""
+
+
+def _trial_legend():
+    from glaresim.costmap.output import COST_LEGEND, OVERLAY_COLOURS_BGR, LegendEntry
+
+    c = OVERLAY_COLOURS_BGR
+    return (*COST_LEGEND,
+            LegendEntry("ground truth, not lethal", c["missed"]),
+            LegendEntry("obstacle (ground truth)", c["obstacle"], "outline"),
+            LegendEntry("path driven", c["path"], "line"),
+            LegendEntry("robot footprint", c["robot"], "circle"),
+            LegendEntry("goal", c["goal"], "cross"))
+
+
+TRIAL_LEGEND = _trial_legend()
+"""The legend of a trial picture: the costs, then what is drawn over them."""
 
 
 def picture_grid(start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float], width_m: float,
@@ -131,23 +153,24 @@ def _tile(costs: np.ndarray, grid: GridSpec, occupied: np.ndarray, obstacle: np.
           goal_xy: tuple[float, float], radius_m: float, tile_px: int, label: str) -> np.ndarray:
     import cv2
 
+    from glaresim.costmap.output import OVERLAY_COLOURS_BGR as C
     from glaresim.costmap.output import costs_picture
 
     img = costs_picture(costs, 1)
     missed = (occupied & (costs != LETHAL))[::-1, ::-1]
-    img[missed] = (235, 190, 120)
+    img[missed] = C["missed"]
     img = cv2.resize(img, (tile_px, tile_px), interpolation=cv2.INTER_NEAREST)
     scale = tile_px / grid.shape[0]
     mask = cv2.resize(obstacle[::-1, ::-1].astype(np.uint8), (tile_px, tile_px), interpolation=cv2.INTER_NEAREST)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(img, contours, -1, (200, 60, 0), 1)
+    cv2.drawContours(img, contours, -1, C["obstacle"], 1)
     if len(path_xy):
         pts = _pixel(grid, scale, path_xy)
-        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, (0, 150, 0), 1, cv2.LINE_AA)
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, C["path"], 1, cv2.LINE_AA)
         cv2.circle(img, tuple(int(v) for v in pts[-1]), max(round(radius_m / grid.resolution_m * scale), 2),
-                   (0, 0, 220), 1, cv2.LINE_AA)
+                   C["robot"], 1, cv2.LINE_AA)
     g = _pixel(grid, scale, np.asarray(goal_xy))[0]
-    cv2.drawMarker(img, (int(g[0]), int(g[1])), (200, 0, 200), cv2.MARKER_CROSS, 9, 1)
+    cv2.drawMarker(img, (int(g[0]), int(g[1])), C["goal"], cv2.MARKER_CROSS, 9, 1)
     cv2.rectangle(img, (0, 0), (tile_px - 1, 13), (255, 255, 255), -1)
     cv2.putText(img, label, (2, 10), cv2.FONT_HERSHEY_SIMPLEX, 0.32, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.rectangle(img, (0, 0), (tile_px - 1, tile_px - 1), (120, 120, 120), 1)
@@ -164,7 +187,9 @@ def write_trial_picture(path: str | Path, runs: list[tuple[str, SnapshotCostmap 
         occupied: snapshots.grid.shape bool ground-truth occupancy on the picture window.
         obstacle: the same of the scenario's obstacle only (outlined).
     Returns:
-        the path; the image is (len(runs) * tile_px, columns * tile_px) pixels.
+        the path; the image is (max(len(runs) * tile_px, legend height), columns * tile_px + legend width)
+        pixels: the tiles at the top left, ``TRIAL_LEGEND`` (glaresim.costmap.output.legend_panel, its 1 m bar
+        round(tile_px / grid.shape[0] / resolution_m) pixels long) to their right.
     """
     import cv2
 
@@ -189,7 +214,10 @@ def write_trial_picture(path: str | Path, runs: list[tuple[str, SnapshotCostmap 
             text = f"{label} t={min(s, max(n - 1, 0)) * control_dt_s:.1f}s" + (f" {outcome}" if s >= n - 1 else "")
             tiles.append(_tile(costs, grid, occupied, obstacle, trace, goal_xy_m, radius_m, tile_px, text))
         rows.append(np.concatenate(tiles, axis=1))
-    image = np.concatenate(rows, axis=0)
+    from glaresim.costmap.output import with_legend
+
+    grid = runs[0][1].grid
+    image = with_legend(np.concatenate(rows, axis=0), grid.resolution_m, tile_px / grid.shape[0], TRIAL_LEGEND)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])

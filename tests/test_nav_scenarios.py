@@ -15,6 +15,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # until pyproject's package list includes pipeline*
     sys.path.insert(0, str(REPO))
 
+from glaresim.costmap.output import legend_panel  # noqa: E402
 from glaresim.errors import ConfigError  # noqa: E402
 from glaresim.scene import build, gt_occupancy, load_spec, scene_grid  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
@@ -28,6 +29,7 @@ from pipeline.scenarios import (  # noqa: E402
     lane_endpoints,
 )
 from pipeline.tables import aggregate, nav_checks, render_tables, too_easy_levels, wilson_ci  # noqa: E402
+from pipeline.trial_picture import TRIAL_LEGEND  # noqa: E402
 
 FULL = load_config("full")
 NAV = nav_config(FULL)
@@ -133,8 +135,11 @@ def test_control_collides_and_ground_truth_map_goes_round(tmp_path, level, seed)
 
     img = cv2.imread(str(picture))
     assert res["picture"] == picture.name
-    assert img.shape == (2 * 64, 4 * 64, 3)  # a row per method, a column per moment
-    missed = np.all(img == (235, 190, 120), axis=-1)  # ground-truth obstacles the map does not mark
+    legend_h = 6 + len(TRIAL_LEGEND) * 16 + 4 + 3 + 14 + 6  # legend_panel's rows, then the 1 m bar and its label
+    legend_w = legend_panel(TRIAL_LEGEND, 0.05, 1.0).shape[1]  # the widest label's (any 1 m bar here is shorter)
+    assert img.shape[:2] == (max(2 * 64, legend_h), 4 * 64 + legend_w)
+    tiles = img[:2 * 64, :4 * 64]  # a row per method, a column per moment; the legend to their right
+    missed = np.all(tiles == (235, 190, 120), axis=-1)  # ground-truth obstacles the map does not mark
     assert missed[:64].sum() > 50 and missed[64:].sum() == 0  # the control misses them; the oracle none
 
 

@@ -197,8 +197,11 @@ def _mean(values: Iterable[float]) -> float:
 
 
 def _tile_pictures(pics: Mapping[str, np.ndarray], spec: Any, config: CostmapConfig) -> np.ndarray:
-    """Crop each method's top view to the reference map's known box (+ margin) and tile them, labelled."""
+    """Crop each method's top view to the reference map's known box (+ margin) and tile them, labelled, with the
+    costs' legend and a 1 m scale bar in a margin to the right (glaresim.costmap.output.with_legend)."""
     import cv2
+
+    from glaresim.costmap.output import with_legend
 
     first = next(iter(pics.values()))
     grey = np.all(first == 160, axis=-1)
@@ -220,4 +223,4 @@ def _tile_pictures(pics: Mapping[str, np.ndarray], spec: Any, config: CostmapCon
         tiles.append(canvas)
     h = max(t.shape[0] for t in tiles)
     tiles = [np.pad(t, ((0, h - t.shape[0]), (0, 4), (0, 0)), constant_values=255) for t in tiles]
-    return np.concatenate(tiles, axis=1)
+    return with_legend(np.concatenate(tiles, axis=1), spec.resolution_m, scale)
