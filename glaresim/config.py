@@ -7,7 +7,7 @@ data: pass a modified copy with ``dataclasses.replace``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from glaresim.errors import ConfigError
@@ -142,6 +142,11 @@ class CostmapConfig:
     """dt is capped at this many seconds: a frame after a longer gap counts as this much time, so one frame
     alone never inserts an obstacle (w = 1: 1 - 0.85**6 = 0.62 < t_on) and rates from 5 Hz up follow one
     curve. The first frame and frames with a missing or non-increasing timestamp count as one period."""
+    backend: str = field(default="grid", metadata={"jsonable_omit_default": True})
+    """The map backend by name (``glaresim.costmap.backend.BACKENDS``): 'grid' (the per-point 2-D occupancy
+    grid with eq. (1) and hysteresis, ``LocalCostmap``) or 'tsdf' (an nvblox-style TSDF and its 2-D slice,
+    ``glaresim.costmap.tsdf.TsdfCostmap``). Every field above that a backend reads means the same in both. Left
+    out of config hashes at its default, so the grid's cached results stay valid."""
 
     @classmethod
     def paper(cls, **overrides: Any) -> CostmapConfig:
@@ -184,6 +189,9 @@ class CostmapConfig:
         if not self.max_gap_s > 0.0:
             msg = f"CostmapConfig max_gap_s must be positive, got {self.max_gap_s}"
             raise ConfigError(msg, key="max_gap_s")
+        if not isinstance(self.backend, str) or not self.backend:
+            msg = f"CostmapConfig backend must be a backend name such as 'grid' or 'tsdf', got {self.backend!r}"
+            raise ConfigError(msg, key="backend")
 
     @property
     def cells(self) -> int:

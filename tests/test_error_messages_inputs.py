@@ -92,3 +92,114 @@ def test_a_preset_file_names_the_file_and_its_json_key(tmp_path) -> None:
     msg = f"{path}: key 'param-censususize': invalid value '4': Preset.census_width must be odd and in 1..9, got 4"
     with pytest.raises(ConfigError, match=rf"^{re.escape(msg)}$"):
         load_preset(path)
+
+
+# -- drm: the weight file's calibration, refinement and config, evaluation options, DRMDataset ----------------------
+def _drm(name: str):
+    pytest.importorskip("torch")
+    import importlib
+
+    return importlib.import_module(f"glaresim.drm.{name}")
+
+
+ONE_KNOT = {"x": [0.1], "y": [0.5]}
+CALIBRATION_CASES = [
+    ({"x": [[0.1]], "y": [0.5]}, "x", "calibration key 'x' must be a flat list of numbers, got shape (1, 1)"),
+    ({"x": ["a"], "y": [0.5]}, "x", "calibration key 'x' must be a list of numbers (could not convert string to "
+                                    "float: 'a')"),
+    ({"x": [0.1, 0.5], "y": [0.5]}, "y", "calibration needs as many 'y' as 'x' knots, at least one; got 2 and 1"),
+    ({"x": [0.1, 1.5], "y": [0.5, 0.6]}, "x", "calibration key 'x' must hold finite numbers in [0, 1], got "
+                                              "[0.1, 1.5]"),
+    ({"x": [0.5, 0.1], "y": [0.5, 0.6]}, "x", "calibration key 'x' must increase strictly, got [0.5, 0.1]"),
+    ({"x": [0.1, 0.5], "y": [0.9, 0.2]}, "y", "calibration key 'y' must not decrease (the map is monotone), got "
+                                              "[0.9, 0.2]"),
+    ({"x": [0.1], "y": [0.5], "fit": [1]}, "fit", "calibration key 'fit' must be a dict, got list"),
+    ({"x": [0.1], "y": [0.5], "by_width": [1]}, "by_width", "calibration key 'by_width' must be a JSON object, "
+                                                            "got list"),
+    ({"x": [0.1], "y": [0.5], "by_width": {"wide": {"x": [0.1], "y": [0.5]}}}, "by_width",
+     "calibration key 'by_width' needs widths in pixels (integers >= 1), got 'wide'"),
+    ({"x": [0.1], "y": [0.5], "by_width": {"424": {**ONE_KNOT, "by_width": {"8": ONE_KNOT}}}},
+     "by_width", "calibration 'by_width' entry 424 must be a calibration without maps of its own"),
+    ({"x": [0.1]}, "y", "calibration has no 'y' knots"),
+]
+
+
+@pytest.mark.parametrize(("data", "key", "message"), CALIBRATION_CASES)
+def test_calibration_from_dict_names_the_key(data: dict, key: str, message: str) -> None:
+    calibrate = _drm("calibrate")
+    with pytest.raises(ConfigError, match=rf"^key '{key}': {re.escape(message)}$") as info:
+        calibrate.ReliabilityCalibration.from_dict(data)
+    assert info.value.key == key
+
+
+def test_calibration_that_is_not_an_object_and_its_arguments() -> None:
+    calibrate = _drm("calibrate")
+    with pytest.raises(ConfigError, match=r"^calibration must be a JSON object with 'x' and 'y' knots, got list$"):
+        calibrate.ReliabilityCalibration.from_dict([0.1])
+    with pytest.raises(ConfigError, match=r"^key 'bins': bins must be >= 1, got 0$"):
+        calibrate.ReliabilityHistogram(0)
+    r = np.full(4, 0.5)
+    with pytest.raises(ConfigError, match=r"^key 'max_knots': max_knots must be >= 2 and fit_bins >= 1, got 1 and 10$"):
+        calibrate.fit_calibration(r, r, max_knots=1, fit_bins=10)
+    with pytest.raises(ConfigError, match=r"^key 'fit_bins': max_knots must be >= 2 and fit_bins >= 1, got 4 and 0$"):
+        calibrate.fit_calibration(r, r, max_knots=4, fit_bins=0)
+
+
+@pytest.mark.parametrize(("fields", "key", "message"), [
+    ({"windows_px": (5, 4)}, "windows_px", "NativeRefinement.windows_px must be odd sizes >= 3, got (5, 4)"),
+    ({"residual_weights": (0.0,)}, "residual_weights",
+     "NativeRefinement needs one residual weight per window, got 1 for 3 windows"),
+    ({"table_pairs": ((0, 1),)}, "table_bins",
+     "NativeRefinement has table_ranges, table_pairs or tables but table_bins 0"),
+    ({"table_bins": 300}, "table_bins", "NativeRefinement.table_bins must be 0 or 2-256, got 300"),
+    ({"table_bins": 2, "table_ranges": ((0.0, 1.0),)}, "table_ranges",
+     "NativeRefinement.table_ranges must be 5 finite (lo, hi) with lo < hi, got ((0.0, 1.0),)"),
+    ({"table_bins": 2, "table_ranges": ((0.0, 1.0),) * 5}, "tables",
+     "NativeRefinement needs one table per pair, at least one; got 0 tables for 0 pairs"),
+    ({"table_bins": 2, "table_ranges": ((0.0, 1.0),) * 5, "table_pairs": ((1, 1),), "tables": ((0.0,) * 4,)},
+     "table_pairs", "NativeRefinement.table_pairs must be (p, q) with 0 <= p < q < 5, got (1, 1)"),
+    ({"table_bins": 2, "table_ranges": ((0.0, 1.0),) * 5, "table_pairs": ((0, 1),), "tables": ((0.0,) * 3,)},
+     "tables", "NativeRefinement tables must hold 4 finite values each"),
+], ids=["windows", "residual weights", "tables without bins", "bins", "ranges", "no pairs", "pair", "table size"])
+def test_native_refinement_fields(fields: dict, key: str, message: str) -> None:
+    refine = _drm("refine")
+    with pytest.raises(ConfigError, match=rf"^key '{key}': {re.escape(message)}$"):
+        refine.NativeRefinement(**fields)
+
+
+def test_native_refinement_weights_must_be_finite() -> None:
+    refine = _drm("refine")
+    with pytest.raises(ConfigError, match=r"^NativeRefinement weights must be finite, got \[nan, 1\.0, 0\.0, "):
+        refine.NativeRefinement(bias=float("nan"))
+
+
+@pytest.mark.parametrize(("fields", "key", "message"), [
+    ({"decoder_channels": (96, 64)}, "decoder_channels",
+     "DRMConfig needs one decoder block per encoder block, got 4 encoder and 2 decoder channels"),
+    ({"input_hw": (240, 330)}, "input_hw", "DRMConfig.input_hw must be two positive multiples of 16, got (240, 330)"),
+    ({"in_channels": 4}, "in_channels", "DRMConfig.in_channels must be 5 (RGB, depth, |delta depth|), got 4"),
+])
+def test_drm_config_fields(fields: dict, key: str, message: str) -> None:
+    model = _drm("model")
+    with pytest.raises(ConfigError, match=rf"^key '{key}': {re.escape(message)}$"):
+        model.DRMConfig(**fields)
+
+
+def test_evaluation_options() -> None:
+    evaluate = _drm("evaluate")
+    with pytest.raises(ConfigError, match=r"^key 'prior': prior must be >= 0, got -1\.0$"):
+        evaluate.realisation_frequency_reliability(np.zeros((2, 2, 2), bool), np.ones((2, 2, 2), bool), prior=-1.0)
+    with pytest.raises(ConfigError, match=r"^key 'depth_bands_m': depth_bands_m must increase, got \[2\.0, 1\.0\]$"):
+        evaluate.evaluate_reliability([], lambda item: item, depth_bands_m=[2.0, 1.0])
+
+
+def test_drm_dataset_size(tmp_path) -> None:
+    pytest.importorskip("torch")
+    from jobs_helpers import plane_dataset
+
+    from glaresim.dataset import DRMDataset
+
+    root = plane_dataset(tmp_path / "d", scenes=("plane",), frames=1)
+    with pytest.raises(ConfigError, match=r"^key 'size': size must be \(width, height\) with positive entries, "
+                                          r"got \(32, 0\)$"):
+        DRMDataset(root, size=(32, 0))

@@ -327,3 +327,24 @@ def test_config_errors_name_the_key():
         TsdfConfig(truncation_m=0.0)
     with pytest.raises(ConfigError, match=r"decay_factor must be in \(0, 1\]"):
         TsdfConfig(decay_factor=1.5)
+
+
+def test_every_method_runs_through_the_tsdf_backend():
+    from glaresim.costmap import METHODS, Fuser, fuse_frames
+    from glaresim.costmap.synthetic import corridor_frames, oracle_reliability
+
+    intr = Intrinsics.from_hfov(106, 60, 87.0)
+    frames = corridor_frames(4, intr, seed=0)
+    config = CostmapConfig(backend="tsdf")
+    direct = TsdfCostmap(config)
+    for f in frames:
+        direct.update_frame(f)
+    for method in METHODS:
+        fuser = Fuser(method, config, oracle_reliability)
+        assert isinstance(fuser.backend, TsdfCostmap)
+        res = fuse_frames(frames, method, config, oracle_reliability)
+        assert len(res.rows) == len(frames)
+        assert res.occupied.any(), method  # the corridor's walls and box
+        if method == "naive":  # w = 1 everywhere: the same map as integrating the frames directly
+            np.testing.assert_array_equal(res.costs, direct.costs())
+    assert Fuser("temporal", config).backend.confirm_frames == 3

@@ -18,6 +18,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.costmap.layer import LocalCostmap
+from glaresim.costmap.tsdf import TsdfCostmap
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
 from glaresim.grid import UNKNOWN, GridSpec
@@ -81,8 +82,9 @@ class CostLayer(Protocol):
 
 BackendFactory = Callable[..., MapBackend]
 
-BACKENDS: dict[str, BackendFactory] = {"grid": LocalCostmap}
-"""Map backends by name (``CostmapConfig.backend``): factories ``(config, confirm_frames=, stride=)``."""
+BACKENDS: dict[str, BackendFactory] = {"grid": LocalCostmap, "tsdf": TsdfCostmap}
+"""Map backends by name (``CostmapConfig.backend``): factories ``(config, confirm_frames=, stride=)``; 'tsdf' is
+the nvblox-style TSDF (``glaresim.costmap.tsdf``)."""
 
 
 def register_backend(name: str, factory: BackendFactory, *, replace: bool = False) -> BackendFactory:

@@ -24,7 +24,7 @@ import torch
 from torch.utils.data import Dataset
 
 from glaresim.dataset.reader import DatasetReader
-from glaresim.errors import DatasetError
+from glaresim.errors import ConfigError, DatasetError
 from glaresim.frame import Frame
 
 __all__ = ["DRM_INPUT_SIZE", "DRMDataset", "delta_depth_m", "resize_nearest", "resize_rgb"]
@@ -79,7 +79,7 @@ class DRMDataset(Dataset):
             source, check_checksums=check_checksums)
         if size is not None and (len(size) != 2 or min(size) < 1):
             msg = f"size must be (width, height) with positive entries, got {size}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="size")
         self.size = None if size is None else (int(size[0]), int(size[1]))
         self._cache: dict[int, dict[str, Any]] | None = {} if cache else None
 

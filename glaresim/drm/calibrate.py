@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.errors import ConfigError
+
 __all__ = [
     "ECE_BINS",
     "FIT_BINS",
@@ -51,10 +53,10 @@ def _as_knots(values: Any, key: str) -> tuple[float, ...]:
         out = tuple(float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1))
     except (TypeError, ValueError) as err:
         msg = f"calibration key {key!r} must be a list of numbers ({err})"
-        raise ValueError(msg) from err
+        raise ConfigError(msg, key=key) from err
     if np.ndim(values) != 1:
         msg = f"calibration key {key!r} must be a flat list of numbers, got shape {np.shape(values)}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key=key)
     return out
 
 
@@ -87,24 +89,24 @@ class ReliabilityCalibration:
         object.__setattr__(self, "y", y)
         if not x or len(x) != len(y):
             msg = f"calibration needs as many 'y' as 'x' knots, at least one; got {len(x)} and {len(y)}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="y")
         xa, ya = np.asarray(x), np.asarray(y)
         for key, a in (("x", xa), ("y", ya)):
             if not (np.isfinite(a).all() and (a >= 0.0).all() and (a <= 1.0).all()):
-                msg = f"calibration key {key!r} must hold finite numbers in [0, 1], got {list(a)}"
-                raise ValueError(msg)
+                msg = f"calibration key {key!r} must hold finite numbers in [0, 1], got {a.tolist()}"
+                raise ConfigError(msg, key=key)
         if (np.diff(xa) <= 0).any():
-            msg = f"calibration key 'x' must increase strictly, got {list(xa)}"
-            raise ValueError(msg)
+            msg = f"calibration key 'x' must increase strictly, got {xa.tolist()}"
+            raise ConfigError(msg, key="x")
         if (np.diff(ya) < 0).any():
-            msg = f"calibration key 'y' must not decrease (the map is monotone), got {list(ya)}"
-            raise ValueError(msg)
+            msg = f"calibration key 'y' must not decrease (the map is monotone), got {ya.tolist()}"
+            raise ConfigError(msg, key="y")
         if not isinstance(self.fit, Mapping):
             msg = f"calibration key 'fit' must be a dict, got {type(self.fit).__name__}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="fit")
         if not isinstance(self.by_width, Mapping):
             msg = f"calibration key 'by_width' must be a dict, got {type(self.by_width).__name__}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="by_width")
         by_width = {}
         for width, cal in self.by_width.items():
             try:
@@ -113,10 +115,10 @@ class ReliabilityCalibration:
                 w = 0
             if w < 1 or str(w) != str(width).strip():
                 msg = f"calibration key 'by_width' needs widths in pixels (integers >= 1), got {width!r}"
-                raise ValueError(msg)
+                raise ConfigError(msg, key="by_width")
             if not isinstance(cal, ReliabilityCalibration) or cal.by_width:
                 msg = f"calibration 'by_width' entry {w} must be a calibration without maps of its own"
-                raise ValueError(msg)
+                raise ConfigError(msg, key="by_width")
             by_width[w] = cal
         object.__setattr__(self, "by_width", dict(sorted(by_width.items())))
         # the map sampled at LUT_SIZE + 1 points of [0, 1]: on a 848x480 frame np.interp took 5.4 ms and the
@@ -165,18 +167,18 @@ class ReliabilityCalibration:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ReliabilityCalibration:
-        """Inverse of ``to_dict``; raises ValueError naming the missing or bad key."""
+        """Inverse of ``to_dict``; raises ConfigError (a ValueError) naming the missing or bad key."""
         if not isinstance(d, Mapping):
             msg = f"calibration must be a JSON object with 'x' and 'y' knots, got {type(d).__name__}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         for key in ("x", "y"):
             if key not in d:
                 msg = f"calibration has no {key!r} knots"
-                raise ValueError(msg)
+                raise ConfigError(msg, key=key)
         by_width = d.get("by_width") or {}
         if not isinstance(by_width, Mapping):
             msg = f"calibration key 'by_width' must be a JSON object, got {type(by_width).__name__}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="by_width")
         return cls(x=d["x"], y=d["y"], fit=d.get("fit") or {},
                    by_width={w: cls.from_dict(c) for w, c in by_width.items()})
 
@@ -210,7 +212,7 @@ class ReliabilityHistogram:
     def __init__(self, bins: int = ECE_BINS) -> None:
         if int(bins) < 1:
             msg = f"bins must be >= 1, got {bins}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="bins")
         self.bins = int(bins)
         self.count = np.zeros(self.bins)
         self.sum_r = np.zeros(self.bins)
@@ -350,7 +352,7 @@ def fit_calibration(
     """
     if int(max_knots) < 2 or int(fit_bins) < 1:
         msg = f"max_knots must be >= 2 and fit_bins >= 1, got {max_knots} and {fit_bins}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="max_knots" if int(max_knots) < 2 else "fit_bins")
     r, y, w = _flat(r, reliable, weights)
     keep = (r > 0) & (w > 0)
     r, y, w = r[keep], y[keep], w[keep]

@@ -44,6 +44,7 @@ import torch.nn.functional as F
 from glaresim.config import TAU_R_PAPER
 from glaresim.drm.calibrate import ReliabilityHistogram
 from glaresim.drm.refine import local_log_residual
+from glaresim.errors import ConfigError
 from glaresim.metrics import BINS, PRHistogram  # re-exported: streaming AUPRC lives with the metrics
 
 __all__ = [
@@ -148,7 +149,7 @@ def realisation_frequency_reliability(unreliable: np.ndarray, valid: np.ndarray,
         msg = f"unreliable and valid must be (K, H, W) of one shape with K >= 2, got {unreliable.shape}, {valid.shape}"
         raise ValueError(msg)
     if prior < 0:
-        raise ValueError(f"prior must be >= 0, got {prior}")
+        raise ConfigError(f"prior must be >= 0, got {prior}", key="prior")
     bad = (unreliable & valid).astype(np.float64)
     seen = valid.astype(np.float64)
     bad_others = bad.sum(axis=0, keepdims=True) - bad
@@ -205,7 +206,7 @@ def evaluate_reliability(
     edges = [] if depth_bands_m is None else [float(e) for e in depth_bands_m]
     if any(b <= a for a, b in itertools.pairwise(edges)):
         msg = f"depth_bands_m must increase, got {depth_bands_m}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="depth_bands_m")
     bands = list(itertools.pairwise(edges))
     band_hists: dict[str, dict[str, dict[str, PRHistogram]]] = {}
     extra = dict(extra_methods or {})

@@ -35,6 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from glaresim.errors import ConfigError
+
 __all__ = [
     "INPUT_HW",
     "DRMConfig",
@@ -103,13 +105,13 @@ class DRMConfig:
         if len(self.decoder_channels) != len(self.encoder_channels):
             msg = (f"DRMConfig needs one decoder block per encoder block, got {len(self.encoder_channels)} "
                    f"encoder and {len(self.decoder_channels)} decoder channels")
-            raise ValueError(msg)
+            raise ConfigError(msg, key="decoder_channels")
         if len(self.input_hw) != 2 or self.input_hw[0] % 16 or self.input_hw[1] % 16 or min(self.input_hw) < 16:
             msg = f"DRMConfig.input_hw must be two positive multiples of 16, got {self.input_hw}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="input_hw")
         if self.in_channels != 5:
             msg = f"DRMConfig.in_channels must be 5 (RGB, depth, |delta depth|), got {self.in_channels}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="in_channels")
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (stored in the weight file)."""

@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from glaresim.errors import ConfigError
+
 __all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refinement_features", "scaled_window_px"]
 
 RESIDUAL_SCALE = 0.02
@@ -152,15 +154,15 @@ class NativeRefinement:
     def __post_init__(self) -> None:
         if not self.windows_px or any(int(w) < 3 or int(w) % 2 == 0 for w in self.windows_px):
             msg = f"NativeRefinement.windows_px must be odd sizes >= 3, got {self.windows_px}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="windows_px")
         if len(self.residual_weights) != len(self.windows_px):
             msg = (f"NativeRefinement needs one residual weight per window, got {len(self.residual_weights)} "
                    f"for {len(self.windows_px)} windows")
-            raise ValueError(msg)
+            raise ConfigError(msg, key="residual_weights")
         values = [self.bias, self.drm_weight, self.log_depth_weight, *self.residual_weights]
         if not all(np.isfinite(float(x)) for x in values):
             msg = f"NativeRefinement weights must be finite, got {values}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         self._check_tables()
         if self.table_bins:
             lo = np.array([r[0] for r in self.table_ranges], np.float32)
@@ -181,25 +183,28 @@ class NativeRefinement:
         bins, n = int(self.table_bins), self.n_features
         if bins == 0:
             if self.table_ranges or self.table_pairs or self.tables:
-                raise ValueError("NativeRefinement has table_ranges, table_pairs or tables but table_bins 0")
+                msg = "NativeRefinement has table_ranges, table_pairs or tables but table_bins 0"
+                raise ConfigError(msg, key="table_bins")
             return
         if not 2 <= bins <= 256:  # the kernel keeps bins as uint8
-            raise ValueError(f"NativeRefinement.table_bins must be 0 or 2-256, got {self.table_bins}")
+            msg = f"NativeRefinement.table_bins must be 0 or 2-256, got {self.table_bins}"
+            raise ConfigError(msg, key="table_bins")
         if len(self.table_ranges) != n or any(len(r) != 2 or not float(r[0]) < float(r[1])
                                               or not np.isfinite(np.asarray(r, float)).all()
                                               for r in self.table_ranges):
             msg = f"NativeRefinement.table_ranges must be {n} finite (lo, hi) with lo < hi, got {self.table_ranges}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="table_ranges")
         if len(self.tables) != len(self.table_pairs) or not self.table_pairs:
             msg = (f"NativeRefinement needs one table per pair, at least one; got {len(self.tables)} tables for "
                    f"{len(self.table_pairs)} pairs")
-            raise ValueError(msg)
+            raise ConfigError(msg, key="tables")
         for p, q in self.table_pairs:
             if not 0 <= int(p) < int(q) < n:
-                raise ValueError(f"NativeRefinement.table_pairs must be (p, q) with 0 <= p < q < {n}, got {(p, q)}")
+                msg = f"NativeRefinement.table_pairs must be (p, q) with 0 <= p < q < {n}, got {(p, q)}"
+                raise ConfigError(msg, key="table_pairs")
         for t in self.tables:
             if len(t) != bins * bins or not np.isfinite(np.asarray(t, float)).all():
-                raise ValueError(f"NativeRefinement tables must hold {bins * bins} finite values each")
+                raise ConfigError(f"NativeRefinement tables must hold {bins * bins} finite values each", key="tables")
 
     def scaled_to_width(self, width_px: int) -> NativeRefinement:
         """This refinement for frames ``width_px`` wide: windows scaled by width / the fit's native width (the
