@@ -11,7 +11,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,cluster,rs]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,cluster,rs,tsdf-ref]'
 	$(BIN)/glaresim doctor
 	touch $@
 
