@@ -7,6 +7,13 @@ reliability map, pinned to one core. Printed per pixel stride: the median and mi
 the same process, their ratio, and the numba path's parts. Target: <= 5 ms (the paper: 10 ms on a
 Jetson Orin Nano).
 
+Part 1b (always): the map backends side by side in the same run, one core: a naive-fusion step (update +
+costs) of 848x480 frames of the synthetic corridor driven at 30 fps, 5 cm per frame (so the window
+scrolls every frame and the TSDF decays every 6th frame, 0.2 s), through the grid (``LocalCostmap``) and
+the nvblox-style TSDF (``TsdfCostmap``: integration, decay when due, slice, costs). Median, 90th percentile
+and maximum after warm-up, and the TSDF's parts. Target: TSDF <= 10 ms (issue 45; the paper's Table VII
+costmap update is 10 ms on a Jetson; nvblox's Orin Nano TSDF 2.1 ms plus ESDF 6.2 ms).
+
 Part 2 (when glaresim.drm imports): the full online step on 2 cores: DRM-Net inference
 (``glaresim.drm.infer.Reliability`` around an untrained ``DRMNet``, the network alone: its timing does not
 depend on the weights; then, where models/drm.safetensors exists, the shipped weights with the native
@@ -27,6 +34,8 @@ import itertools
 import os
 import time
 
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # before numba loads: the timings are one core's
+
 import numpy as np
 
 from glaresim.config import SensorConfig
@@ -39,6 +48,7 @@ from glaresim.costmap import (
     kernels,
     match_reliability,
 )
+from glaresim.costmap import _tsdf_kernels as tk
 from glaresim.costmap.layer import frame_arrays
 from glaresim.costmap.synthetic import NoisyReliability, corridor_frames, corridor_ground_truth, oracle_reliability
 from glaresim.frame import Frame, Intrinsics
@@ -104,7 +114,63 @@ def part_update(repeats: int) -> None:
         print(f"| {stride} | {np.median(t_nb):.2f} / {t_nb.min():.2f} | {np.median(t_np):.1f} / {t_np.min():.1f} | "
               f"{np.median(t_np) / np.median(t_nb):.1f}x | {np.median(t_acc):.2f} | {np.median(t_ray):.2f} | "
               f"{np.median(t_upd):.2f} | {np.median(t_inf):.2f} |")
+    part_backends(intr, repeats)
     part_drm(frames, repeats)
+
+
+def part_backends(intr: Intrinsics, repeats: int, warmup: int = 12) -> None:
+    """Grid vs TSDF naive-fusion step on a moving 30 fps sequence, same process, one core."""
+    from glaresim.costmap.tsdf import TsdfCostmap
+
+    frames = corridor_frames(warmup + repeats, intr, seed=0)
+    print(f"\n## Naive-fusion step per backend, {intr.width}x{intr.height}, one core (NUMBA_NUM_THREADS="
+          f"{os.environ.get('NUMBA_NUM_THREADS')}), {repeats} frames after {warmup} of warm-up, moving 5 cm and "
+          "1/30 s per frame (ms)")
+    print("| backend | median | p90 | max | update | costs |")
+    print("|---|---|---|---|---|---|")
+    tsdf_parts = None
+    for name, cls in (("grid", LocalCostmap), ("tsdf", TsdfCostmap)):
+        for _ in range(2):  # the second pass is timed: numba compiled, caches warm
+            m = cls()
+            t_upd, t_cost = np.zeros(repeats), np.zeros(repeats)
+            for k, f in enumerate(frames):
+                t0 = time.perf_counter()
+                m.update_frame(f)
+                t1 = time.perf_counter()
+                m.costs()
+                t2 = time.perf_counter()
+                if k >= warmup:
+                    t_upd[k - warmup], t_cost[k - warmup] = (t1 - t0) * 1e3, (t2 - t1) * 1e3
+        total = t_upd + t_cost
+        print(f"| {name} | {np.median(total):.2f} | {np.percentile(total, 90):.2f} | {total.max():.2f} | "
+              f"{np.median(t_upd):.2f} | {np.median(t_cost):.2f} |")
+        if name == "tsdf":
+            tsdf_parts = m
+    m = tsdf_parts
+    f = frames[-1]
+    T = f.T_world_from_camera
+    T_cw = np.linalg.inv(T)
+    c, t = m.config, m.tsdf_config
+    params = np.array([m.spec.origin_xy_m[0], m.spec.origin_xy_m[1], c.resolution_m,
+                       (m.layer0 + 0.5) * c.resolution_m, 0.5, t.truncation_m, m._max_dist, t.max_weight,
+                       float(np.float32(c.tau_r)), c.depth_min_m])
+    intr_a = np.array([intr.fx_px, intr.fy_px, intr.cx_px, intr.cy_px])
+    n = c.cells
+    ones = np.ones(f.depth_m.shape, np.float32)
+    d, w, st, cs = m.tsdf_m.copy(), m.weight.copy(), m._stamp.copy(), m._col_seen.copy()
+    fid = m._frame_id + 1
+    t_int = _times_ms(lambda: tk.integrate_frame(f.depth_m, ones, False, intr_a, T_cw, params, m._modes,
+                                                 m._gi0 % n, m._gj0 % n, d, w, st, cs, fid), repeats)
+    voxels = tk.integrate_frame(f.depth_m, ones, False, intr_a, T_cw, params, m._modes, m._gi0 % n, m._gj0 % n,
+                                d, w, st, cs, fid)
+    args = (t.min_weight, t.max_site_distance_m, t.obstacle == "inside", cs, fid)
+    outs = (m._slice.copy(), m._known.copy(), m._site.copy(), m._streak.copy(), 1, m._occupied.copy())
+    t_sl = _times_ms(lambda: tk.slice_columns(d, w, *args, False, *outs), repeats)
+    t_sl_all = _times_ms(lambda: tk.slice_columns(d, w, *args, True, *outs), repeats)
+    t_dec = _times_ms(lambda: tk.decay_volume(d, w, st, fid - 1, 1.0, 0.0), repeats)  # factor 1: W unchanged
+    print(f"TSDF parts (median): integration {np.median(t_int):.2f} ({voxels} voxel updates), slice of the "
+          f"updated columns {np.median(t_sl):.2f}, slice of all {np.median(t_sl_all):.2f} (after a decay), "
+          f"decay {np.median(t_dec):.2f} (every 0.2 s); target <= 10 ms per step")
 
 
 def part_drm(frames: list[Frame], repeats: int) -> None:
@@ -186,7 +252,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--table", action="store_true", help="also print the L2 corridor method table")
     parser.add_argument("--frames", type=int, default=40, help="corridor frames for --table")
+    parser.add_argument("--backends-only", action="store_true", help="only part 1b, grid vs TSDF")
     args = parser.parse_args()
+    if args.backends_only:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        s = SensorConfig()
+        part_backends(Intrinsics.from_hfov(s.width, s.height, s.hfov_deg), args.repeats)
+        return
     part_update(args.repeats)
     if args.table:
         part_table(args.frames)
