@@ -280,3 +280,50 @@ def test_fuser_merges_layers_and_picks_backends(corridor):
     np.testing.assert_array_equal(fused.backend.costs(), base)  # the backend's own costs are untouched
     with pytest.raises(ConfigError, match="unknown map backend 'voxels'; choose one of grid"):
         Fuser("naive", backend="voxels")
+
+
+# --- the costmap's input errors: ConfigError (still a ValueError) naming the argument ----------------------
+
+def _error_cases():
+    from glaresim.costmap import LocalCostmap, match_reliability, median_depth, validity_weights
+    from glaresim.costmap.filters import RealSenseFilters, RsTemporalFilterZ16, rs_spatial_filter_z16
+    from glaresim.costmap.synthetic import oracle_reliability
+    from glaresim.frame import Frame
+
+    z22, intr = np.zeros((2, 2), np.float32), Intrinsics.from_hfov(4, 2, 89.2)
+    pose = np.eye(4)
+    no_ref = Frame(depth_m=np.zeros((2, 4), np.float32), intrinsics=intr, T_world_from_camera=pose,
+                   meta={"frame_index": 7})
+    return [
+        (lambda: median_depth(np.zeros((2, 2, 2))), "depth_m", "depth_m must have shape (H, W), got (2, 2, 2)"),
+        (lambda: median_depth(z22, 4), "size_px", "size_px must be a positive odd number, got 4"),
+        (lambda: validity_weights(np.zeros(3), 0.3, 4.0, 2), "depth_m", "depth_m must have shape (H, W), got (3,)"),
+        (lambda: match_reliability(z22, np.zeros((2, 3)), 400.0, 0.05, 0.1), "reliability",
+         "reliability and depth_m must have the same (H, W) shape, got (2, 2) and (2, 3)"),
+        (lambda: match_reliability(z22, z22, 400.0, 0.05, 0.0), "noise_px",
+         "match_reliability needs positive noise_px, fx_px, baseline_m, eps_rel; got 0.0, 400.0, 0.05,"),
+        (lambda: rs_spatial_filter_z16(z22), "z16", "z16 must be (H, W) uint16, got float32 (2, 2)"),
+        (lambda: RsTemporalFilterZ16()(np.zeros(3, np.uint16)), "z16", "z16 must be (H, W) uint16, got uint16 (3,)"),
+        (lambda: RealSenseFilters(intr, backend="builtin").filter_z16(np.zeros((3, 3), np.uint16)), "z16",
+         "depth must have shape (2, 4), got (3, 3)"),
+        (lambda: RealSenseFilters(intr, backend="builtin")(z22), "depth_m",
+         "depth_m must have shape (2, 4), got (2, 2)"),
+        (lambda: LocalCostmap(confirm_frames=0), "confirm_frames", "confirm_frames must be >= 1, got 0"),
+        (lambda: LocalCostmap(stride=0), "stride", "stride must be >= 1, got 0"),
+        (lambda: LocalCostmap().update(z22, intr, pose), "depth_m", "depth_m must have shape (2, 4), got (2, 2)"),
+        (lambda: LocalCostmap().update(np.zeros((2, 4), np.float32), intr, pose, reliability=z22), "reliability",
+         "reliability must have shape (2, 4), got (2, 2)"),
+        (lambda: oracle_reliability(no_ref), "depth_gt_m", "oracle_reliability needs frame.labels or frame.depth_gt_m"),
+    ]
+
+
+@pytest.mark.parametrize("index", range(14))
+def test_costmap_input_errors_are_config_errors(index):
+    cases = _error_cases()
+    assert len(cases) == 14  # the 14 bare ValueErrors of filters.py (9), layer.py (4) and synthetic.py (1)
+    call, key, message = cases[index]
+    with pytest.raises(ConfigError, match=re.escape(message)) as info:
+        call()
+    assert isinstance(info.value, ValueError) and info.value.key == key
+    if key == "depth_gt_m":
+        assert info.value.frame == 7 and str(info.value).startswith("key 'depth_gt_m': frame 7: ")

@@ -80,10 +80,10 @@ def median_depth(depth_m: np.ndarray, size_px: int = 5) -> np.ndarray:
     depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
     if depth_m.ndim != 2:
         msg = f"depth_m must have shape (H, W), got {depth_m.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="depth_m")
     if size_px < 1 or size_px % 2 == 0:
         msg = f"size_px must be a positive odd number, got {size_px}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="size_px")
     out = np.zeros_like(depth_m)
     _median_valid(depth_m, size_px // 2, out)
     return out
@@ -103,7 +103,7 @@ def validity_weights(depth_m: np.ndarray, depth_min_m: float, depth_max_m: float
     depth_m = np.asarray(depth_m)
     if depth_m.ndim != 2:
         msg = f"depth_m must have shape (H, W), got {depth_m.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="depth_m")
     valid = (depth_m >= depth_min_m) & (depth_m <= depth_max_m)
     if hole_margin_px > 0:
         hole = depth_m <= 0
@@ -162,11 +162,11 @@ def match_reliability(reliability: np.ndarray, depth_m: np.ndarray, fx_px: float
     depth = np.ascontiguousarray(depth_m, dtype=np.float32)
     if rel.shape != depth.shape or rel.ndim != 2:
         msg = f"reliability and depth_m must have the same (H, W) shape, got {rel.shape} and {depth.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="reliability")
     if not (noise_px > 0 and fx_px > 0 and baseline_m > 0 and eps_rel > 0):
         msg = f"match_reliability needs positive noise_px, fx_px, baseline_m, eps_rel; got {noise_px}, {fx_px}, " \
               f"{baseline_m}, {eps_rel}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="noise_px")
     out = np.empty_like(rel)
     _match_kernel(rel, depth, float(eps_rel * fx_px * baseline_m / (np.sqrt(2.0) * noise_px)), _ERF_LUT, out)
     return out
@@ -239,7 +239,7 @@ def rs_spatial_filter_z16(z16: np.ndarray, alpha: float = 0.5, delta: int = 20, 
     z16 = np.asarray(z16)
     if z16.ndim != 2 or z16.dtype != np.uint16:
         msg = f"z16 must be (H, W) uint16, got {z16.dtype} {z16.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="z16")
     out = z16.copy()
     _rs_spatial_z16(out, float(alpha), int(delta), int(iterations))
     return out
@@ -311,7 +311,7 @@ class RsTemporalFilterZ16:
         z16 = np.asarray(z16)
         if z16.ndim != 2 or z16.dtype != np.uint16:
             msg = f"z16 must be (H, W) uint16, got {z16.dtype} {z16.shape}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="z16")
         if self._last is None or self._last.shape != z16.shape:
             self._last = np.zeros(z16.shape, np.uint16)
             self._history = np.zeros(z16.shape, np.uint8)
@@ -404,7 +404,7 @@ class RealSenseFilters:
         """Filter one (H, W) uint16 z16 image (1 mm units); returns (H, W) uint16."""
         if z16.shape != self.intrinsics.shape:
             msg = f"depth must have shape {self.intrinsics.shape}, got {z16.shape}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="z16")
         if self.backend == "builtin":
             out = rs_spatial_filter_z16(z16) if self._spatial else z16.copy()
             return self._rs_temporal(out) if self._temporal else out
@@ -437,5 +437,5 @@ class RealSenseFilters:
         depth_m = np.asarray(depth_m)
         if depth_m.shape != self.intrinsics.shape:
             msg = f"depth_m must have shape {self.intrinsics.shape}, got {depth_m.shape}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="depth_m")
         return self.filter_z16(_to_z16(depth_m), timestamp_s).astype(np.float32) * np.float32(0.001)

@@ -23,6 +23,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.costmap import kernels
+from glaresim.errors import ConfigError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.grid import FREE, UNKNOWN, GridSpec, inflate, take_window
 
@@ -79,10 +80,10 @@ class LocalCostmap:
         self.confirm_frames = int(config.confirm_frames if confirm_frames is None else confirm_frames)
         if self.confirm_frames < 1:
             msg = f"confirm_frames must be >= 1, got {self.confirm_frames}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="confirm_frames")
         if stride < 1:
             msg = f"stride must be >= 1, got {stride}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="stride")
         self.stride = int(stride)
         self.spec: GridSpec | None = None
         n = config.cells
@@ -140,7 +141,7 @@ class LocalCostmap:
         depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
         if depth_m.shape != intrinsics.shape:
             msg = f"depth_m must have shape {intrinsics.shape}, got {depth_m.shape}"
-            raise ValueError(msg)
+            raise ConfigError(msg, key="depth_m")
         T = check_pose(T_world_from_camera)
         if follow or self.spec is None:
             self.recenter((T[0, 3], T[1, 3]))
@@ -152,7 +153,7 @@ class LocalCostmap:
             rel = np.ascontiguousarray(reliability, dtype=np.float32)
             if rel.shape != depth_m.shape:
                 msg = f"reliability must have shape {depth_m.shape}, got {rel.shape}"
-                raise ValueError(msg)
+                raise ConfigError(msg, key="reliability")
             use_rel = True
         intr, T64, grid, params = frame_arrays(intrinsics, T, self.spec, self.config)
         ci, cj = kernels.accumulate_frame(depth_m, rel, use_rel, intr, T64, grid, params, self.stride,

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from glaresim.config import CostmapConfig, SensorConfig
+from glaresim.errors import ConfigError
 from glaresim.frame import Frame, Intrinsics, robot_camera_pose
 from glaresim.grid import GridSpec
 from glaresim.labels import compute_labels
@@ -193,7 +194,7 @@ def oracle_reliability(frame: Frame) -> np.ndarray:
         return frame.labels.reliability_soft
     if frame.depth_gt_m is None:
         msg = "oracle_reliability needs frame.labels or frame.depth_gt_m"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="depth_gt_m", frame=frame.meta.get("frame_index"))
     return compute_labels(frame.depth_m, frame.depth_gt_m).reliability_soft
 
 
