@@ -17,6 +17,8 @@ from glaresim.errors import ConfigError, GlaresimError
 from glaresim.grid import GridSpec
 from glaresim.labels import temporal_median_reference
 from glaresim.metrics import auprc, obstacle_recall
+from glaresim.real import ReferenceConfig, with_reference
+from glaresim.real.sync import pair_nearest
 from glaresim.stereo.depth import disparity_to_depth_m
 from glaresim.stereo.matcher import cost_luts, match
 from glaresim.stereo.preset import PRESETS, Preset, load_preset
@@ -203,3 +205,78 @@ def test_drm_dataset_size(tmp_path) -> None:
     with pytest.raises(ConfigError, match=r"^key 'size': size must be \(width, height\) with positive entries, "
                                           r"got \(32, 0\)$"):
         DRMDataset(root, size=(32, 0))
+
+
+# -- real and sim2real: reader options, frames without the reference they need ---------------------------------
+def _real_frame(meta: dict, shape: tuple[int, int] = (4, 5)):
+    from glaresim.frame import Frame, Intrinsics
+
+    h, w = shape
+    return Frame(np.full(shape, 2.0, np.float32), Intrinsics(10.0, 10.0, w / 2, h / 2, w, h), meta=meta)
+
+
+REC = {"source": "/data/rec.bag", "frame_index": 7}
+
+
+@pytest.mark.parametrize(("make", "key", "message"), [
+    (lambda: ReferenceConfig(radius=-1), "radius",
+     "ReferenceConfig needs radius >= 0, min_observations >= 1, max_spread_rel > 0, got -1, 3, 0.03"),
+    (lambda: ReferenceConfig(min_observations=0), "min_observations",
+     "ReferenceConfig needs radius >= 0, min_observations >= 1, max_spread_rel > 0, got 5, 0, 0.03"),
+    (lambda: ReferenceConfig(max_spread_rel=0.0), "max_spread_rel",
+     "ReferenceConfig needs radius >= 0, min_observations >= 1, max_spread_rel > 0, got 5, 3, 0.0"),
+    (lambda: list(with_reference([], mode="opaque")), "mode",
+     "mode must be 'auto', 'recording' or 'temporal', got 'opaque'"),
+    (lambda: list(pair_nearest([], "depth", ["rgb"], -1)), "tolerance_ns", "tolerance_ns must be >= 0, got -1"),
+], ids=["radius", "observations", "spread", "mode", "tolerance"])
+def test_real_options(make, key: str, message: str) -> None:
+    cls, pattern = _config_error(key, message)
+    with pytest.raises(cls, match=pattern):
+        make()
+
+
+def test_align_interpolation() -> None:
+    from glaresim.frame import Intrinsics
+    from glaresim.real import align_color_to_depth
+
+    intr = Intrinsics(10.0, 10.0, 2.5, 2.0, 5, 4)
+    cls, pattern = _config_error("interpolation", "interpolation must be one of ('nearest', 'bilinear'), got 'cubic'")
+    with pytest.raises(cls, match=pattern):
+        align_color_to_depth(np.zeros((4, 5, 3), np.uint8), intr, np.ones((4, 5), np.float32), intr, np.eye(4),
+                             interpolation="cubic")
+
+
+def test_frames_without_a_reference_name_the_recording_and_the_frame() -> None:
+    from glaresim.errors import ReaderError
+    from glaresim.real import frame_stats, temporal_reference
+    from glaresim.sim2real.sensor import SensorAccumulator
+
+    where = r"^/data/rec\.bag: frame 7: "
+    with pytest.raises(ReaderError, match=where + re.escape("the frame has no reference depth of the recording "
+                                                            "(depth_gt_m), which mode 'recording' needs") + "$"):
+        list(with_reference([_real_frame(REC)], mode="recording"))
+    with pytest.raises(ReaderError, match=where + re.escape("the frame has no reference depth (depth_gt_m); see "
+                                                            "with_reference") + "$") as info:
+        frame_stats(_real_frame(REC))
+    assert (str(info.value.path), info.value.frame) == ("/data/rec.bag", 7)
+    with pytest.raises(ReaderError, match=where + "the frame has no reference depth; see with_reference$"):
+        SensorAccumulator().add(_real_frame(REC))
+    window = [_real_frame(REC), _real_frame({"source": "/data/rec.bag", "frame_index": 8}, shape=(4, 6))]
+    with pytest.raises(ReaderError, match=r"^/data/rec\.bag: frame 8: depth of shape \(4, 6\) at window position 1 "
+                                          r"does not match frame t's \(4, 5\)$"):
+        temporal_reference(window, 0, ReferenceConfig(use_poses=False))
+    # a frame without source or index still says what is wrong
+    with pytest.raises(ReaderError, match=r"^the frame has no reference depth \(depth_gt_m\); see with_reference$"):
+        frame_stats(_real_frame({}))
+
+
+def test_reliability_of_a_frame_without_labels() -> None:
+    pytest.importorskip("torch")
+    from glaresim.errors import ReaderError
+    from glaresim.sim2real.reliability import ReliabilityAccumulator, heuristic_reliability
+
+    where = r"^/data/rec\.bag: frame 7: the frame has no labels; see with_reference$"
+    with pytest.raises(ReaderError, match=where):
+        heuristic_reliability(_real_frame(REC))
+    with pytest.raises(ReaderError, match=where):
+        ReliabilityAccumulator().add(_real_frame(REC), {})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from glaresim.errors import ReaderError
 from glaresim.frame import Frame, Intrinsics
 from glaresim.labels import compute_labels
 from glaresim.real import (
@@ -127,7 +128,7 @@ def test_recording_reference_is_used_when_present() -> None:
     (out,) = list(with_reference([frame]))
     assert out.meta["reference"] == "opaque"
     assert out.labels.spike.all()  # 0.1 m > max(0.02 * 0.9, 0.03)
-    with pytest.raises(ValueError, match="has no reference"):
+    with pytest.raises(ReaderError, match="has no reference"):
         list(with_reference([Frame(depth, SMALL)], mode="recording"))
     relabelled = label_frame(frame, depth, "self")
     assert relabelled.labels.reliability_binary.all() and relabelled.meta["reference"] == "self"
@@ -160,5 +161,5 @@ def test_frame_stats_hand_counted() -> None:
     assert stats.frame_index == 7 and stats.to_json()["overall"]["holes"] == 2
     pooled = pool([o, m])
     assert pooled["hole_rate"] == pytest.approx(2 / 25) and pooled["spike_rate"] == pytest.approx(2 / 22)
-    with pytest.raises(ValueError, match="has no reference depth"):
+    with pytest.raises(ReaderError, match="has no reference depth"):
         frame_stats(Frame(depth, intr))

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.frame import Intrinsics, check_pose
 from glaresim.real.kernels import align_kernel
 
@@ -90,7 +91,7 @@ def align_color_to_depth(
         raise ValueError(msg)
     if interpolation not in INTERPOLATIONS:
         msg = f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="interpolation")
     depth_m = np.asarray(depth_m)
     if depth_m.shape != depth_intrinsics.shape:
         msg = f"depth_m must have shape {depth_intrinsics.shape} (the depth intrinsics), got {depth_m.shape}"

@@ -25,6 +25,7 @@ from typing import Literal
 
 import numpy as np
 
+from glaresim.errors import ConfigError, ReaderError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.labels import LabelConfig, compute_labels
 from glaresim.real.kernels import median_mad_kernel, zbuffer_kernel
@@ -61,7 +62,8 @@ class ReferenceConfig:
                 "ReferenceConfig needs radius >= 0, min_observations >= 1, max_spread_rel > 0, got "
                 f"{self.radius}, {self.min_observations}, {self.max_spread_rel}"
             )
-            raise ValueError(msg)
+            key = "radius" if self.radius < 0 else "min_observations" if self.min_observations < 1 else "max_spread_rel"
+            raise ConfigError(msg, key=key)
 
 
 def reproject_depth(
@@ -120,8 +122,8 @@ def temporal_reference(
                 depth, frame.intrinsics, frame.T_world_from_camera, current.T_world_from_camera, current.intrinsics
             )
         elif depth.shape != current.shape:
-            msg = f"frame {k} of the window has shape {depth.shape}, frame t has {current.shape}"
-            raise ValueError(msg)
+            msg = f"depth of shape {depth.shape} at window position {k} does not match frame t's {current.shape}"
+            raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
         ok = (depth >= config.depth_min_m) & (depth <= config.depth_max_m)
         stack[k][ok] = depth[ok]
     reference = np.zeros(current.shape, dtype=np.float32)
@@ -154,14 +156,14 @@ def with_reference(
     Args:
         frames: from any reader, in recording order.
         mode: 'recording' uses each frame's own ``depth_gt_m`` (e.g. ClearGrasp's opaque scene; frames
-            without one raise ValueError); 'temporal' builds the multi-frame median; 'auto' uses the
+            without one raise ReaderError); 'temporal' builds the multi-frame median; 'auto' uses the
             recording's reference where a frame has one and the temporal one otherwise.
     Yields:
         The frames, in order, with ``depth_gt_m``, ``labels`` and ``meta['reference']`` set.
     """
     if mode not in ("auto", "recording", "temporal"):
         msg = f"mode must be 'auto', 'recording' or 'temporal', got {mode!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="mode")
     window: deque[Frame] = deque()
     radius = config.radius
 
@@ -170,8 +172,8 @@ def with_reference(
         if mode != "temporal" and frame.depth_gt_m is not None:
             return label_frame(frame, frame.depth_gt_m, str(frame.meta.get("reference") or "recording"), label_config)
         if mode == "recording":
-            msg = f"frame {frame.meta.get('frame_index', '?')} of {frame.meta.get('source', '?')} has no reference"
-            raise ValueError(msg)
+            msg = "the frame has no reference depth of the recording (depth_gt_m), which mode 'recording' needs"
+            raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
         ref = temporal_reference(list(window), position, config)
         pose = frame.T_world_from_camera
         moved = config.use_poses and any(not np.allclose(f.T_world_from_camera, pose) for f in window)

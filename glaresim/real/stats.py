@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from glaresim import metrics
+from glaresim.errors import ReaderError
 from glaresim.frame import Frame
 from glaresim.labels import LabelConfig, spike_threshold_m
 
@@ -96,11 +97,11 @@ def frame_stats(frame: Frame, config: LabelConfig = LabelConfig()) -> FrameStats
     """Figures of a frame with a reference depth (``depth_gt_m``; see ``glaresim.real.with_reference``).
 
     Raises:
-        ValueError: the frame has no ``depth_gt_m``.
+        ReaderError: the frame has no ``depth_gt_m`` (naming its source and frame index).
     """
     if frame.depth_gt_m is None:
-        msg = f"frame {frame.meta.get('frame_index', '?')} has no reference depth (depth_gt_m); see with_reference"
-        raise ValueError(msg)
+        msg = "the frame has no reference depth (depth_gt_m); see with_reference"
+        raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
     masks = {
         name: _sensor_stats(frame.depth_m, frame.depth_gt_m, value, config)
         for name, value in sorted(frame.extras.items())

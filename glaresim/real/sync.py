@@ -14,6 +14,8 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from glaresim.errors import ConfigError
+
 __all__ = ["Stamped", "pair_nearest"]
 
 _RECENT = 3
@@ -51,7 +53,7 @@ def pair_nearest(
     """
     if tolerance_ns < 0:
         msg = f"tolerance_ns must be >= 0, got {tolerance_ns}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="tolerance_ns")
     recent: dict[str, deque[Stamped]] = {name: deque(maxlen=_RECENT) for name in secondaries}
     latest: dict[str, int | None] = dict.fromkeys(secondaries)
     pending: deque[Stamped] = deque()

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from glaresim.config import TAU_R_PAPER
+from glaresim.errors import ReaderError
 from glaresim.frame import Frame
 
 __all__ = [
@@ -38,8 +39,8 @@ def heuristic_reliability(frame: Frame) -> dict[str, np.ndarray]:
     from glaresim.drm.evaluate import local_depth_variance_reliability
 
     if frame.labels is None:
-        msg = f"frame {frame.meta.get('frame_index', '?')} has no labels; see with_reference"
-        raise ValueError(msg)
+        msg = "the frame has no labels; see with_reference"
+        raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
     valid = ~frame.labels.hole
     depth = np.where(valid, frame.depth_m, np.float32(0.0)).astype(np.float32)
     with torch.inference_mode():
@@ -70,8 +71,8 @@ class ReliabilityAccumulator:
         ``mask`` ((H, W) bool, e.g. a surface type) when one is given.
         """
         if frame.labels is None or frame.depth_gt_m is None:
-            msg = f"frame {frame.meta.get('frame_index', '?')} has no labels; see with_reference"
-            raise ValueError(msg)
+            msg = "the frame has no labels; see with_reference"
+            raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
         has_ref = frame.depth_gt_m > 0
         if mask is not None:
             has_ref = has_ref & mask

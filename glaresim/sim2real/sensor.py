@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.errors import ReaderError
 from glaresim.frame import Frame
 from glaresim.labels import LabelConfig
 from glaresim.real.stats import frame_stats, pool
@@ -79,8 +80,8 @@ class SensorAccumulator:
     def add(self, frame: Frame) -> None:
         """Count one frame with a reference depth (``depth_gt_m``)."""
         if frame.depth_gt_m is None:
-            msg = f"frame {frame.meta.get('frame_index', '?')} has no reference depth; see with_reference"
-            raise ValueError(msg)
+            msg = "the frame has no reference depth; see with_reference"
+            raise ReaderError(msg, path=frame.meta.get("source"), frame=frame.meta.get("frame_index"))
         ref = frame.depth_gt_m
         sets: dict[str, np.ndarray] = {}
         for surface, mask in surface_masks(frame).items():
