@@ -280,3 +280,22 @@ def test_reliability_of_a_frame_without_labels() -> None:
         heuristic_reliability(_real_frame(REC))
     with pytest.raises(ReaderError, match=where):
         ReliabilityAccumulator().add(_real_frame(REC), {})
+
+
+def test_a_zero_quaternion_in_tf_static_names_the_bag_and_the_topic(tmp_path) -> None:
+    pytest.importorskip("rosbags")
+    from real_helpers import scene, write_bag
+
+    from glaresim.errors import ReaderError
+    from glaresim.real import open_recording
+
+    msgs = scene(False, depth_topic="/camera/camera/depth/image_rect_raw", color_topic="/camera/camera/color/image_raw",
+                 extrinsics="tf_static")
+    (tf,) = [m for m in msgs if m.topic == "/tf_static"]
+    rotation = tf.msg.transforms[1].transform.rotation  # camera_link -> camera_color_optical_frame
+    rotation.x = rotation.y = rotation.z = rotation.w = 0.0
+    path = write_bag(tmp_path / "bag_db3", "db3", msgs)
+    msg = (f"{path}: key '/tf_static': frame 0: The transform 'camera_link' -> 'camera_color_optical_frame' is not "
+           "rigid: quaternion (x, y, z, w) = (0.0, 0.0, 0.0, 0.0) cannot be normalised.")
+    with pytest.raises(ReaderError, match=rf"^{re.escape(msg)}$"), open_recording(path):
+        pass

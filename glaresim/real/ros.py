@@ -192,7 +192,11 @@ class RosBagReader(BagBackedSource):
             edges = []
             for message in self._bag.all(["/tf_static"]):
                 for tf in message.msg.transforms:
-                    T = matrix_from_transform(tf.transform.translation, tf.transform.rotation)
+                    try:
+                        T = matrix_from_transform(tf.transform.translation, tf.transform.rotation)
+                    except ValueError as err:
+                        msg = f"The transform {tf.header.frame_id!r} -> {tf.child_frame_id!r} is not rigid: {err}."
+                        raise ReaderError(msg, path=self.path, key="/tf_static", frame=message.index) from err
                     edges.append((str(tf.header.frame_id), str(tf.child_frame_id), T))
             found = _lookup(edges, target=color_frame, source=depth_frame)
             if found is not None:
