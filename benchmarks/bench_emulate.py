@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--revision2 | --revision3 | --revision4 | --rgb-width W | --lamp-samples N] [--rounds N]``
+[--scene NAME] [--revision3 | --revision4 | --rgb-width W | --lamp-samples N] [--rounds N]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -10,6 +10,8 @@ the built-in mirror floor (a floor, a wall, the projector); scene loading is tim
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import time
 from collections import defaultdict
 from collections.abc import Iterator
@@ -44,11 +46,15 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
     wrapped = {"trace_views": "lamp + projector pass (IR pair)",
                "trace_lights": "lamp + projector pass, shared rays (IR pair)",
                "projector_radiance": "projector pass (IR pair)", "lamp_radiance": "lamp pass (IR pair)"}
-    module_originals = {name: getattr(em_mod, name) for name in wrapped if hasattr(em_mod, name)}
+    # since the emulator's split the passes are called from glaresim.render.light_sources
+    stage_mods = [em_mod, *(importlib.import_module(m) for m in ("glaresim.render.light_sources",)
+                            if importlib.util.find_spec(m) is not None)]
+    module_originals = {(mod, name): getattr(mod, name) for mod in stage_mods for name in wrapped
+                        if hasattr(mod, name)}
     originals = (emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels)
     emulator._render = timed(path_tracer, emulator._render)
-    for name, fn in module_originals.items():
-        setattr(em_mod, name, timed(wrapped[name], fn))
+    for (mod, name), fn in module_originals.items():
+        setattr(mod, name, timed(wrapped[name], fn))
     gt_mod.cast_ground_truth = timed("exact pass", gt_mod.cast_ground_truth)
     stereo_mod.match = timed("matching", stereo_mod.match)
     em_mod.compute_labels = timed("labels", em_mod.compute_labels)
@@ -56,8 +62,8 @@ def stage_timers(emulator: Any, path_tracer: str = "path tracer (IR + RGB)") -> 
         yield parts
     finally:
         emulator._render, gt_mod.cast_ground_truth, stereo_mod.match, em_mod.compute_labels = originals
-        for name, fn in module_originals.items():
-            setattr(em_mod, name, fn)
+        for (mod, name), fn in module_originals.items():
+            setattr(mod, name, fn)
 
 
 def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | None = None,
@@ -67,10 +73,9 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
-    floor (poses along its trajectory); ``revision``: an older emulator revision, 2, 3 or 4
-    (``revision2_config``: its lamps are path traced rather than taken from the deterministic lamp pass;
-    ``revision3_config``: 2 x 2 lamp points, the RGB at the depth's width; ``revision4_config``: the RGB
-    at most 424 wide with paths of up to 5 segments); ``rgb_width``: the RGB camera's rendered width
+    floor (poses along its trajectory); ``revision``: an older emulator revision, 3 or 4
+    (``glaresim.render.emulator.revision_config``; 3: 2 x 2 lamp points, the RGB at the depth's width; 4: the
+    RGB at most 424 wide with paths of up to 5 segments); ``rgb_width``: the RGB camera's rendered width
     (``EmulatorConfig.rgb_width``; None: the default, the depth's width up to 320); ``lamp_samples``: the
     lamp pass's points per emitter axis (``LampPassConfig.samples``; None: the default, 1).
     """
@@ -81,9 +86,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
         Emulator,
         EmulatorConfig,
         ProjectorConfig,
-        revision2_config,
-        revision3_config,
-        revision4_config,
+        revision_config,
         with_resolution,
     )
 
@@ -93,10 +96,7 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
                                  projector=ProjectorConfig(mode=projector_mode),
                                  ambient_mode="analytic" if projector_mode == "analytic" else "path")
     if revision is not None:
-        older = {2: revision2_config, 3: revision3_config, 4: revision4_config}
-        if revision not in older:
-            raise ValueError(f"revision must be one of {sorted(older)}, got {revision}")
-        config = older[revision](config)
+        config = revision_config(revision, config)
     if rgb_width is not None:
         config = dataclasses.replace(config, rgb_width=rgb_width)
     if lamp_samples is not None:
@@ -154,12 +154,10 @@ def main() -> None:
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the baseline run (path-traced dots and lamps: Mitsuba's projector emitter, "
                              "same spp)")
-    parser.add_argument("--revision2", action="store_true",
-                        help="time the default against revision 2 (revision2_config) in the same run")
     parser.add_argument("--revision3", action="store_true",
-                        help="time the default against revision 3 (revision3_config) in the same run")
+                        help="time the default against revision 3 (revision_config(3)) in the same run")
     parser.add_argument("--revision4", action="store_true",
-                        help="time the default against revision 4 (revision4_config: the RGB 424 wide, 5 "
+                        help="time the default against revision 4 (revision_config(4): the RGB 424 wide, 5 "
                              "segments) in the same run")
     parser.add_argument("--rgb-width", type=int, default=None, metavar="W",
                         help="time the RGB camera rendered W pixels wide (EmulatorConfig.rgb_width) against the "
@@ -180,10 +178,10 @@ def main() -> None:
     elif args.rgb_width is not None:
         _compare(args, [("RGB at the default width", {}),
                         (f"RGB {args.rgb_width} wide", {"rgb_width": args.rgb_width})])
-    elif args.revision2 or args.revision3 or args.revision4:
+    elif args.revision3 or args.revision4:
         from glaresim.jobs import EMULATOR_REVISION
 
-        old = 2 if args.revision2 else 3 if args.revision3 else 4
+        old = 3 if args.revision3 else 4
         _compare(args, [(f"revision {old}", {"revision": old}), (f"revision {EMULATOR_REVISION} (default)", {})])
     else:
         _projector_modes(args)

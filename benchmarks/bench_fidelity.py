@@ -35,22 +35,23 @@ NEAR_M = 4.0
 """Also reported: HR and SR over the pixels whose exact depth is within this range (a costmap's reach)."""
 
 
-def _config(width: int, height: int, spp: int | None, revision2: bool, lamp_samples: int | None = None,
+def _config(width: int, height: int, spp: int | None, revision: int | None, lamp_samples: int | None = None,
             preset: str = "default"):
-    """The emulator measured: the default, or ``glaresim.render.emulator.revision2_config`` (``--revision2``);
+    """The emulator measured: the default, or an older revision (3 or 4: ``glaresim.render.emulator.revision_config``,
+    ``--revision N``);
     ``lamp_samples``: the lamp pass's points per emitter axis instead of the default's (``--lamp-samples``);
     ``preset``: the D4 preset (``glaresim.stereo.PRESETS`` name or a realsense-viewer JSON file, ``--preset``)."""
-    from glaresim.render.emulator import EmulatorConfig, revision2_config, with_resolution
+    from glaresim.render.emulator import EmulatorConfig, revision_config, with_resolution
 
     config = dataclasses.replace(with_resolution(EmulatorConfig(render_rgb=False), width, height), spp=spp,
                                  preset=preset)
     if lamp_samples is not None:
         config = dataclasses.replace(config, lamp_pass=dataclasses.replace(config.lamp_pass, samples=lamp_samples))
-    return revision2_config(config) if revision2 else config
+    return config if revision is None else revision_config(revision, config)
 
 
 def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, seed: int = 3,
-                 revision2: bool = False, lamp_samples: int | None = None, preset: str = "default") -> list[dict]:
+                 revision: int | None = None, lamp_samples: int | None = None, preset: str = "default") -> list[dict]:
     """Fill, RMS and p99 |error| of a matte wall at each of ``WALL_DISTANCES_M`` (central 80 %, band out)."""
     from glaresim.render.builtin_scenes import wall_scene
     from glaresim.render.emulator import Emulator
@@ -58,7 +59,7 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
     rows = []
     for distance in WALL_DISTANCES_M:
         t = time.perf_counter()
-        config = _config(width, height, spp, revision2, lamp_samples, preset)
+        config = _config(width, height, spp, revision, lamp_samples, preset)
         frame = Emulator(wall_scene(distance), config).frame(seed=seed)
         fx = frame.intrinsics.fx_px
         band = math.ceil(fx * 0.050 / distance) + 2
@@ -79,7 +80,7 @@ def wall_figures(width: int = 848, height: int = 480, spp: int | None = None, se
 
 def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None, seeds: int = 4,
                      poses: int = 2, levels: tuple[str, ...] = ("L0", "L1", "L2"),
-                     reference_renders: int = 0, revision2: bool = False,
+                     reference_renders: int = 0, revision: int | None = None,
                      lamp_samples: int | None = None, preset: str = "default") -> list[dict]:
     """HR/SR per level over ``seeds`` held-out scene seeds x ``poses`` poses each; with ``reference_renders``
     also SR against the temporally filtered reference (median of that many renders, paper Fig. 2a)."""
@@ -94,7 +95,7 @@ def corridor_figures(width: int = 848, height: int = 480, spp: int | None = None
         t = time.perf_counter()
         for k in range(seeds):
             seed = HELD_OUT_SEED0 + k
-            em = Emulator(f"corridor_{level}", _config(width, height, spp, revision2, lamp_samples, preset),
+            em = Emulator(f"corridor_{level}", _config(width, height, spp, revision, lamp_samples, preset),
                           scene_seed=seed)
             traj = em.source.trajectory
             for j in range(poses):
@@ -154,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--poses", type=int, default=2)
     ap.add_argument("--levels", default="L0,L1,L2")
     ap.add_argument("--json", default=None)
-    ap.add_argument("--revision2", action="store_true", help="measure revision 2's emulator (revision2_config)")
+    ap.add_argument("--revision", type=int, choices=(3, 4), default=None,
+                    help="measure an older revision's emulator (revision_config; default: the current one)")
     ap.add_argument("--lamp-samples", type=int, default=None, metavar="N",
                     help="the lamp pass with N x N points per emitter (LampPassConfig.samples; default 1)")
     ap.add_argument("--preset", default="default",
@@ -163,10 +165,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="also SR against the temporal reference of this many renders (paper Fig. 2a)")
     args = ap.parse_args(argv)
     parts = args.part.split(",")
-    out: dict = {"width": args.width, "height": args.height, "revision2": args.revision2,
+    out: dict = {"width": args.width, "height": args.height, "revision": args.revision,
                  "lamp_samples": args.lamp_samples, "preset": args.preset}
     if "wall" in parts:
-        out["wall"] = wall_figures(args.width, args.height, args.spp, revision2=args.revision2,
+        out["wall"] = wall_figures(args.width, args.height, args.spp, revision=args.revision,
                                    lamp_samples=args.lamp_samples, preset=args.preset)
         print(f"matte wall at {args.width}x{args.height} (central 80 %, left band out)")
         print("  Z m   fill     RMS mm (limit)    p99 mm (limit 3xRMS limit)")
@@ -175,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"   {r['p99_mm']:6.2f} ({3 * r['rms_limit_mm']:5.2f})")
     if "corridor" in parts:
         out["corridor"] = corridor_figures(args.width, args.height, args.spp, args.seeds, args.poses,
-                                           tuple(args.levels.split(",")), args.reference_renders, args.revision2,
+                                           tuple(args.levels.split(",")), args.reference_renders, args.revision,
                                            args.lamp_samples, args.preset)
         print(f"corridors at {args.width}x{args.height}, held-out seeds {HELD_OUT_SEED0}+, "
               f"{args.seeds}x{args.poses} poses per level")

@@ -10,7 +10,6 @@ show that memory stays flat.
 
     .venv/bin/python benchmarks/bench_jobs.py                       # full run (minutes)
     .venv/bin/python benchmarks/bench_jobs.py --frames 6 --sizes 424x240 --memory-frames 60 --spp 1
-    .venv/bin/python benchmarks/bench_jobs.py --revision2 --memory-frames 0   # revision 2's emulator
     .venv/bin/python benchmarks/bench_jobs.py --revision4 --memory-frames 0   # the default and revision 4, job by job
 
 Linux only (reads /proc for the memory figures).
@@ -54,13 +53,12 @@ def _frame_mtimes(root: Path) -> list[float]:
 
 
 def _config(width: int, height: int, spp: int | None, revision: int | None):
-    """The job's emulator: the default, or an older revision (``glaresim.render.emulator.revision2_config``
-    for ``--revision2``, ``revision4_config`` for ``--revision4``)."""
-    from glaresim.render.emulator import revision2_config, revision4_config
+    """The job's emulator: the default, or an older revision (``glaresim.render.emulator.revision_config``:
+    4 for ``--revision4``)."""
+    from glaresim.render.emulator import revision_config
 
     config = emulator_config(width, height, spp)
-    older = {2: revision2_config, 4: revision4_config}
-    return config if revision is None else older[revision](config)
+    return config if revision is None else revision_config(revision, config)
 
 
 def _run(spec: str, frames: int, width: int, height: int, spp: int | None, workers: int, shard_size: int,
@@ -84,11 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     ap.add_argument("--memory-frames", type=int, default=200, help="frames of the memory job (0 = skip)")
     ap.add_argument("--memory-size", default="212x120", help="WxH of the memory job (default 212x120)")
-    ap.add_argument("--revision2", action="store_true", help="time revision 2's emulator (revision2_config)")
     ap.add_argument("--revision4", action="store_true",
-                    help="also time revision 4's emulator (revision4_config), each job right after the default's")
+                    help="also time revision 4's emulator (revision_config(4)), each job right after the default's")
     args = ap.parse_args(argv)
-    revisions: list[int | None] = [2] if args.revision2 else [None, 4] if args.revision4 else [None]
+    revisions: list[int | None] = [None, 4] if args.revision4 else [None]
 
     def name(revision: int | None) -> str:
         return f"default (revision {EMULATOR_REVISION})" if revision is None else f"revision {revision}"

@@ -107,11 +107,11 @@ def test_rgb_spp_is_the_sample_count_asked_for(dict_frame):
     """Mitsuba's stratified sampler rounds a count that is not a power of 4 (2 -> 4, with only a log warning):
     such counts take the multi-jittered sampler, so rgb_spp=2 renders 2 samples; the depth bytes stay."""
     from glaresim.jobs import emulator_config, with_rgb_spp
-    from glaresim.render.emulator import _sampler_dict
+    from glaresim.render.mitsuba_scene import sampler_dict
 
-    assert [_sampler_dict(n)["type"] for n in (1, 2, 4, 8, 16, 64)] == [
+    assert [sampler_dict(n)["type"] for n in (1, 2, 4, 8, 16, 64)] == [
         "stratified", "multijitter", "stratified", "multijitter", "stratified", "stratified"]
-    assert _sampler_dict(2)["sample_count"] == 2
+    assert sampler_dict(2)["sample_count"] == 2
     pose = wall_scene(1.5).trajectory[0]
     two = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY, rgb_spp=2)).frame(pose, seed=7)
     four = Emulator(_dict_scene(), EmulatorConfig(sensor=TINY, rgb_spp=4)).frame(pose, seed=7)

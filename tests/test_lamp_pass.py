@@ -51,9 +51,9 @@ def _scene(mi, floor_bsdf: dict, box: bool = False) -> dict:
 
 @pytest.fixture(scope="module")
 def mi():
-    from glaresim.render.emulator import _use_variant
+    from glaresim.render.mitsuba_scene import use_variant
 
-    return _use_variant("mono")
+    return use_variant("mono")
 
 
 def _pose() -> np.ndarray:
@@ -67,13 +67,13 @@ def _intrinsics() -> Intrinsics:
 
 def _path_traced(mi, scene_dict: dict, spp: int = 1024) -> np.ndarray:
     """Mitsuba's path tracer, direct light only (max_depth 2), at the same pose and intrinsics."""
-    from glaresim.render.emulator import _sensor_dict
+    from glaresim.render.mitsuba_scene import sensor_dict
     from glaresim.render.scene_dict import mitsuba_to_world
 
     intr = _intrinsics()
     d = dict(scene_dict)
     d["integrator"] = {"type": "path", "max_depth": 2}
-    d["cam"] = _sensor_dict(mi, intr, spp, "luminance", (0.0, 0.0, 0.0))
+    d["cam"] = sensor_dict(mi, intr, spp, "luminance", (0.0, 0.0, 0.0))
     d["cam"]["to_world"] = mi.ScalarTransform4f(mitsuba_to_world(_pose()))
     scene = mi.load_dict(d)
     return np.array(mi.render(scene, spp=spp, seed=1), dtype=np.float64)[..., 0]
@@ -181,37 +181,38 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(cost_rounding="down")
 
 
-def test_revision_5_is_the_default_and_revision4_and_revision3_config_undo_it():
+def test_revision_5_is_the_default_and_revision_config_gives_revisions_4_and_3():
     from glaresim.jobs import EMULATOR_REVISION
     from glaresim.render.emulator import (
+        CURRENT_REVISION,
         DEFAULT_RGB_MAX_DEPTH,
         DEFAULT_RGB_WIDTH,
         Emulator,
         EmulatorConfig,
-        revision3_config,
-        revision4_config,
+        revision_config,
         with_resolution,
     )
 
     c = with_resolution(EmulatorConfig(), 848, 480)
-    assert EMULATOR_REVISION == 5
+    assert EMULATOR_REVISION == CURRENT_REVISION == 5
+    assert revision_config(5, c) is c
     assert (c.lamp_pass.samples, c.rgb_width, c.rgb_max_depth, c.max_depth) == (1, None, None, 5)
     assert (DEFAULT_RGB_WIDTH, DEFAULT_RGB_MAX_DEPTH) == (320, 3)
     em = Emulator("builtin:wall", c)
     assert (em.rgb_intrinsics.shape, em.rgb_max_depth) == ((181, 320), 3)
     assert Emulator("builtin:wall", with_resolution(EmulatorConfig(), 212, 120)).rgb_intrinsics.shape == (120, 212)
-    r4 = revision4_config(c)
+    r4 = revision_config(4, c)
     assert (r4.lamp_pass.samples, r4.rgb_width, r4.rgb_max_depth) == (1, 424, 5)
     for rays in (r4.projector.sampling, r4.lamp_pass.rays):
         assert (rays.glossy_samples, rays.lobe_key) == (4, "pixel")
     assert (c.projector.sampling.glossy_samples, c.lamp_pass.rays.lobe_key) == (2, "world")
     assert Emulator("builtin:wall", r4).rgb_intrinsics.shape == (240, 424)
-    assert revision4_config(with_resolution(EmulatorConfig(), 212, 120)).rgb_width == 212
-    r3 = revision3_config(c)
+    assert revision_config(4, with_resolution(EmulatorConfig(), 212, 120)).rgb_width == 212
+    r3 = revision_config(3, c)
     assert (r3.lamp_pass.samples, r3.rgb_width, r3.rgb_max_depth) == (2, 848, 5)
     assert Emulator("builtin:wall", r3).rgb_intrinsics.shape == (480, 848)
-    assert revision3_config(EmulatorConfig(rgb_width=320)).rgb_width == 320
-    assert revision4_config(EmulatorConfig(rgb_max_depth=4)).rgb_max_depth == 4
+    assert revision_config(3, EmulatorConfig(rgb_width=320)).rgb_width == 320
+    assert revision_config(4, EmulatorConfig(rgb_max_depth=4)).rgb_max_depth == 4
     from glaresim.errors import ConfigError
 
     with pytest.raises(ConfigError, match="rgb_max_depth must be an integer >= 2"):
@@ -235,8 +236,9 @@ def test_rgb_max_depth_reaches_the_rgb_integrator_only():
     assert "max_depth = 2," in str(rgb)
 
 
-def test_revision_3_is_in_the_default_and_revision2_config_undoes_it():
-    from glaresim.render.emulator import AE_SETPOINT_12BIT, RECTIFY_OFFSETS_PX, EmulatorConfig, revision2_config
+def test_revision_3_is_in_the_default_and_revision_2_is_gone():
+    from glaresim.errors import ConfigError
+    from glaresim.render.emulator import AE_SETPOINT_12BIT, RECTIFY_OFFSETS_PX, EmulatorConfig, revision_config
     from glaresim.render.pattern import REFERENCE_MATCHED
 
     c = EmulatorConfig()
@@ -245,11 +247,9 @@ def test_revision_3_is_in_the_default_and_revision2_config_undoes_it():
     assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default
     assert c.projector.pattern == REFERENCE_MATCHED
     assert c.ir.rectify_offsets_px == RECTIFY_OFFSETS_PX
-    r2 = revision2_config(dataclasses.replace(c, spp=2))
-    assert (r2.ir.visible_response, r2.ir.ae_metering, r2.ambient_mode) == (0.0, "percentile", "path")
-    assert (r2.cost_rounding, r2.census_bit, r2.ir.rectify_offsets_px, r2.projector.pattern) == (
-        "nearest", "brighter", None, None)
-    assert r2.ir.ae_mean_setpoint == pytest.approx(400 / 1023) and r2.spp == 2
+    with pytest.raises(ConfigError, match=r"emulator revision 2 is not available: known revisions are \[3, 4, 5\] "
+                       r"\(revision 2 last lived in commit 4d515e1"):
+        revision_config(2, c)
 
 
 def test_generated_lamps_emit_their_visible_luminance_in_the_ir_dict():
@@ -487,8 +487,9 @@ def _corridor_lights(spec: str):
     """(emulator, first pose, a factory of fresh (lamp, projector) tracers at that pose, LampPassConfig()) of
     ``spec``'s scene (seed 3) at 64x40, the IR scene placed at the pose."""
     from glaresim.jobs import emulator_config
-    from glaresim.render.emulator import Emulator, _translate
+    from glaresim.render.emulator import Emulator
     from glaresim.render.lamp_pass import LampPassConfig, lamp_tracer
+    from glaresim.render.mitsuba_scene import translate
     from glaresim.render.projector_pass import projector_tracer
     from glaresim.scene import build, load_spec
 
@@ -497,7 +498,7 @@ def _corridor_lights(spec: str):
     T = np.asarray(scene.trajectory[0], dtype=np.float64)
     mono = em._mono_at(T).scene
     pattern, hfov = em._pattern()
-    T_proj = T @ _translate(em.config.sensor.projector_offset_m)
+    T_proj = T @ translate(em.config.sensor.projector_offset_m)
     config = LampPassConfig()
 
     def tracers():
@@ -527,13 +528,13 @@ def test_views_traced_in_one_batch_give_each_view_bits(mi, lobe_key):
     not the batch's)."""
     from dataclasses import replace
 
-    from glaresim.render.emulator import _translate
+    from glaresim.render.mitsuba_scene import translate
     from glaresim.render.projector_pass import trace_lights, trace_views
 
     em, T, make_tracers, config = _corridor_lights("corridor_L2")
     rays = replace(config.rays, lobe_key=lobe_key)
     tracers = make_tracers()
-    poses = [T, T @ _translate((em.config.sensor.baseline_m, 0.0, 0.0)), T @ _translate((0.0, 0.0, 1.0))]
+    poses = [T, T @ translate((em.config.sensor.baseline_m, 0.0, 0.0)), T @ translate((0.0, 0.0, 1.0))]
 
     batch = trace_views(tracers, em.intrinsics, poses, 1, rays)
     assert len(batch) == 3

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from glaresim.config import SensorConfig
-from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, _translate
+from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig
+from glaresim.render.mitsuba_scene import translate
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_radiance, subpixel_side
 
 
@@ -20,8 +21,8 @@ def _pair(scene: str, spp: int, max_depth: int = 5, bounces: int = 3, width: int
     em = Emulator(scene, cfg)
     _, loaded = em._load("mono")
     T = em.default_pose()
-    T_proj = T @ _translate(cfg.sensor.projector_offset_m)
-    em._place(loaded, {"d435_left": T, "d435_right": T @ _translate((cfg.sensor.baseline_m, 0, 0)),
+    T_proj = T @ translate(cfg.sensor.projector_offset_m)
+    em._place(loaded, {"d435_left": T, "d435_right": T @ translate((cfg.sensor.baseline_m, 0, 0)),
                        "d435_projector": T_proj})
     reference = em._render(loaded, 0, spp, 7)[..., 0]
     loaded.params["d435_projector.scale"] = 0.0  # the same scene, projector off: the pass adds the dots
@@ -62,11 +63,11 @@ def test_deterministic_and_shifted_by_the_disparity():
     em = Emulator("builtin:wall", cfg)
     _, loaded = em._load("mono")
     T = em.default_pose()
-    T_proj = T @ _translate(cfg.sensor.projector_offset_m)
+    T_proj = T @ translate(cfg.sensor.projector_offset_m)
     pattern, hfov = em._pattern()
     left = projector_radiance(loaded.scene, em.intrinsics, T, T_proj, pattern, hfov, 1.0)
     again = projector_radiance(loaded.scene, em.intrinsics, T, T_proj, pattern, hfov, 1.0)
-    right = projector_radiance(loaded.scene, em.intrinsics, T @ _translate((cfg.sensor.baseline_m, 0, 0)), T_proj,
+    right = projector_radiance(loaded.scene, em.intrinsics, T @ translate((cfg.sensor.baseline_m, 0, 0)), T_proj,
                                pattern, hfov, 1.0)
     assert np.array_equal(left, again)
     # the wall at 2 m: the right view is the left one shifted left by fx B / Z

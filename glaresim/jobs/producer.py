@@ -40,11 +40,12 @@ frames (renderer physics, matcher calibration). It is part of every job's config
 or a cache never mixes frames of two revisions. 1: up to the score-difference unit 1/16; 2: 1/8
 (glaresim.stereo.matcher.ASIC_SCORE_UNIT); 3: all-pass IR imagers with the deterministic lamp pass, mean
 auto-exposure at the D435's set point, Zabih-Woodfill census bits, costs rounded up, views resampled from
-their own raw grids, reference-matched dots (glaresim.render.emulator.revision2_config undoes them;
-docs/emulator-revisions.md); 4: the lamp pass with one point per emitter, the RGB rendered at most 424
-wide (for speed; glaresim.render.emulator.revision3_config undoes them); 5: glossy lobe samples shared by
-the IR views (hashed by the hit's world cell, 2 per continuation), the RGB rendered at most 320 wide with
-paths of at most 3 segments (glaresim.render.emulator.revision4_config undoes them)."""
+their own raw grids, reference-matched dots (revision 2 is no longer available: it last lived in commit
+4d515e1; docs/emulator-revisions.md); 4: the lamp pass with one point per emitter, the RGB rendered at most
+424 wide (for speed; ``glaresim.render.emulator.revision_config(3, config)`` undoes them); 5: glossy lobe
+samples shared by the IR views (hashed by the hit's world cell, 2 per continuation), the RGB rendered at most
+320 wide with paths of at most 3 segments (``revision_config(4, config)`` undoes them). It is also
+``glaresim.render.emulator.CURRENT_REVISION``, the revision ``revision_config`` leaves as it is."""
 
 
 class FrameProducer(Protocol):

@@ -7,6 +7,7 @@ noise. The scene is in the world frame (x forward, y left, z up); rays leave the
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from glaresim.frame import Intrinsics, check_pose
 
-__all__ = ["GroundTruth", "cast_ground_truth", "shape_ids"]
+__all__ = ["GroundTruth", "cast_ground_truth", "material_ids", "shape_ids"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,14 @@ class GroundTruth:
 def shape_ids(mi_scene: Any) -> list[str]:
     """Ids of the scene's shapes in ``shape_index`` order."""
     return [s.id() for s in mi_scene.shapes()]
+
+
+def material_ids(shape_index: np.ndarray, ids: list[str], material_classes: Mapping[str, int]) -> np.ndarray:
+    """(H, W) int32 material class of each pixel (``glaresim.frame.MATERIAL_CLASSES``) from the exact pass's
+    ``shape_index`` (-1 = miss: class 0) and the shapes' ``ids``; a shape missing from ``material_classes`` is
+    matte (1)."""
+    lut = np.array([material_classes.get(i, 1) for i in ids] + [0], dtype=np.int32)
+    return lut[shape_index]  # shape_index -1 (miss) picks the trailing 0
 
 
 def cast_ground_truth(mi_scene: Any, intrinsics: Intrinsics, T_world_from_camera: np.ndarray) -> GroundTruth:
