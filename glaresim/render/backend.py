@@ -20,7 +20,7 @@ from pathlib import Path
 from types import ModuleType
 
 from glaresim.allocator import tune_allocator
-from glaresim.errors import RenderError
+from glaresim.errors import ConfigError, RenderError
 
 __all__ = [
     "MIN_LLVM_MAJOR",
@@ -185,7 +185,7 @@ def setup_mitsuba(mode: str = "mono", env: MutableMapping[str, str] | None = Non
     """
     if mode not in ("mono", "rgb"):
         msg = f"mode must be 'mono' or 'rgb', got {mode!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="mode")
     env = os.environ if env is None else env
     tune_allocator(env)
     choice = find_libllvm(env)

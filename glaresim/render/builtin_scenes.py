@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from glaresim.errors import SceneError
+from glaresim.errors import ConfigError, SceneError
 from glaresim.frame import MATERIAL_CLASSES, robot_camera_pose
 
 __all__ = [
@@ -45,7 +45,7 @@ def rectangle_to_world(centre_m: tuple[float, float, float], normal: str, half_a
     elif normal == "+z":
         R = np.eye(3)
     else:
-        raise ValueError(f"normal must be '-x' or '+z', got {normal!r}")
+        raise ConfigError(f"normal must be '-x' or '+z', got {normal!r}", key="normal")
     T = np.eye(4)
     T[:3, :3] = R @ np.diag([half_a_m, half_b_m, 1.0])
     T[:3, 3] = centre_m
@@ -76,7 +76,7 @@ class BuiltinScene:
     def mitsuba_dict(self, mode: str = "mono") -> dict[str, Any]:
         """Shapes only (the same reflectances in 'mono' and 'rgb'); no sensor, integrator or emitter."""
         if mode not in ("mono", "rgb"):
-            raise ValueError(f"mode must be 'mono' or 'rgb', got {mode!r}")
+            raise ConfigError(f"mode must be 'mono' or 'rgb', got {mode!r}", key="mode")
         return {key: dict(value) for key, value in self.shapes.items()}
 
 

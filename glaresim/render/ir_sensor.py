@@ -13,8 +13,8 @@ import numpy as np
 
 from glaresim.errors import ConfigError
 
-__all__ = ["AE_SETPOINT_12BIT", "AE_SETPOINT_REVISION2", "RECTIFY_OFFSETS_PX", "IRSensorConfig", "blur",
-           "despeckle", "digitize", "digitize_rectified", "exposure_e_per_radiance"]
+__all__ = ["AE_SETPOINT_12BIT", "RECTIFY_OFFSETS_PX", "IRSensorConfig", "blur", "despeckle", "digitize",
+           "digitize_rectified", "exposure_e_per_radiance"]
 
 
 AE_SETPOINT_12BIT = 1536.0 / 4095.0
@@ -22,9 +22,6 @@ AE_SETPOINT_12BIT = 1536.0 / 4095.0
 librealsense's default for the D435's depth module (``default_430`` in src/ds/advanced_mode/presets.cpp, and
 ``aux-param-autoexposure-setpoint`` in DefaultPreset_D435.json) is 1536 on the set point's 0..4095 range
 (1536 cannot be a 10-bit count). Revision 2 read the older D400 default 400 as a fraction of 1023 (0.391)."""
-
-AE_SETPOINT_REVISION2 = 400.0 / 1023.0
-"""Revision 2's mean set point: the older D400 default 400 read as a fraction of 1023 (``revision2_config``)."""
 
 
 RECTIFY_OFFSETS_PX = (0.31, 0.17, 0.73, 0.58)
@@ -196,7 +193,7 @@ def digitize(radiance: np.ndarray, exposure_e: float, rng: np.random.Generator,
     radiance = np.asarray(radiance, dtype=np.float64)
     if radiance.ndim != 2:
         msg = f"radiance must have shape (H, W), got {radiance.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="radiance")
     mean_e = np.clip(np.nan_to_num(radiance, nan=0.0, posinf=0.0) * exposure_e, 0.0, 50.0 * config.full_well_e)
     electrons = rng.poisson(mean_e).astype(np.float64)  # shot noise
     if config.read_noise_e > 0:

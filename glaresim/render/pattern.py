@@ -241,7 +241,7 @@ def pattern_statistics(image: np.ndarray, hfov_deg: float, threshold: float = 10
     image = np.asarray(image)
     if image.ndim != 2:
         msg = f"image must have shape (H, W), got {image.shape}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="image")
     data = image.astype(np.float32) / 255.0 if image.dtype == np.uint8 else image.astype(np.float32)
     h, w = data.shape
     n, _, stats, centroids = cv2.connectedComponentsWithStats((data >= threshold).astype(np.uint8), connectivity=8)

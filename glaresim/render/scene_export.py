@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from glaresim.errors import RenderError
+from glaresim.errors import ConfigError, RenderError
 from glaresim.scene.texture import albedo_modulation
 
 if TYPE_CHECKING:
@@ -187,10 +187,10 @@ def scene_to_mitsuba(scene: Scene, mode: str, glass: str = "thin", visible_respo
     """Cached Mitsuba dict of a Scene's meshes and lights (see :func:`mitsuba_dict`); a fresh top-level dict."""
     if mode not in ("mono", "rgb"):
         msg = f"mode must be 'mono' or 'rgb', got {mode!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="mode")
     if glass not in GLASS_MODES:
         msg = f"glass must be one of {GLASS_MODES}, got {glass!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="glass")
     from glaresim.render.backend import setup_mitsuba
 
     mi = setup_mitsuba(mode).mi
