@@ -299,3 +299,15 @@ def test_a_zero_quaternion_in_tf_static_names_the_bag_and_the_topic(tmp_path) ->
            "rigid: quaternion (x, y, z, w) = (0.0, 0.0, 0.0, 0.0) cannot be normalised.")
     with pytest.raises(ReaderError, match=rf"^{re.escape(msg)}$"), open_recording(path):
         pass
+
+
+def test_a_latency_report_that_is_not_one() -> None:
+    card = _drm("card")
+    msg = ("x.json is not a benchmarks/bench_drm.py --json report (schema 'glaresim.eval/1', expected "
+           "'glaresim.bench_drm/1')")
+    with pytest.raises(ConfigError, match=rf"^{re.escape(msg)}$"):
+        card.check_latency_report({"schema": "glaresim.eval/1"}, "x.json")
+    bad = {"schema": card.LATENCY_SCHEMA, "sections": [{"title": "Whole call", "rows": [{"name": "torch"}]}]}
+    with pytest.raises(ConfigError, match=r"^x\.json: a row of section 'Whole call' lacks name/median_ms/p90_ms/"
+                                          r"ratio$"):
+        card.check_latency_report(bad, "x.json")

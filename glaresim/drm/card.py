@@ -19,6 +19,7 @@ from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.model import DRMNet, block_parameter_counts
 from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
+from glaresim.errors import ConfigError
 
 __all__ = ["LATENCY_SCHEMA", "TABLE_I", "check_latency_report", "measured_macs", "model_card", "write_model_card"]
 
@@ -284,17 +285,17 @@ def _evaluation(report: Mapping[str, Any], card_dir: Path | None = None) -> list
 
 
 def check_latency_report(report: Any, source: str = "latency report") -> Mapping[str, Any]:
-    """``report`` if it is a ``bench_drm.py --json`` report (``LATENCY_SCHEMA``), else ValueError naming
-    ``source`` and what is wrong."""
+    """``report`` if it is a ``bench_drm.py --json`` report (``LATENCY_SCHEMA``), else ConfigError (a
+    ValueError) naming ``source`` and what is wrong."""
     if not isinstance(report, Mapping) or report.get("schema") != LATENCY_SCHEMA:
         got = report.get("schema") if isinstance(report, Mapping) else type(report).__name__
         msg = f"{source} is not a benchmarks/bench_drm.py --json report (schema {got!r}, expected {LATENCY_SCHEMA!r})"
-        raise ValueError(msg)
+        raise ConfigError(msg)  # names the source: read_card_inputs adds the path
     for section in report.get("sections", ()):
         for row in section.get("rows", ()):
             if not {"name", "median_ms", "p90_ms", "ratio"} <= set(row):
                 msg = f"{source}: a row of section {section.get('title')!r} lacks name/median_ms/p90_ms/ratio"
-                raise ValueError(msg)
+                raise ConfigError(msg)
     return report
 
 
