@@ -27,6 +27,16 @@ DEMO_SCENE = "corridor_L2"
 DEMO_SEED = 0
 
 
+def _occupied_on(gt, spec) -> np.ndarray | None:
+    """The ground truth's occupancy on the map's window ``spec``, or None without ground truth on its lattice."""
+    from glaresim.grid import take_window
+
+    if gt is None or not np.isclose(gt.grid.resolution_m, spec.resolution_m):
+        return None
+    di, dj = gt.grid.offset_to(spec)
+    return take_window(np.asarray(gt.occupied, bool), di, dj, spec.shape, fill=False)
+
+
 def _mean(values: list[float]) -> float | None:
     finite = [v for v in values if math.isfinite(v)]
     return float(np.mean(finite)) if finite else None
@@ -46,13 +56,15 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
     """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them.
 
     Writes ``side_by_side.png`` (IR | measured depth | exact depth | error of the last frame),
-    ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist; each with the costs' legend and a 1 m
-    scale bar), ``scene.png`` (top view with the ground truth) and ``summary.json``.
+    ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist; each the final map with the ground
+    truth's obstacle cells it does not mark, the camera's path and the robot's footprint, a legend and a 1 m
+    scale bar: ``glaresim.costmap.output.run_picture``), ``scene.png`` (top view with the ground truth) and
+    ``summary.json``.
     """
     import cv2
 
-    from glaresim.costmap import costs_picture, fuse_frames
-    from glaresim.costmap.output import with_legend
+    from glaresim.costmap import fuse_frames
+    from glaresim.costmap.output import run_picture
     from glaresim.errors import ModelError
     from glaresim.metrics import hole_rate, rmse_m, spike_rate
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
@@ -93,6 +105,7 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
         reliability = None
         summary["drm"] = f"skipped: {err}"
     methods = ["naive", "gating"] + (["drm"] if reliability is not None else [])
+    path_xy_m = np.array([f.T_world_from_camera[:2, 3] for f in seq], float)
     for method in methods:
         result = fuse_frames(seq, method, cmap, reliability=reliability, gt=gt)  # used by the methods that need one
         last = result.rows[-1]
@@ -101,7 +114,8 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
                                       "OR_other": _finite(last.get("or_other")),
                                       "lethal_cells": int((result.costs == 254).sum()),
                                       "visible_obstacle_cells": last.get("gt_visible_cells")}
-        picture = with_legend(costs_picture(result.costs, scale=2), result.spec.resolution_m, 2)
+        picture = run_picture(result.costs, result.spec, 2, occupied=_occupied_on(gt, result.spec),
+                              path_xy_m=path_xy_m, robot_radius_m=cmap.inscribed_radius_m)
         cv2.imwrite(str(out_dir / f"costmap_{method}.png"), picture)
     cv2.imwrite(str(out_dir / "side_by_side.png"), side_by_side(seq[-1]))
     try:

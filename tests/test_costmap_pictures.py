@@ -22,11 +22,14 @@ from glaresim.costmap.output import (  # noqa: E402
     LEGEND_PAD_PX,
     LEGEND_ROW_PX,
     OVERLAY_COLOURS_BGR,
+    RUN_LEGEND,
     SWATCH_H_PX,
     SWATCH_W_PX,
     LegendEntry,
     costs_picture,
     legend_panel,
+    map_pixels,
+    run_picture,
     scale_bar_px,
     with_legend,
 )
@@ -215,3 +218,38 @@ def test_validate_tiles_carry_the_legend():
     panel = tiled[:, 2 * tile_w:]
     black = np.all(bar_row(panel, 5) == 0, axis=-1)
     assert black.sum() == 80 and np.all(black[PAD:PAD + 80])  # 1 m = 20 cells x 4 px
+
+
+def test_run_picture_draws_ground_truth_path_and_robot_where_they_are():
+    spec = GridSpec((1.0, -2.0), (40, 80), 0.05)  # x 1-3 m, y -2..2 m
+    costs = np.zeros(spec.shape, np.uint8)
+    costs[20:22, 10:30] = LETHAL  # a wall the map found, x 2.0-2.1 m
+    occupied = np.zeros(spec.shape, bool)
+    occupied[20:22, 10:30] = True
+    occupied[30, 50:60] = True  # one it did not: x 2.5 m, y 0.5-1.0 m
+    path = np.array([[1.025, 0.025], [1.525, 0.025]])  # cell centres: (0, 40) and (10, 40)
+    img = run_picture(costs, spec, 2, occupied=occupied, path_xy_m=path, robot_radius_m=0.2)
+    base = costs_picture(costs, 2)
+    missed = np.all(img[:80, :160] == OVERLAY_COLOURS_BGR["missed"], axis=-1)
+    # cell (30, 50..59) -> image rows (40 - 1 - 30) * 2 = 18, 19; columns (80 - 1 - 59) * 2 = 40 to (80 - 50) * 2 - 1
+    expected = np.zeros((80, 160), bool)
+    expected[18:20, 40:60] = True
+    np.testing.assert_array_equal(missed, expected)
+    np.testing.assert_array_equal(map_pixels(spec, 2, path), [[79, 79], [79, 59]])  # (column, row)
+    near = img[70, 77:82].astype(int)  # the anti-aliased line between the two points: green at column 79 +- 1
+    green = near[:, 1] - near[:, [0, 2]].max(axis=1)
+    assert green[1:4].max() >= 60 and green[[0, 4]].max() <= 0
+    robot = np.all(img[:80, :160] == OVERLAY_COLOURS_BGR["robot"], axis=-1)
+    rows, cols = np.nonzero(robot)  # the footprint: 0.2 m = 8 px around (79, 59)
+    assert rows.min() >= 59 - 9 and rows.max() <= 59 + 9 and cols.min() >= 79 - 9 and cols.max() <= 79 + 9
+    changed = np.any(img[:80, :160] != base, axis=-1)
+    assert not changed[:, :30].any() and not changed[:40, 100:].any()  # far from the overlays, the map as is
+    entries = [e.label for e in RUN_LEGEND]
+    assert img.shape[1] == 160 + legend_panel(RUN_LEGEND, 0.05, 2).shape[1]
+    assert img.shape[0] == max(80, legend_height(len(entries)))
+    bare = run_picture(costs, spec, 2)  # nothing drawn over the map: the costs' legend only
+    np.testing.assert_array_equal(bare, with_legend(base, 0.05, 2))
+    with pytest.raises(ConfigError, match=r"costs must have the grid's shape \(40, 80\), got \(80, 40\)"):
+        run_picture(costs.T, spec)
+    with pytest.raises(ConfigError, match=r"world points must have shape \(n, 2\), got \(1, 3\)"):
+        map_pixels(spec, 2, [1.0, 2.0, 3.0])

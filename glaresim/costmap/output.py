@@ -25,10 +25,13 @@ __all__ = [
     "COST_COLOURS_BGR",
     "COST_LEGEND",
     "OVERLAY_COLOURS_BGR",
+    "RUN_LEGEND",
     "LegendEntry",
     "cost_colours",
     "costs_picture",
     "legend_panel",
+    "map_pixels",
+    "run_picture",
     "scale_bar_px",
     "with_legend",
     "write_fuse_outputs",
@@ -198,6 +201,65 @@ def with_legend(picture: np.ndarray, resolution_m: float, scale: float,
     out[:h, :w] = picture
     out[:panel.shape[0], w:] = panel
     return out
+
+
+RUN_LEGEND: tuple[LegendEntry, ...] = (
+    *COST_LEGEND,
+    LegendEntry("ground truth, not lethal", OVERLAY_COLOURS_BGR["missed"]),
+    LegendEntry("path (camera)", OVERLAY_COLOURS_BGR["path"], "line"),
+    LegendEntry("robot footprint", OVERLAY_COLOURS_BGR["robot"], "circle"),
+)
+"""The legend of ``run_picture``: the costs, then what is drawn over them."""
+
+
+def map_pixels(spec: GridSpec, scale: float, xy_m: np.ndarray) -> np.ndarray:
+    """(n, 2) int32 (column, row) pixels of world points (n, 2) metres on ``costs_picture(costs on spec, scale)``
+    (x up the image, y to the left; a cell's corner at (x, y) = origin + (i, j) * resolution)."""
+    xy = np.atleast_2d(np.asarray(xy_m, float))
+    if xy.shape[-1] != 2:
+        msg = f"world points must have shape (n, 2), got {xy.shape}"
+        raise ConfigError(msg, key="xy_m")
+    fi = (xy[:, 0] - spec.origin_xy_m[0]) / spec.resolution_m
+    fj = (xy[:, 1] - spec.origin_xy_m[1]) / spec.resolution_m
+    return np.round(np.stack([(spec.shape[1] - fj) * scale, (spec.shape[0] - fi) * scale], axis=1)).astype(np.int32)
+
+
+def run_picture(costs: np.ndarray, spec: GridSpec, scale: int = 2, *, occupied: np.ndarray | None = None,
+                path_xy_m: np.ndarray | None = None, robot_radius_m: float | None = None) -> np.ndarray:
+    """``costs_picture(costs, scale)`` with a run drawn over it and ``RUN_LEGEND`` beside it.
+
+    Args:
+        costs: spec.shape uint8 Nav2 costs.
+        occupied: spec.shape bool ground-truth occupancy; its cells the map does not mark lethal are painted
+            light blue (OVERLAY_COLOURS_BGR['missed']).
+        path_xy_m: (n, 2) camera positions, metres: a green polyline.
+        robot_radius_m: a red footprint circle of this radius at the path's last point.
+    Returns:
+        (max(H, legend h), W + legend w, 3) uint8 BGR, H, W = spec.shape * scale.
+    """
+    import cv2
+
+    costs = np.asarray(costs)
+    if costs.shape != tuple(spec.shape):
+        msg = f"costs must have the grid's shape {tuple(spec.shape)}, got {costs.shape}"
+        raise ConfigError(msg, key="costs")
+    img = cost_colours(costs[::-1, ::-1])
+    if occupied is not None:
+        if np.shape(occupied) != costs.shape:
+            msg = f"occupied must have the grid's shape {costs.shape}, got {np.shape(occupied)}"
+            raise ConfigError(msg, key="occupied")
+        img[(np.asarray(occupied, bool) & (costs != LETHAL))[::-1, ::-1]] = OVERLAY_COLOURS_BGR["missed"]
+    img = np.ascontiguousarray(np.repeat(np.repeat(img, scale, axis=0), scale, axis=1))
+    entries = list(COST_LEGEND) + ([RUN_LEGEND[5]] if occupied is not None else [])
+    if path_xy_m is not None and len(path_xy_m):
+        pts = map_pixels(spec, scale, path_xy_m)
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, OVERLAY_COLOURS_BGR["path"], 1, cv2.LINE_AA)
+        entries.append(RUN_LEGEND[6])
+        if robot_radius_m is not None:
+            radius = max(round(robot_radius_m / spec.resolution_m * scale), 2)
+            cv2.circle(img, tuple(int(v) for v in pts[-1]), radius, OVERLAY_COLOURS_BGR["robot"], 1, cv2.LINE_AA)
+            entries.append(RUN_LEGEND[7])
+    return with_legend(img, spec.resolution_m, scale, entries)
 
 
 def _tile(snapshots: list[tuple[int, GridSpec, np.ndarray]], columns: int = 4) -> np.ndarray:
