@@ -6,6 +6,8 @@
 - ``LocalCostmap``: the rolling 12 m x 12 m map of one method (numba kernels in ``kernels``; the plain
   numpy reference ``NumpyCostmap`` gives the same map), the 'grid' entry of ``BACKENDS`` (``backend``:
   the ``MapBackend`` and ``CostLayer`` protocols, ``merge_max``).
+- ``TsdfCostmap`` / ``TsdfConfig`` (``tsdf``): the nvblox-style TSDF map and its 2-D slice, the 'tsdf' entry of
+  ``BACKENDS`` (``CostmapConfig.backend``).
 - ``Fuser`` / ``fuse_frames``: a method, a map backend and cost layers, with one shared ``CostmapConfig``.
 - ``write_fuse_outputs``: PNG, map_server YAML + PGM, per-frame CSV, timeline picture.
 
@@ -45,6 +47,8 @@ _LAZY = {
     "costs_picture": "glaresim.costmap.output",
     "write_fuse_outputs": "glaresim.costmap.output",
     "NumpyCostmap": "glaresim.costmap.reference",
+    "TsdfConfig": "glaresim.costmap.tsdf",
+    "TsdfCostmap": "glaresim.costmap.tsdf",
     "GroundTruthMap": "glaresim.grid",  # re-exported: the one ground-truth type
     "map_sets": "glaresim.metrics",  # re-exported: O_hat, F_hat of a cost grid
 }
@@ -64,6 +68,8 @@ __all__ = [
     "MapBackend",
     "NumpyCostmap",
     "RealSenseFilters",
+    "TsdfConfig",
+    "TsdfCostmap",
     "costs_picture",
     "fuse_frames",
     "get_method",
