@@ -117,7 +117,7 @@ def _lazy_mapping(tree: ast.Module) -> list[tuple[int, str]]:
     for node in tree.body:
         value = node.value if isinstance(node, (ast.Assign, ast.AnnAssign)) else None
         if isinstance(value, ast.Dict):
-            out += [(node.lineno, s) for s in map(_literal, value.keys + value.values) if s is not None]
+            out += [(n.lineno, s) for n in value.keys + value.values if n is not None and (s := _literal(n))]
     return out
 
 
