@@ -78,8 +78,7 @@ class Fuser:
         baseline: settings of the heuristic baselines (each method reads its ``Params`` from it).
         stride: pixel stride of the projection (see ``LocalCostmap``).
         params: the method's own ``Params`` instead of the ones read from ``baseline``.
-        backend: a name in ``glaresim.costmap.backend.BACKENDS`` (None = ``config.backend`` where the
-            config has that field, else 'grid').
+        backend: a name in ``glaresim.costmap.backend.BACKENDS`` (None = ``config.backend``, 'grid' by default).
         layers: cost layers added after the method's own (``DepthMethod.layers``), merged by max.
 
     Attributes:
@@ -98,7 +97,7 @@ class Fuser:
         self.reliability = reliability
         self.depth_method: DepthMethod = cls(config, cls.params_from(baseline) if params is None else params,
                                              reliability)
-        name = backend if backend is not None else getattr(config, "backend", "grid")
+        name = backend if backend is not None else config.backend
         self.backend: MapBackend = make_backend(name, config, self.depth_method.confirm_frames(), stride)
         self.layers: list[CostLayer] = [*self.depth_method.layers(), *layers]
         self._previous: Frame | None = None
