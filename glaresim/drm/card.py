@@ -8,10 +8,11 @@ from the weight file's training metadata, held-out figures from an ``evaluate_di
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 
@@ -21,7 +22,8 @@ from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
 from glaresim.errors import ConfigError
 
-__all__ = ["LATENCY_SCHEMA", "TABLE_I", "check_latency_report", "measured_macs", "model_card", "write_model_card"]
+__all__ = ["LATENCY_SCHEMA", "TABLE_I", "CardInputs", "check_latency_report", "measured_macs", "model_card",
+           "read_card_inputs", "write_model_card"]
 
 LATENCY_SCHEMA = "glaresim.bench_drm/1"
 """``schema`` of the latency report that ``benchmarks/bench_drm.py --json`` writes."""
@@ -364,6 +366,41 @@ def model_card(model_path: str | Path | None, eval_report: Mapping[str, Any] | N
     if notes:
         lines += ["", notes.strip()]
     return "\n".join(lines) + "\n"
+
+
+class CardInputs(NamedTuple):
+    """The files a model card is made from besides the weights, read (None where not given)."""
+
+    eval_report: Mapping[str, Any] | None
+    notes: str | None
+    latency: Mapping[str, Any] | None
+
+
+def read_card_inputs(eval_path: str | Path | None = None, notes_path: str | Path | None = None,
+                     latency_path: str | Path | None = None) -> CardInputs:
+    """Read the inputs of ``model_card``: the JSON report of ``glaresim drm eval --out``, a Markdown notes file
+    and the latency report of ``benchmarks/bench_drm.py --json`` (checked with ``check_latency_report``).
+
+    Raises:
+        ConfigError: with ``path`` = the file that cannot be read, is not JSON, or is no latency report.
+    """
+    def read(path: str | Path | None, parse: Callable[[str], Any]) -> Any:
+        if path is None:
+            return None
+        path = Path(path)
+        try:
+            return parse(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            msg = f"cannot read {path.name} ({err})"
+            raise ConfigError(msg, path=path) from err
+
+    inputs = CardInputs(read(eval_path, json.loads), read(notes_path, str), read(latency_path, json.loads))
+    if inputs.latency is not None:
+        try:
+            check_latency_report(inputs.latency, Path(latency_path).name)
+        except ValueError as err:
+            raise ConfigError(str(err), path=latency_path) from err
+    return inputs
 
 
 def write_model_card(out_path: str | Path, model_path: str | Path | None,
