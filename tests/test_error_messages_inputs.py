@@ -138,6 +138,8 @@ def test_calibration_that_is_not_an_object_and_its_arguments() -> None:
     calibrate = _drm("calibrate")
     with pytest.raises(ConfigError, match=r"^calibration must be a JSON object with 'x' and 'y' knots, got list$"):
         calibrate.ReliabilityCalibration.from_dict([0.1])
+    with pytest.raises(ConfigError, match=r"^key 'by_width': calibration key 'by_width' must be a dict, got list$"):
+        calibrate.ReliabilityCalibration(x=(0.1,), y=(0.5,), by_width=[1])
     with pytest.raises(ConfigError, match=r"^key 'bins': bins must be >= 1, got 0$"):
         calibrate.ReliabilityHistogram(0)
     r = np.full(4, 0.5)
