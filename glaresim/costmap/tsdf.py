@@ -8,8 +8,8 @@ through it. What it does per frame follows nvblox (../shared/NVBLOX.md has the r
   image with the z-depth, looks up its nearest pixel, and updates D, W by a weighted running average clipped
   to +-truncation, W capped at ``max_weight``; voxels in front of the surface beyond +tau carve (the raw
   d is fused, the result clipped). Voxels beyond ``max_integration_distance_m`` (camera z) are skipped.
-- **RGF**: a pixel's update weight is nvblox's weight times R; a pixel with R <= tau_R either leaves the
-  volume alone (``gated='skip'``) or only carves free space (``'carve'``: nvblox's masked-pixel rule).
+- **RGF**: a pixel's update weight is nvblox's weight times R; a pixel with R <= tau_R only carves free
+  space (``gated='carve'``, the default: nvblox's masked-pixel rule) or leaves the volume alone (``'skip'``).
 - **Decay**: W <- 0.95 W every 0.2 s of the frames' clock (nvblox's 5 Hz decay), sparing the voxels the
   last integrated view updated; a voxel below ``decayed_weight_threshold`` becomes unknown again.
 - **Slice**: per column, the minimum TSDF over the layers of the height band [z_min, z_max] (layers
@@ -72,7 +72,11 @@ class TsdfConfig:
     decayed_weight_threshold: float = 1e-3
     """A decayed voxel whose weight falls below this is unknown again (W = 0, D = 0)."""
     min_weight: float = 0.1
-    """A voxel counts as observed in the slice when W >= this (nvblox's esdf min_weight, ROS: 0.1)."""
+    """A voxel counts as observed in the slice when W >= this (nvblox's esdf min_weight, ROS: 0.1). With the
+    distance penalty a carve weighs 0.1 / z^2, so free space z metres away needs about z^2 frames to become
+    known (a surface within tau: 1 / z^2, one frame up to 3.16 m): the TSDF's free space fills in slower than
+    the grid's (DRM+RGF FSR 0.83 / 0.76 / 0.72 at L0 / L1 / L2 against the grid's 0.90 / 0.89 / 0.95 on 3
+    held-out corridors per level, 10 frames)."""
     max_site_distance_m: float = 0.1
     """A column is a site (an obstacle) when its minimum TSDF D <= 0 and |D| <= this (ROS: 2 voxels)."""
     obstacle: str = "inside"
@@ -82,9 +86,15 @@ class TsdfConfig:
     only lethal cells. 'site': only the sites, D <= 0 and |D| <= ``max_site_distance_m``: a wall seen at a
     grazing angle has column minima below -0.1 m (the z-depth difference grows as 1 / sin of the angle), and on
     the synthetic L2 corridor (40 frames, 424x240) naive fusion's OR fell from 1.000 to 0.720 with 'site'."""
-    gated: str = "skip"
-    """What a pixel with R <= tau_R does: 'skip' (nothing, like the grid's gate) or 'carve' (only free-space
-    updates beyond +tau: nvblox's masked-pixel rule)."""
+    gated: str = "carve"
+    """What a pixel with R <= tau_R does: 'carve' (default: only free-space updates beyond +tau, nvblox's
+    masked-pixel rule) or 'skip' (nothing, like the grid's gate). On 3 held-out corridors per level (424x240,
+    10 frames 0.2 s apart, DRM-Net v3.1) 'carve' gave DRM+RGF FOR 0.035 / 0.044 / 0.025 (L0 / L1 / L2) against
+    0.037 / 0.053 / 0.033 and FSR 0.827 / 0.763 / 0.722 against 0.780 / 0.726 / 0.628, at the same obstacle
+    recall (OR 0.969 / 0.716 / 0.674 against 0.974 / 0.717 / 0.674, glass included): a gated pixel still
+    vouches for the space more than tau in front of its reading, so free space is observed sooner and phantoms
+    an earlier frame put there are carved; a wall in front of a gated reading loses little, as a carve weighs
+    0.1 / z^2 (the distance penalty) against the wall's accumulated 1 / z^2 per frame."""
     weight_by_reliability: bool = True
     """A gated-in pixel's weight is nvblox's weight x R (False: x 1, R only gates)."""
     sample: str = "centre"
