@@ -93,8 +93,9 @@ LEFT: dict[str, dict[str, str]] = {
                                   "encode the picture"},
 }
 CONVERTED_SCOPE = ("glaresim/", "pipeline/")
-NOT_IN_SCOPE = ("glaresim/render/", "glaresim/costmap/", "glaresim/cli.py", "glaresim/cliargs.py", "glaresim/demo.py")
-"""Files issue 44 item 6 left to other engineers: the census counts them, ``LEFT`` does not cover them."""
+NOT_IN_SCOPE = ("glaresim/costmap/", "glaresim/cli.py", "glaresim/cliargs.py", "glaresim/demo.py")
+"""Files issue 44 item 6 left to other engineers: the census counts them, ``LEFT`` does not cover them.
+(glaresim/render/ has no bare ValueError left since issue 44 item 3, so it is checked like the rest.)"""
 
 
 def bare_value_errors_by_function(source: str, name: str = "<source>") -> dict[str, list[int]]:

@@ -90,8 +90,8 @@ def test_every_bare_value_error_left_is_listed_with_why() -> None:
 def test_a_new_bare_value_error_and_a_stale_entry_fail(tmp_path: Path) -> None:
     (tmp_path / "glaresim").mkdir()
     (tmp_path / "glaresim" / "x.py").write_text("def load(path):\n    raise ValueError(path)\n")
-    (tmp_path / "glaresim" / "render").mkdir()
-    (tmp_path / "glaresim" / "render" / "y.py").write_text("raise ValueError('not in scope')\n")
+    (tmp_path / "glaresim" / "costmap").mkdir()
+    (tmp_path / "glaresim" / "costmap" / "y.py").write_text("raise ValueError('not in scope')\n")
     assert _left_problems(tmp_path, {}) == [
         "glaresim/x.py:2: bare ValueError in load (user-facing: raise a glaresim.errors class with path/key/frame; "
         "internal: list it in error_census.LEFT)"]
