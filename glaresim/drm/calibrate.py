@@ -33,9 +33,12 @@ __all__ = [
     "FIT_BINS",
     "ReliabilityCalibration",
     "ReliabilityHistogram",
+    "WeightFileCalibration",
     "calibrate_directory",
+    "calibrate_weight_file",
     "expected_calibration_error",
     "fit_calibration",
+    "plot_calibration_fit",
     "plot_reliability_diagram",
     "reliability_diagram",
 ]
@@ -486,6 +489,58 @@ def calibrate_directory(
         })
     except ValueError as err:
         raise ConfigError(str(err), key="datasets") from err
+
+
+@dataclass(frozen=True)
+class WeightFileCalibration:
+    """What ``calibrate_weight_file`` fitted and what to store in the weight file."""
+
+    fitted: ReliabilityCalibration
+    """The map fitted on the data (its ``fit``: frames, pixels, ECE and diagrams before and after)."""
+    stored: ReliabilityCalibration
+    """The calibration to store: ``fitted``, or for a per-width fit the file's general one with ``fitted`` as
+    the map of ``width``."""
+    width: int | None = None
+    """The frames' width of a per-width fit; None for a general map."""
+
+
+def calibrate_weight_file(model_path: str | Path | None, dataset_dirs: Sequence[str | Path], *,
+                          per_width: bool = False, **options: Any) -> WeightFileCalibration:
+    """``calibrate_directory(model_path, dataset_dirs, **options)``, as ``glaresim drm calibrate`` stores it:
+    a general map, or with ``per_width`` a map for the frames' one width kept beside the file's general
+    calibration (``ReliabilityCalibration.with_width``; a map of that width is replaced). Store ``stored``
+    with ``glaresim.drm.weights.set_calibration``.
+
+    Raises:
+        ConfigError: as ``calibrate_directory``; ``per_width`` on a file without a general calibration (``path``
+            = the weight file), checked before any fit, or on frames of several widths ('datasets').
+        DatasetError, ModelError: as ``calibrate_directory``.
+    """
+    from glaresim.drm.weights import default_model_path, load_model
+    from glaresim.errors import ConfigError
+
+    general = None
+    if per_width:
+        general = load_model(model_path)[1].calibration
+        if general is None:
+            msg = "--per-width needs a general calibration in the weight file first (run without --per-width)"
+            raise ConfigError(msg, path=model_path if model_path is not None else default_model_path())
+    fitted = calibrate_directory(model_path, dataset_dirs, **options)
+    if general is None:
+        return WeightFileCalibration(fitted, fitted)
+    widths = sorted({w for w, _ in fitted.fit["native_sizes"]})
+    if len(widths) != 1:
+        msg = f"--per-width needs frames of one width, got widths {widths}"
+        raise ConfigError(msg, key="datasets")
+    return WeightFileCalibration(fitted, general.with_width(widths[0], fitted), widths[0])
+
+
+def plot_calibration_fit(calibration: ReliabilityCalibration, path: str | Path) -> Path:
+    """The reliability diagram of a fitted calibration's frames before and after it (from its ``fit``), as a
+    PNG at ``path``; returns the path."""
+    fit = calibration.fit
+    return plot_reliability_diagram({"before": fit["diagram_before"], "after": fit["diagram_after"]}, path,
+                                    title=f"calibration frames ({fit['frames']}), {fit['target']} target")
 
 
 def plot_reliability_diagram(rows_by_label: Mapping[str, Sequence[Mapping[str, Any]]], path: str | Path,

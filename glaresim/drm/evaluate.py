@@ -33,9 +33,11 @@ band the AUPRC against the band's own unreliable rate shows what a method finds 
 from __future__ import annotations
 
 import itertools
+import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, MutableMapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -51,11 +53,14 @@ __all__ = [
     "BINS",
     "DEPTH_BANDS_M",
     "PRHistogram",
+    "add_reliability_diagram",
     "evaluate_directory",
     "evaluate_reliability",
     "local_depth_residual_reliability",
     "local_depth_variance_reliability",
     "realisation_frequency_reliability",
+    "report_table",
+    "write_report",
 ]
 
 DEPTH_BANDS_M = (0.0, 2.0, 3.0, 4.0, 6.0, math.inf)
@@ -355,3 +360,42 @@ def evaluate_directory(
                                             for i in indices),
     }
     return report
+
+
+_TABLE_METHODS = ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
+
+
+def report_table(report: Mapping[str, Any]) -> list[str]:
+    """The lines of the table ``glaresim drm eval`` prints of an ``evaluate_directory`` report: per glare level
+    the frames, the unreliable share and AUPRC (valid / all pixels) and F1 of each method, DRM's ECE."""
+    methods = tuple(m for m in _TABLE_METHODS if m in report.get("all", {}))
+    lines = [f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
+        f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods) + f"  {'drm ECE':>8}"]
+    for level, r in report.items():
+        if level.startswith("_"):
+            continue
+        cells = "  ".join(
+            f"{r[m]['auprc_valid']:>10.3f} {r[m]['auprc_all']:>11.3f} {r[m]['f1_valid']:>11.3f}" for m in methods)
+        lines.append(f"{level:<6} {r['frames']:>6} {100 * r['unreliable_rate_valid']:>7.2f}  {cells}  "
+                     f"{r['drm']['ece_valid']:>8.4f}")
+    return lines
+
+
+def add_reliability_diagram(report: MutableMapping[str, Any], path: str | Path) -> Path:
+    """Write DRM's reliability diagram per glare level of an ``evaluate_directory`` report as a PNG at ``path``
+    and record its resolved path in ``report['_meta']['reliability_png']`` (the model card links it)."""
+    from glaresim.drm.calibrate import plot_reliability_diagram
+
+    rows = {level: r["drm"]["reliability_diagram"] for level, r in report.items() if not level.startswith("_")}
+    png = plot_reliability_diagram(rows, path, title="DRM R on held-out frames (valid pixels)")
+    report["_meta"]["reliability_png"] = str(png.resolve())
+    return png
+
+
+def write_report(report: Mapping[str, Any], path: str | Path) -> Path:
+    """Write an ``evaluate_directory`` report as indented JSON with sorted keys (its folder made); returns
+    the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    return path

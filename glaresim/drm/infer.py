@@ -30,6 +30,7 @@ from glaresim.frame import Frame
 __all__ = [
     "BACKENDS",
     "PRECISIONS",
+    "REFINE_MODES",
     "Reliability",
     "delta_depth_m",
     "frame_input",
@@ -41,6 +42,9 @@ BACKENDS = ("auto", "onnxruntime", "torch")
 """Accepted ``backend`` values: 'auto' = onnxruntime if importable, else torch."""
 PRECISIONS = ("float", "int8")
 """Accepted ``precision`` values: 'float' = float32 on any backend; 'int8' = onnxruntime only."""
+REFINE_MODES: dict[str, bool | str] = {"auto": "auto", "scaled": "scaled", "always": True, "never": False}
+"""Names of the ``refine`` settings (``glaresim drm eval`` / ``glaresim validate --refine NAME``) -> the
+``refine`` argument of ``Reliability``: 'always' = True, 'never' = False."""
 
 
 def frame_tensors(frame: Frame, previous: Frame | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

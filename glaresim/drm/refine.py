@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,7 +44,8 @@ import torch
 
 from glaresim.errors import ConfigError
 
-__all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refinement_features", "scaled_window_px"]
+__all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refine_directory", "refinement_features",
+           "scaled_window_px"]
 
 RESIDUAL_SCALE = 0.02
 """Relative residual the features are measured in (the eq. 2 tolerance, 2 %)."""
@@ -449,20 +451,25 @@ def fit_refinement(
             better and real ClearGrasp glass worse (models/card-notes.md).
         provenance: extra fields for ``fit`` (data set paths...).
     Raises:
-        ValueError: no valid pixels, an unknown target, table_bins outside 0 and 2-256, or fewer than two
-            table features (or one out of range).
+        ConfigError (a ValueError) with ``key`` naming the argument: an unknown target ('target'),
+            table_bins outside 0 and 2-256 ('tables'), fewer than two table features or one out of range
+            ('table_features'), a window that is not odd and >= 3 ('windows'), no valid pixels ('datasets').
     """
     if target not in ("soft", "binary"):
         msg = f"target must be 'soft' or 'binary', got {target!r}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="target")
     if not (table_bins == 0 or 2 <= table_bins <= 256):
         msg = f"table_bins must be 0 (no tables) or 2-256, got {table_bins}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="tables")
+    for window_px in windows_px:
+        if window_px < 3 or window_px % 2 == 0:
+            msg = f"window_px must be an odd number >= 3, got {window_px}"
+            raise ConfigError(msg, key="windows")
     n_feat = 2 + len(windows_px)
     features = tuple(range(1, n_feat)) if table_features is None else tuple(int(f) for f in table_features)
     if table_bins and (len(set(features)) < 2 or not all(0 <= f < n_feat for f in features)):
         msg = f"table_features must name at least two of the features 0-{n_feat - 1}, got {list(features)}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="table_features")
     rng = np.random.default_rng(seed)
     xs, ys = [], []
     frames, size = 0, None
@@ -483,7 +490,7 @@ def fit_refinement(
         size = [int(depth.shape[1]), int(depth.shape[0])]
     if not xs:
         msg = "fit_refinement got no valid pixels"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="datasets")
     x, y = np.concatenate(xs), np.concatenate(ys)
     w = _logistic_fit(x, y)
     n = len(windows_px)
@@ -505,3 +512,53 @@ def fit_refinement(
         fit={"frames": frames, "pixels": len(y), "target": target, "native_size": size, "seed": seed,
              **dict(provenance or {})},
     )
+
+
+def refine_directory(
+    model_path: str | Path | None,
+    dataset_dirs: Sequence[str | Path],
+    windows_px: Sequence[int] = (5, 11, 21),
+    *,
+    every: int = 1,
+    pixels_per_frame: int = 20000,
+    target: str = "soft",
+    seed: int = 0,
+    table_bins: int = 0,
+    table_features: Sequence[int] | None = None,
+) -> NativeRefinement:
+    """Fit a ``NativeRefinement`` of a weight file's network on data set folders at native size
+    (``glaresim drm refine``); store it with ``glaresim.drm.weights.set_refinement``.
+
+    R_drm is the network's upsampled R alone (``Reliability(model_path, refine=False)``), whatever the file
+    already holds. ``fit`` records the folders (resolved) and ``every`` beside ``fit_refinement``'s fields.
+
+    Args:
+        model_path: DRM weights (None: the shipped ones).
+        dataset_dirs: folders readable by ``glaresim.dataset.DRMDataset`` of TRAINING frames (never the ones
+            the result is judged on).
+        windows_px, pixels_per_frame, target, seed, table_bins, table_features: as ``fit_refinement``.
+        every: use every k-th frame of each folder.
+    Raises:
+        ConfigError: as ``fit_refinement``, no folder ('datasets'), or ``every`` / ``pixels_per_frame`` < 1.
+        DatasetError: a folder is missing or corrupt.
+        ModelError: the weight file is missing or corrupt.
+    """
+    from glaresim.dataset import DRMDataset
+    from glaresim.drm.infer import Reliability
+
+    if not dataset_dirs:
+        msg = "no dataset folder given"
+        raise ConfigError(msg, key="datasets")
+    if every < 1 or pixels_per_frame < 1:
+        msg = f"every and pixels_per_frame must be >= 1, got {every} and {pixels_per_frame}"
+        raise ConfigError(msg, key="every")
+    rel = Reliability(model_path, refine=False)
+    sets = [DRMDataset(d, size=None) for d in dataset_dirs]
+    items = (ds[i] for ds in sets for i in range(0, len(ds), every))
+
+    def predict(item: Mapping[str, Any]) -> torch.Tensor:
+        return rel.predict(item["rgb"][None], item["depth_m"][None], item["delta_depth_m"][None], refine=False)
+
+    return fit_refinement(items, predict, windows_px, pixels_per_frame=pixels_per_frame, target=target, seed=seed,
+                          table_bins=table_bins, table_features=table_features,
+                          provenance={"datasets": [str(Path(d).resolve()) for d in dataset_dirs], "every": every})

@@ -65,6 +65,7 @@ __all__ = [
     "split_by_scene",
     "train",
     "train_from_directory",
+    "without_temporal",
 ]
 
 log = logging.getLogger("glaresim.drm.train")
@@ -498,6 +499,12 @@ def _init_weights(model: DRMNet, init_path: str | Path, config: TrainConfig) -> 
         raise ConfigError(msg, key="init")
     model.load_state_dict(init_model.state_dict())
     return {"path": str(init_info.path.resolve()), "sha256": init_info.sha256}
+
+
+def without_temporal(config: TrainConfig) -> TrainConfig:
+    """``config`` with a network that never sees |delta depth| (its input channel always 0), for datasets
+    without consecutive frames (``glaresim train --no-temporal``)."""
+    return replace(config, model=replace(config.model, norm=replace(config.model.norm, temporal=False)))
 
 
 def train_from_directory(
