@@ -126,24 +126,29 @@ def part_backends(intr: Intrinsics, repeats: int, warmup: int = 12) -> None:
     print(f"\n## Naive-fusion step per backend, {intr.width}x{intr.height}, one core (NUMBA_NUM_THREADS="
           f"{os.environ.get('NUMBA_NUM_THREADS')}), {repeats} frames after {warmup} of warm-up, moving 5 cm and "
           "1/30 s per frame (ms)")
-    print("| backend | median | p90 | max | update | costs |")
-    print("|---|---|---|---|---|---|")
+    print("| backend | median | p90 | max | update | costs | CPU time median | CPU p90 |")
+    print("|---|---|---|---|---|---|---|---|")
     tsdf_parts = None
     for name, cls in (("grid", LocalCostmap), ("tsdf", TsdfCostmap)):
         for _ in range(2):  # the second pass is timed: numba compiled, caches warm
             m = cls()
-            t_upd, t_cost = np.zeros(repeats), np.zeros(repeats)
+            t_upd, t_cost, t_cpu = np.zeros(repeats), np.zeros(repeats), np.zeros(repeats)
             for k, f in enumerate(frames):
+                c0 = time.thread_time()
                 t0 = time.perf_counter()
                 m.update_frame(f)
                 t1 = time.perf_counter()
                 m.costs()
                 t2 = time.perf_counter()
+                c1 = time.thread_time()
                 if k >= warmup:
                     t_upd[k - warmup], t_cost[k - warmup] = (t1 - t0) * 1e3, (t2 - t1) * 1e3
+                    t_cpu[k - warmup] = (c1 - c0) * 1e3
         total = t_upd + t_cost
+        # CPU time leaves out the time the process waited for the core (a shared machine); wall time does not
         print(f"| {name} | {np.median(total):.2f} | {np.percentile(total, 90):.2f} | {total.max():.2f} | "
-              f"{np.median(t_upd):.2f} | {np.median(t_cost):.2f} |")
+              f"{np.median(t_upd):.2f} | {np.median(t_cost):.2f} | {np.median(t_cpu):.2f} | "
+              f"{np.percentile(t_cpu, 90):.2f} |")
         if name == "tsdf":
             tsdf_parts = m
     m = tsdf_parts
@@ -167,7 +172,7 @@ def part_backends(intr: Intrinsics, repeats: int, warmup: int = 12) -> None:
     outs = (m._slice.copy(), m._known.copy(), m._site.copy(), m._streak.copy(), 1, m._occupied.copy())
     t_sl = _times_ms(lambda: tk.slice_columns(d, w, *args, False, *outs), repeats)
     t_sl_all = _times_ms(lambda: tk.slice_columns(d, w, *args, True, *outs), repeats)
-    t_dec = _times_ms(lambda: tk.decay_volume(d, w, st, fid - 1, 1.0, 0.0), repeats)  # factor 1: W unchanged
+    t_dec = _times_ms(lambda: tk.decay_volume(d, w, st, cs, fid - 1, 1.0, 0.0), repeats)  # factor 1: W unchanged
     print(f"TSDF parts (median): integration {np.median(t_int):.2f} ({voxels} voxel updates), slice of the "
           f"updated columns {np.median(t_sl):.2f}, slice of all {np.median(t_sl_all):.2f} (after a decay), "
           f"decay {np.median(t_dec):.2f} (every 0.2 s); target <= 10 ms per step")

@@ -201,9 +201,10 @@ def integrate_frame(depth_m, rel, use_rel, intr, T_cw, params, modes, si0, sj0, 
 
 
 @njit(cache=True)
-def decay_volume(tsdf, weight, stamp, spare_id, factor, threshold):
+def decay_volume(tsdf, weight, stamp, col_seen, spare_id, factor, threshold):
     """nvblox's TSDF decay, in place: W <- factor W for voxels the last view (``spare_id``) did not update;
-    a voxel whose weight falls below ``threshold`` is freed (W = 0, D = 0: unknown again).
+    a voxel whose weight falls below ``threshold`` is freed (W = 0, D = 0: unknown again). Columns never
+    updated since they entered the window (``col_seen`` 0) hold no weight and are skipped.
 
     Returns:
         number of voxels freed.
@@ -214,6 +215,8 @@ def decay_volume(tsdf, weight, stamp, spare_id, factor, threshold):
     th = np.float32(threshold)
     for i in range(nx):
         for j in range(ny):
+            if col_seen[i, j] == 0:
+                continue
             for k in range(nz):
                 wv = weight[i, j, k]
                 if wv > 0.0 and stamp[i, j, k] != spare_id:
@@ -233,7 +236,8 @@ def slice_columns(tsdf, weight, min_weight, site_m, inside_rule, col_seen, frame
     """The 2-D slice (nvblox's 2-D ESDF input), in place, for the columns updated in ``frame_id`` (all when
     ``every``).
 
-    Per column: the minimum TSDF over the band's voxels with W >= ``min_weight`` (``known`` when there is
+    Columns never updated since they entered the window (``col_seen`` 0) are skipped. Per column: the
+    minimum TSDF over the band's voxels with W >= ``min_weight`` (``known`` when there is
     one); a site where that minimum D <= 0 and |D| <= ``site_m`` (any D <= 0 when ``inside_rule``).
     ``streak`` counts the consecutive frames in which an updated column was a site, and ``occupied`` =
     site and streak >= ``confirm`` (the temporal baseline's K-frame confirmation; 1 = site).
@@ -245,8 +249,8 @@ def slice_columns(tsdf, weight, min_weight, site_m, inside_rule, col_seen, frame
     for i in range(nx):
         for j in range(ny):
             seen_now = col_seen[i, j] == frame_id
-            if not (every or seen_now):
-                continue
+            if not (seen_now or (every and col_seen[i, j] != 0)):
+                continue  # unchanged (never-updated columns stay unknown)
             mn = np.float32(np.inf)
             obs = False
             for k in range(nz):

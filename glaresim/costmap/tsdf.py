@@ -337,7 +337,7 @@ class TsdfCostmap:
         freed = 0
         decayed = factor < 1.0
         if decayed:  # spare what the last view updated (nvblox's exclusion of the last depth frame's view)
-            freed = tk.decay_volume(self.tsdf_m, self.weight, self._stamp, self._frame_id, factor,
+            freed = tk.decay_volume(self.tsdf_m, self.weight, self._stamp, self._col_seen, self._frame_id, factor,
                                     t.decayed_weight_threshold)
         self._frame_id += 1
         n = c.cells
