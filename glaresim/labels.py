@@ -112,7 +112,8 @@ def temporal_median_reference(depths_m: np.ndarray, min_valid_fraction: float = 
     Returns:
         (H, W) float32 reference depth, metres, 0 = unknown.
     Raises:
-        ValueError: ``depths_m`` is not (N, H, W) with N >= 1, or ``min_valid_fraction`` is outside [0, 1].
+        ValueError: ``depths_m`` is not (N, H, W) with N >= 1.
+        ConfigError (a ValueError): ``min_valid_fraction`` is outside [0, 1] (key 'min_valid_fraction').
     """
     stack = np.asarray(depths_m, dtype=np.float32)
     if stack.ndim != 3:

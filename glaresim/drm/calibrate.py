@@ -351,7 +351,8 @@ def fit_calibration(
         The calibration; ``fit`` holds ``pixels``, ``ece_before`` / ``ece_after`` and ``diagram_before`` /
         ``diagram_after`` (``ECE_BINS`` bins, on these pixels: in-sample), ``knots`` and ``fit_bins``.
     Raises:
-        ValueError: no valid pixel, bad values or sizes, ``max_knots`` < 2.
+        ValueError: no valid pixel, bad values or sizes.
+        ConfigError (a ValueError): ``max_knots`` < 2 or ``fit_bins`` < 1 (key 'max_knots' / 'fit_bins').
     """
     if int(max_knots) < 2 or int(fit_bins) < 1:
         msg = f"max_knots must be >= 2 and fit_bins >= 1, got {max_knots} and {fit_bins}"

@@ -147,7 +147,8 @@ def realisation_frequency_reliability(unreliable: np.ndarray, valid: np.ndarray,
     Returns:
         (K, H, W) float64 R in [0, 1].
     Raises:
-        ValueError: shapes differ, not (K, H, W), K < 2 or a negative prior.
+        ValueError: shapes differ, not (K, H, W) or K < 2.
+        ConfigError (a ValueError): a negative prior (key 'prior').
     """
     unreliable, valid = np.asarray(unreliable, bool), np.asarray(valid, bool)
     if unreliable.shape != valid.shape or unreliable.ndim != 3 or unreliable.shape[0] < 2:

@@ -272,8 +272,10 @@ def match(
         ``MatchResult`` with ``disparity_px`` (H, W) float32 (0 = rejected) and ``reject_reason`` (H, W) uint8.
 
     Raises:
-        ValueError: for mismatched shapes or dtypes, uint16 values above 1023, num_disparities outside
-            3..4096, or penalties beyond the emulator's int16 paths.
+        ConfigError (a ValueError) with ``key``: num_disparities outside 3..4096, an unknown census_bit or
+            cost_rounding.
+        ValueError: for mismatched shapes or dtypes, uint16 values above 1023, or penalties beyond the
+            emulator's int16 paths.
 
     The (H, W, D) cost and score volumes (D padded to a multiple of 16; uint8 + uint16: 156 MB at 848x480x126)
     are kept per thread and reused by the next call of the same size; ``release_workspace()`` frees them.
