@@ -1,7 +1,9 @@
 """The ``glaresim`` command line: parses arguments and calls library functions, nothing more.
 
-Each subcommand has an ``_add_<name>`` function that declares its arguments and a ``_cmd_<name>``
-function that runs it; errors of type GlaresimError become one line on stderr and exit status 2.
+Each subcommand has an ``_add_<name>`` function that declares its arguments (their types are the parsers
+of ``glaresim.cliargs``; every sub-command's ``--help`` ends with an example) and a ``_cmd_<name>`` function
+that calls the library and prints what it returns; errors of type GlaresimError become one line on stderr
+and exit status 2, as argparse's own usage errors do.
 """
 
 from __future__ import annotations
@@ -9,17 +11,32 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+from glaresim import __version__
+from glaresim.cliargs import float_list, int_list, knob, name_list, positive_int, seed_list, size
 from glaresim.config import TAU_R_PAPER
 from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
 
+_REFINE_CHOICES = ("auto", "scaled", "always", "never")
+"""``--refine`` names: the keys of ``glaresim.drm.infer.REFINE_MODES`` (spelt out here so that ``--help``
+does not import torch)."""
+_BACKEND_CHOICES = ("auto", "onnxruntime", "torch")
+"""``--backend`` names: ``glaresim.drm.infer.BACKENDS``."""
+
+
+def _parser(sub: argparse._SubParsersAction, name: str, summary: str, *examples: str) -> argparse.ArgumentParser:
+    """A sub-command's parser whose ``--help`` ends with ``examples`` (whole command lines), kept as written."""
+    label = "Example" if len(examples) == 1 else "Examples"
+    epilog = f"{label}:\n" + "\n".join(f"  {line}" for line in examples)
+    return sub.add_parser(name, help=summary, epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def _add_doctor(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("doctor", help="print versions, the Mitsuba variant and libLLVM in use")
+    p = _parser(sub, "doctor", "print versions, the Mitsuba variant and libLLVM in use", "glaresim doctor")
     p.set_defaults(func=_cmd_doctor)
 
 
@@ -40,7 +57,8 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="emulate a D435 in the L2 corridor, DRM reliability, naive vs RGF costmaps")
+    p = _parser(sub, "demo", "emulate a D435 in the L2 corridor, DRM reliability, naive vs RGF costmaps",
+                "glaresim demo --out demo-out --frames 8")
     p.add_argument("--out", type=Path, default=Path("demo-out"), help="output folder (default: demo-out)")
     p.add_argument("--width", type=int, default=424)
     p.add_argument("--height", type=int, default=240)
@@ -63,25 +81,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _seed_list(text: str) -> list[int]:
-    """'3' -> [3]; '0-4' -> [0, 1, 2, 3, 4]; '0,4,7' -> [0, 4, 7]."""
-    seeds: list[int] = []
-    try:
-        for part in text.split(","):
-            lo, _, hi = part.partition("-")
-            seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"expected seeds like 3, 0-9 or 0,4,7, got {text!r}") from err
-    return seeds
-
-
 def _add_render(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("render", help="render frames of scene specs into a sharded dataset folder (resumable)")
+    p = _parser(sub, "render", "render frames of scene specs into a sharded dataset folder (resumable)",
+                "glaresim render corridor_L0 corridor_L1 corridor_L2 --frames 40 --stride 25 --seed 0-9 "
+                "--out data/corridors")
     p.add_argument("specs", nargs="+", metavar="SPEC", help="shipped scene name or spec YAML path")
     p.add_argument("--frames", type=int, required=True,
                    help="sampled poses per spec: trajectory poses 0, S, ..., (N-1) S for --stride S")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (a rerun resumes it)")
-    p.add_argument("--seed", type=_seed_list, default=[0],
+    p.add_argument("--seed", type=seed_list, default=[0],
                    help="scene build seed(s): 3, 0-9 or 0,4,7; each (spec, seed) is one scene (default 0)")
     p.add_argument("--stride", type=int, default=1,
                    help="trajectory pose stride between frames (default 1: consecutive 30 fps poses)")
@@ -136,14 +144,16 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _add_dataset(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("dataset", help="check or summarise a rendered dataset folder")
+    p = _parser(sub, "dataset", "check or summarise a rendered dataset folder",
+                "glaresim dataset verify data/corridors", "glaresim dataset stats data/corridors")
     dsub = p.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
-    v = dsub.add_parser("verify", help="check every file against the manifests (exit 1 if anything is wrong)")
+    v = _parser(dsub, "verify", "check every file against the manifests (exit 1 if anything is wrong)",
+                "glaresim dataset verify data/corridors --decode")
     v.add_argument("dir", type=Path)
     v.add_argument("--decode", action="store_true", help="also decode every EXR file")
     v.set_defaults(func=_cmd_dataset_verify)
-    s = dsub.add_parser("stats", help="per glare level: frames, hole/spike rate, RMSE, reliable share; "
-                        "error-vs-range histograms")
+    s = _parser(dsub, "stats", "per glare level: frames, hole/spike rate, RMSE, reliable share; error-vs-range "
+                "histograms", "glaresim dataset stats data/corridors --out data/corridors/stats")
     s.add_argument("dir", type=Path)
     s.add_argument("--out", type=Path, default=None, help="where to write PNGs + stats.json (default DIR/stats)")
     s.set_defaults(func=_cmd_dataset_stats)
@@ -171,8 +181,9 @@ def _cmd_dataset_stats(args: argparse.Namespace) -> int:
 
 
 def _add_emulate(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("emulate", help="emulate one D435 frame of a scene: IR pair, RGB, depth, exact depth, "
-                       "labels, side-by-side PNG + summary.json")
+    p = _parser(sub, "emulate", "emulate one D435 frame of a scene: IR pair, RGB, depth, exact depth, labels, "
+                "side-by-side PNG + summary.json",
+                "glaresim emulate corridor_L2 --width 424 --height 240 --seed 3 --out out/corridor_L2")
     p.add_argument("scene", metavar="SCENE",
                    help="shipped scene name (plane, mirror_floor, glass_pane, corridors...), spec file, or "
                    "builtin:<name> (wall, wall_1m, mirror_floor, glass_pane)")
@@ -196,17 +207,12 @@ def _add_emulate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_emulate(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from glaresim.render.emulator import Emulator, EmulatorConfig, ProjectorConfig, with_resolution
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_projector, with_resolution
     from glaresim.render.outputs import parse_pose, write_frame_outputs
 
-    # Mitsuba's projector emitter lives in the path tracer, so the lamps are path traced beside it
     config = dataclasses.replace(with_resolution(EmulatorConfig(), args.width, args.height), preset=args.preset,
-                                 spp=args.spp, projector=ProjectorConfig(enabled=not args.no_projector,
-                                                                           mode=args.projector_mode),
-                                 ambient_mode="analytic" if args.projector_mode == "analytic" else "path",
-                                 reference_renders=args.reference_renders)
+                                 spp=args.spp, reference_renders=args.reference_renders)
+    config = with_projector(config, args.projector_mode, enabled=not args.no_projector)
     emulator = Emulator(args.scene, config, scene_seed=args.seed)
     frame = emulator.frame(parse_pose(args.pose) if args.pose else None, seed=args.seed)
     summary = write_frame_outputs(frame, args.out)
@@ -223,11 +229,14 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
 
 def _add_scene(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("scene", help="scene specs: list the shipped ones, draw one from above")
+    p = _parser(sub, "scene", "scene specs: list the shipped ones, draw one from above",
+                "glaresim scene list", "glaresim scene show corridor_L2 --seed 3 --out corridor.png")
     scene_sub = p.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND")
-    ls = scene_sub.add_parser("list", help="list the shipped scene specs (scenes/*.yaml)")
+    ls = _parser(scene_sub, "list", "list the shipped scene specs (scenes/*.yaml)", "glaresim scene list")
     ls.set_defaults(func=_cmd_scene_list)
-    show = scene_sub.add_parser("show", help="write a top-down PNG: geometry, materials, lights, trajectory, GT grid")
+    show = _parser(scene_sub, "show", "write a top-down PNG: geometry, materials, lights, trajectory, GT grid",
+                   "glaresim scene show mirror_floor --set wall_distance_m=3 --set floor.roughness=0.01 "
+                   "--out mirror_floor.png")
     show.add_argument("spec", help="a shipped scene name (see `glaresim scene list`) or a spec .yaml path")
     show.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
     show.add_argument("--out", type=Path, default=None, help="output PNG (default: <name>_seed<N>.png)")
@@ -256,7 +265,8 @@ def _cmd_scene_show(args: argparse.Namespace) -> int:
 
 
 def _add_fuse(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fuse", help="fuse a sequence of frames into a local costmap with one method")
+    p = _parser(sub, "fuse", "fuse a sequence of frames into a local costmap with one method",
+                "glaresim fuse data/heldout --method drm --sequence 0 --out fuse-drm")
     p.add_argument("input", help="a dataset folder, a real recording, or synthetic:corridor (scripted stand-in)")
     from glaresim.costmap import METHODS  # the registry: every registered method is a choice
 
@@ -298,11 +308,12 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
 
 
 def _add_reproduce(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("reproduce", help="run the paper's evaluation (Tables IV-VII, Figs. 3-4) on held-out corridors")
+    p = _parser(sub, "reproduce", "run the paper's evaluation (Tables IV-VII, Figs. 3-4) on held-out corridors",
+                "glaresim reproduce --out results --quick")
     p.add_argument("--out", type=Path, required=True, help="results folder (resumable: cached stages are reused)")
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--quick", action="store_true", help="small renders and few sequences (minutes on 2 cores)")
-    size.add_argument("--tiny", action="store_true", help="smallest settings (the test's smoke run)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--quick", action="store_true", help="small renders and few sequences (minutes on 2 cores)")
+    speed.add_argument("--tiny", action="store_true", help="smallest settings (the test's smoke run)")
     p.add_argument("--cache", type=Path, default=None,
                    help="folder of the stage caches (renders, per-sequence results); default OUT/cache")
     p.add_argument("--config", type=Path, default=None, help="JSON/YAML file of ReproConfig fields to override")
@@ -311,7 +322,8 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: models/drm.safetensors)")
     p.add_argument("--sequences", type=int, default=None, help="held-out sequences per glare level")
     p.add_argument("--frames", type=int, default=None, help="frames per sequence")
-    p.add_argument("--resolution", default=None, help="sequence render size WxH, e.g. 212x120")
+    p.add_argument("--resolution", type=size, default=None, metavar="WxH",
+                   help="sequence render size WxH, e.g. 212x120")
     p.add_argument("--nav-trials", type=int, default=None, help="closed-loop scenarios per level")
     p.add_argument("--workers", type=int, default=None, help="render processes (0 = in this process)")
     p.set_defaults(func=_cmd_reproduce)
@@ -325,18 +337,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     except ImportError as err:
         msg = f"the 'pipeline' package (repository top level) cannot be imported ({err}); run from the repository root"
         raise ConfigError(msg, key="pipeline") from err
-    width = height = None
-    if args.resolution is not None:
-        try:
-            width, height = (int(v) for v in args.resolution.lower().split("x"))
-        except ValueError as err:
-            msg = f"--resolution must look like 212x120, got {args.resolution!r}"
-            raise ConfigError(msg, key="resolution") from err
+    width, height = args.resolution or (None, None)
     preset = "tiny" if args.tiny else "quick" if args.quick else "full"
     config = pipeline.load_config(
         preset, args.config, reliability=args.reliability, model_path=str(args.model) if args.model else None,
         sequences_per_level=args.sequences, frames_per_sequence=args.frames, width=width, height=height,
         nav_trials_per_level=args.nav_trials, workers=args.workers)
+    # the command line as the results' README shows it (flags in a fixed order, --resolution as WxH)
     words = ["glaresim", "reproduce", "--out", str(args.out)] + (["--tiny"] if args.tiny else []) + (
         ["--quick"] if args.quick else [])
     for flag in ("cache", "config", "reliability", "model", "sequences", "frames", "resolution", "nav_trials",
@@ -353,7 +360,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train DRM-Net on a rendered dataset folder, or plot a metrics log (--plot)")
+    p = _parser(sub, "train", "train DRM-Net on a rendered dataset folder, or plot a metrics log (--plot)",
+                "glaresim train data/corridors --out models/drm.safetensors --epochs 30",
+                "glaresim train --plot models/drm.safetensors.log.jsonl --png curves.png")
     p.add_argument("dataset", type=Path, nargs="*",
                    help="dataset folder(s) (glaresim.dataset); several are pooled and split by scene")
     p.add_argument("--out", type=Path, default=Path("models/drm.safetensors"),
@@ -384,28 +393,25 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    import datetime
     import logging
 
-    from glaresim.drm.train import TrainConfig, plot_log, train_from_directory
+    from glaresim.drm.train import TrainConfig, plot_log, train_from_directory, without_temporal
 
     if args.plot is not None:
         png = plot_log(args.plot, args.png or args.plot.with_name(args.plot.name + ".png"))
         print(f"wrote {png}")
         return 0
     if not args.dataset:
-        print("glaresim train: give a DATASET folder (or --plot LOG)", file=sys.stderr)
-        return 2
+        msg = "glaresim train needs a DATASET folder (or --plot LOG)"
+        raise ConfigError(msg, key="dataset")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     config = TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, target=args.target, loss=args.loss,
         seed=args.seed, val_fraction=args.val_fraction, max_steps=args.max_steps, device=args.device,
     )
     if args.no_temporal:
-        from glaresim.drm.model import DRMConfig, InputNorm
-
-        config = dataclasses.replace(config, model=DRMConfig(norm=InputNorm(temporal=False)))
-    import datetime
-
+        config = without_temporal(config)
     result = train_from_directory(args.dataset, args.out, config, log_path=args.log, resume=not args.no_resume,
                                   cache=args.cache, init_path=args.init,
                                   info={"trained_on": datetime.date.today().isoformat()})
@@ -415,27 +421,27 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-_REFINE = {"auto": "auto", "scaled": "scaled", "always": True, "never": False}
-"""``--refine`` choices -> ``glaresim.drm.Reliability(refine=...)``."""
-
-
 def _add_drm(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("drm", help="DRM-Net weights: export to ONNX, evaluate on a dataset, show info")
+    p = _parser(sub, "drm", "DRM-Net weights: export to ONNX, evaluate on a dataset, show info",
+                "glaresim drm eval data/heldout --out eval.json", "glaresim drm info")
     dsub = p.add_subparsers(dest="drm_command", required=True, metavar="ACTION")
-    e = dsub.add_parser("export", help="write the ONNX graph of a weight file")
+    e = _parser(dsub, "export", "write the ONNX graph of a weight file",
+                "glaresim drm export --model models/drm.safetensors --out drm.onnx")
     e.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     e.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     e.add_argument("--opset", type=int, default=17)
     e.set_defaults(func=_cmd_drm_export)
-    v = dsub.add_parser("eval", help="AUPRC / F1 at tau per glare level against validity, variance and residual "
-                        "baselines")
+    v = _parser(dsub, "eval", "AUPRC / F1 at tau per glare level against validity, variance and residual baselines",
+                "glaresim drm eval data/heldout --model models/drm.safetensors --scenes corridor_L2 --out eval.json "
+                "--png models/reliability_diagram.png")
     v.add_argument("dataset", type=Path, help="dataset folder (glaresim.dataset)")
     v.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
-    v.add_argument("--scenes", default=None, help="comma-separated scene names to evaluate (default: all)")
-    v.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
+    v.add_argument("--scenes", type=name_list, default=None,
+                   help="comma-separated scene names to evaluate (default: all)")
+    v.add_argument("--backend", choices=_BACKEND_CHOICES, default="auto")
     v.add_argument("--tau", type=float, default=TAU_R_PAPER)
     v.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
-    v.add_argument("--refine", choices=tuple(_REFINE), default="scaled",
+    v.add_argument("--refine", choices=_REFINE_CHOICES, default="scaled",
                    help="the weight file's native refinement: at every size with windows scaled to the width "
                    "(scaled, default), on frames of its fit size only (auto), always with the fitted windows, never")
     v.add_argument("--calibrate", choices=("auto", "never"), default="auto",
@@ -445,27 +451,30 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--png", type=Path, default=None,
                    help="also write DRM's reliability diagram per glare level here (PNG; the model card links it)")
     v.set_defaults(func=_cmd_drm_eval)
-    r = dsub.add_parser("refine", help="fit the native-resolution refinement (DRM R fused with log-depth "
-                        "residuals) on training frames and store it in the weight file")
+    r = _parser(dsub, "refine", "fit the native-resolution refinement (DRM R fused with log-depth residuals) on "
+                "training frames and store it in the weight file",
+                "glaresim drm refine data/corridors --model models/drm.safetensors --tables 16")
     r.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
                    help="dataset folder(s) of TRAINING frames at the native resolution (never the held-out ones)")
     r.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     r.add_argument("--out", type=Path, default=None, help="write a copy with the refinement (default: in place)")
-    r.add_argument("--windows", default="5,11,21", help="residual window sides in native pixels (odd)")
-    r.add_argument("--pixels-per-frame", type=int, default=20000, help="valid pixels sampled per frame")
-    r.add_argument("--every", type=int, default=1, help="use every k-th frame")
+    r.add_argument("--windows", type=int_list, default="5,11,21",
+                   help="residual window sides in native pixels (odd)")
+    r.add_argument("--pixels-per-frame", type=positive_int, default=20000, help="valid pixels sampled per frame")
+    r.add_argument("--every", type=positive_int, default=1, help="use every k-th frame")
     r.add_argument("--target", choices=("soft", "binary"), default="soft")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--tables", type=int, default=0, metavar="BINS",
                    help="also fit a lookup table per pair of features with BINS bins each, on top of the logistic "
                    "(glaresim.drm.refine; the shipped weights use 16); 0: the logistic alone (default)")
-    r.add_argument("--table-features", default=None, metavar="I,J,...",
+    r.add_argument("--table-features", type=int_list, default=None, metavar="I,J,...",
                    help="features whose pairs get tables, as indices: 0 logit R_drm, 1.. one residual per window, "
                    "last ln D (default: all but 0)")
     r.add_argument("--remove", action="store_true", help="remove the refinement from the weight file instead")
     r.set_defaults(func=_cmd_drm_refine)
-    k = dsub.add_parser("calibrate", help="fit the map from DRM's final R to P(reliable) (isotonic, eq. 2) on "
-                        "held-out frames and store it in the weight file")
+    k = _parser(dsub, "calibrate", "fit the map from DRM's final R to P(reliable) (isotonic, eq. 2) on held-out "
+                "frames and store it in the weight file",
+                "glaresim drm calibrate models/drm.safetensors data/heldout --png calibration.png")
     k.add_argument("weights", type=Path, metavar="WEIGHTS", help="DRM weight file (rewritten with the calibration)")
     k.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
                    help="dataset folder(s) the network was not trained on: a held-out set, or the training folder "
@@ -483,10 +492,13 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
                    help="fit a map used only for frames of the data's width (one width required), kept beside "
                    "the file's general calibration, which must exist; a map of that width is replaced")
     k.set_defaults(func=_cmd_drm_calibrate)
-    i = dsub.add_parser("info", help="print a weight file's metadata and Table I parameter counts")
+    i = _parser(dsub, "info", "print a weight file's metadata and Table I parameter counts",
+                "glaresim drm info --model models/drm.safetensors")
     i.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     i.set_defaults(func=_cmd_drm_info)
-    c = dsub.add_parser("card", help="write the model card (MODEL_CARD.md) from weights and an eval report")
+    c = _parser(dsub, "card", "write the model card (MODEL_CARD.md) from weights and an eval report",
+                "glaresim drm card --model models/drm.safetensors --eval models/eval.json "
+                "--latency models/latency.json --notes models/card-notes.md")
     c.add_argument("--model", type=Path, default=None, help="weight file (default: the shipped one)")
     c.add_argument("--no-model", action="store_true", help="architecture-only card (no weights shipped yet)")
     c.add_argument("--eval", type=Path, default=None, help="JSON report of `glaresim drm eval --out`")
@@ -509,84 +521,35 @@ def _cmd_drm_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_drm_eval(args: argparse.Namespace) -> int:
-    import json
+    from glaresim.drm.evaluate import add_reliability_diagram, evaluate_directory, report_table, write_report
+    from glaresim.drm.infer import REFINE_MODES
 
-    from glaresim.drm.evaluate import evaluate_directory
-
-    scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
-    report = evaluate_directory(args.dataset, args.model, scenes=scenes, backend=args.backend, tau=args.tau,
-                                refine=_REFINE[args.refine], calibrate=args.calibrate == "auto",
-                                precision=args.precision)
-    methods = tuple(m for m in ("drm", "drm_network", "validity", "depth_variance", "depth_residual")
-                    if m in report.get("all", {}))
-    print(f"{'level':<6} {'frames':>6} {'unrel%':>7}  " + "  ".join(
-        f"{m + ' AUPRCv/AUPRCa/F1v':>34}" for m in methods) + f"  {'drm ECE':>8}")
-    for level, r in report.items():
-        if level.startswith("_"):
-            continue
-        cells = "  ".join(
-            f"{r[m]['auprc_valid']:>10.3f} {r[m]['auprc_all']:>11.3f} {r[m]['f1_valid']:>11.3f}" for m in methods)
-        print(f"{level:<6} {r['frames']:>6} {100 * r['unreliable_rate_valid']:>7.2f}  {cells}  "
-              f"{r['drm']['ece_valid']:>8.4f}")
+    report = evaluate_directory(args.dataset, args.model, scenes=list(args.scenes) if args.scenes else None,
+                                backend=args.backend, tau=args.tau, refine=REFINE_MODES[args.refine],
+                                calibrate=args.calibrate == "auto", precision=args.precision)
+    for line in report_table(report):
+        print(line)
     if args.png is not None:
-        from glaresim.drm.calibrate import plot_reliability_diagram
-
-        rows = {level: r["drm"]["reliability_diagram"] for level, r in report.items() if not level.startswith("_")}
-        png = plot_reliability_diagram(rows, args.png, title="DRM R on held-out frames (valid pixels)")
-        report["_meta"]["reliability_png"] = str(png.resolve())
-        print(f"wrote {png}")
+        print(f"wrote {add_reliability_diagram(report, args.png)}")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-        print(f"wrote {args.out}")
+        print(f"wrote {write_report(report, args.out)}")
     return 0
 
 
 def _cmd_drm_refine(args: argparse.Namespace) -> int:
-    from glaresim.dataset import DRMDataset
-    from glaresim.drm.infer import Reliability
-    from glaresim.drm.refine import fit_refinement
+    from glaresim.drm.refine import refine_directory
     from glaresim.drm.weights import default_model_path, load_model, set_refinement
 
     model_path = args.model or default_model_path()
-
-    def dropped() -> str:  # a calibration is fitted on R after the refinement: set_refinement removes it
-        return ("; removed its calibration (fitted on the old refinement): rerun glaresim drm calibrate"
-                if load_model(model_path)[1].calibration is not None else "")
-
+    # a calibration is fitted on R after the refinement: set_refinement removes it
+    note = ("; removed its calibration (fitted on the old refinement): rerun glaresim drm calibrate"
+            if load_model(model_path)[1].calibration is not None else "")
     if args.remove:
-        note = dropped()
         print(f"wrote {set_refinement(model_path, None, args.out)} (no refinement){note}")
         return 0
-    try:
-        windows = tuple(int(w) for w in args.windows.split(",") if w.strip())
-    except ValueError as err:
-        msg = f"--windows must be comma-separated odd integers, got {args.windows!r}"
-        raise ConfigError(msg, key="windows") from err
-    try:
-        table_features = (None if args.table_features is None else
-                          tuple(int(f) for f in args.table_features.split(",") if f.strip()))
-    except ValueError as err:
-        msg = f"--table-features must be comma-separated feature indices, got {args.table_features!r}"
-        raise ConfigError(msg, key="table_features") from err
-    if args.every < 1 or args.pixels_per_frame < 1:
-        msg = "--every and --pixels-per-frame must be >= 1"
-        raise ConfigError(msg, key="every")
-    rel = Reliability(model_path, refine=False)
-    sets = [DRMDataset(d, size=None) for d in args.datasets]
-    items = (ds[i] for ds in sets for i in range(0, len(ds), args.every))
-
-    def predict(it: Any) -> Any:
-        return rel.predict(it["rgb"][None], it["depth_m"][None], it["delta_depth_m"][None], refine=False)
-
-    try:
-        ref = fit_refinement(items, predict, windows, pixels_per_frame=args.pixels_per_frame, target=args.target,
-                             seed=args.seed, table_bins=args.tables, table_features=table_features, provenance={
-                                 "datasets": [str(d.resolve()) for d in args.datasets], "every": args.every})
-    except ValueError as err:
-        key = "windows" if "window" in str(err) else "tables" if "table" in str(err) else "datasets"
-        raise ConfigError(str(err), key=key) from err
-    note = dropped()
+    ref = refine_directory(model_path, args.datasets, args.windows, every=args.every,
+                           pixels_per_frame=args.pixels_per_frame, target=args.target, seed=args.seed,
+                           table_bins=args.tables, table_features=args.table_features)
     out = set_refinement(model_path, ref, args.out)
     print(f"fitted on {ref.fit['frames']} frames, {ref.fit['pixels']} pixels: bias {ref.bias:+.3f}, "
           f"drm {ref.drm_weight:+.3f}, residuals {', '.join(f'{w:+.3f}' for w in ref.residual_weights)} "
@@ -597,68 +560,39 @@ def _cmd_drm_refine(args: argparse.Namespace) -> int:
 
 
 def _cmd_drm_calibrate(args: argparse.Namespace) -> int:
-    from glaresim.drm.calibrate import calibrate_directory, plot_reliability_diagram
+    from glaresim.drm.calibrate import calibrate_weight_file, plot_calibration_fit
     from glaresim.drm.weights import set_calibration
 
     if args.remove:
         print(f"wrote {set_calibration(args.weights, None, args.out)} (no calibration)")
         return 0
-    general = None
-    if args.per_width:
-        from glaresim.drm.weights import load_model
-
-        general = load_model(args.weights)[1].calibration
-        if general is None:
-            msg = "--per-width needs a general calibration in the weight file first (run without --per-width)"
-            raise ConfigError(msg, path=args.weights)
-    cal = calibrate_directory(args.weights, args.datasets, frames=args.frames, target=args.target,
-                              pixels_per_frame=args.pixels_per_frame, seed=args.seed, max_knots=args.max_knots)
-    fit = cal.fit
+    result = calibrate_weight_file(args.weights, args.datasets, per_width=args.per_width, frames=args.frames,
+                                   target=args.target, pixels_per_frame=args.pixels_per_frame, seed=args.seed,
+                                   max_knots=args.max_knots)
+    fit = result.fitted.fit
     skipped = fit["skipped_train_frames"]
     print(f"fitted on {fit['frames']} frames, {fit['pixels']} valid pixels ({fit['target']} target"
           + (f"; skipped {skipped} frames of training scenes" if skipped else "")
-          + f"): ECE {fit['ece_before']:.4f} before, {fit['ece_after']:.4f} after ({len(cal.x)} knots, in-sample)")
+          + f"): ECE {fit['ece_before']:.4f} before, {fit['ece_after']:.4f} after ({len(result.fitted.x)} knots, "
+          "in-sample)")
     if fit["after_refinement"] is False:
         print("note: the weight file's refinement did not apply to (all) these frames (another frame size): "
               "the map was fitted on the network's R there")
     if args.png is not None:
-        png = plot_reliability_diagram({"before": fit["diagram_before"], "after": fit["diagram_after"]}, args.png,
-                                       title=f"calibration frames ({fit['frames']}), {fit['target']} target")
-        print(f"wrote {png}")
-    if general is not None:
-        widths = sorted({w for w, _ in fit["native_sizes"]})
-        if len(widths) != 1:
-            msg = f"--per-width needs frames of one width, got widths {widths}"
-            raise ConfigError(msg, key="datasets")
-        print(f"frames {widths[0]} px wide use this map; other widths keep the general one")
-        cal = general.with_width(widths[0], cal)
-    print(f"wrote {set_calibration(args.weights, cal, args.out)}")
+        print(f"wrote {plot_calibration_fit(result.fitted, args.png)}")
+    if result.width is not None:
+        print(f"frames {result.width} px wide use this map; other widths keep the general one")
+    print(f"wrote {set_calibration(args.weights, result.stored, args.out)}")
     return 0
 
 
 def _cmd_drm_card(args: argparse.Namespace) -> int:
-    import json
-
-    from glaresim.drm.card import check_latency_report, write_model_card
+    from glaresim.drm.card import read_card_inputs, write_model_card
     from glaresim.drm.weights import default_model_path
 
-    def read(path: Path | None, parse: Callable[[str], Any]) -> Any:
-        try:
-            return None if path is None else parse(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            msg = f"cannot read {path.name} ({err})"
-            raise ConfigError(msg, path=path) from err
-
-    report = read(args.eval, json.loads)
-    notes = read(args.notes, str)
-    latency = read(args.latency, json.loads)
-    if latency is not None:
-        try:
-            check_latency_report(latency, args.latency.name)
-        except ValueError as err:
-            raise ConfigError(str(err), path=args.latency) from err
+    inputs = read_card_inputs(args.eval, args.notes, args.latency)
     model = None if args.no_model else (args.model or default_model_path())
-    print(f"wrote {write_model_card(args.out, model, report, notes, latency)}")
+    print(f"wrote {write_model_card(args.out, model, inputs.eval_report, inputs.notes, inputs.latency)}")
     return 0
 
 
@@ -680,52 +614,46 @@ def _cmd_drm_info(args: argparse.Namespace) -> int:
 
 
 def _add_validate(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("validate", help="sim-to-real report of real recordings: sensor figures beside the "
-                       "emulator's, DRM vs heuristics (AUPRC/F1), costmaps of every method (HTML + report.json)")
+    p = _parser(sub, "validate", "sim-to-real report of real recordings: sensor figures beside the emulator's, "
+                "DRM vs heuristics (AUPRC/F1), costmaps of every method (HTML + report.json)",
+                "glaresim validate recordings/cleargrasp recordings/d435.bag --out report --methods naive,gating,drm")
     p.add_argument("recordings", nargs="+", metavar="RECORDING", help="recording file or folder (format detected)")
     p.add_argument("--out", type=Path, required=True, help="report folder (index.html, PNGs, report.json)")
     p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: the shipped one)")
     p.add_argument("--no-drm", action="store_true", help="score the heuristics only (no DRM model needed)")
-    p.add_argument("--refine", choices=tuple(_REFINE), default="scaled",
+    p.add_argument("--refine", choices=_REFINE_CHOICES, default="scaled",
                    help="DRM's native refinement: at every size with windows scaled to the width (scaled, "
                    "default), on frames of its fit size only (auto), always with the fitted windows, never")
-    p.add_argument("--backend", choices=("auto", "onnxruntime", "torch"), default="auto")
+    p.add_argument("--backend", choices=_BACKEND_CHOICES, default="auto")
     p.add_argument("--camera-height", type=float, default=None, metavar="M",
                    help="camera height above the floor for recordings without poses (with --pitch)")
     p.add_argument("--pitch", type=float, default=None, metavar="DEG",
                    help="downward pitch of recordings without poses (default: fit the floor plane)")
-    p.add_argument("--synthetic", default=None, metavar="SCENES",
+    p.add_argument("--synthetic", type=name_list, default=None, metavar="SCENES",
                    help="comma-separated emulator scenes beside the recordings (default "
                    "builtin:glass_pane,builtin:mirror_floor,builtin:wall_1m)")
     p.add_argument("--synthetic-frames", type=int, default=2, help="emulated frames per scene (default 2)")
-    p.add_argument("--synthetic-size", default="424x240", metavar="WxH", help="emulated resolution (default 424x240)")
-    p.add_argument("--methods", default=None, help="comma-separated costmap methods (default: all)")
+    p.add_argument("--synthetic-size", type=size, default="424x240", metavar="WxH",
+                   help="emulated resolution (default 424x240)")
+    p.add_argument("--methods", type=name_list, default=None, help="comma-separated costmap methods (default: all)")
     p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
     p.set_defaults(func=_cmd_validate)
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise ConfigError(f"size must be WxH, got {text!r}", key="size") from err
-    return w, h
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from glaresim.sim2real import PoseConvention, SyntheticConfig, ValidateConfig, drm_source, validate_recordings
 
-    w, h = _size(args.synthetic_size)
-    synthetic = SyntheticConfig(frames=args.synthetic_frames, width=w, height=h)
-    if args.synthetic:
-        synthetic = SyntheticConfig(scenes=tuple(s for s in args.synthetic.split(",") if s),
-                                    frames=args.synthetic_frames, width=w, height=h)
+    scenes = {} if args.synthetic is None else {"scenes": args.synthetic}
+    synthetic = SyntheticConfig(frames=args.synthetic_frames, width=args.synthetic_size.width,
+                                height=args.synthetic_size.height, **scenes)
+    methods = {} if args.methods is None else {"methods": args.methods}
     config = ValidateConfig(synthetic=synthetic, pose=PoseConvention(args.camera_height, args.pitch),
-                            subsample=args.subsample)
-    if args.methods:
-        config = ValidateConfig(synthetic=synthetic, pose=config.pose, subsample=args.subsample,
-                                methods=tuple(m for m in args.methods.split(",") if m))
-    drm, info = (None, None) if args.no_drm else drm_source(args.model, args.backend, refine=_REFINE[args.refine])
+                            subsample=args.subsample, **methods)
+    drm, info = None, None
+    if not args.no_drm:
+        from glaresim.drm.infer import REFINE_MODES
+
+        drm, info = drm_source(args.model, args.backend, refine=REFINE_MODES[args.refine])
     report = validate_recordings(args.recordings, args.out, drm, config, model_info=info)
     for name, rec in report["recordings"].items():
         print(f"{name}: {rec['frames']} frames, AUPRC (unreliable, pixels with depth) "
@@ -736,8 +664,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _add_calibrate(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("calibrate", help="fit emulator knobs (projector power, IR noise, matcher thresholds) to "
-                       "real recordings' hole/spike statistics; write the fitted EmulatorConfig JSON")
+    p = _parser(sub, "calibrate", "fit emulator knobs (projector power, IR noise, matcher thresholds) to real "
+                "recordings' hole/spike statistics; write the fitted EmulatorConfig JSON",
+                "glaresim calibrate --table-iv L2 --out fit-L2 --knob projector.power=1,2,4",
+                "glaresim calibrate recordings/tum_glass --scene builtin:glass_objects --out fit-glass")
     p.add_argument("recordings", nargs="*", metavar="RECORDING", help="recording file or folder (format detected)")
     p.add_argument("--table-iv", choices=("L0", "L1", "L2"), default=None,
                    help="fit to the paper's Table IV row of this glare level (real D435 HR and SR) instead of "
@@ -745,15 +675,16 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scene", default=None, help="emulated scene comparable to the recordings (e.g. "
                    "builtin:glass_objects for glass on a table; required with recordings)")
     p.add_argument("--out", type=Path, required=True, help="folder for emulator_config.json and calibration.json")
-    p.add_argument("--knob", action="append", default=[], metavar="NAME=V1,V2,...",
+    p.add_argument("--knob", type=knob, action="append", default=[], metavar="NAME=V1,V2,...",
                    help="a knob and its candidate values, e.g. projector.power=0.25,0.5,1,2 (repeatable; "
                    "default: projector.power, ir.read_noise_e, preset.second_peak_thresh)")
     p.add_argument("--frames", type=int, default=2, help="emulated frames per configuration (default 2)")
-    p.add_argument("--size", default="424x240", metavar="WxH", help="emulated resolution (default 424x240)")
+    p.add_argument("--size", type=size, default="424x240", metavar="WxH", help="emulated resolution (default 424x240)")
     p.add_argument("--sweeps", type=int, default=2, help="most coordinate-descent sweeps (default 2)")
     p.add_argument("--ambient-ir", type=float, default=0.01,
                    help="ambient IR radiance during the fit (projector power is relative to it; default 0.01)")
-    p.add_argument("--weights", default="1,1,1", help="weights of HR, SR, median |e|/d (default 1,1,1)")
+    p.add_argument("--weights", type=float_list, default="1,1,1",
+                   help="weights of HR, SR, median |e|/d (default 1,1,1)")
     p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
     p.set_defaults(func=_cmd_calibrate)
 
@@ -761,31 +692,19 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from glaresim.sim2real import DEFAULT_KNOBS, CalibrationConfig, Knob, calibrate_recordings, calibrate_table_iv
 
-    knobs = []
-    for text in args.knob:
-        name, _, values = text.partition("=")
-        try:
-            candidates = tuple(float(v) for v in values.split(",") if v.strip())
-        except ValueError as err:
-            raise ConfigError(f"--knob needs NAME=V1,V2,..., got {text!r}", key="knob") from err
-        knobs.append(Knob(name.strip(), candidates))  # its own ConfigError names the knob
-    try:
-        weights = tuple(float(v) for v in args.weights.split(","))
-    except ValueError as err:
-        raise ConfigError(f"--weights needs three numbers, got {args.weights!r}", key="weights") from err
-    w, h = _size(args.size)
-    config = CalibrationConfig(knobs=tuple(knobs) or DEFAULT_KNOBS, frames=args.frames, width=w, height=h,
-                               sweeps=args.sweeps, ambient_ir_radiance=args.ambient_ir, weights=weights)
+    knobs = tuple(Knob(name, values) for name, values in args.knob)  # a Knob's own ConfigError names it
+    config = CalibrationConfig(knobs=knobs or DEFAULT_KNOBS, frames=args.frames, width=args.size.width,
+                               height=args.size.height, sweeps=args.sweeps, ambient_ir_radiance=args.ambient_ir,
+                               weights=args.weights)
     if bool(args.recordings) == (args.table_iv is not None):
         raise ConfigError("glaresim calibrate needs either RECORDING paths or --table-iv LEVEL (not both)",
                           key="recordings")
-    base = None
     if args.table_iv is not None:
-        result, written = calibrate_table_iv(args.table_iv, args.out, config, base, args.scene)
+        result, written = calibrate_table_iv(args.table_iv, args.out, config, None, args.scene)
     else:
         if args.scene is None:
             raise ConfigError("glaresim calibrate with recordings needs --scene", key="scene")
-        result, written = calibrate_recordings(args.recordings, args.scene, args.out, config, base,
+        result, written = calibrate_recordings(args.recordings, args.scene, args.out, config, None,
                                                subsample=args.subsample)
     for name in result.values_before:
         print(f"{name}: {result.values_before[name]:g} -> {result.values_after[name]:g}")
@@ -802,6 +721,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Glare-resilient depth for navigation costmaps: a RealSense D435 emulator, DRM-Net "
         "reliability maps and reliability-guided costmap fusion.",
     )
+    parser.add_argument("--version", action="version", version=f"glaresim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_doctor, _add_demo, _add_render, _add_dataset, _add_emulate, _add_scene, _add_fuse,
                 _add_train, _add_drm, _add_reproduce, _add_validate, _add_calibrate):

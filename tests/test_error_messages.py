@@ -276,6 +276,15 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], match: str) -> N
     assert re.search(match, err), err
 
 
+def _usage_fails(argv: list[str], capsys: pytest.CaptureFixture[str], match: str) -> None:
+    """A value the argument's parser (glaresim.cliargs) refuses: argparse's usage error, exit status 2."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+
+
 def test_cli_seed_list(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as info:
         main(["render", "plane", "--frames", "1", "--out", str(tmp_path), "--seed", "a-b"])
@@ -292,24 +301,24 @@ def test_cli_reproduce_without_the_pipeline_package(capsys: pytest.CaptureFixtur
 
 
 def test_cli_reproduce_resolution(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["reproduce", "--tiny", "--resolution", "212by120", "--out", str(tmp_path)], capsys,
-           r"key 'resolution': --resolution must look like 212x120, got '212by120'")
+    _usage_fails(["reproduce", "--tiny", "--resolution", "212by120", "--out", str(tmp_path)], capsys,
+                 r"argument --resolution: expected a size WxH like 424x240, got '212by120'")
 
 
 def test_cli_drm_refine_windows(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["drm", "refine", str(tmp_path), "--windows", "5,x", "--out", str(tmp_path / "w.safetensors")], capsys,
-           r"key 'windows': --windows must be comma-separated odd integers, got '5,x'")
+    _usage_fails(["drm", "refine", str(tmp_path), "--windows", "5,x", "--out", str(tmp_path / "w.safetensors")],
+                 capsys, r"argument --windows: expected comma-separated integers, got '5,x'")
 
 
 def test_cli_drm_refine_table_features(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["drm", "refine", str(tmp_path), "--tables", "8", "--table-features", "1,d", "--out",
-            str(tmp_path / "w.safetensors")], capsys,
-           r"key 'table_features': --table-features must be comma-separated feature indices, got '1,d'")
+    _usage_fails(["drm", "refine", str(tmp_path), "--tables", "8", "--table-features", "1,d", "--out",
+                  str(tmp_path / "w.safetensors")], capsys,
+                 r"argument --table-features: expected comma-separated integers, got '1,d'")
 
 
 def test_cli_drm_refine_every(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["drm", "refine", str(tmp_path), "--every", "0", "--out", str(tmp_path / "w.safetensors")], capsys,
-           r"key 'every': --every and --pixels-per-frame must be >= 1")
+    _usage_fails(["drm", "refine", str(tmp_path), "--every", "0", "--out", str(tmp_path / "w.safetensors")], capsys,
+                 r"argument --every: expected an integer >= 1, got '0'")
 
 
 def test_cli_drm_refine_fit_error_names_the_windows(capsys: pytest.CaptureFixture[str], tmp_path: Path,
@@ -335,14 +344,14 @@ def test_cli_drm_card_unreadable_report(capsys: pytest.CaptureFixture[str], tmp_
 
 
 def test_cli_validate_size(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["validate", str(tmp_path), "--synthetic-size", "64", "--out", str(tmp_path / "r")], capsys,
-           r"key 'size': size must be WxH, got '64'")
+    _usage_fails(["validate", str(tmp_path), "--synthetic-size", "64", "--out", str(tmp_path / "r")], capsys,
+                 r"argument --synthetic-size: expected a size WxH like 424x240, got '64'")
 
 
 def test_cli_calibrate_knob(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["calibrate", str(tmp_path), "--scene", "builtin:wall_1m", "--out", str(tmp_path / "c"),
-            "--knob", "projector.power=a,b"], capsys,
-           r"key 'knob': --knob needs NAME=V1,V2,\.\.\., got 'projector.power=a,b'")
+    _usage_fails(["calibrate", str(tmp_path), "--scene", "builtin:wall_1m", "--out", str(tmp_path / "c"),
+                  "--knob", "projector.power=a,b"], capsys,
+                 r"argument --knob: expected NAME=V1,V2,\.\.\. like projector.power=0.5,1,2, got 'projector.power=a,b'")
 
 
 def test_cli_calibrate_knob_without_values_names_the_knob(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -352,6 +361,6 @@ def test_cli_calibrate_knob_without_values_names_the_knob(capsys: pytest.Capture
 
 
 def test_cli_calibrate_weights(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    _fails(["calibrate", str(tmp_path), "--scene", "builtin:wall_1m", "--out", str(tmp_path / "c"),
-            "--weights", "1,x,1"], capsys,
-           r"key 'weights': --weights needs three numbers, got '1,x,1'")
+    _usage_fails(["calibrate", str(tmp_path), "--scene", "builtin:wall_1m", "--out", str(tmp_path / "c"),
+                  "--weights", "1,x,1"], capsys,
+                 r"argument --weights: expected comma-separated numbers, got '1,x,1'")
