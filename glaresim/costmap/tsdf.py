@@ -317,8 +317,9 @@ class TsdfCostmap:
         """
         depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
         if depth_m.shape != intrinsics.shape:
-            msg = f"depth_m must have shape {intrinsics.shape}, got {depth_m.shape}"
-            raise ValueError(msg)
+            msg = (f"TsdfCostmap.update: depth_m must have shape {intrinsics.shape} (the intrinsics'), "
+                   f"got {depth_m.shape}")
+            raise ConfigError(msg, key="depth_m")
         T = check_pose(T_world_from_camera)
         if follow or self.spec is None:
             self.recenter((T[0, 3], T[1, 3]))
@@ -329,8 +330,8 @@ class TsdfCostmap:
         else:
             rel = np.ascontiguousarray(reliability, dtype=np.float32)
             if rel.shape != depth_m.shape:
-                msg = f"reliability must have shape {depth_m.shape}, got {rel.shape}"
-                raise ValueError(msg)
+                msg = f"TsdfCostmap.update: reliability must have shape {depth_m.shape} (the depth's), got {rel.shape}"
+                raise ConfigError(msg, key="reliability")
             use_rel = True
         c, t = self.config, self.tsdf_config
         factor = self.step_forgetting(timestamp_s)
