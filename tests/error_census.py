@@ -66,7 +66,8 @@ LEFT: dict[str, dict[str, str]] = {
         "Intrinsics.__post_init__": WRAPPED + " (readers: ReaderError 'Intrinsics are invalid' / 'CameraInfo does "
         "not describe a pinhole camera'; SensorConfig checks its own)",
         "Intrinsics.project": SHAPES, "Intrinsics.backproject": SHAPES, "Intrinsics.backproject_image": SHAPES,
-        "check_pose": WRAPPED + " (readers: ReaderError naming the topic or trajectory file)",
+        "check_pose": "a caller's (4, 4) array that is not rigid; " + WRAPPED + " (readers: ReaderError naming "
+        "the topic; the CLI's --pose: ConfigError 'pose')",
         "sanitize_depth": SHAPES, "_check_image": "Frame's own invariants; " + WRAPPED,
         "_check_labels_array": "Labels' own invariants; " + WRAPPED, "Frame.__post_init__": "Frame's own "
         "invariants; " + WRAPPED},
