@@ -313,3 +313,13 @@ def test_a_latency_report_that_is_not_one() -> None:
     with pytest.raises(ConfigError, match=r"^x\.json: a row of section 'Whole call' lacks name/median_ms/p90_ms/"
                                           r"ratio$"):
         card.check_latency_report(bad, "x.json")
+
+
+@pytest.mark.parametrize("reader", ["RosBagReader", "RealSenseBagReader"])
+def test_a_non_rigid_extrinsics_option_is_a_config_error(tmp_path, reader: str) -> None:
+    import glaresim.real
+
+    reflection = np.diag([1.0, 1.0, -1.0, 1.0])
+    msg = "T_color_from_depth is not rigid: its 3x3 block is not a rotation (R^T R != I or det != 1)"
+    with pytest.raises(ConfigError, match=rf"^key 'T_color_from_depth': {re.escape(msg)}$"):
+        getattr(glaresim.real, reader)(tmp_path / "rec.bag", T_color_from_depth=reflection)
