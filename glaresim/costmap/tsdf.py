@@ -24,9 +24,12 @@ of ``GridSpec.centred``), holding only the band's layers (39 at 0.05 m): a ring 
 scrolling moves no voxel. Why dense and not nvblox's sparse 8^3 blocks: the 12 m x 12 m x 39-layer band is
 2.2 M voxels (18 MB of TSDF + weight), every projective update first needs the voxels of the view, and a
 dense volume finds them per column in O(1) (the layers in view are an interval: each image bound is linear
-in the layer index), with no hashing and no allocation per frame. The frustum of a 5 m integration
-distance covers a large share of the window's columns anyway (``benchmarks/bench_costmap.py`` gives the
-time per 848x480 frame).
+in the layer index), with no hashing and no allocation per frame. Measured on the 848x480 synthetic
+corridor (72 frames, one core, CPU time): an update takes 3.8 ms; with nothing in view (all columns culled)
+0.83 ms, which bounds what sparse blocks could save per frame, since they too must visit every voxel in view
+(2.5 ms with the frame's pose and an all-zero depth). Sparse 8^3 blocks would hold 561 of the window's
+5580 band blocks there (2.3 MB instead of 18 MB): memory is what they save, and 18 MB is fixed and small.
+``benchmarks/bench_costmap.py`` gives the time per step beside the grid's.
 
 Units: metres; the TSDF is stored in metres (Open3D stores it divided by the truncation).
 """
