@@ -11,7 +11,9 @@ through it. What it does per frame follows nvblox (../shared/NVBLOX.md has the r
 - **RGF**: a pixel's update weight is nvblox's weight times R; a pixel with R <= tau_R only carves free
   space (``gated='carve'``, the default: nvblox's masked-pixel rule) or leaves the volume alone (``'skip'``).
 - **Decay**: W <- 0.95 W every 0.2 s of the frames' clock (nvblox's 5 Hz decay), sparing the voxels the
-  last integrated view updated; a voxel below ``decayed_weight_threshold`` becomes unknown again.
+  last integrated view updated; a voxel below ``decayed_weight_threshold`` becomes unknown again (W = 0,
+  D = 0; nvblox keeps such a voxel at W = 1e-3 until its whole block is freed: far below ``min_weight``
+  either way, so the slice is the same).
 - **Slice**: per column, the minimum TSDF over the layers of the height band [z_min, z_max] (layers
   floor(z_min / voxel) .. floor(z_max / voxel)) with W >= ``min_weight``; inside where that D <= 0, a site
   where also |D| <= ``max_site_distance_m``; unknown where no voxel is observed. The inside columns (nvblox's
@@ -155,8 +157,9 @@ class TsdfCostmap:
 
     Args:
         config: the shared costmap configuration (window, height band, tau_R, depth_min_m, inflation).
-        confirm_frames: K consecutive frames in which an updated column is a site before it counts as an
-            obstacle (the temporal baseline; default ``config.confirm_frames``).
+        confirm_frames: K consecutive frames in which an updated column passes the obstacle rule
+            (``TsdfConfig.obstacle``) before it counts as an obstacle (the temporal baseline; default
+            ``config.confirm_frames``).
         stride: accepted for ``LocalCostmap``'s signature; unused (every voxel in view looks up its own pixel).
         tsdf: the TSDF settings.
 
