@@ -323,3 +323,15 @@ def test_a_non_rigid_extrinsics_option_is_a_config_error(tmp_path, reader: str) 
     msg = "T_color_from_depth is not rigid: its 3x3 block is not a rotation (R^T R != I or det != 1)"
     with pytest.raises(ConfigError, match=rf"^key 'T_color_from_depth': {re.escape(msg)}$"):
         getattr(glaresim.real, reader)(tmp_path / "rec.bag", T_color_from_depth=reflection)
+
+
+def test_a_user_scene_pose_that_is_not_rigid_names_its_index(tmp_path) -> None:
+    trimesh = pytest.importorskip("trimesh")
+    from glaresim.errors import SceneError
+    from glaresim.scene import load_user_mesh
+
+    path = tmp_path / "wall.obj"
+    trimesh.creation.box(bounds=[[2.0, -3.0, 0.0], [2.2, 3.0, 2.5]]).export(path)
+    msg = "T_world_from_camera is not rigid: its 3x3 block is not a rotation (R^T R != I or det != 1)"
+    with pytest.raises(SceneError, match=rf"^key 'poses': frame 1: {re.escape(msg)}$"):
+        load_user_mesh(path, poses=[np.eye(4), np.diag([2.0, 1.0, 1.0, 1.0])])

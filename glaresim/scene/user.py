@@ -91,8 +91,14 @@ class UserScene:
 
 
 def trajectory_from(poses: Sequence[np.ndarray] | None, fps: float) -> tuple[list[np.ndarray], list[float]]:
-    """Checked (4, 4) poses and their timestamps k / fps (s) for a user scene."""
-    out = [check_pose(T) for T in (poses or [])]
+    """Checked (4, 4) poses and their timestamps k / fps (s) for a user scene; SceneError (key 'poses', frame
+    = the pose's index) for one that is not a rigid transform."""
+    out = []
+    for k, T in enumerate(poses or []):
+        try:
+            out.append(check_pose(np.asarray(T, dtype=np.float64)))
+        except ValueError as err:
+            raise SceneError(str(err), key="poses", frame=k) from err
     return out, [k / fps for k in range(len(out))]
 
 
