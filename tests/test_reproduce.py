@@ -111,8 +111,10 @@ def test_reproduce_errors(tmp_path, monkeypatch, capsys):
     missing = tmp_path / "none.safetensors"
     rc, _, err = _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--model", str(missing)], capsys)
     assert rc == 2 and "none.safetensors" in err and "DRM weights not found" in err
-    rc, _, err = _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--resolution", "64by40"], capsys)
-    assert rc == 2 and "--resolution must look like" in err
+    with pytest.raises(SystemExit) as exc:  # refused by its argument parser (glaresim.cliargs.size)
+        _run(["reproduce", "--out", str(tmp_path / "o"), "--tiny", "--resolution", "64by40"], capsys)
+    assert exc.value.code == 2
+    assert "argument --resolution: expected a size WxH like 424x240, got '64by40'" in capsys.readouterr().err
     assert sys.modules.get("pipeline") is not None
 
 
