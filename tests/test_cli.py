@@ -273,3 +273,24 @@ def test_eval_report_table_and_json(tmp_path: Path) -> None:
     assert every.split()[0] == "all"
     out = write_report(report, tmp_path / "sub" / "eval.json")
     assert out.read_text() == json.dumps(report, indent=2, sort_keys=True) + "\n"
+
+
+def test_cli_module_parses_and_calls_only() -> None:
+    """What issue 44 took out of cli.py stays out: no array or tensor code, no error caught to be reworded
+    (drm refine once guessed an error's key from its message), and --help does not import torch."""
+    import ast
+    import subprocess
+    import sys
+
+    import glaresim.cli
+
+    tree = ast.parse(Path(glaresim.cli.__file__).read_text(encoding="utf-8"))
+    imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
+                for alias in node.names}
+    imported |= {(node.module or "").split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    assert not imported & {"numpy", "torch", "cv2", "scipy", "mitsuba"}, imported
+    caught = {ast.unparse(node.type) for node in ast.walk(tree) if isinstance(node, ast.ExceptHandler)}
+    assert caught == {"ImportError", "GlaresimError"}, caught  # the pipeline package's absence; main's one line
+    code = "import sys; from glaresim.cli import build_parser; build_parser(); print('torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.stdout.strip() == "False", result.stderr[-2000:]
