@@ -99,7 +99,12 @@ def test_reproduce_tiny_end_to_end(tmp_path, monkeypatch, capsys):
     assert len(stamps) == 3 * 4 and changed == {f"{lv}_s10000_drm.json" for lv in ("L0", "L1", "L2")}
     import cv2
 
-    assert cv2.imread(str(out / "nav" / "L2_s10000.png")).shape == (4 * 64, 4 * 64, 3)  # a row per nav method
+    picture = cv2.imread(str(out / "nav" / "L2_s10000.png"))
+    from glaresim.costmap.output import _SEPARATOR_BGR
+
+    tiles = 4 * 64  # a 64 px row per nav method, 4 time steps of 64 px; the legend in a margin to the right
+    assert picture.shape[0] >= tiles and picture.shape[1] > tiles
+    assert (picture[:20, tiles] == _SEPARATOR_BGR).all() and not (picture[:20, tiles - 1] == _SEPARATOR_BGR).all()
     model_run = json.loads((out / "results.json").read_text())
     assert model_run["meta"]["reliability"].startswith("DRM-Net weights")
     assert model_run["meta"]["reliability_key"].startswith("drm:")
