@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.glaresim-installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test model lint bench clean
 
 setup: $(STAMP)
 
@@ -20,6 +20,10 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest -q tests
+
+# Rebuild the shipped DRM-Net from its card's commands (hours on 2 cores; resumable: run it again after a stop).
+model: setup
+	$(BIN)/python -m pipeline.model --out model-rebuild
 
 lint: setup
 	$(BIN)/ruff check glaresim tests benchmarks pipeline

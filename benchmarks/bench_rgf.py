@@ -8,7 +8,7 @@ obstacle cells (where the scene knows its glass), then the acceptance
 checks of the RGF issue: DRM+RGF OR >= naive OR - 0.05 and >= validity gating's OR, FOR <= gating's FOR.
 
     .venv/bin/python benchmarks/bench_rgf.py                                  # quick preset (128x72), 2 seeds
-    .venv/bin/python benchmarks/bench_rgf.py --preset full --spp 4 --sequences 10 --cache /work/data/repro-cache
+    .venv/bin/python benchmarks/bench_rgf.py --preset full --spp 4 --sequences 10 --cache repro-cache
     .venv/bin/python benchmarks/bench_rgf.py --rules rate,eq1,gate --methods naive,gating,drm
     .venv/bin/python benchmarks/bench_rgf.py --rules gate --tau 0.3,0.5 --match-noise none,0.13
     .venv/bin/python benchmarks/bench_rgf.py --model other.safetensors          # another DRM weight file

@@ -20,10 +20,10 @@ from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.model import DRMNet, block_parameter_counts
 from glaresim.drm.refine import NativeRefinement
 from glaresim.drm.weights import load_model
-from glaresim.errors import ConfigError
+from glaresim.errors import ConfigError, GlaresimError
 
-__all__ = ["LATENCY_SCHEMA", "TABLE_I", "CardInputs", "check_latency_report", "measured_macs", "model_card",
-           "read_card_inputs", "write_model_card"]
+__all__ = ["LATENCY_SCHEMA", "TABLE_I", "CardInputs", "check_latency_report", "data_label", "dataset_command",
+           "measured_macs", "model_card", "read_card_inputs", "render_command", "write_model_card"]
 
 LATENCY_SCHEMA = "glaresim.bench_drm/1"
 """``schema`` of the latency report that ``benchmarks/bench_drm.py --json`` writes."""
@@ -44,6 +44,66 @@ def measured_macs(model: DRMNet) -> float:
 
 def _fmt(v: Any, digits: int = 3) -> str:
     return "n/a" if v is None else (f"{v:.{digits}f}" if isinstance(v, float) else str(v))
+
+
+def _seed_arg(seeds: Sequence[int]) -> str:
+    """``glaresim render --seed`` of a seed list: ``3``, ``0-9`` or ``0,4,7``."""
+    s = [int(v) for v in seeds]
+    if len(s) > 1 and s == list(range(s[0], s[0] + len(s))):
+        return f"{s[0]}-{s[-1]}"
+    return ",".join(str(v) for v in s)
+
+
+def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, width: int, height: int,
+                   stride: int = 1, burst: int = 1, spp: int | None = None, out: str = "DATA") -> str:
+    """The ``glaresim render`` command line of a job (what a model card names its data by)."""
+    words = ["glaresim render", *specs, f"--frames {frames}"]
+    words += [f"--stride {stride}"] if stride != 1 else []
+    words += [f"--burst {burst}"] if burst != 1 else []
+    words += [f"--seed {_seed_arg(seeds)}", f"--width {width} --height {height}"]
+    words += [f"--spp {spp}"] if spp is not None else []
+    return " ".join([*words, f"--out {out}"])
+
+
+def dataset_command(folder: str | Path) -> str | None:
+    """The command that renders dataset ``folder`` (from its ``dataset.json``: specs, seeds, frames, stride,
+    burst, size), with its config hash, and whether this glaresim's ``glaresim render`` gives that hash;
+    None where the folder holds no readable ``dataset.json``."""
+    from glaresim import jobs
+    from glaresim.jobs.runner import job_config_hash
+
+    folder = Path(folder)
+    try:
+        info = json.loads((folder / "dataset.json").read_text())
+        sensor = info["config"]["sensor"]
+        width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
+        cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
+                             width=width, height=height, stride=int(info.get("stride", 1)),
+                             burst=int(info.get("burst", 1)), spp=spp, out=folder.name)
+        recorded = str(info["config_hash"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    try:
+        same = job_config_hash(jobs.emulator_config(width, height, spp), info.get("producer", jobs.DEFAULT_PRODUCER))
+    except (GlaresimError, TypeError, ValueError):  # a size the emulator refuses: the hash alone identifies it
+        same = None
+    note = "" if same == recorded else ", not what this glaresim's `glaresim render` makes of the command"
+    return f"`{cmd}` (config hash {recorded[:12]}{note})"
+
+
+def data_label(entries: Any) -> str:
+    """Data sets named by the commands that render them, never by a machine's folders: a recorded command
+    (``glaresim render ...``) as it is, a folder by its ``dataset.json`` (``dataset_command``) where it is
+    still there, else by its name alone."""
+    items = [entries] if isinstance(entries, (str, Path)) else list(entries or [])
+    out = []
+    for entry in items:
+        text = str(entry)
+        if text.startswith("glaresim "):
+            out.append(f"`{text}`")
+        else:
+            out.append(dataset_command(text) or f"`{Path(text).name}` (a folder; its render command unknown)")
+    return "; ".join(out) if out else "n/a"
 
 
 def _architecture(model: DRMNet) -> list[str]:
@@ -112,7 +172,7 @@ def _training(info: Mapping[str, Any]) -> list[str]:
                        ("val_scenes", "validation scenes (held out by scene)"), ("item_size", "item size"),
                        ("steps", "optimizer steps"), ("trained_on", "trained on")):
         if key in info:
-            lines.append(f"- {label}: {info[key]}")
+            lines.append(f"- {label}: {data_label(info[key]) if key == 'dataset' else info[key]}")
     if cfg:
         loss = {"l1": "L1 (eq. 4)", "bce": "binary cross-entropy (not the paper's eq. 4)"}.get(
             cfg.get("loss", "l1"), str(cfg.get("loss")))
@@ -156,7 +216,7 @@ def _refinement(ref: NativeRefinement | None) -> list[str]:
         f"{tables}"
         "r_k = |ln D - mean ln D of the other valid pixels in a k x k window (at the fit size); R = 0 where depth is "
         f"invalid. Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, native size "
-        f"{fit.get('native_size')}, {fit.get('target')} target) of {fit.get('datasets')}.", "",
+        f"{fit.get('native_size')}, {fit.get('target')} target) of {data_label(fit.get('datasets'))}.", "",
     ]
 
 
@@ -182,7 +242,8 @@ def _calibration(cal: ReliabilityCalibration | None) -> list[str]:
         "the pixel is reliable (eq. 2) that RGF's update assumes (`calibrate='auto'`, the default, at every "
         "frame size; `calibrate=False` never); R = 0 where depth is invalid stays 0. "
         f"Fitted on {fit.get('frames')} frames ({fit.get('pixels')} valid pixels, {fit.get('target')} target) of "
-        f"{fit.get('datasets')}, skipping {fit.get('skipped_train_frames')} frames of training scenes; ECE on "
+        f"{data_label(fit.get('datasets'))}, skipping {fit.get('skipped_train_frames')} frames of training scenes; "
+        "ECE on "
         f"those pixels (in-sample) {_fmt(fit.get('ece_before'), 4)} before, {_fmt(fit.get('ece_after'), 4)} after.",
         "", f"Knots (R, P(reliable)): {knots}.",
     ]
@@ -190,7 +251,7 @@ def _calibration(cal: ReliabilityCalibration | None) -> list[str]:
         f = dict(own.fit)
         lines += ["", f"Frames {width} px wide use a map of their own (`glaresim drm calibrate --per-width`), "
                   f"fitted on {f.get('frames')} frames ({f.get('pixels')} valid pixels, {f.get('target')} target) "
-                  f"of {f.get('datasets')} at {f.get('native_sizes')}; ECE there (in-sample) "
+                  f"of {data_label(f.get('datasets'))} at {f.get('native_sizes')}; ECE there (in-sample) "
                   f"{_fmt(f.get('ece_before'), 4)} before, {_fmt(f.get('ece_after'), 4)} after; {len(own.x)} knots."]
     return [*lines, ""]
 
