@@ -44,6 +44,7 @@ class Import:
     line: int
     module: str
     how: str  # 'import', 'from', 'import_module', '__import__' or 'lazy __getattr__'
+    on_import: bool = True  # runs when the module is imported (not inside a function; not a lazy attribute)
 
 
 def fenced_block(text: str, tag: str) -> str:
@@ -137,22 +138,26 @@ def imports_in(source: str, name: str, is_package: bool, known: set[str]) -> lis
         return ".".join(parts[: len(parts) - level + 1] + ([module] if module else []))
 
     tree = ast.parse(source, name)
+    in_function = {id(inner) for node in ast.walk(tree) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef,
+                                                                              ast.Lambda))
+                   for inner in ast.walk(node) if inner is not node}
     out = []
     for node in ast.walk(tree):
+        now = id(node) not in in_function
         if isinstance(node, ast.Import):
-            out += [Import(node.lineno, alias.name, "import") for alias in node.names]
+            out += [Import(node.lineno, alias.name, "import", now) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
             module = absolute(node.module or "", node.level)
             for alias in node.names:
                 sub = f"{module}.{alias.name}"
-                out.append(Import(node.lineno, sub if sub in known else module, "from"))
+                out.append(Import(node.lineno, sub if sub in known else module, "from", now))
         elif isinstance(node, ast.Call) and (found := _string_import(node)):
             how, module = found
             level = len(module) - len(module.lstrip("."))
-            out.append(Import(node.lineno, absolute(module.lstrip("."), level), how))
+            out.append(Import(node.lineno, absolute(module.lstrip("."), level), how, now))
     for line, module in _lazy_mapping(tree):
         if module.split(".")[0] in PACKAGES and module in known:
-            out.append(Import(line, module, "lazy __getattr__"))
+            out.append(Import(line, module, "lazy __getattr__", False))
     return [i for i in out if i.module.split(".")[0] in PACKAGES]
 
 
@@ -183,12 +188,36 @@ def _in_part(module: str, entry: str) -> bool:
     return module == entry or module.startswith(entry + ".")
 
 
+def _import_chain(start: str, part: str, graph: dict[str, list[Import]]) -> list[str] | None:
+    """The modules that importing ``start`` runs, from ``start`` to the first one inside ``part``; None if none.
+
+    Follows what runs on import: module-level imports (not those inside functions, nor lazy attributes) and
+    the parent packages Python imports first.
+    """
+    def parents(module: str) -> list[str]:
+        parts = module.split(".")
+        return [".".join(parts[:k]) for k in range(1, len(parts))]
+
+    queue = [[m] for m in [start, *parents(start)] if m in graph]
+    seen = {path[0] for path in queue}
+    while queue:
+        path = queue.pop(0)
+        if _in_part(path[-1], part):
+            return path
+        for nxt in [m for i in graph[path[-1]] if i.on_import for m in [i.module, *parents(i.module)]]:
+            if nxt in graph and nxt not in seen:
+                seen.add(nxt)
+                queue.append([*path, nxt])
+    return None
+
+
 def layering_problems(root: Path, layers: Layers, forbidden: list[tuple[str, str, str]],
                       allowed: dict[tuple[str, str], str]) -> list[str]:
     """Every breach of the order and of the forbidden pairs in the project at ``root``, as lines.
 
     A module in no layer, an entry that names no module, an import up a layer (unless ``allowed``), an
-    import between a forbidden pair (never allowed) and an allow-list entry that excuses nothing.
+    import between a forbidden pair (never allowed; also when the imported module, on import, imports the
+    forbidden part itself) and an allow-list entry that excuses nothing.
     """
     files = source_files(root)
     names = [module_name(p, root) for p in files]
@@ -201,14 +230,20 @@ def layering_problems(root: Path, layers: Layers, forbidden: list[tuple[str, str
     problems += [f"forbidden entry {e!r} names no module of the project" for pair in forbidden for e in pair[:2]
                  if not any(_in_part(n, e) for n in known)]
     used = set()
+    graph = {importer: imports_of(path, known, root) for path, importer in zip(files, names, strict=True)}
     for path, importer in zip(files, names, strict=True):
         own = layer_of(importer, layers)
         where = f"{path.relative_to(root)}"
-        for imp in imports_of(path, known, root):
+        for imp in graph[importer]:
             line = f"{where}:{imp.line}: {importer} imports {imp.module} ({imp.how})"
             for a, b, why in forbidden:
-                if _in_part(importer, a) and _in_part(imp.module, b):
+                if not _in_part(importer, a) or _in_part(imp.module, a):
+                    continue
+                if _in_part(imp.module, b):
                     problems.append(f"{line}: forbidden pair {a} -> {b} ({why})")
+                elif chain := _import_chain(imp.module, b, graph):
+                    problems.append(f"{line}: forbidden pair {a} -> {b} ({why}): importing {imp.module} runs "
+                                    f"{' -> '.join(chain)}")
             target = layer_of(imp.module, layers)
             if own is None or target is None or target[0] <= own[0]:
                 continue
@@ -286,7 +321,7 @@ def test_the_project_keeps_the_order_and_the_forbidden_pairs() -> None:
 # --------------------------------------------------------------------- the checker fails on planted breaches
 
 PLANT_LAYERS = [("core", ["glaresim", "glaresim.errors"]), ("render", ["glaresim.render"]),
-                ("drm", ["glaresim.drm"]), ("app", ["glaresim.cli", "pipeline"])]
+                ("data", ["glaresim.jobs"]), ("drm", ["glaresim.drm"]), ("app", ["glaresim.cli", "pipeline"])]
 PLANT_FORBIDDEN = [("glaresim.drm", "glaresim.render", "DRM runs without Mitsuba")]
 
 
@@ -294,6 +329,7 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
     base = {"glaresim/__init__.py": "", "glaresim/errors.py": "", "glaresim/render/__init__.py": "",
             "glaresim/render/emulator.py": "from glaresim.errors import x\n", "glaresim/drm/__init__.py": "",
             "glaresim/drm/infer.py": "from ..errors import y\n", "glaresim/cli.py": "import glaresim.drm.infer\n",
+            "glaresim/jobs/__init__.py": "def render():\n    from glaresim.render import emulator\n",
             "pipeline/__init__.py": ""}
     for rel, text in {**base, **files}.items():
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -302,7 +338,8 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
 
 
 def test_a_clean_planted_tree_passes(tmp_path: Path) -> None:
-    root = _plant(tmp_path, {})
+    # drm may import a module whose functions import render: importing it does not run them
+    root = _plant(tmp_path, {"glaresim/drm/infer.py": "import glaresim.jobs\n"})
     assert layering_problems(root, PLANT_LAYERS, PLANT_FORBIDDEN, {}) == []
 
 
@@ -322,6 +359,11 @@ def test_a_clean_planted_tree_passes(tmp_path: Path) -> None:
                  r"^glaresim/drm/infer\.py:1: glaresim\.drm\.infer imports glaresim\.render\.emulator \(from\): "
                  r"forbidden pair glaresim\.drm -> glaresim\.render \(DRM runs without Mitsuba\)$",
                  id="forbidden pair"),
+    pytest.param({"glaresim/jobs/__init__.py": "from glaresim.render.emulator import emulate\n",
+                  "glaresim/drm/infer.py": "def f():\n    from glaresim import jobs\n"},
+                 r"^glaresim/drm/infer\.py:2: glaresim\.drm\.infer imports glaresim\.jobs \(from\): forbidden pair "
+                 r"glaresim\.drm -> glaresim\.render \(DRM runs without Mitsuba\): importing glaresim\.jobs runs "
+                 r"glaresim\.jobs -> glaresim\.render\.emulator$", id="forbidden pair through a module"),
 ])
 def test_a_planted_breach_is_reported(tmp_path: Path, files: dict[str, str], expected: str) -> None:
     root = _plant(tmp_path, files)
