@@ -170,3 +170,40 @@ def test_recipe_runs(index: int, workdir: Path) -> None:
     done = _run_block(workdir, lang, code)
     assert done.returncode == 0, f"recipe {title!r} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
     _check(f"{title} (Ray)" if ray else title, workdir)
+
+
+def _table_rows(section: str, caption: str) -> dict[str, list[str]]:
+    """First column -> the other cells of the Markdown table after ``caption`` in ``section``."""
+    block = section[section.index(caption):].split("\n\n")[1]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()[2:]]
+    return {r[0]: r[1:] for r in rows}
+
+
+def _figures(cell: str) -> list[float]:
+    return [float(v) for v in re.findall(r"\d+(?:\.\d+)?", cell.replace("**", ""))]
+
+
+def test_readme_results_quote_the_committed_run() -> None:
+    """Results at a glance: each figure is pipeline/results/results.json's (and the paper's, pipeline.tables.PAPER)
+    at the digits shown, so the README cannot drift from the committed run."""
+    from pipeline.tables import PAPER
+
+    results = json.loads((ROOT / "pipeline/results/results.json").read_text())
+    section = _section(README.read_text(), "Results at a glance")
+    sensor = _table_rows(section, "**Sensor**")
+    maps = _table_rows(section, "**Map**")
+    loop = _table_rows(section, "**Closed loop**")
+    for lv in ("L0", "L1", "L2"):
+        raw = results[lv]["naive"]  # the raw sensor rows are the same for every method
+        assert _figures(sensor[lv][0]) == [round(100 * raw["HR_raw"], 1), PAPER["table4"][lv]["naive"][0]]
+        assert _figures(sensor[lv][1]) == [round(100 * raw["SR_raw"], 1), PAPER["table4"][lv]["naive"][1]]
+        assert _figures(sensor[lv][2]) == [round(raw["RMSE_raw_m"], 3), PAPER["table4"][lv]["naive"][2]]
+        for cell, method in zip(maps[lv], ("naive", "gating", "drm"), strict=True):
+            r = results[lv][method]
+            paper = [PAPER["table5"][lv][method][0]] if method != "gating" else []
+            assert _figures(cell) == [round(r["FOR"], 3), round(r["OR"], 3), *paper], (lv, method)
+        for cell, method in zip(loop[lv], ("naive", "gating", "drm", "gt"), strict=True):
+            r = results[lv][method]
+            want = [r["successes"]] + ([round(r["stops_per_10m"], 2)] if method != "gt" else [])
+            want += [PAPER["table5"][lv][method][3]] if method in ("naive", "drm") else []
+            assert _figures(cell) == want, (lv, method)
