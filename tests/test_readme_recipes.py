@@ -59,6 +59,16 @@ def test_readme_is_short_and_starts_with_the_two_commands() -> None:
                                           "Use known frames in my own tests", "Reproduce the paper's tables"}
 
 
+@pytest.mark.parametrize(("small", "expected"), [("0", "8 0-9 --width 424 --height 240 30 20 10"),
+                                                  ("1", "1 0 --width 64 --height 40 --spp 1 --workers 0 1 1 0")])
+def test_recipe_sizes(small: str, expected: str) -> None:
+    """The first block gives the real sizes by default and the small ones with GLARESIM_SMALL=1."""
+    script = f"set -euo pipefail\n{PREAMBLE}\necho $N $SEEDS $SIZE $EPOCHS $SEQ $TRIALS"
+    done = subprocess.run(["bash", "-c", script], env={**os.environ, "GLARESIM_SMALL": small},
+                          capture_output=True, text=True, check=True)
+    assert done.stdout.split() == expected.split()
+
+
 def _subparser(parser: argparse.ArgumentParser, words: list[str]) -> argparse.ArgumentParser:
     """The (sub)parser that handles ``glaresim WORDS...``: descend while a word names a subcommand."""
     for word in words:
