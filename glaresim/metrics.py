@@ -11,6 +11,9 @@ Conventions:
 - Reliability: AUPRC is the step-wise average precision AP = sum_n (R_n - R_{n-1}) P_n over the distinct
   score thresholds (as sklearn's ``average_precision_score``); ``positive='reliable'`` scores the reliable
   class (target 1) by R, ``positive='unreliable'`` scores the unreliable class (target 0) by 1 - R.
+- Colour level (``immerkaer_sigma``, ``colour_stats``): the noise of a colour image as Immerkaer (1996)
+  estimates it from one image, and its mean 8-bit level, measured at DRM-Net's 320x240 input (cv2
+  INTER_AREA) so that emulated and real frames of any size are compared on the pixels the network sees.
 - Map level: predicted occupied / free sets O_hat, F_hat; unknown predicted cells are in neither, so
   they lower FSR and do not raise FOR. FOR and FSR count only ground-truth free cells, so a map that marks
   nothing wins both: obstacle recall OR = |O_hat ∩ O_vis| / |O_vis| goes beside them, where O_vis is the
@@ -32,13 +35,17 @@ from glaresim.labels import LabelConfig, spike_threshold_m
 
 __all__ = [
     "BINS",
+    "COLOUR_STATS_SIZE",
+    "ColourStats",
     "PRHistogram",
     "auprc",
     "average_precision_from_counts",
+    "colour_stats",
     "f1_score",
     "false_obstacle_rate",
     "free_space_recall",
     "hole_rate",
+    "immerkaer_sigma",
     "map_sets",
     "obstacle_recall",
     "rmse_m",
@@ -290,3 +297,113 @@ class PRHistogram:
         """F1 = 2 TP / (2 TP + FP + FN) of the ``predicted`` masks; NaN when nothing was counted."""
         denom = 2 * self.tp + self.fp + self.fn
         return 2.0 * self.tp / denom if denom else float("nan")
+
+
+# -- colour statistics -----------------------------------------------------------------------------------
+COLOUR_STATS_SIZE = (320, 240)
+"""(width, height) at which ``colour_stats`` measures: DRM-Net's RGB input (glaresim.drm.prepare_input)."""
+
+_IMMERKAER_ROW = np.array([1.0, -2.0, 1.0])
+"""Immerkaer's mask N = [[1,-2,1],[-2,4,-2],[1,-2,1]] is the outer product of this row with itself (the
+difference of two Laplacians: it cancels every image f(x) + g(y) + a x y, so smooth structure adds little)."""
+
+
+def immerkaer_sigma(gray: np.ndarray, valid: np.ndarray | None = None) -> float:
+    """Standard deviation of additive white noise in ``gray``, estimated from the one image (Immerkaer 1996,
+    "Fast noise variance estimation", CVIU 64(2)).
+
+    sigma = sqrt(pi/2) / (6 (W - 2)(H - 2)) * sum_interior |I * N| with N the 3x3 mask
+    [[1, -2, 1], [-2, 4, -2], [1, -2, 1]] (Immerkaer eq. 11; sum N^2 = 36, so |I * N| of Gaussian noise has
+    mean 6 sigma sqrt(2/pi)).
+
+    Args:
+        gray: (H, W) uint8 or float image, H, W >= 3; units are the input's (8-bit levels for uint8).
+        valid: optional (H, W) bool; only pixels whose whole 3x3 neighbourhood is valid count, and the
+            sum is divided by their number instead of (W - 2)(H - 2) (e.g. the holes of colour aligned to
+            depth). None: every pixel.
+    Returns:
+        sigma in the input's units; NaN when no pixel counts.
+    Raises:
+        ConfigError: ``gray`` is not 2-D, smaller than 3x3, of another dtype, or ``valid`` has another shape.
+    """
+    gray = np.asarray(gray)
+    if gray.ndim != 2 or gray.shape[0] < 3 or gray.shape[1] < 3:
+        msg = f"gray must have shape (H, W) with H, W >= 3, got {gray.shape}"
+        raise ConfigError(msg, key="gray")
+    if gray.dtype != np.uint8 and gray.dtype.kind != "f":
+        msg = f"gray must be uint8 or float, got {gray.dtype} of shape {gray.shape}"
+        raise ConfigError(msg, key="gray")
+    img = gray.astype(np.float64)
+    r = _IMMERKAER_ROW
+    rows = r[0] * img[:-2] + r[1] * img[1:-1] + r[2] * img[2:]  # vertical second difference
+    response = np.abs(r[0] * rows[:, :-2] + r[1] * rows[:, 1:-1] + r[2] * rows[:, 2:])  # (H-2, W-2)
+    if valid is None:
+        count = response.size
+        total = float(response.sum())
+    else:
+        valid = np.asarray(valid, dtype=bool)
+        if valid.shape != gray.shape:
+            msg = f"valid must have the image's shape {gray.shape}, got {valid.shape}"
+            raise ConfigError(msg, key="valid")
+        inside = np.ones(response.shape, dtype=bool)
+        for dy in range(3):
+            for dx in range(3):
+                inside &= valid[dy:dy + response.shape[0], dx:dx + response.shape[1]]
+        count = int(np.count_nonzero(inside))
+        total = float(response[inside].sum())
+    if not count:
+        return float("nan")
+    return float(np.sqrt(np.pi / 2.0) * total / (6.0 * count))  # Immerkaer eq. (11)
+
+
+@dataclass(frozen=True)
+class ColourStats:
+    """Noise and exposure of one colour image at DRM-Net's input size (``colour_stats``)."""
+
+    immerkaer_sigma: float
+    """Immerkaer noise sigma of the green channel at 320x240, 8-bit levels (NaN when no pixel counts)."""
+    mean_level: float
+    """Mean 8-bit level over the three channels at 320x240 (valid pixels), 0-255."""
+    mean_rgb: tuple[float, float, float]
+    """Mean 8-bit level per channel (R, G, B) at 320x240: far apart on a coloured scene, equal on grey."""
+    pixels: int
+    """Pixels at 320x240 that the mean counts."""
+
+
+def colour_stats(rgb: np.ndarray, valid: np.ndarray | None = None,
+                 size: tuple[int, int] = COLOUR_STATS_SIZE) -> ColourStats:
+    """Immerkaer sigma (green channel) and mean level of ``rgb`` after resizing to ``size`` with cv2.INTER_AREA.
+
+    Args:
+        rgb: (H, W, 3) uint8, R, G, B.
+        valid: optional (H, W) bool of the pixels that hold colour (e.g. ``rgb.any(-1)`` for colour aligned to
+            depth, 0 where there is none). A resized pixel counts when all its source pixels are valid (area
+            fraction 1); Immerkaer's sum needs its whole 3x3 neighbourhood so. None: every pixel.
+        size: (width, height) to measure at (default 320x240, DRM-Net's input).
+    Raises:
+        ConfigError: ``rgb`` is not (H, W, 3) uint8 or ``valid`` has another shape.
+    """
+    import cv2
+
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        msg = f"rgb must be uint8 of shape (H, W, 3), got {rgb.dtype} of shape {rgb.shape}"
+        raise ConfigError(msg, key="rgb")
+    w, h = int(size[0]), int(size[1])
+    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    keep = None
+    if valid is not None:
+        valid = np.asarray(valid, dtype=bool)
+        if valid.shape != rgb.shape[:2]:
+            msg = f"valid must have the image's shape {rgb.shape[:2]}, got {valid.shape}"
+            raise ConfigError(msg, key="valid")
+        keep = cv2.resize(valid.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA) >= 1.0 - 1e-6
+    sel = small.reshape(-1, 3) if keep is None else small[keep]
+    pixels = int(sel.shape[0])
+    mean_rgb = tuple(float(v) for v in sel.mean(axis=0)) if pixels else (float("nan"),) * 3
+    return ColourStats(
+        immerkaer_sigma=immerkaer_sigma(small[:, :, 1], keep),
+        mean_level=float(sel.mean()) if pixels else float("nan"),
+        mean_rgb=mean_rgb,  # type: ignore[arg-type]
+        pixels=pixels,
+    )
