@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from glaresim.config import CostmapConfig
+from glaresim.config import CostmapConfig, TsdfConfig
 from glaresim.costmap import _tsdf_kernels as tk
 from glaresim.costmap.layer import inflate_cropped
 from glaresim.errors import ConfigError
@@ -51,90 +51,6 @@ from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.grid import GridSpec
 
 __all__ = ["TsdfConfig", "TsdfCostmap", "TsdfEvidence"]
-
-
-@dataclass(frozen=True)
-class TsdfConfig:
-    """Settings of the TSDF backend (nvblox's, with the paper's Table II values); the voxel is the costmap's
-    cell (``CostmapConfig.resolution_m``, 0.05 m) and the height band is ``CostmapConfig.z_min_m`` /
-    ``z_max_m``."""
-
-    truncation_m: float = 0.15
-    """Truncation distance tau, metres (paper Table II: 0.15 m = 3 voxels; nvblox core: 4 voxels)."""
-    max_weight: float | None = 5.0
-    """Cap on a voxel's accumulated weight (nvblox: 5); None = no cap (Open3D)."""
-    weighting: str = "inverse_square_tsdf_distance_penalty"
-    """nvblox's weighting mode (``_tsdf_kernels.WEIGHTING``): 'constant', 'constant_dropoff', 'inverse_square',
-    'inverse_square_dropoff', 'inverse_square_tsdf_distance_penalty' (the RealSense example's) or
-    'linear_with_max'."""
-    max_integration_distance_m: float | None = None
-    """Voxels farther than this camera z are not updated; None = ``CostmapConfig.mark_range_m`` (5 m, as the
-    RealSense example's max_integration_distance); ``math.inf`` = no limit."""
-    decay_factor: float = 0.95
-    """TSDF decay: weights are multiplied by this every ``decay_period_s`` (nvblox: 0.95 at 5 Hz); 1 = off."""
-    decay_period_s: float = 0.2
-    """Seconds of the frames' clock between two decays (nvblox's ROS node: 5 Hz)."""
-    decayed_weight_threshold: float = 1e-3
-    """A decayed voxel whose weight falls below this is unknown again (W = 0, D = 0)."""
-    min_weight: float = 0.1
-    """A voxel counts as observed in the slice when W >= this (nvblox's esdf min_weight, ROS: 0.1). With the
-    distance penalty a carve weighs 0.1 / z^2, so free space z metres away needs about z^2 frames to become
-    known (a surface within tau: 1 / z^2, one frame up to 3.16 m): the TSDF's free space fills in slower than
-    the grid's (DRM+RGF FSR 0.83 / 0.76 / 0.72 at L0 / L1 / L2 against the grid's 0.90 / 0.89 / 0.95 on 3
-    held-out corridors per level, 10 frames)."""
-    max_site_distance_m: float = 0.1
-    """A column is a site (an obstacle) when its minimum TSDF D <= 0 and |D| <= this (ROS: 2 voxels)."""
-    obstacle: str = "inside"
-    """Which observed columns are obstacles. 'inside' (default): every column whose minimum TSDF D <= 0. nvblox
-    marks such a column ``is_inside`` (``markSitesInSliceKernel``) and its slice publishes a distance <= 0 there,
-    which the nvblox_nav2 layer makes lethal (254): the sites seed the distance transform, they are not the
-    only lethal cells. 'site': only the sites, D <= 0 and |D| <= ``max_site_distance_m``: a wall seen at a
-    grazing angle has column minima below -0.1 m (the z-depth difference grows as 1 / sin of the angle), and on
-    the synthetic L2 corridor (40 frames, 424x240) naive fusion's OR fell from 1.000 to 0.720 with 'site'."""
-    gated: str = "carve"
-    """What a pixel with R <= tau_R does: 'carve' (default: only free-space updates beyond +tau, nvblox's
-    masked-pixel rule) or 'skip' (nothing, like the grid's gate). On 3 held-out corridors per level (424x240,
-    10 frames 0.2 s apart, DRM-Net v3.1) 'carve' gave DRM+RGF FOR 0.035 / 0.044 / 0.025 (L0 / L1 / L2) against
-    0.037 / 0.053 / 0.033 and FSR 0.827 / 0.763 / 0.722 against 0.780 / 0.726 / 0.628, at the same obstacle
-    recall (OR 0.969 / 0.716 / 0.674 against 0.974 / 0.717 / 0.674, glass included): a gated pixel still
-    vouches for the space more than tau in front of its reading, so free space is observed sooner and phantoms
-    an earlier frame put there are carved; a wall in front of a gated reading loses little, as a carve weighs
-    0.1 / z^2 (the distance penalty) against the wall's accumulated 1 / z^2 per frame."""
-    weight_by_reliability: bool = True
-    """A gated-in pixel's weight is nvblox's weight x R (False: x 1, R only gates)."""
-    sample: str = "centre"
-    """Where a voxel is sampled: 'centre' (nvblox: (index + 0.5) x voxel) or 'lattice' (Open3D: index x voxel)."""
-    pixel: str = "nearest"
-    """Pixel of a projected voxel: 'nearest' (nvblox) or 'floor' (Open3D: floor(u), floor(v), 0 <= u <= W - 1)."""
-    clip: str = "result"
-    """'result': the raw d is fused and the result clipped to +-tau (nvblox); 'measurement': d is clipped to
-    tau first (Open3D)."""
-
-    def __post_init__(self) -> None:
-        choices = {"weighting": tk.WEIGHTING, "gated": tk.GATED, "pixel": tk.PIXEL,
-                   "obstacle": ("site", "inside"), "sample": ("centre", "lattice"),
-                   "clip": ("result", "measurement")}
-        for key, allowed in choices.items():
-            if getattr(self, key) not in allowed:
-                msg = f"TsdfConfig.{key} must be one of {', '.join(allowed)}, got {getattr(self, key)!r}"
-                raise ConfigError(msg, key=key)
-        positive = {"truncation_m": self.truncation_m, "decay_period_s": self.decay_period_s,
-                    "max_site_distance_m": self.max_site_distance_m}
-        if self.max_weight is not None:
-            positive["max_weight"] = self.max_weight
-        if self.max_integration_distance_m is not None:
-            positive["max_integration_distance_m"] = self.max_integration_distance_m
-        for key, value in positive.items():
-            if not value > 0.0:
-                msg = f"TsdfConfig.{key} must be positive, got {value}"
-                raise ConfigError(msg, key=key)
-        if not 0.0 < self.decay_factor <= 1.0:
-            msg = f"TsdfConfig.decay_factor must be in (0, 1], got {self.decay_factor}"
-            raise ConfigError(msg, key="decay_factor")
-        if self.min_weight < 0.0 or self.decayed_weight_threshold < 0.0:
-            msg = (f"TsdfConfig.min_weight and decayed_weight_threshold must be >= 0, got {self.min_weight}, "
-                   f"{self.decayed_weight_threshold}")
-            raise ConfigError(msg, key="min_weight")
 
 
 @dataclass(frozen=True)
@@ -161,7 +77,8 @@ class TsdfCostmap:
             (``TsdfConfig.obstacle``) before it counts as an obstacle (the temporal baseline; default
             ``config.confirm_frames``).
         stride: accepted for ``LocalCostmap``'s signature; unused (every voxel in view looks up its own pixel).
-        tsdf: the TSDF settings.
+        tsdf: the TSDF settings (None = ``config.tsdf``, which ``CostmapConfig`` carries so a config, the CLI and
+            the pipeline can set them).
 
     Attributes:
         tsdf_m, weight: (n, n, nz) float32 volume in storage order (see ``volume``).
@@ -169,9 +86,9 @@ class TsdfCostmap:
     """
 
     def __init__(self, config: CostmapConfig = CostmapConfig(), confirm_frames: int | None = None,
-                 stride: int = 1, tsdf: TsdfConfig = TsdfConfig()) -> None:
+                 stride: int = 1, tsdf: TsdfConfig | None = None) -> None:
         self.config = config
-        self.tsdf_config = tsdf
+        self.tsdf_config = config.tsdf if tsdf is None else tsdf
         self.confirm_frames = int(config.confirm_frames if confirm_frames is None else confirm_frames)
         if self.confirm_frames < 1:
             msg = f"confirm_frames must be >= 1, got {self.confirm_frames}"
@@ -200,7 +117,7 @@ class TsdfCostmap:
         """Timestamp of the last integrated frame."""
         self._next_decay_s: float | None = None
         self._decays = 0
-        t = tsdf
+        t = self.tsdf_config
         max_dist = config.mark_range_m if t.max_integration_distance_m is None else t.max_integration_distance_m
         self._max_dist = float(max_dist)
         self._modes = np.array([tk.WEIGHTING[t.weighting], tk.PIXEL[t.pixel], tk.GATED[t.gated],
