@@ -6,6 +6,9 @@ trajectory poses:
 
 - ``diff_sigma``: two renders of the same pose (seeds 1 and 2) differ by std(rgb_1 - rgb_2) / sqrt(2), 8-bit
   levels over all three channels at the frame's size: the render-to-render noise;
+- only the depth pixels inside the colour camera's field count (``glaresim.sim2real.validate.emulated_colour_valid``:
+  the colour camera's 69 x 42 deg covers about half of the depth's 87 x 58 deg, the rest of the aligned image is
+  black; ``covered`` is that share), here and in the two figures below, as in the validate report;
 - ``immerkaer_sigma``: Immerkaer's noise estimate of the green channel at 320x240 after cv2.INTER_AREA
   (DRM-Net's input; ``glaresim.metrics.colour_stats``), mean of the two renders;
 - ``mean_level``: the mean 8-bit level at 320x240 over the three channels, mean of the two renders.
@@ -33,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from glaresim.jsonutil import json_ready
-from glaresim.metrics import colour_stats
+from glaresim.metrics import COLOUR_STATS_SIZE, colour_stats
 
 DEFAULT_SCENES = ("corridor_L0", "corridor_L1", "corridor_L2", "glass_partition")
 """Shipped scenes measured besides the tabletop family (every shipped spec named ``tabletop*``)."""
@@ -56,18 +59,26 @@ def shipped_scenes() -> list[str]:
 def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 240) -> dict[str, Any]:
     """Colour figures of ``scene`` at its first ``poses`` poses (seeds 1 and 2 each), default config."""
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+    from glaresim.sim2real.validate import emulated_colour_valid
 
-    emulator = Emulator(scene, with_resolution(EmulatorConfig(), width, height))
+    config = with_resolution(EmulatorConfig(), width, height)
+    emulator = Emulator(scene, config)
     trajectory = emulator.source.trajectory
     rows = []
     t0 = time.perf_counter()
     for k in range(min(poses, len(trajectory))):
-        renders = [emulator.frame(np.asarray(trajectory[k]), seed=s, frame_index=k, rgb=True).rgb for s in SEEDS]
-        diff = renders[0].astype(np.float64) - renders[1].astype(np.float64)
-        stats = [colour_stats(r) for r in renders]
+        frames = [emulator.frame(np.asarray(trajectory[k]), seed=s, frame_index=k, rgb=True) for s in SEEDS]
+        valid = emulated_colour_valid(config, frames[0].depth_gt_m)
+        renders = [f.rgb for f in frames]
+        diff = renders[0].astype(np.float64)[valid] - renders[1].astype(np.float64)[valid]
+        stats = [colour_stats(r, valid) for r in renders]
         rows.append({
             "pose": k,
+            "covered": float(valid.mean()),
             "diff_sigma": float(diff.std() / math.sqrt(2.0)),
+            "diff_sigma_whole_frame": float((renders[0].astype(np.float64) - renders[1]).std() / math.sqrt(2.0)),
+            "immerkaer_sigma_whole_frame": float(np.mean([colour_stats(r).immerkaer_sigma for r in renders])),
+            "mean_level_whole_frame": float(np.mean([colour_stats(r).mean_level for r in renders])),
             "immerkaer_sigma": float(np.mean([s.immerkaer_sigma for s in stats])),
             "mean_level": float(np.mean([s.mean_level for s in stats])),
             "mean_rgb": [float(v) for v in np.mean([s.mean_rgb for s in stats], axis=0)],
@@ -75,7 +86,8 @@ def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 2
     seconds = time.perf_counter() - t0
     return {
         "kind": "emulated", "width": width, "height": height, "poses": len(rows), "seeds": list(SEEDS),
-        **{key: float(np.mean([r[key] for r in rows])) for key in ("diff_sigma", "immerkaer_sigma", "mean_level")},
+        **{key: float(np.mean([r[key] for r in rows])) for key in ("covered", "diff_sigma", "immerkaer_sigma",
+                                                                   "mean_level")},
         "mean_rgb": [float(v) for v in np.mean([r["mean_rgb"] for r in rows], axis=0)],
         "per_pose": rows, "seconds_per_render": seconds / max(2 * len(rows), 1),
     }
@@ -110,13 +122,14 @@ def real_stats(root: Path) -> dict[str, dict[str, Any]]:
 
 def table(rows: dict[str, dict[str, Any]]) -> str:
     """The side-by-side table (one line per scene or real frame)."""
-    lines = [f"{'source':48s} {'size':>9s} {'diff_sigma':>10s} {'immerkaer':>9s} {'mean':>6s}   mean R,G,B",
-             "-" * 100]
+    lines = [f"{'source':52s} {'size':>9s} {'covered':>7s} {'diff_sigma':>10s} {'immerkaer':>9s} {'mean':>6s}"
+             "   mean R,G,B", "-" * 108]
     for name, r in rows.items():
         diff = f"{r['diff_sigma']:10.2f}" if "diff_sigma" in r else f"{'-':>10s}"
+        covered = r.get("covered", r.get("pixels", math.nan) / (COLOUR_STATS_SIZE[0] * COLOUR_STATS_SIZE[1]))
         rgb = ",".join(f"{v:.0f}" for v in r["mean_rgb"])
-        lines.append(f"{name:48s} {r['width']:>4d}x{r['height']:<4d} {diff} {r['immerkaer_sigma']:9.2f} "
-                     f"{r['mean_level']:6.1f}   {rgb}")
+        lines.append(f"{name:52s} {r['width']:>4d}x{r['height']:<4d} {covered:7.2f} {diff} "
+                     f"{r['immerkaer_sigma']:9.2f} {r['mean_level']:6.1f}   {rgb}")
     return "\n".join(lines)
 
 

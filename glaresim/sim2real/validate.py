@@ -18,6 +18,14 @@ What the report holds, per recording (``report.json`` keys in brackets):
   precision comes from ``glaresim.drm.evaluate.PRHistogram`` (scores quantised to 1/4096), pooled over
   the recording's frames and, in ``report['overall']``, over all recordings; ``reliability_by_surface``
   repeats the figures inside each surface type (ClearGrasp 'transparent': the corrupted glass pixels).
+- Colour [``colour``]: the colour stream's noise and exposure as DRM-Net sees it (``glaresim.metrics.colour_stats``:
+  Immerkaer's noise sigma of the green channel and the mean 8-bit level, at 320x240 after cv2.INTER_AREA; issue
+  41), mean over the recording's colour frames at their full resolution (read again when ``--subsample`` > 1),
+  beside the emulator's [``colour.emulator``: the comparable scenes' colour renders, also in
+  ``synthetic[scene]['colour']``]; ``overall['colour']`` pools every recording's frames. Only pixels that hold
+  colour count: real colour aligned to depth is black (0, 0, 0) where it has none, so those are left out; the
+  emulator's colour camera (about 69 x 42 deg) sees less than the depth (87 x 58 deg), and the depth pixels
+  outside its field are left out by projecting them into it (``emulated_colour_valid``).
 - Costmap [``costmap``]: every method of ``glaresim.costmap`` on the recording, with FOR / FSR against the
   map the same costmap code builds from the reference depth (``naive`` on frames whose depth is D*).
   Pose convention (``PoseConvention``): recordings with their own poses keep them; otherwise
@@ -32,20 +40,25 @@ What the report holds, per recording (``report.json`` keys in brackets):
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from glaresim.config import TAU_R_PAPER, CostmapConfig
 from glaresim.costmap import METHODS
 from glaresim.errors import ConfigError
 from glaresim.jsonutil import json_ready
 from glaresim.labels import LabelConfig
+from glaresim.metrics import colour_stats
 from glaresim.real.reference import ReferenceConfig
 from glaresim.sim2real.costmaps import PoseConvention, recording_costmaps
-from glaresim.sim2real.inputs import SyntheticConfig, load_recording, recording_name, synthetic_frames
+from glaresim.sim2real.inputs import SyntheticConfig, load_recording, recording_name, safe_name, synthetic_frames
 from glaresim.sim2real.reliability import (
     RELIABILITY_METHODS,
     MemoReliability,
@@ -56,7 +69,7 @@ from glaresim.sim2real.reliability import (
 from glaresim.sim2real.report import DEFINITIONS, report_html, write_figures
 from glaresim.sim2real.sensor import SensorAccumulator, surface_masks
 
-__all__ = ["ValidateConfig", "validate_recordings"]
+__all__ = ["ColourAccumulator", "ValidateConfig", "emulated_colour_valid", "real_colour_valid", "validate_recordings"]
 
 
 @dataclass(frozen=True)
@@ -81,7 +94,11 @@ class ValidateConfig:
     """Seed of the floor-plane fit."""
     subsample: int = 1
     """Use every n-th pixel of the recordings in u and v (1 = full resolution; 2-4 for a quick look:
-    per-pixel rates stay unbiased, the costmap sees fewer points)."""
+    per-pixel rates stay unbiased, the costmap sees fewer points). The colour statistics always read the
+    colour at full resolution."""
+    colour: bool = True
+    """Measure the colour statistics (report key ``colour``); the emulator's scenes are then rendered with
+    their colour camera too (depth, IR and labels keep their bytes)."""
 
     def __post_init__(self) -> None:
         if self.subsample < 1:
@@ -117,14 +134,19 @@ def validate_recordings(
     methods = tuple(m for m in RELIABILITY_METHODS if m != "drm" or drm is not None)
     drm = None if drm is None else MemoReliability(drm)
     s = config.synthetic
-    emu = dataclasses.replace(with_resolution(EmulatorConfig(), s.width, s.height), spp=s.spp, render_rgb=False,
-                              labels=config.labels)
+    emu = dataclasses.replace(with_resolution(EmulatorConfig(), s.width, s.height), spp=s.spp,
+                              render_rgb=config.colour, labels=config.labels)
     synthetic: dict[str, Any] = {}
     for scene in s.scenes:
         acc = SensorAccumulator(config=config.labels)
-        for f in synthetic_frames(scene, emu, s.frames, out / "synthetic_cache"):
+        syn_frames = synthetic_frames(scene, emu, s.frames, out / "synthetic_cache")
+        for f in syn_frames:
             acc.add(f)
         synthetic[scene] = {**acc.result(), "width": s.width, "height": s.height, "spp": s.spp}
+        if config.colour:
+            synthetic[scene]["colour"] = _synthetic_colour(scene, emu, syn_frames, out / "synthetic_cache")
+    emulator_colour = {scene: syn["colour"] for scene, syn in synthetic.items() if "colour" in syn}
+    overall_colour = ColourAccumulator()
 
     overall = ReliabilityAccumulator(methods, config.tau)
     overall_by_surface: dict[str, ReliabilityAccumulator] = {}
@@ -151,18 +173,28 @@ def validate_recordings(
             previous = f
         rec: dict[str, Any] = {**info, "sensor": sensor.result(), **rel.result(),
                                "reliability_by_surface": {k: v.result() for k, v in by_surface.items()}}
+        if config.colour:
+            colour = ColourAccumulator()
+            for f in (frames if config.subsample == 1 else _full_resolution_frames(path)):
+                if f.rgb is not None:
+                    colour.add(f.rgb, real_colour_valid(f.rgb), f.meta.get("frame_index"))
+            overall_colour.merge(colour)
+            rec["colour"] = {**colour.result(), "emulator": emulator_colour}
         rec["costmap"] = recording_costmaps(frames, info["format"], drm, config, out, name)
         rec["comparison"] = _comparison(rec["sensor"], synthetic)
         report_recs[name] = rec
 
+    overall_block = {**overall.result(),
+                     "reliability_by_surface": {k: v.result() for k, v in overall_by_surface.items()}}
+    if config.colour:
+        overall_block["colour"] = {**overall_colour.result(per_frame=False), "emulator": emulator_colour}
     report = {
         "schema": "glaresim-validate-v1",
         "definitions": DEFINITIONS,
         "model": dict(model_info or {}) if drm is not None else None,
         "synthetic": synthetic,
         "recordings": report_recs,
-        "overall": {**overall.result(),
-                    "reliability_by_surface": {k: v.result() for k, v in overall_by_surface.items()}},
+        "overall": overall_block,
     }
     report["figures"] = write_figures(report, out)
     (out / "index.html").write_text(report_html(report), encoding="utf-8")
@@ -190,3 +222,107 @@ def _comparison(real: Mapping[str, Any], synthetic: Mapping[str, Any]) -> dict[s
             for surface in shared
         }
     return out
+
+
+# -- colour statistics --------------------------------------------------------------------------------------
+class ColourAccumulator:
+    """Colour statistics (``glaresim.metrics.colour_stats``) of frames, and their mean over the frames."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+
+    def add(self, rgb: np.ndarray, valid: np.ndarray | None = None, frame: Any = None) -> None:
+        """Count one (H, W, 3) uint8 colour image; ``valid`` (H, W) bool: its pixels that hold colour."""
+        st = colour_stats(rgb, valid)
+        self.rows.append({"frame": frame, "immerkaer_sigma": st.immerkaer_sigma, "mean_level": st.mean_level,
+                          "mean_rgb": list(st.mean_rgb), "pixels": st.pixels, "width": int(rgb.shape[1]),
+                          "height": int(rgb.shape[0])})
+
+    def merge(self, other: ColourAccumulator) -> None:
+        """Add another accumulator's frames (the report's overall block)."""
+        self.rows.extend(other.rows)
+
+    def result(self, per_frame: bool = True) -> dict[str, Any]:
+        """{'frames', 'immerkaer_sigma', 'mean_level', 'mean_rgb' (means over the frames, NaN without any),
+        'immerkaer_sigma_range' [min, max], 'per_frame' (optional)}."""
+        def mean(key: str) -> float:
+            vals = [r[key] for r in self.rows if not math.isnan(r[key])]
+            return float(np.mean(vals)) if vals else math.nan
+
+        sigmas = [r["immerkaer_sigma"] for r in self.rows if not math.isnan(r["immerkaer_sigma"])]
+        out: dict[str, Any] = {
+            "frames": len(self.rows),
+            "immerkaer_sigma": mean("immerkaer_sigma"),
+            "mean_level": mean("mean_level"),
+            "mean_rgb": ([float(v) for v in np.mean([r["mean_rgb"] for r in self.rows], axis=0)]
+                         if self.rows else [math.nan] * 3),
+            "immerkaer_sigma_range": [min(sigmas), max(sigmas)] if sigmas else [math.nan, math.nan],
+        }
+        if per_frame:
+            out["per_frame"] = list(self.rows)
+        return out
+
+
+def real_colour_valid(rgb: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels of a real colour frame that hold colour (not exactly black: colour aligned to
+    depth is (0, 0, 0) where the depth pixel has none or falls outside the colour camera's view)."""
+    return np.asarray(rgb).any(axis=-1)
+
+
+def emulated_colour_valid(config: Any, depth_gt_m: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the depth pixels the emulator's colour camera sees whole.
+
+    The emulated colour is aligned to the depth pixels through the exact depth (``depth_gt_m``, 0 = miss) by
+    ``glaresim.render.colour_camera.align_rgb``, black outside the colour camera's field; a white image put
+    through the same alignment reads 255 exactly where a pixel's colour comes from inside it.
+
+    Args:
+        config: the ``EmulatorConfig`` the frame was made with.
+    """
+    from glaresim.frame import Intrinsics
+    from glaresim.render.colour_camera import align_rgb, rgb_intrinsics
+
+    s = config.sensor
+    rgb_intr = rgb_intrinsics(s, config.rgb_width)
+    white = np.full((rgb_intr.height, rgb_intr.width, 3), 255, dtype=np.uint8)
+    depth_intr = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
+    aligned = align_rgb(white, rgb_intr, depth_intr, np.asarray(depth_gt_m, dtype=np.float32),
+                        np.asarray(s.rgb_offset_m, dtype=np.float64))
+    return (aligned == 255).all(axis=-1)
+
+
+def _synthetic_colour(scene: str, emu: Any, frames: Sequence[Any], cache_dir: Path) -> dict[str, Any]:
+    """Colour statistics of the emulator frames of ``scene`` (seeds 0..n-1), cached beside the frames: cached
+    frames come back without their colour, so the statistics of a fresh render are kept in a JSON file and
+    frames are rendered again only when it is missing."""
+    from glaresim.dataset.format import canonical_json
+
+    key = hashlib.sha256(canonical_json({"scene": scene, "config": emu}).encode()).hexdigest()[:16]
+    path = cache_dir / f"{safe_name(scene)}-{key}-colour.json"
+    acc = ColourAccumulator()
+    if all(f.rgb is not None for f in frames):
+        for seed, f in enumerate(frames):
+            acc.add(f.rgb, emulated_colour_valid(emu, f.depth_gt_m), seed)
+    elif path.is_file() and len(json.loads(path.read_text())) >= len(frames):
+        acc.rows = json.loads(path.read_text())[:len(frames)]
+        for r in acc.rows:  # strict JSON keeps NaN as null
+            for k in ("immerkaer_sigma", "mean_level"):
+                r[k] = math.nan if r[k] is None else r[k]
+    else:
+        from glaresim.render.emulator import Emulator
+
+        emulator = Emulator(scene, emu)
+        for seed in range(len(frames)):
+            f = emulator.frame(seed=seed, frame_index=seed, rgb=True)
+            acc.add(f.rgb, emulated_colour_valid(emu, f.depth_gt_m), seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(json_ready(acc.rows), allow_nan=False) + "\n")
+    return acc.result()
+
+
+def _full_resolution_frames(path: str | Path) -> Any:
+    """The recording's frames as read (no subsampling, no reference), streamed, for the colour statistics."""
+    from glaresim.real.source import open_recording
+
+    with open_recording(Path(path)) as source:
+        yield from source
