@@ -10,11 +10,12 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from glaresim.costmap import METHODS
+from glaresim.config import CostmapConfig
+from glaresim.costmap import BACKENDS, METHODS
 from glaresim.errors import ConfigError
 from pipeline.scenarios import SCENARIO_KINDS
 
@@ -161,6 +162,11 @@ class ReproConfig:
     """First held-out scene seed (see EVAL_SEED_BASE)."""
     workers: int = 0
     """Render processes: 0 = in this process, N = a pool of N (glaresim.jobs)."""
+    map: str = field(default="grid", metadata={"omit_default": True})
+    """Map backend every costmap of the run is fused into (``CostmapConfig.backend``: 'grid', the 2-D occupancy
+    grid, or 'tsdf', the nvblox-style TSDF and its 2-D slice); every method runs through it unchanged. Left out
+    of ``to_dict`` and of every cache key at 'grid', so the grid's recorded configs and cached stages stay
+    valid; results.json says which map made it (``meta.map``)."""
 
     def __post_init__(self) -> None:
         for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
@@ -186,6 +192,8 @@ class ReproConfig:
         if bad_nav or self.nav_levels == ():
             raise ConfigError(f"nav_levels must be a non-empty subset of levels {list(self.levels)}, got "
                               f"{list(self.nav_levels)}", key="nav_levels")
+        if self.map not in BACKENDS:
+            raise ConfigError(f"unknown map backend {self.map!r}; choose from {', '.join(BACKENDS)}", key="map")
         if self.reliability not in ("drm", "oracle"):
             raise ConfigError(f"reliability must be 'drm' or 'oracle', got {self.reliability!r}", key="reliability")
         if self.seed_base in TRAINING_SEEDS or self.seed_base + self.sequences_per_level - 1 in TRAINING_SEEDS:
@@ -204,9 +212,20 @@ class ReproConfig:
         """The shipped scene spec of a glare level."""
         return f"corridor_{level}"
 
+    def costmap_config(self) -> CostmapConfig:
+        """The ``CostmapConfig`` every map of the run uses: the defaults (paper Tables II / III) on ``map``."""
+        return CostmapConfig(backend=self.map)
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict of the fields (tuples as lists)."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """JSON-ready dict of the fields (tuples as lists); a field marked ``omit_default`` (``map``) is left out
+        at its default, so a config recorded before the field existed reads back equal."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.metadata.get("omit_default") and v == f.default:
+                continue
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
 
 
 PRESETS: dict[str, ReproConfig] = {

@@ -86,14 +86,16 @@ def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics):
 
 
 def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[str, ...],
-                      reliability: Callable | None, stride: int = 1) -> dict:
-    """All methods over one sequence: {method: {metric: value}} (see the module docstring)."""
+                      reliability: Callable | None, stride: int = 1,
+                      costmap: CostmapConfig = CostmapConfig()) -> dict:
+    """All methods over one sequence: {method: {metric: value}} (see the module docstring); ``costmap`` is the
+    shared costmap configuration (its ``backend`` the map every method is fused into)."""
     from glaresim.costmap import fuse_frames
 
     gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
     out: dict[str, dict[str, float]] = {}
     for method in methods:
-        res = fuse_frames(frames, method, reliability=reliability, gt=gt_map, stride=stride)
+        res = fuse_frames(frames, method, costmap, reliability=reliability, gt=gt_map, stride=stride)
         last = res.rows[-1]
         row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "OR": float(last.get("or", float("nan"))),
                "OR_glass": float(last.get("or_glass", float("nan"))),
@@ -110,12 +112,13 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
 
 
 def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str) -> str:
-    """Cache key of one sequence's costmap results. ``CostmapConfig()`` is part of it: a change of the fusion
-    defaults (tau_R, the update rule) must not reuse maps made with the old ones."""
+    """Cache key of one sequence's costmap results. The run's ``CostmapConfig`` is part of it: a change of the
+    fusion defaults (tau_R, the update rule) or of the map backend must not reuse maps made with the old ones
+    (at the 'grid' backend it hashes as ``CostmapConfig()`` did)."""
     from pipeline.render import preset_fingerprint, render_config
 
     return content_hash("fuse", render_config(config), preset_fingerprint(config), spec, seed, list(config.methods),
-                        config.costmap_stride, reliability_key, CostmapConfig(), FUSE_VERSION)
+                        config.costmap_stride, reliability_key, config.costmap_config(), FUSE_VERSION)
 
 
 def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,
@@ -135,7 +138,7 @@ def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliabi
                 frames = load_sequence(folder, spec)
                 return {"level": spec[-2:], "seed": seed, "frames": len(frames),
                         "methods": evaluate_sequence(frames, spec, seed, config.methods, reliability,
-                                                     config.costmap_stride)}
+                                                     config.costmap_stride, config.costmap_config())}
 
             res, reused = cached_json(out / "costmap" / f"{level}_s{seed}.json", key, compute)
             results[level].append(res)

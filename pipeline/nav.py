@@ -116,7 +116,7 @@ def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig)
     control = NAV_CONTROLS.get(method)
     if control is not None:
         return control.costmap(gt)
-    return FuserCostmap(Fuser(method, reliability=reliability, stride=config.costmap_stride))
+    return FuserCostmap(Fuser(method, config.costmap_config(), reliability=reliability, stride=config.costmap_stride))
 
 
 def _reads(method: str, need: str) -> bool:
@@ -306,17 +306,18 @@ def _picture(path: Path, trial: dict, pictures: dict[str, RunPicture], keys: dic
 def nav_key_fields(config: ReproConfig) -> dict:
     """What every trial's cache key holds besides level, seed, method and (for 'drm') the reliability key.
 
-    ``CostmapConfig()`` is among them: the fusion defaults drive every map the robot plans on, so a change of
-    them must not reuse trials driven with the old ones.
+    The run's ``CostmapConfig`` is among them: the fusion defaults and the map backend drive every map the robot
+    plans on, so a change of them must not reuse trials driven with the old ones (at the 'grid' backend it
+    hashes as ``CostmapConfig()`` did).
     """
-    from glaresim.config import CostmapConfig
     from pipeline.render import preset_fingerprint
 
     fields = ("nav_width", "nav_height", "nav_spp", "nav_goal_distance_m", "nav_start_x_m", "nav_control_dt_s",
               "nav_time_limit_s", "costmap_stride", "nav_scenario_kinds")
     return {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
                                                       "scenario_version": SCENARIO_VERSION,
-                                                      "trial_version": TRIAL_VERSION, "costmap": CostmapConfig()}
+                                                      "trial_version": TRIAL_VERSION,
+                                                      "costmap": config.costmap_config()}
 
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,

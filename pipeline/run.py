@@ -85,7 +85,7 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
             "collide in most trials")
     meta = {
         "command": command, "git_commit": git_commit(), "emulator_revision": EMULATOR_REVISION,
-        "machine": machine_info(), "config": config.to_dict(),
+        "machine": machine_info(), "config": config.to_dict(), "map": config.map,
         "reliability": source_text, "reliability_key": rel_key, "runtime": runtime,
         "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
         "nav_seeds": [config.seed_base + k for k in range(config.nav_trials_per_level)],

@@ -90,7 +90,7 @@ def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
     ones = np.ones(frame.shape, dtype=np.float32)
 
     def update(method: str) -> Callable[[], None]:
-        fuser = Fuser(method, reliability=lambda _f: ones)  # R = 1 for a method that reads R
+        fuser = Fuser(method, config.costmap_config(), reliability=lambda _f: ones)  # R = 1 for a method reading R
 
         def once() -> None:
             fuser.step(dense)
@@ -110,7 +110,7 @@ def measure_runtime(config: ReproConfig, model_path: str | None) -> dict:
         "overhead": (total - base_ms) / base_ms,
         "cpu": platform.processor() or platform.machine(),
         "emulated_valid_depth_fraction": float(np.mean(frame.depth_m > 0)),
-        "costmap_depth": "exact rendered depth (every pixel valid), R = 1",
+        "costmap_depth": "exact rendered depth (every pixel valid), R = 1", "map": config.map,
         "timing": f"median of {config.runtime_repeats} interleaved rounds (DRM, naive update, RGF update)",
     }
 
@@ -120,8 +120,9 @@ def runtime_stage(config: ReproConfig, out: Path, reliability_key: str) -> dict:
     fields = ("preset", "runtime_width", "runtime_height", "runtime_spp", "runtime_repeats", "seed_base", "levels")
     from pipeline.render import preset_fingerprint
 
-    key = content_hash("runtime", {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config)},
-                       reliability_key, RUNTIME_VERSION)
+    backend = {} if config.map == "grid" else {"map": config.map}  # the grid's key as before the field existed
+    key = content_hash("runtime", {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config)}
+                       | backend, reliability_key, RUNTIME_VERSION)
     res, _ = cached_json(Path(out) / "runtime" / "runtime.json", key,
                          lambda: measure_runtime(config, config.model_path))
     return res
