@@ -134,9 +134,12 @@ def test_model_rebuild_small_runs_every_step(small_rebuild: tuple[Path, dict]) -
     assert info.refinement is not None and info.calibration is not None
     # the weights name their data by the plan's commands, not by this machine's folders
     _, meta = read_tensors(out / "drm.safetensors")
-    assert json.loads(meta["info"])["dataset"] == plan.train[0].command()
-    assert json.loads(meta["refinement"])["fit"]["datasets"] == [plan.fit.command()]
-    assert json.loads(meta["calibration"])["fit"]["datasets"] == [plan.calibration.command()]
+    def recorded(d) -> str:  # what train / refine / calibrate record of a folder: its job, not how it ran
+        return f"{d.command().replace(' --workers 0', '')} (config hash {d.config_hash()[:12]})"
+
+    assert json.loads(meta["info"])["dataset"] == recorded(plan.train[0])
+    assert json.loads(meta["refinement"])["fit"]["datasets"] == [recorded(plan.fit)]
+    assert json.loads(meta["calibration"])["fit"]["datasets"] == [recorded(plan.calibration)]
     assert str(out) not in json.dumps(meta)
     assert "| L0 |" in (out / "comparison.md").read_text()
 

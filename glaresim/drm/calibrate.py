@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.dataset.provenance import dataset_record
 from glaresim.errors import ConfigError
 
 __all__ = [
@@ -482,7 +483,7 @@ def calibrate_directory(
         raise ConfigError(msg, key="datasets")
     try:
         return fit_calibration(np.concatenate(rs), np.concatenate(ys), max_knots=max_knots, provenance={
-            "frames": len(rs), "target": target, "datasets": [str(Path(d).resolve()) for d in dataset_dirs],
+            "frames": len(rs), "target": target, "datasets": [dataset_record(d) for d in dataset_dirs],
             "scenes": sorted({s for _, _, s in picked}), "skipped_train_frames": skipped,
             "pixels_per_frame": int(pixels_per_frame), "seed": int(seed),
             "native_sizes": sorted([list(s) for s in sizes]),

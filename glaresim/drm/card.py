@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 
 import torch
 
+from glaresim.dataset.provenance import render_command, render_command_of
 from glaresim.drm.calibrate import ReliabilityCalibration
 from glaresim.drm.model import DRMNet, block_parameter_counts
 from glaresim.drm.refine import NativeRefinement
@@ -46,25 +47,6 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return "n/a" if v is None else (f"{v:.{digits}f}" if isinstance(v, float) else str(v))
 
 
-def _seed_arg(seeds: Sequence[int]) -> str:
-    """``glaresim render --seed`` of a seed list: ``3``, ``0-9`` or ``0,4,7``."""
-    s = [int(v) for v in seeds]
-    if len(s) > 1 and s == list(range(s[0], s[0] + len(s))):
-        return f"{s[0]}-{s[-1]}"
-    return ",".join(str(v) for v in s)
-
-
-def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, width: int, height: int,
-                   stride: int = 1, burst: int = 1, spp: int | None = None, out: str = "DATA") -> str:
-    """The ``glaresim render`` command line of a job (what a model card names its data by)."""
-    words = ["glaresim render", *specs, f"--frames {frames}"]
-    words += [f"--stride {stride}"] if stride != 1 else []
-    words += [f"--burst {burst}"] if burst != 1 else []
-    words += [f"--seed {_seed_arg(seeds)}", f"--width {width} --height {height}"]
-    words += [f"--spp {spp}"] if spp is not None else []
-    return " ".join([*words, f"--out {out}"])
-
-
 def dataset_command(folder: str | Path) -> str | None:
     """The command that renders dataset ``folder`` (from its ``dataset.json``: specs, seeds, frames, stride,
     burst, size), with its config hash, and whether this glaresim's ``glaresim render`` gives that hash;
@@ -73,16 +55,13 @@ def dataset_command(folder: str | Path) -> str | None:
     from glaresim.jobs.runner import job_config_hash
 
     folder = Path(folder)
-    try:
-        info = json.loads((folder / "dataset.json").read_text())
-        sensor = info["config"]["sensor"]
-        width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
-        cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
-                             width=width, height=height, stride=int(info.get("stride", 1)),
-                             burst=int(info.get("burst", 1)), spp=spp, out=folder.name)
-        recorded = str(info["config_hash"])
-    except (OSError, ValueError, KeyError, TypeError):
+    found = render_command_of(folder)
+    if found is None:
         return None
+    cmd, recorded = found
+    info = json.loads((folder / "dataset.json").read_text())
+    sensor = info["config"]["sensor"]
+    width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
     try:
         same = job_config_hash(jobs.emulator_config(width, height, spp), info.get("producer", jobs.DEFAULT_PRODUCER))
     except (GlaresimError, TypeError, ValueError):  # a size the emulator refuses: the hash alone identifies it

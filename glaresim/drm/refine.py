@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from glaresim.dataset.provenance import dataset_record
 from glaresim.errors import ConfigError
 
 __all__ = ["NativeRefinement", "fit_refinement", "local_log_residual", "refine_directory", "refinement_features",
@@ -561,4 +562,4 @@ def refine_directory(
 
     return fit_refinement(items, predict, windows_px, pixels_per_frame=pixels_per_frame, target=target, seed=seed,
                           table_bins=table_bins, table_features=table_features,
-                          provenance={"datasets": [str(Path(d).resolve()) for d in dataset_dirs], "every": every})
+                          provenance={"datasets": [dataset_record(d) for d in dataset_dirs], "every": every})

@@ -45,6 +45,7 @@ import torch
 from torch.utils.data import Dataset, Subset
 
 from glaresim.config import TAU_R_PAPER
+from glaresim.dataset.provenance import dataset_record
 from glaresim.drm.evaluate import evaluate_reliability
 from glaresim.drm.model import DRMConfig, DRMNet, prepare_input, to_native
 from glaresim.drm.weights import read_tensors, save_model, write_tensors
@@ -498,7 +499,7 @@ def _init_weights(model: DRMNet, init_path: str | Path, config: TrainConfig) -> 
                f"being trained ({config.model}); pass matching flags (e.g. --no-temporal)")
         raise ConfigError(msg, key="init")
     model.load_state_dict(init_model.state_dict())
-    return {"path": str(init_info.path.resolve()), "sha256": init_info.sha256}
+    return {"path": init_info.path.name, "sha256": init_info.sha256}
 
 
 def without_temporal(config: TrainConfig) -> TrainConfig:
@@ -544,7 +545,7 @@ def train_from_directory(
         levels += lv
     dataset = parts[0] if len(parts) == 1 else ConcatDataset(parts)
     train_set, val_set = split_by_scene(dataset, config.val_fraction, config.seed, scenes=scenes, levels=levels)
-    resolved = [str(Path(d).resolve()) for d in dirs]
+    resolved = [dataset_record(d) for d in dirs]  # commands, never this machine's folders
     info = {
         "dataset": resolved[0] if len(resolved) == 1 else resolved,
         "frames": len(dataset),

@@ -1,0 +1,53 @@
+"""How a weight file or report names the data it was made from: the ``glaresim render`` command that
+renders a dataset folder (read from its ``dataset.json``), never the folder's absolute path on the machine
+that made it, so a clone can follow the provenance (issue 40)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["dataset_record", "render_command", "render_command_of", "seed_arg"]
+
+
+def seed_arg(seeds: Sequence[int]) -> str:
+    """``glaresim render --seed`` of a seed list: ``3``, ``0-9`` or ``0,4,7``."""
+    s = [int(v) for v in seeds]
+    if len(s) > 1 and s == list(range(s[0], s[0] + len(s))):
+        return f"{s[0]}-{s[-1]}"
+    return ",".join(str(v) for v in s)
+
+
+def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, width: int, height: int,
+                   stride: int = 1, burst: int = 1, spp: int | None = None, out: str = "DATA") -> str:
+    """The ``glaresim render`` command line of a job (what a model card names its data by)."""
+    words = ["glaresim render", *specs, f"--frames {frames}"]
+    words += [f"--stride {stride}"] if stride != 1 else []
+    words += [f"--burst {burst}"] if burst != 1 else []
+    words += [f"--seed {seed_arg(seeds)}", f"--width {width} --height {height}"]
+    words += [f"--spp {spp}"] if spp is not None else []
+    return " ".join([*words, f"--out {out}"])
+
+
+def render_command_of(folder: str | Path) -> tuple[str, str] | None:
+    """(the ``glaresim render`` command that renders dataset ``folder`` into a folder of its name, its
+    recorded config hash), from the folder's ``dataset.json``; None where there is no readable one."""
+    folder = Path(folder)
+    try:
+        info = json.loads((folder / "dataset.json").read_text())
+        sensor = info["config"]["sensor"]
+        cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
+                             width=int(sensor["width"]), height=int(sensor["height"]),
+                             stride=int(info.get("stride", 1)), burst=int(info.get("burst", 1)),
+                             spp=info["config"].get("spp"), out=folder.name)
+        return cmd, str(info["config_hash"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def dataset_record(folder: str | Path) -> str:
+    """What metadata records of a dataset folder: its render command and config hash (``render_command_of``)
+    where its ``dataset.json`` says, else the folder's name alone; never an absolute path."""
+    found = render_command_of(folder)
+    return f"{found[0]} (config hash {found[1][:12]})" if found is not None else Path(folder).name
