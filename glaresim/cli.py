@@ -16,7 +16,7 @@ from pathlib import Path
 
 from glaresim import __version__
 from glaresim.cliargs import float_list, int_list, knob, name_list, positive_int, seed_list, size
-from glaresim.config import TAU_R_PAPER
+from glaresim.config import TAU_R_PAPER, CostmapConfig
 from glaresim.errors import ConfigError, GlaresimError
 
 __all__ = ["build_parser", "main"]
@@ -26,6 +26,8 @@ _REFINE_CHOICES = ("auto", "scaled", "always", "never")
 does not import torch)."""
 _BACKEND_CHOICES = ("auto", "onnxruntime", "torch")
 """``--backend`` names: ``glaresim.drm.infer.BACKENDS``."""
+_MAP_CHOICES = ("grid", "tsdf")
+"""``--map`` names: ``glaresim.costmap.BACKENDS`` (spelt out here: importing the TSDF backend loads numba)."""
 
 
 def _parser(sub: argparse._SubParsersAction, name: str, summary: str, *examples: str) -> argparse.ArgumentParser:
@@ -33,6 +35,13 @@ def _parser(sub: argparse._SubParsersAction, name: str, summary: str, *examples:
     label = "Example" if len(examples) == 1 else "Examples"
     epilog = f"{label}:\n" + "\n".join(f"  {line}" for line in examples)
     return sub.add_parser(name, help=summary, epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _add_map(p: argparse.ArgumentParser) -> None:
+    """The ``--map`` flag (``CostmapConfig.backend``; ``--backend`` is DRM-Net's inference engine)."""
+    p.add_argument("--map", choices=_MAP_CHOICES, default="grid",
+                   help="map backend the costmaps are fused into: grid (2-D occupancy grid, default) or tsdf "
+                        "(nvblox-style TSDF and its 2-D slice)")
 
 
 def _add_doctor(sub: argparse._SubParsersAction) -> None:
@@ -58,7 +67,7 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "demo", "emulate a D435 in the L2 corridor, DRM reliability, naive vs RGF costmaps",
-                "glaresim demo --out demo-out --frames 8")
+                "glaresim demo --out demo-out --frames 8", "glaresim demo --out demo-tsdf --map tsdf")
     p.add_argument("--out", type=Path, default=Path("demo-out"), help="output folder (default: demo-out)")
     p.add_argument("--width", type=int, default=424)
     p.add_argument("--height", type=int, default=240)
@@ -67,6 +76,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
                    help="trajectory pose stride between frames (default 6: 0.2 s apart at 30 fps)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     p.add_argument("--model", type=Path, default=None, help="DRM weights (default: the shipped model)")
+    _add_map(p)
     p.set_defaults(func=_cmd_demo)
 
 
@@ -74,7 +84,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from glaresim.demo import run_demo
 
     result = run_demo(args.out, width=args.width, height=args.height, frames=args.frames, stride=args.stride,
-                      spp=args.spp, model=args.model)
+                      spp=args.spp, model=args.model, map_backend=args.map)
     for key, value in result.summary.items():
         print(f"{key}: {value}")
     print(f"wrote {', '.join(sorted(p.name for p in result.out_dir.iterdir()))} to {result.out_dir}")
@@ -266,7 +276,8 @@ def _cmd_scene_show(args: argparse.Namespace) -> int:
 
 def _add_fuse(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "fuse", "fuse a sequence of frames into a local costmap with one method",
-                "glaresim fuse data/heldout --method drm --sequence 0 --out fuse-drm")
+                "glaresim fuse data/heldout --method drm --sequence 0 --out fuse-drm",
+                "glaresim fuse data/heldout --method drm --map tsdf --out fuse-drm-tsdf")
     p.add_argument("input", help="a dataset folder, a real recording, or synthetic:corridor (scripted stand-in)")
     from glaresim.costmap import METHODS  # the registry: every registered method is a choice
 
@@ -276,6 +287,7 @@ def _add_fuse(sub: argparse._SubParsersAction) -> None:
                    help="--method drm with the oracle reliability (soft target vs the frames' reference depth)")
     p.add_argument("--sequence", type=int, default=0, help="which (scene, seed) sequence of a dataset (default 0)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    _add_map(p)
     p.set_defaults(func=_cmd_fuse)
 
 
@@ -293,9 +305,10 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
 
             reliability = Reliability(args.model)
     gt = scene_ground_truth(frames)
-    result = fuse_frames(frames, args.method, reliability=reliability, gt=gt, snapshot_every=max(len(frames) // 8, 1))
+    result = fuse_frames(frames, args.method, CostmapConfig(backend=args.map), reliability=reliability, gt=gt,
+                         snapshot_every=max(len(frames) // 8, 1))
     written = write_fuse_outputs(result, args.out)
-    print(f"frames: {len(frames)}  method: {args.method}")
+    print(f"frames: {len(frames)}  method: {args.method}  map: {args.map}")
     if gt is not None:
         last = result.rows[-1]
         recall = "".join(f"  {name}: {last[key]:.4f}" for key, name in (("or", "OR"), ("or_glass", "OR glass"),
@@ -309,7 +322,7 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
 
 def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "reproduce", "run the paper's evaluation (Tables IV-VII, Figs. 3-4) on held-out corridors",
-                "glaresim reproduce --out results --quick")
+                "glaresim reproduce --out results --quick", "glaresim reproduce --out results-tsdf --quick --map tsdf")
     p.add_argument("--out", type=Path, required=True, help="results folder (resumable: cached stages are reused)")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--quick", action="store_true", help="small renders and few sequences (minutes on 2 cores)")
@@ -326,6 +339,8 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
                    help="sequence render size WxH, e.g. 212x120")
     p.add_argument("--nav-trials", type=int, default=None, help="closed-loop scenarios per level")
     p.add_argument("--workers", type=int, default=None, help="render processes (0 = in this process)")
+    p.add_argument("--map", choices=_MAP_CHOICES, default=None,
+                   help="map backend of every costmap (ReproConfig.map): grid or tsdf (default: the config's, grid)")
     p.set_defaults(func=_cmd_reproduce)
 
 
@@ -342,12 +357,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     config = pipeline.load_config(
         preset, args.config, reliability=args.reliability, model_path=str(args.model) if args.model else None,
         sequences_per_level=args.sequences, frames_per_sequence=args.frames, width=width, height=height,
-        nav_trials_per_level=args.nav_trials, workers=args.workers)
+        nav_trials_per_level=args.nav_trials, workers=args.workers, map=args.map)
     # the command line as the results' README shows it (flags in a fixed order, --resolution as WxH)
     words = ["glaresim", "reproduce", "--out", str(args.out)] + (["--tiny"] if args.tiny else []) + (
         ["--quick"] if args.quick else [])
     for flag in ("cache", "config", "reliability", "model", "sequences", "frames", "resolution", "nav_trials",
-                 "workers"):
+                 "workers", "map"):
         if getattr(args, flag) is not None:
             words += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
     command = " ".join(shlex.quote(w) for w in words)
@@ -616,7 +631,8 @@ def _cmd_drm_info(args: argparse.Namespace) -> int:
 def _add_validate(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "validate", "sim-to-real report of real recordings: sensor figures beside the emulator's, "
                 "DRM vs heuristics (AUPRC/F1), costmaps of every method (HTML + report.json)",
-                "glaresim validate recordings/cleargrasp recordings/d435.bag --out report --methods naive,gating,drm")
+                "glaresim validate recordings/cleargrasp recordings/d435.bag --out report --methods naive,gating,drm",
+                "glaresim validate recordings/d435.bag --out report-tsdf --map tsdf")
     p.add_argument("recordings", nargs="+", metavar="RECORDING", help="recording file or folder (format detected)")
     p.add_argument("--out", type=Path, required=True, help="report folder (index.html, PNGs, report.json)")
     p.add_argument("--model", type=Path, default=None, help="DRM weight file (default: the shipped one)")
@@ -637,6 +653,7 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
                    help="emulated resolution (default 424x240)")
     p.add_argument("--methods", type=name_list, default=None, help="comma-separated costmap methods (default: all)")
     p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
+    _add_map(p)
     p.set_defaults(func=_cmd_validate)
 
 
@@ -648,7 +665,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                                 height=args.synthetic_size.height, **scenes)
     methods = {} if args.methods is None else {"methods": args.methods}
     config = ValidateConfig(synthetic=synthetic, pose=PoseConvention(args.camera_height, args.pitch),
-                            subsample=args.subsample, **methods)
+                            subsample=args.subsample, costmap=CostmapConfig(backend=args.map), **methods)
     drm, info = None, None
     if not args.no_drm:
         from glaresim.drm.infer import REFINE_MODES

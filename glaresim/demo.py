@@ -52,8 +52,9 @@ class DemoResult:
 
 
 def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8, stride: int = 6,
-             spp: int | None = None, model: str | Path | None = None) -> DemoResult:
-    """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them.
+             spp: int | None = None, model: str | Path | None = None, map_backend: str = "grid") -> DemoResult:
+    """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them into the
+    map backend ``map_backend`` (``CostmapConfig.backend``: 'grid' or 'tsdf'; ``summary['map']`` says which).
 
     Writes ``side_by_side.png`` (IR | measured depth | exact depth | error of the last frame),
     ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist; each the final map with the ground
@@ -63,15 +64,18 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
     """
     import cv2
 
-    from glaresim.costmap import fuse_frames
+    from glaresim.costmap import BACKENDS, fuse_frames
     from glaresim.costmap.output import run_picture
-    from glaresim.errors import ModelError
+    from glaresim.errors import ConfigError, ModelError
     from glaresim.metrics import hole_rate, rmse_m, spike_rate
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.render.outputs import side_by_side
     from glaresim.scene import build, load_spec
     from glaresim.sources import scene_ground_truth
 
+    if map_backend not in BACKENDS:  # before any rendering
+        msg = f"unknown map backend {map_backend!r}; choose one of {', '.join(BACKENDS)}"
+        raise ConfigError(msg, key="map")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -85,11 +89,12 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
            for i in poses]
     render_s = time.perf_counter() - t0
 
-    cmap = CostmapConfig()
+    cmap = CostmapConfig(backend=map_backend)
     gt = scene_ground_truth(seq, cmap)
     summary: dict = {
         "scene": DEMO_SCENE, "seed": DEMO_SEED, "glare_level": scene.glare_level, "width": width,
-        "height": height, "frames": frames, "trajectory_poses": poses, "render_seconds": round(render_s, 2),
+        "height": height, "frames": frames, "trajectory_poses": poses, "map": map_backend,
+        "render_seconds": round(render_s, 2),
         "emulator": {k: seq[0].meta[k] for k in ("variant", "spp", "preset") if k in seq[0].meta},
         # Raw sensor figures of the emulated depth against the exact depth (paper Sec. IV metrics).
         "hole_rate": _mean([hole_rate(f.depth_m) for f in seq]),

@@ -152,7 +152,7 @@ def recording_costmaps(frames: list[Frame], format_name: str, drm: ReliabilitySo
     from glaresim.costmap import GroundTruthMap, costs_picture, fuse_frames, get_method, map_sets
 
     methods = tuple(m for m in config.methods if drm is not None or not get_method(m).needs_reliability)
-    result: dict[str, Any] = {"methods": list(methods), "sequences": []}
+    result: dict[str, Any] = {"methods": list(methods), "map": config.costmap.backend, "sequences": []}
     for k, seq in enumerate(_sequences(frames, format_name)):
         posed, info = _posed_sequence(seq, config.pose, config.seed)
         entry: dict[str, Any] = {"index": k, "frame_ids": [str(f.meta.get("frame_id", f.meta.get("frame_index")))

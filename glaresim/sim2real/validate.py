@@ -83,7 +83,8 @@ class ValidateConfig:
     labels: LabelConfig = field(default_factory=LabelConfig)
     """Hole/spike thresholds and reliability targets."""
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
-    """The shared costmap configuration."""
+    """The shared costmap configuration; its ``backend`` ('grid' or 'tsdf', ``glaresim validate --map``) is the
+    map every method and the reference-depth map are fused into (report key ``map``)."""
     pose: PoseConvention = field(default_factory=PoseConvention)
     """Pose convention of recordings without poses."""
     methods: tuple[str, ...] = tuple(METHODS)
@@ -192,6 +193,7 @@ def validate_recordings(
         "schema": "glaresim-validate-v1",
         "definitions": DEFINITIONS,
         "model": dict(model_info or {}) if drm is not None else None,
+        "map": config.costmap.backend,
         "synthetic": synthetic,
         "recordings": report_recs,
         "overall": overall_block,
