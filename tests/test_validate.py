@@ -3,6 +3,7 @@ and the shared real recordings (ClearGrasp, librealsense bag) when ../shared is 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -27,6 +28,7 @@ from glaresim.sim2real import (
 )
 from glaresim.sim2real.reliability import ReliabilityAccumulator
 from glaresim.sim2real.sensor import SensorAccumulator, surface_masks
+from glaresim.sim2real.validate import emulated_colour_valid
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 
@@ -299,6 +301,82 @@ def test_validate_cli_missing_model_names_the_file(tmp_path: Path, capsys: pytes
     assert str(missing) in capsys.readouterr().err
 
 
+# -- colour statistics (issue 41 item 4) ----------------------------------------------------------------------
+COLOUR_SIGMA, COLOUR_BASE = 6.0, (70.0, 120.0, 170.0)
+COLOUR_BLACK_COLUMNS = 64  # the left columns read (0, 0, 0), as colour aligned to depth does outside its view
+
+
+def write_noisy_colour_tum(root: Path, frames: int = 2) -> Path:
+    """A 640x480 TUM folder: a flat wall 2 m away; lossless colour PNGs of Gaussian noise COLOUR_SIGMA around
+    COLOUR_BASE (R, G, B), black in the first COLOUR_BLACK_COLUMNS columns."""
+    intr = Intrinsics(600.0, 600.0, 319.5, 239.5, 640, 480)
+    (root / "depth").mkdir(parents=True)
+    (root / "rgb").mkdir()
+    rng = np.random.default_rng(21)
+    depth_lines, rgb_lines = ["# depth"], ["# rgb"]
+    for k in range(frames):
+        t = f"{20.0 + k / 30.0:.6f}"
+        cv2.imwrite(str(root / "depth" / f"{t}.png"), np.full(intr.shape, 2.0 * 5000, np.uint16))
+        rgb = np.clip(np.rint(np.array(COLOUR_BASE) + rng.normal(0.0, COLOUR_SIGMA, (*intr.shape, 3))), 0, 255)
+        rgb[:, :COLOUR_BLACK_COLUMNS] = 0
+        cv2.imwrite(str(root / "rgb" / f"{t}.png"), rgb.astype(np.uint8)[:, :, ::-1])
+        depth_lines.append(f"{t} depth/{t}.png")
+        rgb_lines.append(f"{t} rgb/{t}.png")
+    (root / "depth.txt").write_text("\n".join(depth_lines) + "\n")
+    (root / "rgb.txt").write_text("\n".join(rgb_lines) + "\n")
+    (root / "camera_intrinsics.yaml").write_text(
+        f"fx: {intr.fx_px}\nfy: {intr.fy_px}\ncx: {intr.cx_px}\ncy: {intr.cy_px}\nwidth: 640\nheight: 480\n")
+    return root
+
+
+def test_validate_colour_statistics_known_noise(tmp_path: Path) -> None:
+    rec = write_noisy_colour_tum(tmp_path / "noisy")
+    grasp = write_grasp(tmp_path / "grasp_floor")  # a flat grey (128) jpg: no noise
+    out = tmp_path / "report"
+    # subsample 4: the depth is read at 160x120, the colour statistics still at full resolution
+    config = ValidateConfig(synthetic=TINY_SYNTHETIC, subsample=4, methods=("naive",))
+    validate_recordings([rec, grasp], out, None, config)
+    report = _strict_json(out / "report.json")
+    c = report["recordings"]["noisy"]["colour"]
+    # 640x480 -> 320x240 averages 2x2: sigma halves (plus the 8-bit quantisation's 1/12 level^2)
+    assert c["frames"] == 2
+    assert c["immerkaer_sigma"] == pytest.approx(math.sqrt(COLOUR_SIGMA**2 + 1 / 12) / 2, rel=0.03)
+    np.testing.assert_allclose(c["mean_rgb"], np.array(COLOUR_BASE) + 1 / 8, atol=0.1)  # cv2's rounding: +1/8
+    assert all(r["pixels"] == (320 - COLOUR_BLACK_COLUMNS // 2) * 240 for r in c["per_frame"])  # black left out
+    g = report["recordings"]["grasp_floor"]["colour"]
+    assert g["frames"] == 1 and g["immerkaer_sigma"] == pytest.approx(0.0, abs=1e-9)
+    assert g["mean_level"] == pytest.approx(128.0, abs=0.5)
+    emu = report["synthetic"]["builtin:wall_1m"]["colour"]
+    assert emu["frames"] == 1 and 0 < emu["mean_level"] < 255
+    assert c["emulator"] == {"builtin:wall_1m": emu}
+    o = report["overall"]["colour"]
+    assert o["frames"] == 3 and o["emulator"] == c["emulator"]
+    assert o["immerkaer_sigma"] == pytest.approx((c["immerkaer_sigma"] * 2 + g["immerkaer_sigma"]) / 3)
+    page = (out / "index.html").read_text()
+    assert page.count("<h3>Colour") == 3 and "emulator builtin:wall_1m" in page
+    # a second run reads the emulator's colour from its cache: the same figures
+    validate_recordings([grasp], tmp_path / "report", None, config)
+    assert _strict_json(out / "report.json")["synthetic"]["builtin:wall_1m"]["colour"] == emu
+    # without colour: no colour keys
+    plain = validate_recordings([grasp], tmp_path / "plain", None,
+                                dataclasses.replace(config, colour=False, synthetic=SyntheticConfig(scenes=())))
+    assert "colour" not in plain["recordings"]["grasp_floor"] and "colour" not in plain["overall"]
+
+
+def test_emulated_colour_valid_is_the_colour_cameras_field() -> None:
+    from glaresim.render.emulator import EmulatorConfig, with_resolution
+
+    cfg = with_resolution(EmulatorConfig(), 424, 240)
+    s = cfg.sensor
+    far = np.full((240, 424), 1e4, np.float32)  # the 15 mm offset is negligible at 10 km
+    valid = emulated_colour_valid(cfg, far)
+    # the columns of the middle row the colour camera sees: |x - cx| <= fx tan(rgb_hfov / 2), from geometry
+    depth = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
+    half_width_px = depth.fx_px * math.tan(math.radians(s.rgb_hfov_deg) / 2)
+    assert valid[120].sum() == pytest.approx(2 * half_width_px, abs=3)
+    assert not valid[:, 0].any() and valid[120, 212]
+
+
 def test_shipped_model_absent_is_a_clear_model_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import glaresim.drm.weights as weights
 
@@ -355,4 +433,17 @@ def test_validate_shared_recordings(tmp_path: Path, tiny_model: Path, capsys: py
     assert b["format"] == "realsense-bag" and b["reference_min_observations"] == 2
     assert "skipped" in b["costmap"]["sequences"][0]  # no floor in view: no meaningful pose
     assert report["model"]["path"] == str(tiny_model)
+    # colour: the transparent jpgs' statistics at full resolution (despite --subsample 4), recomputed from the
+    # files; the issue quotes Immerkaer sigma 1.3-2.0 and mean levels 99-131 for them
+    from glaresim.metrics import colour_stats
+    from glaresim.real.folders import read_rgb
+
+    files = [colour_stats(read_rgb(p)) for p in sorted(grasp.glob("*-transparent-rgb-img.jpg"))]
+    gc = g["colour"]
+    assert gc["frames"] == 3
+    assert gc["immerkaer_sigma"] == pytest.approx(np.mean([f.immerkaer_sigma for f in files]))
+    assert gc["mean_level"] == pytest.approx(np.mean([f.mean_level for f in files]))
+    assert 1.3 <= min(gc["immerkaer_sigma_range"]) and max(gc["immerkaer_sigma_range"]) <= 2.0
+    assert b["colour"]["frames"] == 1  # two depth frames, one colour frame
+    assert set(gc["emulator"]) == {"builtin:glass_pane"} and gc["emulator"]["builtin:glass_pane"]["frames"] == 1
     _check_html(out)

@@ -33,6 +33,10 @@ DEFINITIONS = {
                               "does a method find the corrupted glass pixels?)",
     "methods": "drm = DRM-Net; validity = 1 where depth is valid; local_variance = "
                "glaresim.drm.local_depth_variance_reliability (5x5 relative std)",
+    "colour": "the colour stream as DRM-Net sees it (glaresim.metrics.colour_stats, issue 41): immerkaer_sigma = "
+              "Immerkaer's noise sigma of the green channel and mean_level = the mean 8-bit level, both at 320x240 "
+              "after cv2.INTER_AREA, mean over the colour frames; only pixels holding colour count (real: not "
+              "exactly black; emulator: inside the colour camera's field); 'emulator' = the emulator scenes' figures",
     "costmap": "every method on the recording; FOR / FSR (paper eqs. 5-6) against the map the same "
                "costmap code builds from the reference depth D* (method naive): O_gt = its inflated "
                "occupied cells, F_gt = its other known cells; 'pose' says where the camera pose came from",
@@ -135,6 +139,14 @@ def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def _colour_table(block: Mapping[str, Any]) -> str:
+    """The real frames' colour statistics beside the emulator scenes' (report key ``colour``)."""
+    rows = [("real", block), *((f"emulator {sc}", c) for sc, c in block.get("emulator", {}).items())]
+    return _table(["source", "frames", "immerkaer_sigma", "mean_level", "mean R, G, B"], [
+        (label, c["frames"], c["immerkaer_sigma"], c["mean_level"], ", ".join(f"{v:.1f}" for v in c["mean_rgb"]))
+        for label, c in rows])
+
+
 def report_html(report: Mapping[str, Any]) -> str:
     """A self-contained page (inline CSS, relative image paths, no scripts)."""
     parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>glaresim sim-to-real report</title>",
@@ -159,6 +171,11 @@ def report_html(report: Mapping[str, Any]) -> str:
         parts.append(_table(["surface", "pixels", *_STAT_KEYS, "rmse_m", "reference_coverage"], [
             (s, int(f["pixels"]), *(f[k] for k in _STAT_KEYS), f["rmse_m"], f["reference_coverage"])
             for s, f in rec["sensor"]["by_surface"].items()]))
+        if "colour" in rec:
+            c = rec["colour"]
+            parts.append(f"<h3>Colour</h3><p>noise (Immerkaer sigma at 320x240) {_fmt(c['immerkaer_sigma'])}, mean "
+                         f"level {_fmt(c['mean_level'])} over {c['frames']} colour frames, the emulator's below</p>")
+            parts.append(_colour_table(c))
         parts.append("<h3>Reliability (positive class: unreliable)</h3>")
         parts.append(f"<p>base rate: {_fmt(rec['unreliable_rate'])} (pixels with depth), "
                      f"{_fmt(rec['unreliable_rate_all'])} (all pixels with a reference)</p>")
@@ -189,6 +206,9 @@ def report_html(report: Mapping[str, Any]) -> str:
                  f"{_fmt(o['unreliable_rate_all'])} (all)</p>")
     parts.append(_table(rel_header, [(m, o["auprc"][m], o["auprc_all"][m], o["f1"][m], o["f1_all"][m])
                                      for m in o["auprc"]]))
+    if "colour" in o:
+        parts.append("<h3>Colour, all recordings</h3>")
+        parts.append(_colour_table(o["colour"]))
     for png in report["figures"].get("overall", []):
         parts.append(f"<img src='{html.escape(png)}' alt='{html.escape(png)}'>")
     parts.append("</body></html>")
