@@ -141,7 +141,10 @@ def load_scene(mi: Any, mode: str, source: Mapping[str, Any], name: str, max_dep
     scene_dict.update(sensors)
     scene_dict.update(emitters)
     try:
-        mi_scene = mi.load_dict(scene_dict)
+        # optimize=False: Mitsuba's default merges dict shapes with identical BSDFs (the glass cubes of a
+        # corridor) into one shape with an empty id, and the exact pass then labels their pixels as the
+        # unknown id's class (matte, 1) instead of glass (4); nothing else it renders changes
+        mi_scene = mi.load_dict(scene_dict, optimize=False)
     except Exception as err:
         raise RenderError(f"Mitsuba could not load scene {name!r} ({mode}): {err}") from err
     projector_key = "d435_projector" if "d435_projector" in emitters else None
