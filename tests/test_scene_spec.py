@@ -47,7 +47,7 @@ def test_bad_value_names_file_key_and_problem(tmp_path):
     ("corridor: {width_m: 0.1}\n", "corridor.width_m", "expected a number in [0.8, 30], got 0.1"),
     ("corridor: {length_m: [30, 10]}\n", "corridor.length_m", "got [30, 10]"),
     ("layout: tunnel\n", "layout",
-     "expected a string (one of corridor, plane, mirror_floor, glass_pane), got 'tunnel'"),
+     "expected a string (one of corridor, plane, mirror_floor, glass_pane, tabletop), got 'tunnel'"),
     ("obstacles: [{type: box}, {type: sofa}]\n", "obstacles[1].type", "one of box, cylinder, chair"),
     ("floor: {base_color: [0.5, 0.5]}\n", "floor.base_color", "expected a list of 3 numbers in [0, 1]"),
     ("camera: {frames: 2.5}\n", "camera.frames", "expected an integer in [1, 100000], got 2.5"),

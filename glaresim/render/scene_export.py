@@ -121,7 +121,7 @@ def bsdf_dict(material: Material, mode: str, glass: str = "thin", mi: Any = None
     mesh then needs metric UVs, :func:`planar_texcoords`); without it, the uniform mean albedo.
     """
     if material.kind == "glass":
-        if glass == "thin":
+        if glass == "thin" and not getattr(material, "solid", False):  # solid: curved vessels always refract
             return {"type": "thindielectric", "int_ior": effective_sheet_ior(material.ior), "ext_ior": 1.0}
         return {"type": "dielectric", "int_ior": float(material.ior), "ext_ior": 1.0}
     diffuse = _albedo(mode, material, mi) if material.kind != "emitter" else _spectrum(

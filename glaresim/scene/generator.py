@@ -5,8 +5,10 @@ x in [0, length], y in [-width / 2, width / 2], z in [0, height]. The trajectory
 ``T_world_from_camera`` of the left-IR optical frame (x right, y down, z forward).
 
 Every random draw comes from ``numpy.random.default_rng([seed, stream])`` with one stream per concern
-(dimensions, materials, path, glass, obstacles, lamps, sun, jitter), so the same spec and seed give the
-same bytes and a change in one section does not reshuffle the others.
+(dimensions, materials, path, glass, obstacles, lamps, sun, jitter; the randomised specs' glare level,
+palettes, wall decor and clutter), so the same spec and seed give the same bytes and a change in one
+section does not reshuffle the others. A spec that has none of the randomised sections makes none of
+their draws: its scenes are what they were before those sections existed.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from glaresim.frame import MATERIAL_CLASSES, robot_camera_pose
 from glaresim.scene.layout import build_corridor, build_test_layout
 from glaresim.scene.materials import MIRROR_ROUGHNESS_MAX, TEXTURE_DEFAULTS, Material
 from glaresim.scene.model import Light, Scene, SceneMesh
-from glaresim.scene.spec import SceneSpec, load_spec
+from glaresim.scene.spec import SceneSpec, load_spec, spec_at_level
+from glaresim.scene.streams import stream_rng
+from glaresim.scene.tabletop import build_tabletop
 
 __all__ = [
     "MATERIAL_CLASSES",
@@ -52,9 +56,14 @@ def build(spec: SceneSpec | str, seed: int = 0, overrides: dict[str, Any] | None
         spec = spec.with_overrides(overrides)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise SceneError(f"seed must be a non-negative integer, got {seed!r}", path=spec.path)
+    if spec.glare_levels:  # a randomised spec: the seed draws the glare level, whose defaults fill the rest
+        rng = stream_rng(int(seed), "level")
+        spec = spec_at_level(spec, spec.glare_levels[int(rng.integers(len(spec.glare_levels)))])
     try:
         if spec.layout == "corridor":
             return build_corridor(spec, int(seed))
+        if spec.layout == "tabletop":
+            return build_tabletop(spec, int(seed))
         return build_test_layout(spec, int(seed))
     except SceneError as err:
         if err.path is None and spec.path is not None:

@@ -11,6 +11,7 @@ from scipy import ndimage
 
 from glaresim.errors import SceneError
 from glaresim.frame import robot_camera_pose
+from glaresim.scene.decor import decor_meshes, opening_panes, random_openings
 from glaresim.scene.geometry import (
     box_mesh,
     chair_mesh,
@@ -23,8 +24,15 @@ from glaresim.scene.geometry import (
     wall_with_holes,
 )
 from glaresim.scene.lighting import lamp_lights, sky_panels, sun_lights
-from glaresim.scene.materials import MIRROR_ROUGHNESS_MAX, Material, corridor_texture, surface_material
+from glaresim.scene.materials import (
+    MIRROR_ROUGHNESS_MAX,
+    Material,
+    corridor_texture,
+    randomised_surface,
+    surface_material,
+)
 from glaresim.scene.model import Scene, SceneMesh
+from glaresim.scene.objects import furnished_table
 from glaresim.scene.placement import Placer
 from glaresim.scene.spec import GlassSpec, SceneSpec, Span
 from glaresim.scene.streams import stream_rng
@@ -69,6 +77,10 @@ def build_corridor(spec: SceneSpec, seed: int) -> Scene:
     floor_mat = surface_material("floor", spec.floor, rm, corridor_texture(lvl, "floor", rt))
     wall_mat = surface_material("walls", spec.walls, rm, corridor_texture(lvl, "walls", rt))
     ceil_mat = surface_material("ceiling", spec.ceiling, rm, corridor_texture(lvl, "walls", rt))
+    rpal = stream_rng(seed, "palette")  # palettes and texture kinds: drawn only where the spec has them
+    floor_mat = randomised_surface(floor_mat, spec.floor, rpal)
+    wall_mat = randomised_surface(wall_mat, spec.walls, rpal)
+    ceil_mat = randomised_surface(ceil_mat, spec.ceiling, rpal)
     params: dict[str, Any] = {"length_m": length, "width_m": width, "height_m": height,
                               "floor": {"specular": floor_mat.specular, "roughness": floor_mat.roughness,
                                         "ir_reflectance": floor_mat.ir_reflectance},
@@ -86,14 +98,23 @@ def build_corridor(spec: SceneSpec, seed: int) -> Scene:
     # Openings: doors and windows cut the side and end walls.
     ro = stream_rng(seed, "openings")
     holes: dict[str, list[tuple[float, float, float, float]]] = {"left": [], "right": [], "end": []}
+    glazed: list[dict[str, Any]] = []  # glass doors and glass walls: a pane goes in each
     for o in spec.openings:
-        holes[o.side].append((o.x_m.sample(ro), o.width_m.sample(ro), 0.0, o.height_m.sample(ro)))
+        hole = (o.x_m.sample(ro), o.width_m.sample(ro), 0.0, o.height_m.sample(ro))
+        holes[o.side].append(hole)
+        if o.glass:
+            glazed.append({"side": o.side, "x_m": hole[0], "width_m": hole[1], "top_m": hole[3]})
     windows = []
     for w in spec.windows:
         xc, ww, wh, sill = w.x_m.sample(ro), w.width_m.sample(ro), w.height_m.sample(ro), w.sill_m.sample(ro)
         holes[w.side].append((xc, ww, sill, sill + wh))
         windows.append({"side": w.side, "x_m": xc, "width_m": ww, "sill_m": sill, "top_m": sill + wh})
     params["windows"] = windows
+    rdec = stream_rng(seed, "decor")
+    generated = random_openings(spec.random_openings, rdec, length, height, holes)
+    glazed += [o for o in generated if o["glass"]]
+    if generated:
+        params["random_openings"] = generated
     meshes.append(SceneMesh("wall_left", wall_with_holes("wall_left", "x", hw, hw + t, -t, length + t, height,
                                                           holes["left"]), wall_mat))
     meshes.append(SceneMesh("wall_right", wall_with_holes("wall_right", "x", -hw - t, -hw, -t, length + t, height,
@@ -110,6 +131,11 @@ def build_corridor(spec: SceneSpec, seed: int) -> Scene:
                 meshes.append(SceneMesh(f"room_{k}", room_behind(side, centre, width_d, hw, t, length, height),
                                         wall_mat))
                 k += 1
+    meshes += opening_panes(glazed, hw, t, length, height)
+    decor, decor_params = decor_meshes(spec.decor, rdec, length, height, hw, holes)
+    meshes += decor
+    if decor_params:
+        params["decor"] = decor_params
 
     # The free lane the robot drives along: a gentle S-curve kept clear of generated clutter.
     cam = spec.camera
@@ -124,6 +150,8 @@ def build_corridor(spec: SceneSpec, seed: int) -> Scene:
     xs_lane = placer.X[:, 0]
     yc = _lane_centre(xs_lane, amp, period, phase)
     placer.taken |= np.abs(placer.Y - yc[:, None]) < lane_hw + 0.05
+    for m in decor:  # generated clutter keeps clear of doors and posters
+        placer.take(m.mesh, 0.03)
 
     # Glass: explicit partitions, then generated ones beside the lane.
     rg = stream_rng(seed, "glass")
@@ -196,6 +224,28 @@ def build_corridor(spec: SceneSpec, seed: int) -> Scene:
                 k += 1
                 break
     params["obstacles_placed"] = placed
+
+    # Tables beside the lane with glass, chrome and opaque things on them.
+    rcl = stream_rng(seed, "clutter")
+    tables = []
+    for i in range(spec.clutter.tables.sample(rcl)):
+        for _attempt in range(60):
+            tl, tw = spec.clutter.table_size_m.sample(rcl), spec.clutter.table_size_m.sample(rcl)
+            th = spec.clutter.table_height_m.sample(rcl)
+            x = float(rcl.uniform(0.8, length - 0.8))
+            y = float(rcl.uniform(-hw + 0.1, hw - 0.1))
+            yaw = float(rcl.choice([0.0, np.pi / 2])) + float(rcl.uniform(-0.15, 0.15))
+            top_mat = randomised_surface(surface_material(f"table_{i}", spec.tabletop.top, rcl), spec.tabletop.top, rcl)
+            top = box_mesh(f"table_{i}", (x - tl / 2, y - tw / 2, th - 0.03), (x + tl / 2, y + tw / 2, th), yaw)
+            if placer.fits(top, 0.05, 0.02, width):  # the top's outline is the table's
+                parts, tparams = furnished_table(f"table_{i}", x, y, tl, tw, th, yaw, spec.clutter, rcl, top_mat)
+                meshes += parts
+                placer.take(parts[0].mesh, 0.05)
+                tables.append({"name": f"table_{i}", "x_m": x, "y_m": y, "length_m": tl, "width_m": tw,
+                               "height_m": th, **tparams})
+                break
+    if tables:
+        params["tables"] = tables
 
     lights = lamp_lights(spec, seed, length, height, meshes, params)
     lights += sun_lights(spec, seed, params)

@@ -34,7 +34,9 @@ __all__ = [
     "LAYOUTS",
     "SCENES_DIR",
     "CameraSpec",
+    "ClutterSpec",
     "CorridorSpec",
+    "DecorSpec",
     "GlassSpec",
     "IntSpan",
     "LampSpec",
@@ -42,22 +44,33 @@ __all__ = [
     "OpeningSpec",
     "RandomGlassSpec",
     "RandomObstaclesSpec",
+    "RandomOpeningsSpec",
     "SceneSpec",
     "Span",
     "SunSpec",
     "SurfaceSpec",
+    "TabletopSpec",
     "TargetSpec",
     "WindowSpec",
     "list_specs",
     "load_spec",
+    "spec_at_level",
     "spec_from_dict",
 ]
 
 SCENES_DIR = shipped_dir("scenes")
 """Where the shipped specs live: ``scenes/`` of the installed wheel, else of the checkout (``glaresim.shipped``)."""
 
-LAYOUTS = ("corridor", "plane", "mirror_floor", "glass_pane")
-"""'corridor' is the procedural generator; the others are the emulator's small known-answer scenes."""
+LAYOUTS = ("corridor", "plane", "mirror_floor", "glass_pane", "tabletop")
+"""'corridor' is the procedural generator (corridors, offices, randomised rooms), 'tabletop' objects on a
+table seen from 0.4-1.2 m; the others are the emulator's small known-answer scenes."""
+
+SURFACE_TEXTURES = ("none", "grain", "tiles", "wood", "carpet")
+"""Texture kinds a surface may draw from (``glaresim.scene.texture.TEXTURE_KINDS``)."""
+
+OBJECT_KINDS = ("cup", "bottle", "vase", "chrome_can", "chrome_bowl", "box", "book", "mug", "ball")
+"""Things on tables: glass ('cup', 'bottle', 'vase': material class 4), chrome ('chrome_can',
+'chrome_bowl': near-mirror, class 3) and opaque ones ('box', 'book', 'mug', 'ball')."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +118,16 @@ class SurfaceSpec:
     """Weight of the specular coat in [0, 1] (random); 0 = purely diffuse."""
     roughness: Span = field(default=_s(0.5), metadata=_meta(0.0, 1.0))
     """GGX alpha of the coat (random): <= 0.05 near-mirror, 0.1-0.2 semi-gloss, >= 0.3 satin."""
+    colors: tuple[tuple[float, float, float], ...] = field(default=(), metadata=_meta(0.0, 1.0))
+    """A palette (linear RGB) to draw the diffuse albedo from per seed; empty = base_color."""
+    color_jitter: float = field(default=0.0, metadata=_meta(0.0, 1.0))
+    """Relative per-channel jitter of the drawn colour (0.1 = each channel times U(0.9, 1.1))."""
+    textures: tuple[str, ...] = field(default=(), metadata=_meta(choices=SURFACE_TEXTURES))
+    """Texture kinds to draw one from per seed (see glaresim.scene.texture); empty = the glare level's."""
+    texture_contrast: Span | None = field(default=None, metadata=_meta(0.0, 1.0))
+    """Grain contrast of a drawn texture (random); None = the kind's default range."""
+    tile_m: Span | None = field(default=None, metadata=_meta(0.02, 5.0))
+    """Tile side or plank width of a drawn texture (random); None = the kind's default range."""
 
 
 @dataclass(frozen=True)
@@ -172,7 +195,27 @@ class OpeningSpec:
     width_m: Span = field(default=_s(0.9), metadata=_meta(0.1, 50.0))
     """Width (random)."""
     height_m: Span = field(default=_s(2.1), metadata=_meta(0.1, 20.0))
-    """Height of the opening's top above the floor (random)."""
+    """Height of the opening's top above the floor (random); at or above the ceiling: a full-height gap."""
+    glass: bool = field(default=False, metadata=_meta())
+    """Glaze it: a glass door, or with a full-height opening a glass wall (a 10 mm pane in the wall's plane)."""
+
+
+@dataclass(frozen=True)
+class RandomOpeningsSpec:
+    """Openings placed by the generator along the side walls: doors, glass doors and glass walls."""
+
+    count: IntSpan = field(default=IntSpan(0, 0), metadata=_meta(0, 50))
+    """How many (random)."""
+    width_m: Span = field(default=_s((0.8, 1.2)), metadata=_meta(0.3, 20.0))
+    """Width of a door (random)."""
+    height_m: Span = field(default=_s((2.0, 2.2)), metadata=_meta(0.5, 20.0))
+    """Height of a door (random)."""
+    glass_door_prob: float = field(default=0.0, metadata=_meta(0.0, 1.0))
+    """Chance that a door is glazed."""
+    glass_wall_prob: float = field(default=0.0, metadata=_meta(0.0, 1.0))
+    """Chance that an opening is a glass wall instead: full height, glass_wall_width_m wide."""
+    glass_wall_width_m: Span = field(default=_s((2.0, 4.0)), metadata=_meta(0.3, 50.0))
+    """Width of a glass wall (random)."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +278,75 @@ class RandomObstaclesSpec:
 
 
 @dataclass(frozen=True)
+class DecorSpec:
+    """Things on the walls: posters and closed doors (thin panels standing 1-2 cm proud of a side wall)."""
+
+    posters: IntSpan = field(default=IntSpan(0, 0), metadata=_meta(0, 100))
+    """How many posters (random): a coloured, patterned panel 0.4-1.0 m wide at eye height."""
+    doors: IntSpan = field(default=IntSpan(0, 0), metadata=_meta(0, 100))
+    """How many closed doors (random): a wood-grained or painted leaf 0.8-1.0 m x 2.0-2.1 m."""
+
+
+@dataclass(frozen=True)
+class ClutterSpec:
+    """Tables with things on them: beside the corridor's lane, or the one table of a 'tabletop' scene."""
+
+    tables: IntSpan = field(default=IntSpan(0, 0), metadata=_meta(0, 50))
+    """How many tables the corridor generator places beside the lane (random; 'tabletop' has one)."""
+    table_size_m: Span = field(default=_s((0.6, 1.2)), metadata=_meta(0.2, 5.0))
+    """Side of a table top (random, per side)."""
+    table_height_m: Span = field(default=_s((0.68, 0.78)), metadata=_meta(0.2, 2.0))
+    """Height of the table top (random)."""
+    objects: IntSpan = field(default=IntSpan(2, 5), metadata=_meta(0, 50))
+    """Objects per table (random); fewer where they do not fit."""
+    kinds: tuple[str, ...] = field(default=OBJECT_KINDS, metadata=_meta(choices=OBJECT_KINDS))
+    """Kinds to draw from (uniformly; repeat a kind to weight it)."""
+    lying_prob: float = field(default=0.2, metadata=_meta(0.0, 1.0))
+    """Chance that a cup, bottle or can lies on its side."""
+    spread_m: Span = field(default=_s((0.2, 0.35)), metadata=_meta(0.05, 5.0))
+    """Objects stand within this radius of a point of the table top (random)."""
+    glass_ior: Span = field(default=_s((1.45, 1.55)), metadata=_meta(1.0, 3.0))
+    """Index of refraction of glass objects (random)."""
+
+
+@dataclass(frozen=True)
+class TabletopSpec:
+    """The 'tabletop' layout: a table near a wall, objects on it and the camera 0.4-1.2 m from them.
+
+    World frame: the camera looks along +x (give or take yaw_deg); the table's centre is at (x_m, y_m); the
+    back wall stands wall_gap_m beyond the table's far edge, a side wall side_wall_gap_m beside it.
+    """
+
+    x_m: Span = field(default=_s(1.0), metadata=_meta(-100.0, 100.0))
+    """Centre of the table along world x (random)."""
+    y_m: Span = field(default=_s(0.0), metadata=_meta(-100.0, 100.0))
+    """Centre of the table along world y (random)."""
+    length_m: Span = field(default=_s((0.9, 1.6)), metadata=_meta(0.2, 10.0))
+    """Table extent along x (random)."""
+    width_m: Span = field(default=_s((0.9, 1.8)), metadata=_meta(0.2, 10.0))
+    """Table extent along y (random)."""
+    height_m: Span = field(default=_s((0.68, 0.78)), metadata=_meta(0.2, 2.0))
+    """Height of the table top above the floor (random)."""
+    top: SurfaceSpec = field(default=SurfaceSpec(base_color=(0.35, 0.18, 0.1), textures=("wood",)),
+                             metadata=_meta())
+    """Table top (and legs) material: wood, or a cloth (textures: [carpet])."""
+    wall_gap_m: Span = field(default=_s((0.1, 1.5)), metadata=_meta(0.0, 20.0))
+    """Distance from the table's far edge to the back wall (random)."""
+    side_wall_prob: float = field(default=0.6, metadata=_meta(0.0, 1.0))
+    """Chance of a wall along one side of the table (left or right, equally likely)."""
+    side_wall_gap_m: Span = field(default=_s((0.0, 0.4)), metadata=_meta(0.0, 20.0))
+    """Distance from the table's side edge to the side wall (random)."""
+    room_height_m: Span = field(default=_s((2.5, 3.0)), metadata=_meta(1.5, 10.0))
+    """Ceiling height (random); the lamps hang there."""
+    view_distance_m: Span = field(default=_s((0.5, 1.0)), metadata=_meta(0.2, 5.0))
+    """Distance from the camera to the point it looks at, the middle of the objects (random)."""
+    yaw_deg: Span = field(default=_s((-25.0, 25.0)), metadata=_meta(-180.0, 180.0))
+    """Heading of the optical axis about world z (random); 0 = along +x."""
+    orbit_deg: Span = field(default=_s((-8.0, 8.0)), metadata=_meta(-90.0, 90.0))
+    """How far the camera circles the look-at point over the trajectory (random, degrees of yaw)."""
+
+
+@dataclass(frozen=True)
 class LampSpec:
     """A row of rectangular ceiling panels along the corridor's centre line."""
 
@@ -248,6 +360,14 @@ class LampSpec:
     """Visible radiance of a panel (random)."""
     ir_ratio: float | None = field(default=None, metadata=_meta(0.0, 100.0))
     """850 nm radiance / visible radiance; None = the kind's default (LAMP_IR_RATIO)."""
+    kinds: tuple[str, ...] = field(default=(), metadata=_meta(choices=("led", "fluorescent", "halogen",
+                                                                        "incandescent")))
+    """Kinds to draw the lamp technology from per seed; empty = kind."""
+    count: IntSpan | None = field(default=None, metadata=_meta(1, 200))
+    """How many panels (random), evenly spaced; None = as many as spacing_m allows."""
+    color_temperature_k: Span | None = field(default=None, metadata=_meta(1500.0, 12000.0))
+    """Correlated colour temperature of the panels (random): the tint is a black body's relative to 6500 K
+    (glaresim.scene.lighting.blackbody_tint); None = the kind's fixed tint."""
 
 
 @dataclass(frozen=True)
@@ -353,6 +473,17 @@ class SceneSpec:
     """Explicit obstacles."""
     random_obstacles: RandomObstaclesSpec = field(default=RandomObstaclesSpec(), metadata=_meta())
     """Generated obstacles."""
+    random_openings: RandomOpeningsSpec = field(default=RandomOpeningsSpec(), metadata=_meta())
+    """Generated doors, glass doors and glass walls in the side walls."""
+    decor: DecorSpec = field(default=DecorSpec(), metadata=_meta())
+    """Posters and closed doors on the side walls."""
+    clutter: ClutterSpec = field(default=ClutterSpec(), metadata=_meta())
+    """Tables with glass, chrome and opaque objects (beside the lane; the 'tabletop' layout's one table)."""
+    tabletop: TabletopSpec = field(default=TabletopSpec(), metadata=_meta())
+    """The 'tabletop' layout's table, walls and camera."""
+    glare_levels: tuple[str, ...] = field(default=(), metadata=_meta(choices=("L0", "L1", "L2")))
+    """Draw the scene's glare level per seed from these (instead of a fixed glare_level): the drawn level's
+    GLARE_LEVELS defaults then fill what the YAML leaves unset, as a fixed level's do."""
     lamps: LampSpec | None = field(default=None, metadata=_meta())
     """Ceiling lamps, or None."""
     windows: tuple[WindowSpec, ...] = field(default=(), metadata=_meta())
@@ -588,7 +719,21 @@ def spec_from_dict(raw: Mapping[str, Any], path: str | Path | None = None,
     if "name" not in merged and default_name is not None:
         merged["name"] = default_name
     spec = _build_dataclass(ctx, "", merged, SceneSpec)
+    if spec.glare_levels and spec.glare_level is not None:
+        raise ctx.fail("glare_levels", f"give glare_level ({spec.glare_level!r}) or glare_levels, not both")
     return dataclasses.replace(spec, path=ctx.path, raw=copy.deepcopy(dict(raw)))
+
+
+def spec_at_level(spec: SceneSpec, level: str) -> SceneSpec:
+    """The spec with ``glare_levels`` replaced by the fixed ``glare_level`` ``level`` (the level's
+    GLARE_LEVELS defaults under the YAML), re-validated: what a randomised spec builds once its seed has
+    drawn the level."""
+    if level not in spec.glare_levels:
+        raise SceneError(f"level {level!r} is not one of the spec's glare_levels {list(spec.glare_levels)}",
+                         path=spec.path, key="glare_levels")
+    raw = {k: copy.deepcopy(v) for k, v in spec.raw.items() if k != "glare_levels"}
+    raw["glare_level"] = level
+    return spec_from_dict(raw, path=spec.path, default_name=spec.name)
 
 
 def list_specs(scenes_dir: str | Path | None = None) -> list[str]:

@@ -10,6 +10,9 @@ diffuse albedo; a texel is ``period_m / size`` metres on the surface (UVs are me
 - 'grain': band-limited fractal noise (power spectrum ~ 1/f^2 between ``grain_m`` and ``blob_m``):
   paint, plaster, concrete, laminate.
 - 'tiles': grain plus square tiles of side ``tile_m`` with a per-tile albedo offset and darker grout lines.
+- 'wood': planks ``tile_m`` wide running along u, each with its own albedo offset, a grain stretched
+  ``WOOD_STRETCH`` times along u and dark joints between the planks: floors, tables, doors.
+- 'carpet': a fine, strong fibre noise (2-20 mm) over a weak mottling of ``blob_m``: carpet and cloth.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ from glaresim.errors import SceneError
 
 __all__ = ["TEXTURE_KINDS", "TextureSpec", "albedo_modulation"]
 
-TEXTURE_KINDS = ("none", "grain", "tiles")
-"""Texture kinds: none (uniform albedo), fractal grain, tiles with grout and grain."""
+TEXTURE_KINDS = ("none", "grain", "tiles", "wood", "carpet")
+"""Texture kinds: none (uniform albedo), fractal grain, tiles with grout and grain, wood planks, carpet."""
+
+WOOD_STRETCH = 12.0
+"""How much longer the wood grain's features are along the planks (u) than across them (v)."""
 
 
 @dataclass(frozen=True)
@@ -32,13 +38,13 @@ class TextureSpec:
     """A procedural albedo texture (see the module docstring)."""
 
     kind: str = "none"
-    """'none', 'grain' or 'tiles'."""
+    """'none', 'grain', 'tiles', 'wood' or 'carpet'."""
     contrast: float = 0.0
     """Standard deviation of the relative albedo modulation of the grain (0.2 = +-20 % RMS)."""
     seed: int = 0
     """Seed of the noise (same seed, same texture)."""
     tile_m: float = 0.45
-    """Side of a square tile, metres ('tiles')."""
+    """Side of a square tile ('tiles') or width of a plank ('wood'), metres."""
     tile_contrast: float = 0.08
     """Standard deviation of the per-tile relative albedo offset ('tiles')."""
     grout_m: float = 0.006
@@ -68,21 +74,23 @@ class TextureSpec:
     @property
     def enabled(self) -> bool:
         """True when the texture modulates the albedo at all."""
-        return self.kind != "none" and (self.contrast > 0 or self.kind == "tiles")
+        return self.kind != "none" and (self.contrast > 0 or self.kind in ("tiles", "wood"))
 
     @property
     def effective_period_m(self) -> float:
         """The repeat length actually used: period_m, or a whole number of tiles for 'tiles'."""
-        if self.kind == "tiles":
+        if self.kind in ("tiles", "wood"):
             return max(1, round(self.period_m / self.tile_m)) * self.tile_m
         return self.period_m
 
 
-def _fractal_noise(rng: np.random.Generator, n: int, texel_m: float, grain_m: float, blob_m: float) -> np.ndarray:
-    """(n, n) periodic noise with unit standard deviation, power ~ 1/f^2 for 1/blob_m < f < 1/grain_m."""
+def _fractal_noise(rng: np.random.Generator, n: int, texel_m: float, grain_m: float, blob_m: float,
+                   stretch_u: float = 1.0) -> np.ndarray:
+    """(n, n) periodic noise with unit standard deviation, power ~ 1/f^2 for 1/blob_m < f < 1/grain_m;
+    features ``stretch_u`` times longer along u (columns) than along v (rows)."""
     white = rng.standard_normal((n, n))
     f = np.fft.fftfreq(n, d=texel_m)  # cycles per metre
-    fr = np.hypot(f[:, None], f[None, :])
+    fr = np.hypot(f[:, None], f[None, :] * stretch_u)
     amp = 1.0 / np.maximum(fr, 1.0 / blob_m)  # amplitude 1/f: power 1/f^2, flat below 1/blob_m
     amp *= np.exp(-0.5 * (fr * grain_m) ** 2)  # smooth cut-off at the grain size
     amp[0, 0] = 0.0
@@ -103,6 +111,12 @@ def albedo_modulation(spec: TextureSpec) -> np.ndarray:
     rng = np.random.default_rng([spec.seed, 0x7E47])
     period = spec.effective_period_m
     texel = period / n
+    if spec.kind == "wood":
+        return _frozen(_wood(spec, rng, n, period, texel))
+    if spec.kind == "carpet":
+        fibre = _fractal_noise(rng, n, texel, 0.002, 0.02)
+        mottle = _fractal_noise(rng, n, texel, 0.05, spec.blob_m)
+        return _frozen(np.clip(1.0 + spec.contrast * fibre + 0.5 * spec.contrast * mottle, 0.05, None))
     m = 1.0 + spec.contrast * _fractal_noise(rng, n, texel, spec.grain_m, spec.blob_m)
     if spec.kind == "tiles":
         tiles = round(period / spec.tile_m)
@@ -114,6 +128,22 @@ def albedo_modulation(spec: TextureSpec) -> np.ndarray:
         d = np.abs(coord / spec.tile_m - np.rint(coord / spec.tile_m)) * spec.tile_m
         grout = (d[:, None] < spec.grout_m / 2) | (d[None, :] < spec.grout_m / 2)
         m = np.where(grout, spec.grout_albedo * (1.0 + 0.5 * (m - 1.0)), m)
-    out = np.clip(m, 0.05, None).astype(np.float32)
+    return _frozen(np.clip(m, 0.05, None))
+
+
+def _frozen(m: np.ndarray) -> np.ndarray:
+    out = m.astype(np.float32)
     out.setflags(write=False)  # cached: shared by every caller
     return out
+
+
+def _wood(spec: TextureSpec, rng: np.random.Generator, n: int, period: float, texel: float) -> np.ndarray:
+    """Planks along u (columns): per-plank offset (tile_contrast), stretched grain, dark joints of grout_m."""
+    planks = round(period / spec.tile_m)
+    m = 1.0 + spec.contrast * _fractal_noise(rng, n, texel, spec.grain_m, spec.blob_m, WOOD_STRETCH)
+    offsets = 1.0 + spec.tile_contrast * rng.standard_normal(planks)
+    coord = (np.arange(n) + 0.5) * texel
+    idx = np.minimum((coord / spec.tile_m).astype(np.int64), planks - 1)
+    m = m * offsets[idx][:, None]
+    d = np.abs(coord / spec.tile_m - np.rint(coord / spec.tile_m)) * spec.tile_m
+    return np.where((d < spec.grout_m / 2)[:, None], spec.grout_albedo * m, m)
