@@ -5,6 +5,13 @@ The camera's axes are parallel to the left IR's and its centre sits at ``SensorC
 frame). It is rendered ``EmulatorConfig.rgb_width`` wide (None: the depth's width up to ``DEFAULT_RGB_WIDTH``)
 with its own field of view, then resampled to the depth's size (bilinear), so ``Frame.rgb`` has the depth's
 size whatever the render's.
+
+Two models of the imager (``EmulatorConfig.rgb_camera``): None (revision 5) takes Mitsuba's ``rgb_spp``
+path-traced estimate as it comes, at a fixed exposure of 1, sRGB-encoded without sensor noise; a
+``glaresim.render.colour_isp.ColourCameraConfig`` denoises that estimate with Intel Open Image Denoise
+(``denoise``: the same samples' first-hit albedo and shading normals from Mitsuba's ``aov`` integrator guide
+it, so edges of geometry and texture stay sharp) and develops it through the imager's signal path
+(``glaresim.render.colour_isp.develop``: auto exposure, shot and read noise, white balance, gamma).
 """
 
 from __future__ import annotations
@@ -14,15 +21,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from glaresim.config import SensorConfig
+from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics
+from glaresim.render.colour_isp import ColourCameraConfig, develop, randomised
 from glaresim.render.emulator_config import DEFAULT_RGB_WIDTH
-from glaresim.render.mitsuba_scene import translate
+from glaresim.render.mitsuba_scene import translate, use_variant
 
 if TYPE_CHECKING:
     from glaresim.render.emulator import Emulator
     from glaresim.render.mitsuba_scene import LoadedScene
 
-__all__ = ["align_rgb", "colour_image", "rgb_intrinsics", "to_srgb8"]
+__all__ = ["align_rgb", "colour_image", "denoise", "guide_buffers", "imager_image", "rgb_intrinsics", "to_srgb8"]
 
 
 def rgb_intrinsics(sensor: SensorConfig, rgb_width: int | None) -> Intrinsics:
@@ -39,8 +48,60 @@ def colour_image(emulator: Emulator, rgb_scene: LoadedScene, T: np.ndarray, seed
     s = emulator.config.sensor
     emulator._place(rgb_scene, {"d435_rgb": T @ translate(s.rgb_offset_m)})
     linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
-    return align_rgb(to_srgb8(linear), emulator.rgb_intrinsics, emulator.intrinsics, depth_gt_m,
+    camera = emulator.config.rgb_camera
+    srgb = to_srgb8(linear) if camera is None else imager_image(rgb_scene, linear, emulator.rgb_spp, seed, camera)
+    return align_rgb(srgb, emulator.rgb_intrinsics, emulator.intrinsics, depth_gt_m,
                      np.asarray(s.rgb_offset_m, dtype=np.float64))
+
+
+def imager_image(rgb_scene: LoadedScene, linear: np.ndarray, spp: int, seed: int,
+                 camera: ColourCameraConfig) -> np.ndarray:
+    """(h, w, 3) uint8 of the colour imager model from the path-traced ``linear`` (h, w, >= 3) of
+    ``rgb_scene``'s colour sensor (placed, rendered with ``spp`` samples and ``seed``): denoised (the guide
+    buffers from the same samples), then developed with the frame's draw of the signal path and sensor noise
+    (both from ``seed``, apart from the render's own use of it)."""
+    colour = np.ascontiguousarray(linear[..., :3], dtype=np.float32)
+    if camera.denoiser == "oidn":
+        albedo, normal = guide_buffers(rgb_scene, spp, seed)
+        colour = denoise(colour, albedo, normal, camera.denoise_quality)
+    draw_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0x1A9]).spawn(2))
+    return develop(colour, randomised(camera.isp, draw_rng), noise_rng)
+
+
+_AOV_INTEGRATORS: dict[str, object] = {}
+"""Mitsuba ``aov`` integrators (first hit's albedo and shading normal), one per variant."""
+
+
+def guide_buffers(rgb_scene: LoadedScene, spp: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """((h, w, 3) albedo, (h, w, 3) shading normal, world frame) float32 of the first hit seen by
+    ``rgb_scene``'s colour sensor: Mitsuba's ``aov`` integrator with the colour render's sample count and
+    seed, so the pixel filter averages the same sub-pixel positions as the colour (0 where a ray misses)."""
+    import drjit as dr
+
+    mi = rgb_scene.module
+    integrator = _AOV_INTEGRATORS.get(mi.__name__)
+    if integrator is None:  # made once per process (loading it switches to the 'rgb' variant)
+        integrator = _AOV_INTEGRATORS[mi.__name__] = use_variant("rgb").load_dict(
+            {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"})
+    sensor = rgb_scene.scene.sensors()[0]
+    seed_u32 = dr.opaque(mi.UInt32, seed) if hasattr(mi, "UInt32") else seed
+    aov = np.array(integrator.render(rgb_scene.scene, sensor, seed=seed_u32, spp=spp), dtype=np.float32)
+    return np.ascontiguousarray(aov[..., 0:3]), np.ascontiguousarray(aov[..., 3:6])
+
+
+def denoise(colour: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndarray | None = None,
+            quality: str = "fast") -> np.ndarray:
+    """(H, W, 3) float32 linear ``colour`` denoised by Intel Open Image Denoise's ``RT`` filter (HDR input),
+    guided by the first hit's ``albedo`` and ``normal`` (each (H, W, 3) float32 or None); ``quality``
+    'fast', 'balanced' or 'high'. RenderError where ``pyoidn`` is not installed."""
+    try:
+        import pyoidn
+    except ImportError as err:
+        msg = "the colour camera's denoiser 'oidn' needs the pyoidn package (pip install pyoidn)"
+        raise RenderError(msg, key="rgb_camera.denoiser") from err
+    colour = np.ascontiguousarray(colour, dtype=np.float32)
+    out = pyoidn.denoise(colour, albedo, normal, hdr=True, quality=quality)
+    return np.asarray(out, dtype=np.float32)
 
 
 def to_srgb8(linear: np.ndarray) -> np.ndarray:

@@ -111,7 +111,8 @@ class Emulator:
         self.intrinsics = Intrinsics.from_hfov(s.width, s.height, s.hfov_deg)
         self.rgb_intrinsics = rgb_intrinsics(s, self.config.rgb_width)
         self.spp = self.config.spp or auto_spp(s.width, s.height)
-        self.rgb_spp = self.config.rgb_spp or DEFAULT_RGB_SPP
+        camera = self.config.rgb_camera
+        self.rgb_spp = self.config.rgb_spp or (camera.spp if camera is not None else DEFAULT_RGB_SPP)
         self.rgb_max_depth = self.config.rgb_max_depth or DEFAULT_RGB_MAX_DEPTH
         from glaresim.stereo import get_preset
 

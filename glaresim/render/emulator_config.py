@@ -27,6 +27,7 @@ import numpy as np
 from glaresim.config import SensorConfig
 from glaresim.errors import ConfigError
 from glaresim.labels import LabelConfig
+from glaresim.render.colour_isp import ColourCameraConfig
 from glaresim.render.ir_sensor import IRSensorConfig
 from glaresim.render.lamp_pass import LampPassConfig
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig
@@ -120,6 +121,12 @@ class EmulatorConfig:
     """Longest light path of the RGB camera; None: ``DEFAULT_RGB_MAX_DEPTH`` (revision 5; revision 4 and
     earlier used ``max_depth``). 3 keeps the lamps, their mirror images in a polished floor and one diffuse
     bounce; what it drops (two bounces and more) only darkens DRM-Net's RGB input a little."""
+    rgb_camera: ColourCameraConfig | None = field(default=None, metadata={"jsonable_omit_default": True})
+    """The colour imager model (``glaresim.render.colour_isp``): None (revision 5) sRGB-encodes the
+    ``rgb_spp`` path-traced estimate at a fixed exposure, without sensor noise (4 spp: a signal-to-noise ratio
+    near 4, mean level ~60); a ``ColourCameraConfig`` denoises it (Intel Open Image Denoise with albedo and
+    normal buffers) and develops it like the D435's RGB imager: auto exposure to a mean set point, shot and
+    read noise, grey-world white balance, sRGB gamma (docs/emulator-revisions.md has the figures of both)."""
     psf_in_film: bool = False
     """Apply the IR lens PSF as the film's reconstruction filter (samples splat into neighbours) instead of
     blurring the rendered image afterwards."""
