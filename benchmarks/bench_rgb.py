@@ -18,6 +18,12 @@ beside the checkout): ClearGrasp's transparent and opaque ``*-rgb-img.jpg`` as s
 colour frames of every ``*.bag`` there read through ``glaresim.real.open_recording`` (aligned to depth: pixels
 without colour are black and left out, ``valid = rgb.any(-1)``). Real frames have no second render.
 
+The size matters: the colour is rendered at most 320 wide and aligned (bilinear) to the depth's pixels, so a
+424x240 frame keeps more of the render's noise at 320x240 than an 848x480 one, which INTER_AREA averages
+down (at a1efaaf, Immerkaer of corridor_L0 / L1 / glass_partition: 8.53 / 8.35 / 6.16 at 424x240, 7.58 / 7.43 /
+5.46 at 848x480, where the issue's 7.2-7.5 / 5.5 were measured; the mean levels 56 / 61 / 60 and the two-render
+differences 16.4 / 16.3 / 12.0 agree at both sizes). Issue 41's acceptance is at 424x240, the default here.
+
     .venv/bin/python benchmarks/bench_rgb.py                      # one pose per scene
     .venv/bin/python benchmarks/bench_rgb.py --poses 3 --json rgb.json
     .venv/bin/python benchmarks/bench_rgb.py --scenes corridor_L1 --no-real
