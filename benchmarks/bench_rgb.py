@@ -1,6 +1,6 @@
 """The colour stream's noise and exposure, emulated against real D435 frames, side by side (issue 41 item 4).
 
-For each shipped corridor (corridor_L0/L1/L2), glass_partition and every shipped ``tabletop*`` spec, at 424x240
+For each shipped corridor (corridor_L0/L1/L2), glass_partition and every shipped spec named ``*tabletop*``, at 424x240
 with the default ``EmulatorConfig`` (the colour image has the depth's size), at the scene's first ``--poses``
 trajectory poses:
 
@@ -45,7 +45,7 @@ from glaresim.jsonutil import json_ready
 from glaresim.metrics import COLOUR_STATS_SIZE, colour_stats
 
 DEFAULT_SCENES = ("corridor_L0", "corridor_L1", "corridor_L2", "glass_partition")
-"""Shipped scenes measured besides the tabletop family (every shipped spec named ``tabletop*``)."""
+"""Shipped scenes measured besides the tabletop family (every shipped spec whose name holds ``tabletop``)."""
 
 SEEDS = (1, 2)
 """The two renders of a pose (the issue's measurement)."""
@@ -58,7 +58,7 @@ def shipped_scenes() -> list[str]:
     """DEFAULT_SCENES and the shipped tabletop specs (once they exist)."""
     from glaresim.shipped import shipped_dir
 
-    tabletops = sorted(p.stem for p in Path(shipped_dir("scenes")).glob("tabletop*.yaml"))
+    tabletops = sorted(p.stem for p in Path(shipped_dir("scenes")).glob("*tabletop*.yaml"))
     return [*DEFAULT_SCENES, *tabletops]
 
 
