@@ -41,4 +41,4 @@ lamps:
   color_temperature_k: [2700, 6500]
   intensity: [3, 15]
   spacing_m: 1.5
-camera: {pitch_down_deg: [25, 55], frames: 30}
+camera: {pitch_down_deg: [25, 55], frames: 60}

@@ -177,7 +177,7 @@ def test_tabletop_camera_looks_at_the_objects():
         cam = scene.params["camera"]
         target = np.array(scene.params["table"]["centre_xyz"])
         assert 0.5 <= cam["view_distance_m"] <= 1.0 and 25 <= cam["pitch_down_deg"] <= 55
-        assert len(scene.trajectory) == 30
+        assert len(scene.trajectory) == 60
         for T in scene.trajectory:
             ray = target - T[:3, 3]
             d = float(np.linalg.norm(ray))

@@ -6,7 +6,7 @@ at z = 0. A closed room (floor, ceiling, four walls) holds the table; the back w
 ``tabletop.wall_gap_m`` beyond the table's far edge and, with ``side_wall_prob``, a side wall
 ``side_wall_gap_m`` beside it. The camera looks at the middle of the objects from ``view_distance_m``
 pitched down by ``camera.pitch_down_deg`` and circles that point by ``orbit_deg`` over the trajectory
-(``camera.frames`` poses, default 30, with the camera's jitter).
+(``camera.frames`` poses, default 60, with the camera's jitter).
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ from glaresim.scene.streams import stream_rng
 
 __all__ = ["DEFAULT_FRAMES", "build_tabletop"]
 
-DEFAULT_FRAMES = 30
-"""Poses of a tabletop trajectory when the spec's camera.frames is unset (one second at 30 fps)."""
+DEFAULT_FRAMES = 60
+"""Poses of a tabletop trajectory when the spec's camera.frames is unset: two seconds at 30 fps, room for
+``glaresim render --frames 8 --stride 6 --burst 2`` (43 poses), the training sets' sampling."""
 
 _ROOM_MARGIN_M = 1.5
 """How far the room reaches behind the camera's furthest-back pose and beside the table."""
