@@ -27,6 +27,7 @@ differences 16.4 / 16.3 / 12.0 agree at both sizes). Issue 41's acceptance is at
     .venv/bin/python benchmarks/bench_rgb.py                      # one pose per scene
     .venv/bin/python benchmarks/bench_rgb.py --poses 3 --json rgb.json
     .venv/bin/python benchmarks/bench_rgb.py --scenes corridor_L1 --no-real
+    .venv/bin/python benchmarks/bench_rgb.py --rgb-camera --no-real     # the colour imager model (issue 41 item 1)
 """
 
 from __future__ import annotations
@@ -62,12 +63,20 @@ def shipped_scenes() -> list[str]:
     return [*DEFAULT_SCENES, *tabletops]
 
 
-def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 240) -> dict[str, Any]:
-    """Colour figures of ``scene`` at its first ``poses`` poses (seeds 1 and 2 each), default config."""
+def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 240,
+                   rgb_camera: bool = False) -> dict[str, Any]:
+    """Colour figures of ``scene`` at its first ``poses`` poses (seeds 1 and 2 each), default config
+    (``rgb_camera``: with the colour imager model, ``EmulatorConfig.rgb_camera = ColourCameraConfig()``)."""
+    import dataclasses
+
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.sim2real.validate import emulated_colour_valid
 
     config = with_resolution(EmulatorConfig(), width, height)
+    if rgb_camera:
+        from glaresim.render.colour_isp import ColourCameraConfig
+
+        config = dataclasses.replace(config, rgb_camera=ColourCameraConfig())
     emulator = Emulator(scene, config)
     trajectory = emulator.source.trajectory
     rows = []
@@ -146,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--poses", type=int, default=1, help="trajectory poses per scene (two renders each)")
     parser.add_argument("--width", type=int, default=424)
     parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--rgb-camera", action="store_true",
+                        help="the colour imager model (EmulatorConfig.rgb_camera = ColourCameraConfig())")
     parser.add_argument("--real", type=Path, default=DEFAULT_REAL, help="folder of the real samples")
     parser.add_argument("--no-real", action="store_true", help="skip the real frames")
     parser.add_argument("--json", type=Path, help="write the figures here")
@@ -153,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
 
     rows: dict[str, dict[str, Any]] = {}
     for scene in args.scenes or shipped_scenes():
-        rows[f"emulated {scene}"] = emulated_stats(scene, args.poses, args.width, args.height)
+        label = f"emulated{' rgb_camera' if args.rgb_camera else ''} {scene}"
+        rows[label] = emulated_stats(scene, args.poses, args.width, args.height, args.rgb_camera)
     real_root = args.real.resolve()
     if not args.no_real:
         if real_root.is_dir():
