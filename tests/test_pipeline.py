@@ -237,6 +237,7 @@ def test_stage_keys_change_with_the_fusion_defaults(monkeypatch):
     import dataclasses
 
     import glaresim.config
+    import pipeline.config
     import pipeline.fuse
     from pipeline.config import PRESETS
     from pipeline.nav import _method_key, nav_key_fields
@@ -253,5 +254,7 @@ def test_stage_keys_change_with_the_fusion_defaults(monkeypatch):
     other = dataclasses.replace(glaresim.config.CostmapConfig(), tau_r=0.2)
     monkeypatch.setattr(pipeline.fuse, "CostmapConfig", lambda: other)
     monkeypatch.setattr(glaresim.config, "CostmapConfig", lambda: other)
+    # the stages take the run's CostmapConfig from ReproConfig.costmap_config (the defaults on its map backend)
+    monkeypatch.setattr(pipeline.config, "CostmapConfig", lambda **kw: dataclasses.replace(other, **kw))
     after = keys()
     assert after[0] != before[0] and after[1] != before[1]
