@@ -244,3 +244,33 @@ def test_glass_pixels_are_material_4_in_the_exact_pass():
         assert names[round(v), round(u)] == obj["name"]
     assert set(names[mat == MATERIAL_CLASSES["glass"]]) == {o["name"] for o in scene.params["table"]["objects"]
                                                            if o["kind"] in GLASS_KINDS} & set(names.ravel())
+
+
+def test_decor_keeps_clear_of_openings_and_each_other():
+    seen = 0
+    for seed in range(6):
+        scene = build("randomised", seed)
+        panels = scene.params.get("decor", [])
+        seen += len(panels)
+        holes = [(o["side"], o["x_m"], o["width_m"]) for o in scene.params.get("random_openings", [])]
+        for k, p in enumerate(panels):
+            a, b = p["x_m"] - p["width_m"] / 2, p["x_m"] + p["width_m"] / 2
+            for side, x, w in holes:  # 20 cm of wall between a panel and an opening
+                if side == p["side"]:
+                    assert b + 0.2 <= x - w / 2 or a - 0.2 >= x + w / 2, (seed, p, x, w)
+            for q in panels[k + 1:]:
+                if q["side"] == p["side"] and min(p["z1_m"], q["z1_m"]) > max(p["z0_m"], q["z0_m"]):
+                    assert b + 0.2 <= q["x_m"] - q["width_m"] / 2 or a - 0.2 >= q["x_m"] + q["width_m"] / 2
+            lo, hi = scene.mesh(p["name"]).mesh.bounds
+            assert lo[2] == pytest.approx(p["z0_m"]) and hi[2] == pytest.approx(p["z1_m"])
+    assert seen >= 10
+
+
+def test_spec_at_level_names_the_key():
+    from glaresim.scene.spec import spec_at_level
+
+    spec = load_spec("randomised")
+    assert spec_at_level(spec, "L2").glare_level == "L2"
+    with pytest.raises(SceneError, match="not one of the spec's glare_levels") as err:
+        spec_at_level(load_spec("tabletop").with_overrides({"glare_levels": ["L0"]}), "L1")
+    assert err.value.key == "glare_levels"
