@@ -30,8 +30,9 @@ walls:
   color_jitter: 0.08
   textures: [grain, none]
 clutter:
-  objects: [3, 7]
-  kinds: [cup, cup, cup, bottle, bottle, bottle, vase, chrome_can, chrome_bowl, box, book, mug, ball]
+  objects: [4, 8]
+  kinds: [cup, cup, cup, cup, bottle, bottle, bottle, bottle, vase, vase, chrome_can, chrome_bowl, box, book, mug,
+          ball]
   lying_prob: 0.3
   spread_m: [0.2, 0.35]
 random_glass: {count: 0}
