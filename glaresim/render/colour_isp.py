@@ -6,8 +6,8 @@ What a colour camera does between the light on its sensor and the bytes it sends
    level is ``ColourISPConfig.exposure_set_point`` (computed on the noise-free image, as a camera's AE loop
    settles on the scene, not on one frame's noise);
 2. the sensor (``sensor_noise``): the exposed radiance is a fraction of the full well; each photosite
-   counts Poisson photo-electrons (shot noise) plus Gaussian read noise, ``full_well_e`` and
-   ``read_noise_e`` electrons;
+   counts Poisson photo-electrons (shot noise) plus Gaussian read noise, ``full_well_e`` (the electrons at
+   the white level) and ``read_noise_e`` electrons;
 3. auto white balance (``white_balance_gains``): grey-world gains on R and B so the channel means match G,
    ``white_balance_strength`` of the way, each gain capped at ``white_balance_max_gain``;
 4. gamma (``encode_srgb8``): the sRGB transfer curve (IEC 61966-2-1), then ``tone_gamma`` as an extra power
@@ -64,10 +64,12 @@ class ColourISPConfig:
     colour frames of ../shared/data/real/cleargrasp-d435 read 99-131 at 320x240."""
     exposure_max_gain: float = 1.0e4
     """Largest gain auto exposure may apply (a black frame stays black instead of amplifying nothing)."""
-    full_well_e: float = 6000.0
+    full_well_e: float = 2500.0
     """Photo-electrons of a photosite at the white level (a linear value of 1 after exposure): sets the shot
-    noise, sigma = sqrt(electrons). Small-pixel colour CMOS sensors such as the D435's OV2740 (1.4 um) hold
-    about 4000-8000."""
+    noise, sigma = sqrt(electrons). A small-pixel colour CMOS sensor (the D435's OV2740 has 1.4 um pixels)
+    holds some 4000-8000 at unity gain; indoors its AE runs an analog gain of 2-3, which leaves 1500-4000 at
+    the white level. 2500 gives corridor frames the real D435 frames' Immerkaer sigma (1.3-2.0 at
+    320x240); 6000 gave 1.0."""
     read_noise_e: float = 3.0
     """Read noise of a photosite, electrons rms (Gaussian); 2-5 e- on such sensors at unity gain."""
     white_balance: str = "grey_world"
@@ -110,14 +112,14 @@ class ColourISPConfig:
 
 RANDOMISATION_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
     "exposure_set_point": (80.0, 150.0),
-    "full_well_e": (3000.0, 12000.0),
+    "full_well_e": (1500.0, 8000.0),
     "read_noise_e": (1.5, 6.0),
     "white_balance_strength": (0.6, 1.0),
     "tone_gamma": (0.85, 1.2),
 })
 """{field: (low, high)} that ``ColourISPConfig.randomise`` draws from, uniformly: set points around the real
-frames' 99-131, the full wells and read noise of small-pixel colour CMOS sensors, partial white balance
-(a residual cast) and tone curves a little either side of plain sRGB."""
+frames' 99-131, the white-level electrons and read noise of small-pixel colour CMOS sensors at unity to
+3x gain, partial white balance (a residual cast) and tone curves a little either side of plain sRGB."""
 
 
 def randomised(config: ColourISPConfig, rng: np.random.Generator) -> ColourISPConfig:
