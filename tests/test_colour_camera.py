@@ -8,6 +8,7 @@ must not change with it.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -220,3 +221,18 @@ def test_colour_model_keeps_depth_ir_and_labels(scene: str) -> None:
     assert new.rgb.shape == old.rgb.shape and 0.3 < valid.mean() < 0.9  # the colour field inside the depth's
     # aligned to the depth pixels (bilinear) from the developed image: its mean within a few levels of 115
     assert float(new.rgb[valid].mean()) == pytest.approx(ColourISPConfig().exposure_set_point, abs=6.0)
+
+
+def test_camera_config_round_trips_through_json(tmp_path: Path) -> None:
+    """``glaresim calibrate``'s config files keep the model, its signal path and the fields it randomises."""
+    from glaresim.render.emulator import EmulatorConfig
+    from glaresim.sim2real import load_emulator_config, save_emulator_config
+
+    isp = ColourISPConfig(full_well_e=4000.0, randomise=("tone_gamma", "read_noise_e"))
+    config = EmulatorConfig(rgb_camera=ColourCameraConfig(spp=4, isp=isp))
+    save_emulator_config(config, tmp_path / "emulator.json")
+    assert load_emulator_config(tmp_path / "emulator.json") == config
+    assert load_emulator_config(tmp_path / "emulator.json").rgb_camera.isp.randomise == ("tone_gamma", "read_noise_e")
+    with pytest.raises(ConfigError, match="power of 4") as info:
+        ColourCameraConfig(spp=8)
+    assert info.value.key == "rgb_camera.spp"
