@@ -67,6 +67,9 @@ def main() -> None:
                         "grid, tsdf or grid,tsdf (both, side by side)")
     parser.add_argument("--tsdf-gated", default=None, choices=("carve", "skip"),
                         help="TsdfConfig.gated: what a pixel with R <= tau_R does in the TSDF (default: TsdfConfig's)")
+    parser.add_argument("--tsdf", action="append", default=[], metavar="FIELD=VALUE",
+                        help="another TsdfConfig field, e.g. weight_by_reliability=false or min_weight=0.05 "
+                             "(JSON value, else a string; repeatable)")
     parser.add_argument("--json", type=Path, default=None, help="write every sequence's figures to this JSON file")
     args = parser.parse_args()
 
@@ -90,8 +93,12 @@ def main() -> None:
         if name not in BACKENDS:
             parser.error(f"--map: unknown map backend {name!r}; choose from {', '.join(BACKENDS)}")
     default = CostmapConfig()
+    tsdf_fields = dict(_field_value(text) for text in args.tsdf)
     if args.tsdf_gated is not None:
-        default = dataclasses.replace(default, tsdf=dataclasses.replace(default.tsdf, gated=args.tsdf_gated))
+        tsdf_fields["gated"] = args.tsdf_gated
+    if tsdf_fields:
+        default = dataclasses.replace(default, tsdf=dataclasses.replace(default.tsdf, **tsdf_fields))
+        print(f"TsdfConfig: {default.tsdf}")
 
     def values(text: str | None, fallback: object, parse) -> list:
         return [fallback] if text is None else [parse(v) for v in text.split(",")]
@@ -177,6 +184,17 @@ def main() -> None:
 
 _FIGURES = {"for": "FOR", "fsr": "FSR", "or": "OR", "or_glass": "OR_glass", "or_other": "OR_other"}
 """Row keys of ``fuse_frames`` -> the tables' figure names."""
+
+
+def _field_value(text: str) -> tuple[str, object]:
+    """'name=value' -> (name, the JSON value, else the string)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise SystemExit(f"--tsdf wants FIELD=VALUE, got {text!r}")
+    try:
+        return name, json.loads(value)
+    except ValueError:
+        return name, value
 
 
 def _write_json(path: Path, where: str, text: str, n_seq: int, maps: list[str], table: dict) -> None:
