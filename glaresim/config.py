@@ -125,9 +125,15 @@ class TsdfConfig:
     recall (OR 0.969 / 0.716 / 0.674 against 0.974 / 0.717 / 0.674, glass included): a gated pixel still
     vouches for the space more than tau in front of its reading, so free space is observed sooner and phantoms
     an earlier frame put there are carved; a wall in front of a gated reading loses little, as a carve weighs
-    0.1 / z^2 (the distance penalty) against the wall's accumulated 1 / z^2 per frame."""
+    0.1 / z^2 (the distance penalty) against the wall's accumulated 1 / z^2 per frame. Over the reproduction's
+    20 held-out sequences per level (docs/costmap.md) the same: FOR 0.032 / 0.041 / 0.029 against 0.035 / 0.045 /
+    0.034, FSR 0.750 / 0.725 / 0.686 against 0.685 / 0.657 / 0.579, OR without glass 0.940 / 0.921 / 0.905 against
+    0.941 / 0.921 / 0.908."""
     weight_by_reliability: bool = True
-    """A gated-in pixel's weight is nvblox's weight x R (False: x 1, R only gates)."""
+    """A gated-in pixel's weight is nvblox's weight x R (issue 45's rule; False: x 1, R only gates, as the grid's
+    'gate' rule). Over the reproduction's 20 held-out sequences per level (docs/costmap.md), False gave DRM+RGF
+    OR without glass 0.954 / 0.951 / 0.936 against True's 0.940 / 0.921 / 0.905 (naive's 0.988 / 0.990 / 0.991)
+    at FOR 0.045 / 0.055 / 0.042 against 0.032 / 0.041 / 0.029 (validity gating's 0.056 / 0.068 / 0.066)."""
     sample: str = "centre"
     """Where a voxel is sampled: 'centre' (nvblox: (index + 0.5) x voxel) or 'lattice' (Open3D: index x voxel)."""
     pixel: str = "nearest"
