@@ -126,10 +126,10 @@ def test_camera_config_errors_and_hash() -> None:
 # -- the emulated stream --------------------------------------------------------------------------------------
 
 _W, _H = 160, 96
-_REFERENCE_RENDERS = 16
-"""Renders of the stream's own sample count (16 spp) averaged into the converged reference (256 spp), in two
-halves whose difference measures its own remaining noise (~38 dB PSNR on corridor_L1 at this size). One
-sample count for every render: Mitsuba compiles a kernel per count."""
+_REFERENCE_RENDERS = 52
+"""Renders of the stream's own sample count (5 spp) averaged into the converged reference (260 spp), in two
+halves whose difference measures its own remaining noise. One sample count for every render: Mitsuba
+compiles a kernel per count."""
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +143,7 @@ def corridor_renders() -> dict[str, np.ndarray]:
 
     config = replace(with_resolution(EmulatorConfig(), _W, _H), rgb_camera=ColourCameraConfig())
     em = Emulator("corridor_L1", config)
-    assert em.rgb_spp == config.rgb_camera.spp == 16
+    assert em.rgb_spp == config.rgb_camera.spp == 5
     _, loaded = em._load("rgb")
     em._place(loaded, {"d435_rgb": em.default_pose() @ translate(config.sensor.rgb_offset_m)})
     renders = [em._render(loaded, 0, em.rgb_spp, 1000 + k)[..., :3] for k in range(_REFERENCE_RENDERS)]
@@ -167,15 +167,15 @@ def _psnr(mse: float) -> float:
 
 def test_denoised_stream_against_the_converged_reference(corridor_renders: dict[str, np.ndarray]) -> None:
     """PSNR against the converged frame: the MSE against the reference less the reference's own noise (its
-    mean of two halves has a quarter of their squared difference). At 424x240 the stream (16 spp denoised)
-    reads 37.3-37.5 dB against a 1024-spp reference, 4 spp denoised 31.8-32.0 (docs/emulator-revisions.md);
-    at this small size the denoiser has fewer pixels per feature."""
+    mean of two halves has a quarter of their squared difference). At 424x240 the stream (5 spp denoised)
+    reads 35.7-35.8 dB on corridor_L1 against a 1024-spp reference, 33.0-33.2 on corridor_L2
+    (docs/emulator-revisions.md); at this small size the denoiser has fewer pixels per feature."""
     r = corridor_renders
     own = float(np.mean((r["half_a"] - r["half_b"]) ** 2)) / 4.0
     assert _psnr(own) > 34.0  # the reference's own noise: it costs the MSE little, and is subtracted
     denoised = _psnr(float(np.mean((r["denoised"] - r["reference"]) ** 2)) - own)
     raw = _psnr(float(np.mean((r["raw"] - r["reference"]) ** 2)) - own)
-    assert raw < 26.0  # measured 24.4 (16 spp as it comes), denoised 35.6, the reference's own noise 36.3
+    assert raw < 24.0  # measured 20.4 (5 spp as they come), denoised 33.4, the reference's own noise 37.2
     assert denoised >= 32.0
     assert denoised - raw > 9.0
 
@@ -183,7 +183,9 @@ def test_denoised_stream_against_the_converged_reference(corridor_renders: dict[
 def test_a_sharp_edge_stays_sharp(corridor_renders: dict[str, np.ndarray]) -> None:
     """At the reference's strongest edges (top 2 % of the green channel's gradient: door frames, tile joints,
     wall corners) the denoised stream keeps more of the gradient than the reference itself blurred by a
-    0.65-px Gaussian; at 424x240 (1024-spp reference) it keeps 0.89, more than a 0.5-px blur's 0.87."""
+    0.75-px Gaussian. At 424x240 (1024-spp reference) it keeps 0.81 on corridor_L1 (a 0.5-px blur 0.87, 1 px
+    0.58) and 0.87 on corridor_L2 (0.90, 0.67); 16 spp keep 0.89 on corridor_L1. At this small size the
+    denoiser is softer."""
     import cv2
 
     def grad(img: np.ndarray) -> np.ndarray:
@@ -198,8 +200,8 @@ def test_a_sharp_edge_stays_sharp(corridor_renders: dict[str, np.ndarray]) -> No
         blurred = cv2.GaussianBlur(corridor_renders["reference"].astype(np.float32), (0, 0), sigma_px)
         return float(grad(blurred)[edges].sum() / ref[edges].sum())
 
-    assert kept >= kept_by_blur(0.65)  # measured: 0.80, between a 0.5-px (0.86) and a 0.6-px blur (0.78)
-    assert kept_by_blur(1.0) < kept - 0.15  # a 1-pixel blur fails it (0.56)
+    assert kept >= kept_by_blur(0.75)  # measured 0.706; the reference blurred by 0.7 px keeps 0.714, by 1 px 0.558
+    assert kept_by_blur(1.0) < kept - 0.1  # a 1-pixel blur fails it (0.56)
 
 
 @pytest.mark.parametrize("scene", ["corridor_L2", "glass_partition"])
@@ -233,6 +235,6 @@ def test_camera_config_round_trips_through_json(tmp_path: Path) -> None:
     save_emulator_config(config, tmp_path / "emulator.json")
     assert load_emulator_config(tmp_path / "emulator.json") == config
     assert load_emulator_config(tmp_path / "emulator.json").rgb_camera.isp.randomise == ("tone_gamma", "read_noise_e")
-    with pytest.raises(ConfigError, match="power of 4") as info:
-        ColourCameraConfig(spp=8)
+    with pytest.raises(ConfigError, match="integer >= 1") as info:
+        ColourCameraConfig(spp=0)
     assert info.value.key == "rgb_camera.spp"

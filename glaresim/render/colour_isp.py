@@ -137,11 +137,13 @@ class ColourCameraConfig:
     """The colour camera model (``EmulatorConfig.rgb_camera``): how its linear image is made, and its signal
     path."""
 
-    spp: int = 16
+    spp: int = 5
     """Samples per pixel of the path-traced estimate the denoiser sees, where ``EmulatorConfig.rgb_spp`` is
-    None (an explicit ``rgb_spp`` wins); a power of 4 (Mitsuba's stratified sampler). corridor_L1 at 424x240
-    against a 1024-spp render: 16 spp denoised reach 37.3-37.5 dB PSNR and keep 0.89 of the strongest edges'
-    gradient; 4 spp 31.8-32.0 dB and 0.77 (a 1-pixel Gaussian blur keeps 0.58)."""
+    None (an explicit ``rgb_spp`` wins; the colour sensor is made with that count, so any count works:
+    ``glaresim.render.mitsuba_scene.sampler_dict``). Against a 1024-spp render at 424x240, denoised:
+    corridor_L1 / L2 35.7-35.8 / 33.0-33.2 dB PSNR at 5 spp (multi-jittered), 33.5-33.8 / 31.2-31.8 at 3,
+    31.8-32.0 / 30.6 at 4 (Mitsuba's stratified sampler, which a power of 4 gets), 37.3-37.5 / 34.7-34.9 at 16
+    in twice the time of 5."""
     denoiser: str = "oidn"
     """'oidn': the path-traced estimate denoised by Intel Open Image Denoise with the first hit's albedo and
     shading-normal buffers (Mitsuba's ``aov`` integrator, the same samples); 'none': the estimate as it
@@ -153,10 +155,8 @@ class ColourCameraConfig:
     """Exposure, sensor noise, white balance and gamma."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.spp, (int, np.integer)) and self.spp >= 1 and 4 ** round(np.log(self.spp) / np.log(4))
-                == self.spp):
-            raise ConfigError(f"ColourCameraConfig.spp must be a power of 4 (1, 4, 16, 64, ...), got {self.spp!r}",
-                              key="rgb_camera.spp")
+        if not (isinstance(self.spp, (int, np.integer)) and self.spp >= 1):
+            raise ConfigError(f"ColourCameraConfig.spp must be an integer >= 1, got {self.spp!r}", key="rgb_camera.spp")
         if self.denoiser not in DENOISERS:
             raise ConfigError(f"ColourCameraConfig.denoiser must be one of {DENOISERS}, got {self.denoiser!r}",
                               key="rgb_camera.denoiser")
