@@ -238,3 +238,19 @@ def test_camera_config_round_trips_through_json(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="integer >= 1") as info:
         ColourCameraConfig(spp=0)
     assert info.value.key == "rgb_camera.spp"
+
+
+def test_randomised_exposure_set_point_per_frame() -> None:
+    """``randomise`` draws the signal path per frame from the colour seed: two seeds, two set points in
+    80-150, each frame's colour field near its own; the same seed, the same bytes."""
+    from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
+
+    isp = ColourISPConfig(randomise=("exposure_set_point",))
+    em = Emulator("corridor_L1", replace(with_resolution(EmulatorConfig(), _W, _H),
+                                         rgb_camera=ColourCameraConfig(isp=isp)))
+    frames = [em.frame(seed=s) for s in (1, 2, 1)]
+    means = [float(f.rgb[f.rgb.any(axis=-1)].mean()) for f in frames]
+    lo, hi = RANDOMISATION_RANGES["exposure_set_point"]
+    assert all(lo - 6.0 <= m <= hi + 6.0 for m in means), means
+    assert abs(means[0] - means[1]) > 20.0, means  # measured 91.3 and 146.6
+    np.testing.assert_array_equal(frames[0].rgb, frames[2].rgb)
