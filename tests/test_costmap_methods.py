@@ -180,6 +180,8 @@ NOT_A_METHOD = {
     ("glaresim/real/reference.py", "mode not in ('auto', 'recording', 'temporal')"): "a reference mode",
     ("glaresim/real/reference.py", "mode != 'temporal'"): "a reference mode",
     ("glaresim/scene/texture.py", "self.kind != 'none'"): "a texture kind",
+    ("glaresim/scene/materials.py", "kind != 'none'"): "a texture kind",
+    ("glaresim/render/colour_isp.py", "config.white_balance == 'none'"): "a white-balance mode",
     ("glaresim/sim2real/validate.py", "m != 'drm'"): "a reliability scorer of RELIABILITY_METHODS",
     ("pipeline/config.py", "self.reliability not in ('drm', 'oracle')"): "a reliability source name",
 }
