@@ -353,9 +353,9 @@ def test_every_method_runs_through_the_tsdf_backend():
 def test_update_errors_name_the_array():
     m = TsdfCostmap()
     T = robot_camera_pose(0.0, 0.0, 0.9, 5.0)
-    with pytest.raises(ConfigError, match=r"depth_m must have shape \(96, 160\) \(the intrinsics'\), got \(96, 161\)"):
+    with pytest.raises(ConfigError, match=r"depth_m must have shape \(96, 160\), got \(96, 161\)"):
         m.update(np.zeros((96, 161), np.float32), INTR, T)
-    msg = r"reliability must have shape \(96, 160\) \(the depth's\), got \(2, 2\)"
+    msg = r"reliability must have shape \(96, 160\), got \(2, 2\)"
     with pytest.raises(ConfigError, match=msg) as err:
         m.update(np.zeros((96, 160), np.float32), INTR, T, np.ones((2, 2), np.float32))
     assert err.value.key == "reliability"

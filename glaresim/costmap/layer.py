@@ -62,6 +62,30 @@ def frame_arrays(intrinsics: Intrinsics, T_world_from_camera: np.ndarray, spec: 
     return intr, T, grid, params
 
 
+def update_inputs(depth_m: np.ndarray, intrinsics: Intrinsics, reliability: np.ndarray | None,
+                  ones: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray | None]:
+    """A map backend's checked ``update`` inputs: (depth_m (H, W) float32, R (H, W) float32, whether R was
+    given, the cached ones to keep). ``ones``: a backend's cached (H, W) ones, reused as R when none is given.
+
+    Raises:
+        ConfigError: depth_m's shape is not the intrinsics' (key 'depth_m'), or R's is not the depth's
+            (key 'reliability').
+    """
+    depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
+    if depth_m.shape != intrinsics.shape:
+        msg = f"depth_m must have shape {intrinsics.shape}, got {depth_m.shape}"
+        raise ConfigError(msg, key="depth_m")
+    if reliability is None:
+        if ones is None or ones.shape != depth_m.shape:
+            ones = np.ones(depth_m.shape, dtype=np.float32)
+        return depth_m, ones, False, ones
+    rel = np.ascontiguousarray(reliability, dtype=np.float32)
+    if rel.shape != depth_m.shape:
+        msg = f"reliability must have shape {depth_m.shape}, got {rel.shape}"
+        raise ConfigError(msg, key="reliability")
+    return depth_m, rel, True, ones
+
+
 class LocalCostmap:
     """A rolling local occupancy map updated frame by frame (paper eq. (1) + hysteresis + inflation).
 
@@ -138,23 +162,10 @@ class LocalCostmap:
             timestamp_s: the frame's time, seconds; the step from the previous frame's sets lambda
                 (None = one forgetting period).
         """
-        depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
-        if depth_m.shape != intrinsics.shape:
-            msg = f"depth_m must have shape {intrinsics.shape}, got {depth_m.shape}"
-            raise ConfigError(msg, key="depth_m")
+        depth_m, rel, use_rel, self._ones = update_inputs(depth_m, intrinsics, reliability, self._ones)
         T = check_pose(T_world_from_camera)
         if follow or self.spec is None:
             self.recenter((T[0, 3], T[1, 3]))
-        if reliability is None:
-            if self._ones is None or self._ones.shape != depth_m.shape:
-                self._ones = np.ones(depth_m.shape, dtype=np.float32)
-            rel, use_rel = self._ones, False
-        else:
-            rel = np.ascontiguousarray(reliability, dtype=np.float32)
-            if rel.shape != depth_m.shape:
-                msg = f"reliability must have shape {depth_m.shape}, got {rel.shape}"
-                raise ConfigError(msg, key="reliability")
-            use_rel = True
         intr, T64, grid, params = frame_arrays(intrinsics, T, self.spec, self.config)
         ci, cj = kernels.accumulate_frame(depth_m, rel, use_rel, intr, T64, grid, params, self.stride,
                                           self._mark_sum, self._mark_cnt, self._ends, self._end_w)

@@ -45,7 +45,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig, TsdfConfig
 from glaresim.costmap import _tsdf_kernels as tk
-from glaresim.costmap.layer import inflate_cropped
+from glaresim.costmap.layer import inflate_cropped, update_inputs
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.grid import GridSpec
@@ -238,24 +238,10 @@ class TsdfCostmap:
             follow: recentre the window on the camera's (x, y) first.
             timestamp_s: the frame's time, seconds (the decay clock).
         """
-        depth_m = np.ascontiguousarray(depth_m, dtype=np.float32)
-        if depth_m.shape != intrinsics.shape:
-            msg = (f"TsdfCostmap.update: depth_m must have shape {intrinsics.shape} (the intrinsics'), "
-                   f"got {depth_m.shape}")
-            raise ConfigError(msg, key="depth_m")
+        depth_m, rel, use_rel, self._ones = update_inputs(depth_m, intrinsics, reliability, self._ones)
         T = check_pose(T_world_from_camera)
         if follow or self.spec is None:
             self.recenter((T[0, 3], T[1, 3]))
-        if reliability is None:
-            if self._ones is None or self._ones.shape != depth_m.shape:
-                self._ones = np.ones(depth_m.shape, dtype=np.float32)
-            rel, use_rel = self._ones, False
-        else:
-            rel = np.ascontiguousarray(reliability, dtype=np.float32)
-            if rel.shape != depth_m.shape:
-                msg = f"TsdfCostmap.update: reliability must have shape {depth_m.shape} (the depth's), got {rel.shape}"
-                raise ConfigError(msg, key="reliability")
-            use_rel = True
         c, t = self.config, self.tsdf_config
         factor = self.step_forgetting(timestamp_s)
         freed = 0
