@@ -6,15 +6,33 @@ from collections.abc import Iterator
 from types import TracebackType
 from typing import TYPE_CHECKING, TypeVar
 
+import numpy as np
+
+from glaresim.errors import ConfigError
+from glaresim.frame import check_pose
 from glaresim.real.messages import stamp_ns
 
 if TYPE_CHECKING:
     from glaresim.frame import Frame
     from glaresim.real.bag import BagFile, BagMessage
 
-__all__ = ["BagBackedSource", "OpenCloseSource"]
+__all__ = ["BagBackedSource", "OpenCloseSource", "extrinsics_option"]
 
 _S = TypeVar("_S", bound="OpenCloseSource")
+
+
+def extrinsics_option(T_color_from_depth: np.ndarray | None) -> np.ndarray | None:
+    """A reader's ``T_color_from_depth`` option checked as a rigid (4, 4) transform (None: from the recording).
+
+    Raises:
+        ConfigError: not a rigid transform (key 'T_color_from_depth'), not mistaken for a bad pose in the file.
+    """
+    if T_color_from_depth is None:
+        return None
+    try:
+        return check_pose(T_color_from_depth, "T_color_from_depth")
+    except ValueError as err:
+        raise ConfigError(str(err), key="T_color_from_depth") from err
 
 
 class OpenCloseSource:

@@ -18,11 +18,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from glaresim.errors import ConfigError, ReaderError
+from glaresim.errors import ReaderError
 from glaresim.frame import Frame, Intrinsics, check_pose
 from glaresim.real.align import INTERPOLATIONS, align_color_to_depth
 from glaresim.real.bag import BagFile, BagMessage
-from glaresim.real.base import BagBackedSource
+from glaresim.real.base import BagBackedSource, extrinsics_option
 from glaresim.real.messages import (
     check_size,
     decode_depth,
@@ -120,12 +120,7 @@ class RosBagReader(BagBackedSource):
         self.sync_tolerance_s = float(sync_tolerance_s)
         self.interpolation = interpolation
         self.stamp = stamp
-        self._extrinsics_option = None
-        if T_color_from_depth is not None:
-            try:
-                self._extrinsics_option = check_pose(T_color_from_depth, "T_color_from_depth")
-            except ValueError as err:
-                raise ConfigError(str(err), key="T_color_from_depth") from err
+        self._extrinsics_option = extrinsics_option(T_color_from_depth)
         self._bag = BagFile(self.path, extra_types=_EXTRINSICS_MSG)
         self.depth_topic = ""
         self.rgb_topic: str | None = None

@@ -24,11 +24,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from glaresim.errors import ConfigError, ReaderError
-from glaresim.frame import Frame, Intrinsics, check_pose
+from glaresim.errors import ReaderError
+from glaresim.frame import Frame, Intrinsics
 from glaresim.real.align import INTERPOLATIONS, align_color_to_depth
 from glaresim.real.bag import BagFile, BagMessage
-from glaresim.real.base import BagBackedSource
+from glaresim.real.base import BagBackedSource, extrinsics_option
 from glaresim.real.messages import (
     check_size,
     decode_depth,
@@ -96,12 +96,7 @@ class RealSenseBagReader(BagBackedSource):
         self.stamp = stamp
         self._depth_units_option = depth_units_m
         self._tolerance_option = sync_tolerance_s
-        self._extrinsics_option = None
-        if T_color_from_depth is not None:
-            try:
-                self._extrinsics_option = check_pose(T_color_from_depth, "T_color_from_depth")
-            except ValueError as err:
-                raise ConfigError(str(err), key="T_color_from_depth") from err
+        self._extrinsics_option = extrinsics_option(T_color_from_depth)
         self._bag = BagFile(self.path)
         self.streams: dict[str, str] = {}
         """Stream role ('depth', 'rgb', 'ir_left', 'ir_right') -> image topic, filled by ``open``."""
