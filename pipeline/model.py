@@ -1,9 +1,9 @@
 """Rebuild the shipped DRM-Net from a clone (issue 40 item 3): ``make model`` / ``python -m pipeline.model``.
 
 Renders the model card's training, refinement-fit, calibration and held-out sets by the card's commands
-(``PLANS['full']``: the data of models/drm.safetensors), trains, fits the native refinement, calibrates,
-names the weights' data by those commands instead of this machine's folders, evaluates the rebuilt and the
-shipped weights on the same held-out render, and writes ``comparison.json`` / ``comparison.md``: held-out
+(``PLANS['full']``: the data of models/drm.safetensors), trains, fits the native refinement, calibrates
+(each step records its data by render command: ``glaresim.dataset.provenance``), evaluates the rebuilt and
+the shipped weights on the same held-out render, and writes ``comparison.json`` / ``comparison.md``: held-out
 AUPRC per glare level of both, and whether they agree within ``AUPRC_TOLERANCE``.
 
 Every step runs the ``glaresim`` command the card prints (``glaresim.cli.main``), so the card's commands and
@@ -180,37 +180,6 @@ def _comparison_md(result: dict[str, Any], plan: ModelPlan, seconds: float) -> s
     return "\n".join(lines)
 
 
-def _name_data_by_commands(weights: Path, plan: ModelPlan) -> None:
-    """Replace the dataset folders the fits recorded in ``weights``' metadata by the plan's commands (the
-    tensors and so ``tensors_sha256`` stay as they are)."""
-    from glaresim.drm.weights import read_tensors, write_tensors
-
-    sets = (*plan.train, plan.fit, plan.calibration, plan.heldout)
-    by_name = {d.name: d.command() for d in sets}
-    tensors, meta = read_tensors(weights)
-
-    def rename(value: Any) -> Any:
-        if isinstance(value, str) and Path(value).name in by_name and not value.startswith("glaresim "):
-            return by_name[Path(value).name]
-        if isinstance(value, list):
-            return [rename(v) for v in value]
-        if isinstance(value, dict):
-            return {k: rename(v) for k, v in value.items()}
-        return value
-
-    new = {}
-    for key, value in meta.items():
-        if key == "tensors_sha256":
-            continue
-        try:
-            parsed = json.loads(value)
-        except ValueError:
-            new[key] = value
-            continue
-        new[key] = json.dumps(rename(parsed), sort_keys=True) if isinstance(parsed, (dict, list)) else value
-    write_tensors(weights, tensors, new)
-
-
 def rebuild(out: str | Path, cache: str | Path | None = None, plan: str | ModelPlan = "full",
             log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the build ``plan`` into ``out`` (weights, reports) with its data in ``cache`` (default
@@ -233,8 +202,6 @@ def rebuild(out: str | Path, cache: str | Path | None = None, plan: str | ModelP
             log(f"# {product} is there: skipped {cmd}")
             continue
         _run(cmd, log)  # a render resumes on its own: complete frames are kept
-        if product == "drm.safetensors":
-            _name_data_by_commands(out / product, the_plan)
     from glaresim.shipped import shipped_dir
 
     result = compare(out / "eval-rebuilt.json", out / "eval-shipped.json", shipped_dir("models") / "eval.json")

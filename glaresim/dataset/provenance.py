@@ -7,8 +7,9 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
-__all__ = ["dataset_record", "render_command", "render_command_of", "seed_arg"]
+__all__ = ["DatasetJob", "dataset_record", "render_command", "render_command_of", "seed_arg"]
 
 
 def seed_arg(seeds: Sequence[int]) -> str:
@@ -30,18 +31,31 @@ def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, w
     return " ".join([*words, f"--out {out}"])
 
 
-def render_command_of(folder: str | Path) -> tuple[str, str] | None:
-    """(the ``glaresim render`` command that renders dataset ``folder`` into a folder of its name, its
-    recorded config hash), from the folder's ``dataset.json``; None where there is no readable one."""
+class DatasetJob(NamedTuple):
+    """What a dataset folder's ``dataset.json`` says of the job that rendered it."""
+
+    command: str
+    """The ``glaresim render`` command that renders it into a folder of its name."""
+    config_hash: str
+    width: int
+    height: int
+    spp: int | None
+    producer: str | None
+    """The frame producer it recorded (None: the default one)."""
+
+
+def render_command_of(folder: str | Path) -> DatasetJob | None:
+    """The job that rendered dataset ``folder`` (its command and recorded config hash first), from its
+    ``dataset.json``; None where there is no readable one."""
     folder = Path(folder)
     try:
         info = json.loads((folder / "dataset.json").read_text())
         sensor = info["config"]["sensor"]
+        width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
         cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
-                             width=int(sensor["width"]), height=int(sensor["height"]),
-                             stride=int(info.get("stride", 1)), burst=int(info.get("burst", 1)),
-                             spp=info["config"].get("spp"), out=folder.name)
-        return cmd, str(info["config_hash"])
+                             width=width, height=height, stride=int(info.get("stride", 1)),
+                             burst=int(info.get("burst", 1)), spp=spp, out=folder.name)
+        return DatasetJob(cmd, str(info["config_hash"]), width, height, spp, info.get("producer"))
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
@@ -49,5 +63,5 @@ def render_command_of(folder: str | Path) -> tuple[str, str] | None:
 def dataset_record(folder: str | Path) -> str:
     """What metadata records of a dataset folder: its render command and config hash (``render_command_of``)
     where its ``dataset.json`` says, else the folder's name alone; never an absolute path."""
-    found = render_command_of(folder)
-    return f"{found[0]} (config hash {found[1][:12]})" if found is not None else Path(folder).name
+    job = render_command_of(folder)
+    return f"{job.command} (config hash {job.config_hash[:12]})" if job is not None else Path(folder).name

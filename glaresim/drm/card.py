@@ -54,20 +54,16 @@ def dataset_command(folder: str | Path) -> str | None:
     from glaresim import jobs
     from glaresim.jobs.runner import job_config_hash
 
-    folder = Path(folder)
-    found = render_command_of(folder)
-    if found is None:
+    job = render_command_of(folder)
+    if job is None:
         return None
-    cmd, recorded = found
-    info = json.loads((folder / "dataset.json").read_text())
-    sensor = info["config"]["sensor"]
-    width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
     try:
-        same = job_config_hash(jobs.emulator_config(width, height, spp), info.get("producer", jobs.DEFAULT_PRODUCER))
+        same = job_config_hash(jobs.emulator_config(job.width, job.height, job.spp),
+                               job.producer or jobs.DEFAULT_PRODUCER)
     except (GlaresimError, TypeError, ValueError):  # a size the emulator refuses: the hash alone identifies it
         same = None
-    note = "" if same == recorded else ", not what this glaresim's `glaresim render` makes of the command"
-    return f"`{cmd}` (config hash {recorded[:12]}{note})"
+    note = "" if same == job.config_hash else ", not what this glaresim's `glaresim render` makes of the command"
+    return f"`{job.command}` (config hash {job.config_hash[:12]}{note})"
 
 
 def data_label(entries: Any) -> str:
