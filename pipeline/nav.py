@@ -60,7 +60,7 @@ class FuserCostmap:
 
     def costs(self) -> tuple[np.ndarray, GridSpec]:
         """(Nav2 costs, window) of the current map."""
-        return self.fuser.map.costs(), self.fuser.map.spec
+        return self.fuser.costs(), self.fuser.spec  # the backend with the method's layers merged in
 
 
 def nav_config(config: ReproConfig):

@@ -93,8 +93,6 @@ class Fuser:
         cls = get_method(method)
         self.method = cls.name
         self.config = config
-        self.baseline = baseline
-        self.reliability = reliability
         self.depth_method: DepthMethod = cls(config, cls.params_from(baseline) if params is None else params,
                                              reliability)
         name = backend if backend is not None else config.backend
