@@ -49,30 +49,27 @@ def seed_list(text: str) -> list[int]:
     return seeds
 
 
-def int_list(text: str) -> tuple[int, ...]:
-    """'5,11,21' -> (5, 11, 21); empty parts are skipped, at least one number is needed."""
+def _number_list(text: str, kind: type, noun: str) -> tuple:
+    """``text`` split at commas into ``kind`` values (empty parts skipped); at least one is needed."""
     try:
-        values = tuple(int(v) for v in text.split(",") if v.strip())
+        values = tuple(kind(v) for v in text.split(",") if v.strip())
     except ValueError as err:
-        msg = f"expected comma-separated integers, got {text!r}"
+        msg = f"expected comma-separated {noun}s, got {text!r}"
         raise argparse.ArgumentTypeError(msg) from err
     if not values:
-        msg = f"expected at least one integer, got {text!r}"
+        msg = f"expected at least one {noun}, got {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return values
+
+
+def int_list(text: str) -> tuple[int, ...]:
+    """'5,11,21' -> (5, 11, 21); empty parts are skipped, at least one number is needed."""
+    return _number_list(text, int, "integer")
 
 
 def float_list(text: str) -> tuple[float, ...]:
     """'1,0.5,2' -> (1.0, 0.5, 2.0); empty parts are skipped, at least one number is needed."""
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError as err:
-        msg = f"expected comma-separated numbers, got {text!r}"
-        raise argparse.ArgumentTypeError(msg) from err
-    if not values:
-        msg = f"expected at least one number, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return values
+    return _number_list(text, float, "number")
 
 
 def name_list(text: str) -> tuple[str, ...]:
