@@ -107,10 +107,25 @@ _R8 = {"frames": 8, "stride": 6, **_GEOMETRY_424}
 _F4 = {"frames": 4, "stride": 10, **_GEOMETRY_424}
 _SMALL = {"frames": 1, "stride": 2, "width": 64, "height": 40, "burst": 2, "extra": ("--workers", "0")}
 
+_V4_SPECS = ("corridor_L0", "corridor_L1", "corridor_L2", "randomised", "tabletop")
+
 PLANS: dict[str, ModelPlan] = {
-    # The shipped weights' data (models/MODEL_CARD.md). Their corridor_L0 + L1 render was stopped after
-    # 557 frames (L0 seeds 0-23 whole, L1 seeds 0-12 in part); the rebuild renders L0 and L1 whole.
-    "full": ModelPlan(
+    # DRM-Net v4 (issue 41): corridors, domain-randomised rooms and tabletops at emulator revision 6 (the
+    # colour imager model), 1312 training frames against v3.1's 781; fit and calibration on all five families'
+    # own seeds, held out on v3.1's held-out corridor seeds.
+    "v4": ModelPlan(
+        train=(DataSet("v4-train-corridor", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=tuple(range(14)),
+                       **_R8),
+               DataSet("v4-train-randomised", ("randomised",), seeds=tuple(range(20)), **_R8),
+               DataSet("v4-train-tabletop", ("tabletop",), seeds=tuple(range(20)), **_R8)),
+        fit=DataSet("v4-fit", _V4_SPECS, seeds=tuple(range(30, 33)), **_F4),
+        calibration=DataSet("v4-cal", _V4_SPECS, seeds=tuple(range(40, 43)), **_F4),
+        heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
+    ),
+    # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
+    # 557 frames (L0 seeds 0-23 whole, L1 seeds 0-12 in part); the rebuild renders L0 and L1 whole. Its
+    # weights were trained on revision 3 frames: this plan renders with the current revision.
+    "v31": ModelPlan(
         train=(DataSet("v3-train-L0", ("corridor_L0",), seeds=tuple(range(24)), **_R8),
                DataSet("v3-train-L1", ("corridor_L1",), seeds=tuple(range(13)), **_R8),
                DataSet("v3-train-L2", ("corridor_L2",), seeds=tuple(range(14)), **_R8)),
@@ -130,7 +145,9 @@ PLANS: dict[str, ModelPlan] = {
         refine_args=("--tables", "4", "--target", "binary", "--pixels-per-frame", "500"),
     ),
 }
-"""Named builds: 'full' (the shipped model's) and 'small' (its code path at toy sizes)."""
+PLANS["full"] = PLANS["v4"]
+"""Named builds: 'full' (the shipped model's, ``make model``), 'v4' and 'v31' (by version) and 'small' (the
+code path at toy sizes)."""
 
 
 def _run(cmd: str, log: Callable[[str], None]) -> None:
@@ -222,10 +239,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="weights and reports (default model-rebuild/; resumable)")
     p.add_argument("--cache", type=Path, default=None, help="the rendered data sets (default OUT/data)")
     p.add_argument("--small", action="store_true", help="the same path at toy sizes (about a minute)")
+    p.add_argument("--plan", choices=sorted(PLANS), default="full",
+                   help="which build (default full: the shipped model's; --small is --plan small)")
     p.add_argument("--print", action="store_true", dest="print_only",
                    help="print the build's commands with their config hashes and stop")
     args = p.parse_args(argv)
-    plan = "small" if args.small else "full"
+    plan = "small" if args.small else args.plan
     if args.print_only:
         the_plan = PLANS[plan]
         sets = (*the_plan.train, the_plan.fit, the_plan.calibration, the_plan.heldout)

@@ -41,11 +41,14 @@ def test_encode_srgb8_known_values() -> None:
 
 def test_white_balance_gains_grey_world() -> None:
     img = np.ones((4, 4, 3), np.float32) * np.array([0.2, 0.1, 0.05], np.float32)
-    np.testing.assert_allclose(white_balance_gains(img, ColourISPConfig()), [0.5, 1.0, 2.0], rtol=1e-6)
+    full = ColourISPConfig(white_balance_strength=1.0)
+    np.testing.assert_allclose(white_balance_gains(img, full), [0.5, 1.0, 2.0], rtol=1e-6)
+    # the default keeps a fifth of the cast (in log): 0.5 ** 0.8, 2 ** 0.8
+    np.testing.assert_allclose(white_balance_gains(img, ColourISPConfig()), [0.5 ** 0.8, 1.0, 2.0 ** 0.8], rtol=1e-6)
     half = ColourISPConfig(white_balance_strength=0.5)
     np.testing.assert_allclose(white_balance_gains(img, half), [0.5 ** 0.5, 1.0, 2.0 ** 0.5], rtol=1e-6)
     blue_poor = np.ones((4, 4, 3), np.float32) * np.array([0.1, 0.1, 0.001], np.float32)
-    np.testing.assert_allclose(white_balance_gains(blue_poor, ColourISPConfig()), [1.0, 1.0, 4.0])  # capped
+    np.testing.assert_allclose(white_balance_gains(blue_poor, full), [1.0, 1.0, 4.0])  # capped
     np.testing.assert_array_equal(white_balance_gains(img, ColourISPConfig(white_balance="none")), [1, 1, 1])
 
 
@@ -118,16 +121,20 @@ def test_camera_config_errors_and_hash() -> None:
         develop(np.ones((3, 3), np.float32), ColourISPConfig(), None)
     from glaresim.render.emulator import EmulatorConfig
 
-    # the field is left out of config hashes at its default (None), so every existing hash stays
-    assert "rgb_camera" not in jsonable(EmulatorConfig())
-    assert jsonable(EmulatorConfig(rgb_camera=ColourCameraConfig()))["rgb_camera"]["denoiser"] == "oidn"
+    # revision 6's default is written into config hashes; revision 5's None is left out, so its hashes stay
+    assert jsonable(EmulatorConfig())["rgb_camera"]["denoiser"] == "oidn"
+    assert "rgb_camera" not in jsonable(EmulatorConfig(rgb_camera=None))
+    for name, bad in (("max_depth", 1), ("rr_depth", 0), ("spp", 2.5)):
+        with pytest.raises(ConfigError, match=f"ColourCameraConfig.{name} must be an integer") as info:
+            ColourCameraConfig(**{name: bad})
+        assert info.value.key == f"rgb_camera.{name}"
 
 
 # -- the emulated stream --------------------------------------------------------------------------------------
 
 _W, _H = 160, 96
 _REFERENCE_RENDERS = 52
-"""Renders of the stream's own sample count (5 spp) averaged into the converged reference (260 spp), in two
+"""Renders of the stream's own sample count (6 spp) averaged into the converged reference (312 spp), in two
 halves whose difference measures its own remaining noise. One sample count for every render: Mitsuba
 compiles a kernel per count."""
 
@@ -141,9 +148,9 @@ def corridor_renders() -> dict[str, np.ndarray]:
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.render.mitsuba_scene import translate
 
-    config = replace(with_resolution(EmulatorConfig(), _W, _H), rgb_camera=ColourCameraConfig())
+    config = with_resolution(EmulatorConfig(), _W, _H)  # revision 6: the colour camera model is the default
     em = Emulator("corridor_L1", config)
-    assert em.rgb_spp == config.rgb_camera.spp == 5
+    assert em.rgb_spp == config.rgb_camera.spp == 6
     _, loaded = em._load("rgb")
     em._place(loaded, {"d435_rgb": em.default_pose() @ translate(config.sensor.rgb_offset_m)})
     renders = [em._render(loaded, 0, em.rgb_spp, 1000 + k)[..., :3] for k in range(_REFERENCE_RENDERS)]

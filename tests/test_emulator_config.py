@@ -62,8 +62,8 @@ def test_revision_overrides_are_data_applied_on_top_of_the_defaults():
 
 
 def test_a_bad_revision_or_override_is_a_config_error(monkeypatch):
-    with pytest.raises(ConfigError, match=r"emulator revision 6 is not available: known revisions are \[3, 4, 5\]"):
-        revision_config(6)
+    with pytest.raises(ConfigError, match=r"emulator revision 7 is not available: known revisions are \[3, 4, 5, 6\]"):
+        revision_config(7)
     import glaresim.render.emulator_config as ec
 
     monkeypatch.setattr(ec, "REVISION_OVERRIDES", {4: {"lamp_pass.rays.lobe_kee": "pixel"}})

@@ -181,7 +181,7 @@ def test_all_pass_configs_are_checked():
         EmulatorConfig(cost_rounding="down")
 
 
-def test_revision_5_is_the_default_and_revision_config_gives_revisions_4_and_3():
+def test_revision_6_is_the_default_and_revision_config_gives_revisions_5_4_and_3():
     from glaresim.jobs import EMULATOR_REVISION
     from glaresim.render.emulator import (
         CURRENT_REVISION,
@@ -194,12 +194,15 @@ def test_revision_5_is_the_default_and_revision_config_gives_revisions_4_and_3()
     )
 
     c = with_resolution(EmulatorConfig(), 848, 480)
-    assert EMULATOR_REVISION == CURRENT_REVISION == 5
-    assert revision_config(5, c) is c
+    assert EMULATOR_REVISION == CURRENT_REVISION == 6
+    assert revision_config(6, c) is c
     assert (c.lamp_pass.samples, c.rgb_width, c.rgb_max_depth, c.max_depth) == (1, None, None, 5)
     assert (DEFAULT_RGB_WIDTH, DEFAULT_RGB_MAX_DEPTH) == (320, 3)
     em = Emulator("builtin:wall", c)
-    assert (em.rgb_intrinsics.shape, em.rgb_max_depth) == ((181, 320), 3)
+    assert (em.rgb_intrinsics.shape, em.rgb_max_depth, em.rgb_rr_depth) == ((181, 320), 8, 2)
+    r5 = revision_config(5, c)
+    assert r5.rgb_camera is None and r5 == dataclasses.replace(c, rgb_camera=None)
+    assert (Emulator("builtin:wall", r5).rgb_max_depth, Emulator("builtin:wall", r5).rgb_rr_depth) == (3, None)
     assert Emulator("builtin:wall", with_resolution(EmulatorConfig(), 212, 120)).rgb_intrinsics.shape == (120, 212)
     r4 = revision_config(4, c)
     assert (r4.lamp_pass.samples, r4.rgb_width, r4.rgb_max_depth) == (1, 424, 5)
@@ -247,7 +250,7 @@ def test_revision_3_is_in_the_default_and_revision_2_is_gone():
     assert c.ir.ae_mean_setpoint == pytest.approx(1536 / 4095) == AE_SETPOINT_12BIT  # the D430 default
     assert c.projector.pattern == REFERENCE_MATCHED
     assert c.ir.rectify_offsets_px == RECTIFY_OFFSETS_PX
-    with pytest.raises(ConfigError, match=r"emulator revision 2 is not available: known revisions are \[3, 4, 5\] "
+    with pytest.raises(ConfigError, match=r"emulator revision 2 is not available: known revisions are \[3, 4, 5, 6\] "
                        r"\(revision 2 last lived in commit 4d515e1"):
         revision_config(2, c)
 

@@ -130,12 +130,16 @@ def jsonable(value: Any) -> Any:
 
     A dataclass field declared with ``metadata={"jsonable_omit_default": True}`` is left out while it holds
     its default, so adding an option that changes nothing at its default keeps every existing config hash
-    (and dataset folder) valid."""
+    (and dataset folder) valid. One whose default has since changed names its old default instead,
+    ``metadata={"jsonable_omit_value": old}``: left out while it holds that value, so a config of the older
+    revision keeps the hash it had, and the new default is always written out."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         out: dict[str, Any] = {"__type__": f"{type(value).__module__}.{type(value).__qualname__}"}
         for f in dataclasses.fields(value):
             v = getattr(value, f.name)
             if f.metadata.get("jsonable_omit_default") and f.default is not dataclasses.MISSING and v == f.default:
+                continue
+            if "jsonable_omit_value" in f.metadata and v == f.metadata["jsonable_omit_value"]:
                 continue
             out[f.name] = jsonable(v)
         return out

@@ -34,7 +34,7 @@ __all__ = [
 
 DEFAULT_PRODUCER = "glaresim.jobs:render_frame"
 """The frame producer a job uses unless told otherwise (scene build + emulator)."""
-EMULATOR_REVISION = 5
+EMULATOR_REVISION = 6
 """Revision of what the emulator makes of a given (scene, pose, config); bumped by any change that alters
 frames (renderer physics, matcher calibration). It is part of every job's config hash, so a resumed job
 or a cache never mixes frames of two revisions. 1: up to the score-difference unit 1/16; 2: 1/8
@@ -44,7 +44,10 @@ their own raw grids, reference-matched dots (revision 2 is no longer available: 
 4d515e1; docs/emulator-revisions.md); 4: the lamp pass with one point per emitter, the RGB rendered at most
 424 wide (for speed; ``glaresim.render.emulator.revision_config(3, config)`` undoes them); 5: glossy lobe
 samples shared by the IR views (hashed by the hit's world cell, 2 per continuation), the RGB rendered at most
-320 wide with paths of at most 3 segments (``revision_config(4, config)`` undoes them). It is also
+320 wide with paths of at most 3 segments (``revision_config(4, config)`` undoes them); 6: the colour imager
+model (``glaresim.render.colour_isp``: denoised, auto-exposed, white-balanced, with sensor noise; paths of 8
+segments) instead of the raw 4-spp estimate, depth, IR and labels unchanged (``revision_config(5, config)``
+undoes it). It is also
 ``glaresim.render.emulator.CURRENT_REVISION``, the revision ``revision_config`` leaves as it is."""
 
 

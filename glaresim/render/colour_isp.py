@@ -74,8 +74,11 @@ class ColourISPConfig:
     """Read noise of a photosite, electrons rms (Gaussian); 2-5 e- on such sensors at unity gain."""
     white_balance: str = "grey_world"
     """Auto white balance: 'grey_world' (gains so the mean R and B equal the mean G) or 'none'."""
-    white_balance_strength: float = 1.0
-    """Fraction of the grey-world correction applied (geometric: gain ** strength); 1 = full, 0 = none."""
+    white_balance_strength: float = 0.8
+    """Fraction of the grey-world correction applied (geometric: gain ** strength); 1 = full, 0 = none. A
+    camera's white balance corrects the light's colour, not the scene's: full grey world made every
+    frame's channel means equal, where the real ClearGrasp D435 frames read R/G 0.56-1.17 and B/G 0.90-1.14
+    of their means; 0.8 keeps a fifth of a scene's cast (in log), lamps' colour temperature included."""
     white_balance_max_gain: float = 4.0
     """Cap on each white-balance gain and its inverse (a monochrome scene is not pushed to grey)."""
     tone_gamma: float = 1.0
@@ -137,13 +140,24 @@ class ColourCameraConfig:
     """The colour camera model (``EmulatorConfig.rgb_camera``): how its linear image is made, and its signal
     path."""
 
-    spp: int = 5
+    spp: int = 6
     """Samples per pixel of the path-traced estimate the denoiser sees, where ``EmulatorConfig.rgb_spp`` is
-    None (an explicit ``rgb_spp`` wins; the colour sensor is made with that count, so any count works:
-    ``glaresim.render.mitsuba_scene.sampler_dict``). Against a 1024-spp render at 424x240, denoised:
-    corridor_L1 / L2 35.7-35.8 / 33.0-33.2 dB PSNR at 5 spp (multi-jittered), 33.5-33.8 / 31.2-31.8 at 3,
-    31.8-32.0 / 30.6 at 4 (Mitsuba's stratified sampler, which a power of 4 gets), 37.3-37.5 / 34.7-34.9 at 16
-    in twice the time of 5."""
+    None (an explicit ``rgb_spp`` wins; the colour sensor is made with that count:
+    ``glaresim.render.mitsuba_scene.sampler_dict``). Against a 1024-spp render at 424x240, denoised (with
+    paths of 3 segments): corridor_L1 / L2 35.7-35.8 / 33.0-33.2 dB PSNR at 5 spp (multi-jittered, which Mitsuba
+    rounds up to 2 x 3 = 6 samples with a log warning, hence 6 here), 33.5-33.8 / 31.2-31.8 at 3, 31.8-32.0 /
+    30.6 at 4 (Mitsuba's stratified sampler, which a power of 4 gets), 37.3-37.5 / 34.7-34.9 at 16 in twice
+    the time of 5."""
+    max_depth: int = 8
+    """Longest light path (Mitsuba max_depth) of the colour render where ``EmulatorConfig.rgb_max_depth`` is
+    None. Solid glass (a glass on a table: two interfaces before the scene behind it, then the light) needs 8:
+    at 3 (revision 5) its pixels read 18-22 of 255 on tabletop seed 0 against 117-121 around them, at 5
+    34-39, at 8 72-84, as a real clear glass shows what lies behind it a little darker."""
+    rr_depth: int = 2
+    """Path depth from which Mitsuba's Russian roulette may end a path (its default is 5): paths past the
+    first diffuse bounce carry little light, and ending them early pays for ``max_depth`` 8 (corridor_L2 at
+    424x240: the whole frame 0.95-1.17 s against 1.19-1.56 s with roulette from 5, and 0.68-0.97 s at
+    ``max_depth`` 3; the extra noise goes to the denoiser)."""
     denoiser: str = "oidn"
     """'oidn': the path-traced estimate denoised by Intel Open Image Denoise with the first hit's albedo and
     shading-normal buffers (Mitsuba's ``aov`` integrator, the same samples); 'none': the estimate as it
@@ -155,8 +169,11 @@ class ColourCameraConfig:
     """Exposure, sensor noise, white balance and gamma."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.spp, (int, np.integer)) and self.spp >= 1):
-            raise ConfigError(f"ColourCameraConfig.spp must be an integer >= 1, got {self.spp!r}", key="rgb_camera.spp")
+        for name, low in (("spp", 1), ("max_depth", 2), ("rr_depth", 1)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, np.integer)) and value >= low):
+                raise ConfigError(f"ColourCameraConfig.{name} must be an integer >= {low}, got {value!r}",
+                                  key=f"rgb_camera.{name}")
         if self.denoiser not in DENOISERS:
             raise ConfigError(f"ColourCameraConfig.denoiser must be one of {DENOISERS}, got {self.denoiser!r}",
                               key="rgb_camera.denoiser")

@@ -113,7 +113,9 @@ class Emulator:
         self.spp = self.config.spp or auto_spp(s.width, s.height)
         camera = self.config.rgb_camera
         self.rgb_spp = self.config.rgb_spp or (camera.spp if camera is not None else DEFAULT_RGB_SPP)
-        self.rgb_max_depth = self.config.rgb_max_depth or DEFAULT_RGB_MAX_DEPTH
+        self.rgb_max_depth = self.config.rgb_max_depth or (camera.max_depth if camera is not None
+                                                           else DEFAULT_RGB_MAX_DEPTH)
+        self.rgb_rr_depth = camera.rr_depth if camera is not None else None
         from glaresim.stereo import get_preset
 
         self.preset = get_preset(self.config.preset)
@@ -153,7 +155,7 @@ class Emulator:
             emitters["d435_ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": [ambient] * 3}}
         source = self.source.ir_dict if mode == "mono" else self.source.rgb_dict
         loaded = load_scene(mi, mode, source, self.source.name, cfg.max_depth if mode == "mono" else self.rgb_max_depth,
-                            sensors, emitters)
+                            sensors, emitters, rr_depth=None if mode == "mono" else self.rgb_rr_depth)
         self._loaded[mode] = loaded
         return mi, loaded
 

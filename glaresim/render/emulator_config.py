@@ -1,5 +1,5 @@
 """The emulator's settings and its older revisions: ``EmulatorConfig``, ``ProjectorConfig``, the defaults that
-fill their None fields, and ``REVISION_OVERRIDES`` / ``revision_config`` (revisions 3 and 4 as data).
+fill their None fields, and ``REVISION_OVERRIDES`` / ``revision_config`` (revisions 3, 4 and 5 as data).
 
 ``EmulatorConfig`` and ``ProjectorConfig`` say ``glaresim.render.emulator`` as their module, their public home
 (they are re-exported there): every dataset manifest and pipeline cache holds config hashes whose
@@ -13,7 +13,9 @@ of the canonical JSON while it holds its default. Every field added to these con
 hashed carries it, so that adding an option that changes nothing at its default keeps every existing hash
 (the emulator revision in the job hash, ``glaresim.jobs.EMULATOR_REVISION``, separates frames that do
 change). The fields that were there before keep being hashed at any value: leaving them out at their
-default would change every hash already written.
+default would change every hash already written. ``rgb_camera``, whose default changed in revision 6, is left
+out at its old default, None (``metadata={"jsonable_omit_value": None}``), so revision 5's configs hash as
+they did.
 """
 
 import math
@@ -118,15 +120,18 @@ class EmulatorConfig:
     """Longest light path (Mitsuba max_depth) of the path-traced IR views (``ambient_mode='path'``, or
     ``projector.mode='path'``): 3 already shows dots mirrored by a floor; 5 adds two more."""
     rgb_max_depth: int | None = field(default=None, metadata={"jsonable_omit_default": True})
-    """Longest light path of the RGB camera; None: ``DEFAULT_RGB_MAX_DEPTH`` (revision 5; revision 4 and
-    earlier used ``max_depth``). 3 keeps the lamps, their mirror images in a polished floor and one diffuse
+    """Longest light path of the RGB camera; None: ``rgb_camera.max_depth`` (8, revision 6), or
+    ``DEFAULT_RGB_MAX_DEPTH`` where ``rgb_camera`` is None (revision 5; revision 4 and earlier used
+    ``max_depth``). 3 keeps the lamps, their mirror images in a polished floor and one diffuse
     bounce; what it drops (two bounces and more) only darkens DRM-Net's RGB input a little."""
-    rgb_camera: ColourCameraConfig | None = field(default=None, metadata={"jsonable_omit_default": True})
-    """The colour imager model (``glaresim.render.colour_isp``): None (revision 5) sRGB-encodes the
-    ``rgb_spp`` path-traced estimate at a fixed exposure, without sensor noise (4 spp: a signal-to-noise ratio
-    near 4, mean level ~60); a ``ColourCameraConfig`` denoises it (Intel Open Image Denoise with albedo and
-    normal buffers) and develops it like the D435's RGB imager: auto exposure to a mean set point, shot and
-    read noise, grey-world white balance, sRGB gamma (docs/emulator-revisions.md has the figures of both)."""
+    rgb_camera: ColourCameraConfig | None = field(default_factory=ColourCameraConfig,
+                                                  metadata={"jsonable_omit_value": None})
+    """The colour imager model (``glaresim.render.colour_isp``; revision 6's default): a ``ColourCameraConfig``
+    denoises the path-traced estimate (Intel Open Image Denoise with albedo and normal buffers) and develops
+    it like the D435's RGB imager: auto exposure to a mean set point, shot and read noise, partial grey-world
+    white balance, sRGB gamma. None (revision 5) sRGB-encodes the ``rgb_spp`` path-traced estimate at a fixed
+    exposure, without sensor noise (4 spp: a signal-to-noise ratio near 4, mean level ~60).
+    docs/emulator-revisions.md has the figures of both."""
     psf_in_film: bool = False
     """Apply the IR lens PSF as the film's reconstruction filter (samples splat into neighbours) instead of
     blurring the rendered image afterwards."""
@@ -243,7 +248,7 @@ def with_projector(config: EmulatorConfig, mode: str = "analytic", enabled: bool
                    ambient_mode="analytic" if mode == "analytic" else "path")
 
 
-CURRENT_REVISION = 5
+CURRENT_REVISION = 6
 """The emulator revision that ``EmulatorConfig()`` gives (``glaresim.jobs.EMULATOR_REVISION``)."""
 
 
@@ -265,9 +270,12 @@ _REVISION4: Mapping[str, Any] = MappingProxyType({
     # the RGB camera: at most 424 wide, with the IR views' longest path (revision 5: 320 wide, 3 segments)
     "rgb_width": FromField("sensor.width", at_most=424),
     "rgb_max_depth": FromField("max_depth"),
+    "rgb_camera": None,
 })
 
 REVISION_OVERRIDES: Mapping[int, Mapping[str, Any]] = MappingProxyType({
+    # revision 5: the RGB as Mitsuba's 4-spp estimate at a fixed exposure (revision 6: the colour imager model)
+    5: MappingProxyType({"rgb_camera": None}),
     4: _REVISION4,
     # revision 4 made revision 3 faster: 1 x 1 lamp points instead of 2 x 2, the RGB capped at 424 wide
     3: MappingProxyType({**_REVISION4, "lamp_pass.samples": 2, "rgb_width": FromField("sensor.width")}),

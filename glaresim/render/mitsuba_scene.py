@@ -128,9 +128,11 @@ class LoadedScene:
 
 
 def load_scene(mi: Any, mode: str, source: Mapping[str, Any], name: str, max_depth: int,
-               sensors: Mapping[str, dict[str, Any]], emitters: Mapping[str, dict[str, Any]]) -> LoadedScene:
+               sensors: Mapping[str, dict[str, Any]], emitters: Mapping[str, dict[str, Any]],
+               rr_depth: int | None = None) -> LoadedScene:
     """Load ``source`` (shapes and emitters, world frame) with ``sensors`` (in order) and the emulator's own
-    ``emitters`` added, under a path tracer of ``max_depth`` (``volpath`` where thin glass became masks).
+    ``emitters`` added, under a path tracer of ``max_depth`` (``volpath`` where thin glass became masks),
+    Russian roulette from path depth ``rr_depth`` (None: Mitsuba's default, 5).
 
     SceneError where the dict uses a ``RESERVED_KEYS`` key; RenderError where Mitsuba cannot load it.
     """
@@ -138,6 +140,8 @@ def load_scene(mi: Any, mode: str, source: Mapping[str, Any], name: str, max_dep
     if set(scene_dict) & RESERVED_KEYS:
         raise SceneError("scene dict uses a key reserved by the emulator ('d435_*')")
     scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": max_depth}
+    if rr_depth is not None:
+        scene_dict["integrator"]["rr_depth"] = int(rr_depth)
     scene_dict.update(sensors)
     scene_dict.update(emitters)
     try:
