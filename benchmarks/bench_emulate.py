@@ -1,7 +1,7 @@
 """Seconds per emulated D435 frame at 848x480 (both IR views + exact pass + RGB + matching + labels).
 
 Run: ``.venv/bin/python benchmarks/bench_emulate.py [--frames N] [--width W --height H] [--spp S]
-[--scene NAME] [--revision3 | --revision4 | --rgb-width W | --lamp-samples N] [--rounds N]``
+[--scene NAME] [--revision N | --revision3 | --revision4 | --rgb-width W | --lamp-samples N] [--rounds N]``
 (or under pytest-benchmark: ``pytest benchmarks/bench_emulate.py --benchmark-only``). Prints the steady-state
 time per frame and its parts, and each part as a share of the frame, measured in the same run. The scene is
 the built-in mirror floor (a floor, a wall, the projector); scene loading is timed separately.
@@ -73,9 +73,10 @@ def measure(frames: int = 3, width: int = 848, height: int = 480, spp: int | Non
 
     ``projector_mode``: 'analytic' (the default deterministic dots) or 'path' (the baseline: Mitsuba's
     projector emitter in the path tracer); ``scene``: a shipped scene name instead of the built-in mirror
-    floor (poses along its trajectory); ``revision``: an older emulator revision, 3 or 4
+    floor (poses along its trajectory); ``revision``: an older emulator revision, 3, 4 or 5
     (``glaresim.render.emulator.revision_config``; 3: 2 x 2 lamp points, the RGB at the depth's width; 4: the
-    RGB at most 424 wide with paths of up to 5 segments); ``rgb_width``: the RGB camera's rendered width
+    RGB at most 424 wide with paths of up to 5 segments; 5: the raw 4-spp colour estimate instead of the colour
+    imager model); ``rgb_width``: the RGB camera's rendered width
     (``EmulatorConfig.rgb_width``; None: the default, the depth's width up to 320); ``lamp_samples``: the
     lamp pass's points per emitter axis (``LampPassConfig.samples``; None: the default, 1).
     """
@@ -154,6 +155,9 @@ def main() -> None:
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the baseline run (path-traced dots and lamps: Mitsuba's projector emitter, "
                              "same spp)")
+    parser.add_argument("--revision", type=int, default=None, metavar="N",
+                        help="time the default against revision N (revision_config(N); e.g. 5: the raw colour "
+                             "estimate before the colour imager model) in the same run")
     parser.add_argument("--revision3", action="store_true",
                         help="time the default against revision 3 (revision_config(3)) in the same run")
     parser.add_argument("--revision4", action="store_true",
@@ -178,10 +182,15 @@ def main() -> None:
     elif args.rgb_width is not None:
         _compare(args, [("RGB at the default width", {}),
                         (f"RGB {args.rgb_width} wide", {"rgb_width": args.rgb_width})])
-    elif args.revision3 or args.revision4:
+    elif args.revision is not None or args.revision3 or args.revision4:
         from glaresim.jobs import EMULATOR_REVISION
+        from glaresim.render.emulator import revision_config
 
-        old = 3 if args.revision3 else 4
+        old = args.revision if args.revision is not None else 3 if args.revision3 else 4
+        try:
+            revision_config(old)  # an unknown revision fails before any process is spawned
+        except ValueError as err:
+            parser.error(str(err))
         _compare(args, [(f"revision {old}", {"revision": old}), (f"revision {EMULATOR_REVISION} (default)", {})])
     else:
         _projector_modes(args)
