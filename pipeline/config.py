@@ -29,8 +29,10 @@ EVAL_SEED_BASE = 10000
 TRAINING_SEEDS = range(0, 1000)
 """Scene seeds reserved for DRM training data; evaluation seeds must not fall in this range."""
 
-METHOD_ORDER = tuple(METHODS)
-"""Methods in table order: glaresim.costmap.METHODS' names when this module was imported."""
+METHOD_ORDER = tuple(m for m, cls in METHODS.items() if not cls.needs_glass)
+"""Methods in table order: glaresim.costmap.METHODS' names when this module was imported, less the methods that
+need a glass source ('drm-glass'): the reproduction has none, so they are skipped and its configs and cache keys
+stay as they were."""
 
 
 @dataclass(frozen=True)

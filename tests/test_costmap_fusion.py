@@ -83,7 +83,7 @@ def test_method_errors():
         fuse_frames(frames, "drm", reliability=lambda f: np.full(f.shape, 2.0, np.float32))
     with pytest.raises(ConfigError, match="no frames"):
         fuse_frames([], "naive")
-    assert set(METHODS) == {"drm", "naive", "gating", "median", "temporal", "rs-filters"}
+    assert set(METHODS) == {"drm", "naive", "gating", "median", "temporal", "rs-filters", "drm-glass"}
 
 
 def test_reliability_source_gets_the_previous_frame():

@@ -156,9 +156,10 @@ def test_registry_refuses_clashes_and_bad_classes(toy):
 
 
 def test_methods_state_their_needs():
-    assert list(METHODS) == ["naive", "gating", "median", "temporal", "rs-filters", "drm"]
-    assert [m for m, c in METHODS.items() if c.needs_reliability] == ["drm"]
-    assert [m for m, c in METHODS.items() if c.needs_rgb] == ["drm"]
+    assert list(METHODS) == ["naive", "gating", "median", "temporal", "rs-filters", "drm", "drm-glass"]
+    assert [m for m, c in METHODS.items() if c.needs_reliability] == ["drm", "drm-glass"]
+    assert [m for m, c in METHODS.items() if c.needs_rgb] == ["drm", "drm-glass"]
+    assert [m for m, c in METHODS.items() if c.needs_glass] == ["drm-glass"]
     cfg = CostmapConfig(confirm_frames=2)
     assert Fuser("temporal", cfg).backend.confirm_frames == 3  # BaselineConfig.temporal_frames
     assert Fuser("drm", cfg, reliability=lambda f: np.ones(f.shape, np.float32)).backend.confirm_frames == 2

@@ -330,7 +330,7 @@ def test_config_errors_name_the_key():
 
 
 def test_every_method_runs_through_the_tsdf_backend():
-    from glaresim.costmap import METHODS, Fuser, fuse_frames
+    from glaresim.costmap import METHODS, Fuser, GlassEstimate, fuse_frames
     from glaresim.costmap.synthetic import corridor_frames, oracle_reliability
 
     intr = Intrinsics.from_hfov(106, 60, 87.0)
@@ -339,10 +339,13 @@ def test_every_method_runs_through_the_tsdf_backend():
     direct = TsdfCostmap(config)
     for f in frames:
         direct.update_frame(f)
+    def no_glass(frame):  # a glass source that sees none: drm-glass runs as drm
+        return GlassEstimate(np.zeros(frame.shape, np.float32), np.zeros(frame.shape, np.float32))
+
     for method in METHODS:
-        fuser = Fuser(method, config, oracle_reliability)
+        fuser = Fuser(method, config, oracle_reliability, glass=no_glass)
         assert isinstance(fuser.backend, TsdfCostmap)
-        res = fuse_frames(frames, method, config, oracle_reliability)
+        res = fuse_frames(frames, method, config, oracle_reliability, glass=no_glass)
         assert len(res.rows) == len(frames)
         assert res.occupied.any(), method  # the corridor's walls and box
         if method == "naive":  # w = 1 everywhere: the same map as integrating the frames directly

@@ -8,6 +8,8 @@
   the ``MapBackend`` and ``CostLayer`` protocols, ``merge_max``).
 - ``TsdfCostmap`` / ``TsdfConfig`` (``tsdf``): the nvblox-style TSDF map and its 2-D slice, the 'tsdf' entry of
   ``BACKENDS`` (``CostmapConfig.backend``).
+- ``GlassLayer`` / ``GlassEstimate`` / ``glass_from_ground_truth`` (``glass``): the glass layer of 'drm-glass'
+  (issue 42), a glass source's estimate and the oracle source.
 - ``Fuser`` / ``fuse_frames``: a method, a map backend and cost layers, with one shared ``CostmapConfig``.
 - ``write_fuse_outputs``: PNG, map_server YAML + PGM, per-frame CSV, timeline picture.
 
@@ -34,6 +36,10 @@ _LAZY = {
     "FuseResult": "glaresim.costmap.fusion",
     "Fuser": "glaresim.costmap.fusion",
     "fuse_frames": "glaresim.costmap.fusion",
+    "GlassEstimate": "glaresim.costmap.glass",
+    "GlassLayer": "glaresim.costmap.glass",
+    "GlassSource": "glaresim.costmap.glass",
+    "glass_from_ground_truth": "glaresim.costmap.glass",
     "FrameEvidence": "glaresim.costmap.layer",
     "LocalCostmap": "glaresim.costmap.layer",
     "inflate_cropped": "glaresim.costmap.layer",
@@ -63,6 +69,9 @@ __all__ = [
     "FrameEvidence",
     "FuseResult",
     "Fuser",
+    "GlassEstimate",
+    "GlassLayer",
+    "GlassSource",
     "GroundTruthMap",
     "LocalCostmap",
     "MapBackend",
@@ -73,6 +82,7 @@ __all__ = [
     "costs_picture",
     "fuse_frames",
     "get_method",
+    "glass_from_ground_truth",
     "inflate_cropped",
     "map_sets",
     "match_reliability",

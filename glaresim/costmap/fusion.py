@@ -16,6 +16,8 @@ projection, clearing, eq. (1) update, hysteresis and inflation of the backend:
 - ``drm``: RGF: w = R(u) from a reliability source (as a correct-match probability when
   ``CostmapConfig.match_noise_px`` is set: ``match_reliability``), gate tau_R, optional K confirmation
   (``CostmapConfig.confirm_frames``).
+- ``drm-glass``: ``drm`` plus the glass layer (``glaresim.costmap.glass.GlassLayer``): the pixels a glass source
+  calls glass give the backend no depth, and the layer marks their surface points (a glass source is needed).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.costmap.backend import CostLayer, MapBackend, make_backend, merge_max
+from glaresim.costmap.glass import GlassSource
 from glaresim.costmap.methods import METHODS, BaselineConfig, DepthMethod, ReliabilitySource, get_method
 from glaresim.errors import ConfigError
 from glaresim.frame import Frame
@@ -80,6 +83,8 @@ class Fuser:
         params: the method's own ``Params`` instead of the ones read from ``baseline``.
         backend: a name in ``glaresim.costmap.backend.BACKENDS`` (None = ``config.backend``, 'grid' by default).
         layers: cost layers added after the method's own (``DepthMethod.layers``), merged by max.
+        glass: the glass source (a callable Frame -> ``glaresim.costmap.glass.GlassEstimate``), handed to a method
+            that ``needs_glass`` ('drm-glass') and ignored by the others.
 
     Attributes:
         method: the method's name; ``depth_method`` the method object; ``backend`` the map (``map`` is
@@ -89,12 +94,14 @@ class Fuser:
     def __init__(self, method: str, config: CostmapConfig = CostmapConfig(),
                  reliability: ReliabilitySource | None = None, baseline: BaselineConfig = BaselineConfig(),
                  stride: int = 2, *, params: object | None = None, backend: str | None = None,
-                 layers: Sequence[CostLayer] = ()) -> None:
+                 layers: Sequence[CostLayer] = (), glass: GlassSource | None = None) -> None:
         cls = get_method(method)
         self.method = cls.name
         self.config = config
-        self.depth_method: DepthMethod = cls(config, cls.params_from(baseline) if params is None else params,
-                                             reliability)
+        params = cls.params_from(baseline) if params is None else params
+        # the glass source only to a method that reads one: a method class without the argument keeps working
+        extra = {"glass": glass} if cls.needs_glass else {}
+        self.depth_method: DepthMethod = cls(config, params, reliability, **extra)
         name = backend if backend is not None else config.backend
         self.backend: MapBackend = make_backend(name, config, self.depth_method.confirm_frames(), stride)
         self.layers: list[CostLayer] = [*self.depth_method.layers(), *layers]
@@ -165,7 +172,7 @@ def _sensor_rows(frame: Frame, evidence_m: np.ndarray) -> dict:
 def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = CostmapConfig(),
                 reliability: ReliabilitySource | None = None, gt: GroundTruthMap | None = None, *,
                 baseline: BaselineConfig = BaselineConfig(), stride: int = 2,
-                snapshot_every: int = 0) -> FuseResult:
+                snapshot_every: int = 0, glass: GlassSource | None = None) -> FuseResult:
     """Run one method over a sequence of frames.
 
     Args:
@@ -176,10 +183,11 @@ def fuse_frames(frames: Iterable[Frame], method: str, config: CostmapConfig = Co
             window's cells that the ground truth covers, and obstacle recall ``or`` / ``or_glass`` of the
             visible obstacle cells in the window (``glaresim.metrics.obstacle_recall``).
         snapshot_every: keep the costs every n frames (0 = only the last).
+        glass: the glass source of a method that needs one ('drm-glass'; ignored by the others).
     """
     from glaresim.metrics import false_obstacle_rate, free_space_recall, map_sets, obstacle_recall
 
-    fuser = Fuser(method, config, reliability, baseline, stride)
+    fuser = Fuser(method, config, reliability, baseline, stride, glass=glass)
     rows: list[dict] = []
     snapshots: list[tuple[int, GridSpec, np.ndarray]] = []
     costs = None

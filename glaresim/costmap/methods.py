@@ -13,7 +13,8 @@ it needs instead of testing its name. Adding a method is a class and ``register_
         def prepare(self, frame, previous):
             return frame.depth_m, np.full(frame.shape, 0.5, np.float32)
 
-The paper's methods, in table order: 'naive', 'gating', 'median', 'temporal', 'rs-filters', 'drm'.
+The paper's methods, in table order: 'naive', 'gating', 'median', 'temporal', 'rs-filters', 'drm'; then
+'drm-glass' (issue 42): DRM+RGF with the glass layer (``glaresim.costmap.glass``), which needs a glass source.
 """
 
 from __future__ import annotations
@@ -33,10 +34,12 @@ __all__ = [
     "METHODS",
     "PAPER_METHOD",
     "BaselineConfig",
+    "DRMGlassMethod",
     "DRMMethod",
     "DepthMethod",
     "GatingMethod",
     "GatingParams",
+    "GlassParams",
     "MedianMethod",
     "MedianParams",
     "NaiveMethod",
@@ -87,6 +90,8 @@ class DepthMethod:
         needs_rgb: the method (its reliability source) reads ``Frame.rgb``; other frames may be rendered
             without the RGB camera.
         needs_previous: ``prepare`` uses the previous frame (None for the first one).
+        needs_glass: the method reads a glass source (a callable Frame -> ``glaresim.costmap.glass.GlassEstimate``;
+            a Fuser without one raises ConfigError); callers that have none skip the method.
         timing_key: the row key ``prepare``'s time is reported under ('filter_ms', 'reliability_ms'; None =
             not timed, reported as 0).
         Params: the method's own frozen params dataclass.
@@ -95,6 +100,8 @@ class DepthMethod:
         config: the shared costmap configuration.
         params: an instance of ``Params`` (None = ``Params()``).
         reliability: the reliability source of a method that needs one, else ignored.
+        glass: the glass source of a method that needs one, else ignored (keyword; ``Fuser`` passes it only to
+            a method that ``needs_glass``, so a subclass without the argument keeps working).
     """
 
     name: ClassVar[str] = ""
@@ -102,11 +109,12 @@ class DepthMethod:
     needs_reliability: ClassVar[bool] = False
     needs_rgb: ClassVar[bool] = False
     needs_previous: ClassVar[bool] = False
+    needs_glass: ClassVar[bool] = False
     timing_key: ClassVar[str | None] = "filter_ms"
     Params: ClassVar[type] = NoParams
 
     def __init__(self, config: CostmapConfig = CostmapConfig(), params: Any = None,
-                 reliability: ReliabilitySource | None = None) -> None:
+                 reliability: ReliabilitySource | None = None, *, glass: Callable | None = None) -> None:
         params = self.Params() if params is None else params
         if not isinstance(params, self.Params):
             msg = f"method {self.name!r} takes {self.Params.__name__} params, got {type(params).__name__}"
@@ -114,9 +122,14 @@ class DepthMethod:
         if self.needs_reliability and reliability is None:
             msg = f"method {self.name!r} needs a reliability source (a callable Frame -> (H, W) R in [0, 1])"
             raise ConfigError(msg, key="reliability")
+        if self.needs_glass and glass is None:
+            msg = (f"method {self.name!r} needs a glass source (a callable Frame -> GlassEstimate: "
+                   "glaresim.costmap.glass.glass_from_ground_truth, or glaresim.drm.glass.GlassHead)")
+            raise ConfigError(msg, key="glass")
         self.config = config
         self.params = params
         self.reliability = reliability if self.needs_reliability else None
+        self.glass = glass if self.needs_glass else None
 
     @classmethod
     def params_from(cls, baseline: BaselineConfig) -> Any:
@@ -305,8 +318,8 @@ class DRMMethod(DepthMethod):
     timing_key = "reliability_ms"
 
     def __init__(self, config: CostmapConfig = CostmapConfig(), params: Any = None,
-                 reliability: ReliabilitySource | None = None) -> None:
-        super().__init__(config, params, reliability)
+                 reliability: ReliabilitySource | None = None, *, glass: Callable | None = None) -> None:
+        super().__init__(config, params, reliability, glass=glass)
         self._wants_previous = _accepts_previous(reliability)
 
     def confirm_frames(self) -> int:
@@ -325,6 +338,55 @@ class DRMMethod(DepthMethod):
 
             rel = match_reliability(rel, frame.depth_m, frame.intrinsics.fx_px, c.stereo_baseline_m, c.match_noise_px)
         return frame.depth_m, rel
+
+
+@dataclass(frozen=True)
+class GlassParams:
+    """The glass layer of 'drm-glass'."""
+
+    tau_glass: float = 0.5
+    """A pixel is glass where the source's p_glass >= tau_glass."""
+
+
+@register_method
+class DRMGlassMethod(DRMMethod):
+    """DRM+RGF plus the glass layer (issue 42): the camera sees through a pane and its rays would clear the pane's
+    cells, so the pixels whose first surface the glass source calls glass (p_glass >= ``tau_glass``) give the
+    backend no depth (their rays neither mark nor clear: the cells at and behind the pane keep what they had;
+    the cells in front are cleared by the neighbouring non-glass rays), and a ``GlassLayer`` marks the
+    estimated glass surface points, merged into the backend's costs by max.
+
+    The glass source is called once per frame, in ``prepare``; the layer reads the same estimate through
+    ``estimate`` (the method keeps the last frame's), so layer and method agree and a network runs once.
+    """
+
+    name, label = "drm-glass", "DRM+RGF+glass"
+    needs_glass = True
+    Params = GlassParams
+
+    def __init__(self, config: CostmapConfig = CostmapConfig(), params: Any = None,
+                 reliability: ReliabilitySource | None = None, *, glass: Callable | None = None) -> None:
+        super().__init__(config, params, reliability, glass=glass)
+        from glaresim.costmap.glass import GlassLayer
+
+        self._last: tuple[Frame, Any] | None = None
+        self.glass_layer = GlassLayer(self.estimate, config, self.params.tau_glass)
+
+    def estimate(self, frame: Frame) -> Any:
+        """The frame's ``GlassEstimate`` (the glass source's, computed once per frame and kept)."""
+        if self._last is None or self._last[0] is not frame:
+            from glaresim.costmap.glass import checked_estimate
+
+            self._last = (frame, checked_estimate(self.glass, frame))
+        return self._last[1]
+
+    def layers(self) -> list:
+        return [self.glass_layer]
+
+    def prepare(self, frame: Frame, previous: Frame | None) -> tuple[np.ndarray, np.ndarray | None]:
+        depth, rel = super().prepare(frame, previous)
+        glass = self.estimate(frame).p_glass >= np.float32(self.params.tau_glass)
+        return np.where(glass, np.float32(0.0), depth).astype(np.float32), rel
 
 
 def _accepts_previous(fn: Callable | None) -> bool:

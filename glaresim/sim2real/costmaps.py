@@ -152,7 +152,11 @@ def recording_costmaps(frames: list[Frame], format_name: str, drm: ReliabilitySo
     from glaresim.costmap import GroundTruthMap, costs_picture, fuse_frames, get_method, map_sets
 
     methods = tuple(m for m in config.methods if drm is not None or not get_method(m).needs_reliability)
+    no_glass = [m for m in methods if get_method(m).needs_glass]  # validate has no glass source: skip them
+    methods = tuple(m for m in methods if m not in no_glass)
     result: dict[str, Any] = {"methods": list(methods), "map": config.costmap.backend, "sequences": []}
+    if no_glass:
+        result["skipped_methods"] = {m: "needs a glass source; glaresim validate has none" for m in no_glass}
     for k, seq in enumerate(_sequences(frames, format_name)):
         posed, info = _posed_sequence(seq, config.pose, config.seed)
         entry: dict[str, Any] = {"index": k, "frame_ids": [str(f.meta.get("frame_id", f.meta.get("frame_index")))
