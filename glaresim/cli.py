@@ -44,6 +44,35 @@ def _add_map(p: argparse.ArgumentParser) -> None:
                         "(nvblox-style TSDF and its 2-D slice)")
 
 
+def _add_glass(p: argparse.ArgumentParser, used_by: str) -> None:
+    """The ``--glass`` flag: the glass source of 'drm-glass' (``_glass_source`` resolves it)."""
+    p.add_argument("--glass", default=None, metavar="gt|PATH",
+                   help=f"glass source of drm-glass ({used_by}): gt (the oracle: material_id 4 at the exact depth, "
+                        "emulated frames only) or a glass-head weight file (glaresim drm glass-train); default "
+                        "models/glass.safetensors when it exists")
+
+
+def _glass_source(value: str | None, required: bool):
+    """The glass source ``--glass`` names: the oracle for 'gt', else ``GlassHead.load(PATH)``; without the flag
+    the shipped models/glass.safetensors when it exists, else None (a ConfigError when ``required``)."""
+    from glaresim.costmap import glass_from_ground_truth
+    from glaresim.shipped import shipped_dir
+
+    oracles = {"gt": glass_from_ground_truth}
+    if value in oracles:
+        return oracles[value]
+    path = Path(value) if value is not None else shipped_dir("models") / "glass.safetensors"
+    if value is None and not path.is_file():
+        if required:
+            msg = ("method 'drm-glass' needs a glass source and models/glass.safetensors does not exist: pass "
+                   "--glass gt (the oracle, emulated frames) or --glass PATH (glass-head weights)")
+            raise ConfigError(msg, key="glass")
+        return None
+    from glaresim.drm.glass import GlassHead  # lazily: torch, and only when a head is asked for
+
+    return GlassHead.load(path)
+
+
 def _add_doctor(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "doctor", "print versions, the Mitsuba variant and libLLVM in use", "glaresim doctor")
     p.set_defaults(func=_cmd_doctor)
@@ -76,6 +105,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
                    help="trajectory pose stride between frames (default 6: 0.2 s apart at 30 fps)")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the emulator's)")
     p.add_argument("--model", type=Path, default=None, help="DRM weights (default: the shipped model)")
+    _add_glass(p, "the demo adds drm-glass when one is available")
     _add_map(p)
     p.set_defaults(func=_cmd_demo)
 
@@ -84,7 +114,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from glaresim.demo import run_demo
 
     result = run_demo(args.out, width=args.width, height=args.height, frames=args.frames, stride=args.stride,
-                      spp=args.spp, model=args.model, map_backend=args.map)
+                      spp=args.spp, model=args.model, map_backend=args.map,
+                      glass=_glass_source(args.glass, required=False))
     for key, value in result.summary.items():
         print(f"{key}: {value}")
     print(f"wrote {', '.join(sorted(p.name for p in result.out_dir.iterdir()))} to {result.out_dir}")
@@ -277,7 +308,8 @@ def _cmd_scene_show(args: argparse.Namespace) -> int:
 def _add_fuse(sub: argparse._SubParsersAction) -> None:
     p = _parser(sub, "fuse", "fuse a sequence of frames into a local costmap with one method",
                 "glaresim fuse data/heldout --method drm --sequence 0 --out fuse-drm",
-                "glaresim fuse data/heldout --method drm --map tsdf --out fuse-drm-tsdf")
+                "glaresim fuse data/heldout --method drm --map tsdf --out fuse-drm-tsdf",
+                "glaresim fuse data/heldout --method drm-glass --glass gt --out fuse-drm-glass")
     p.add_argument("input", help="a dataset folder, a real recording, or synthetic:corridor (scripted stand-in)")
     from glaresim.costmap import METHODS  # the registry: every registered method is a choice
 
@@ -287,6 +319,7 @@ def _add_fuse(sub: argparse._SubParsersAction) -> None:
                    help="--method drm with the oracle reliability (soft target vs the frames' reference depth)")
     p.add_argument("--sequence", type=int, default=0, help="which (scene, seed) sequence of a dataset (default 0)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    _add_glass(p, "read by --method drm-glass only")
     _add_map(p)
     p.set_defaults(func=_cmd_fuse)
 
@@ -304,9 +337,10 @@ def _cmd_fuse(args: argparse.Namespace) -> int:
             from glaresim.drm.infer import Reliability
 
             reliability = Reliability(args.model)
+    glass = _glass_source(args.glass, required=True) if METHODS[args.method].needs_glass else None
     gt = scene_ground_truth(frames)
     result = fuse_frames(frames, args.method, CostmapConfig(backend=args.map), reliability=reliability, gt=gt,
-                         snapshot_every=max(len(frames) // 8, 1))
+                         snapshot_every=max(len(frames) // 8, 1), glass=glass)
     written = write_fuse_outputs(result, args.out)
     print(f"frames: {len(frames)}  method: {args.method}  map: {args.map}")
     if gt is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -52,9 +53,13 @@ class DemoResult:
 
 
 def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8, stride: int = 6,
-             spp: int | None = None, model: str | Path | None = None, map_backend: str = "grid") -> DemoResult:
+             spp: int | None = None, model: str | Path | None = None, map_backend: str = "grid",
+             glass: Callable | None = None) -> DemoResult:
     """Emulate ``frames`` frames along corridor_L2's trajectory (every ``stride``-th pose), fuse them into the
     map backend ``map_backend`` (``CostmapConfig.backend``: 'grid' or 'tsdf'; ``summary['map']`` says which).
+    With a glass source ``glass`` (a callable Frame -> ``glaresim.costmap.GlassEstimate``: the oracle
+    ``glass_from_ground_truth`` or a ``glaresim.drm.glass.GlassHead``) and DRM weights, 'drm-glass' runs too
+    (``costmap_drm-glass.png``); ``summary['glass']`` says which source, or why it was skipped.
 
     Writes ``side_by_side.png`` (IR | measured depth | exact depth | error of the last frame),
     ``costmap_naive.png``, ``costmap_drm.png`` (when DRM weights exist; each the final map with the ground
@@ -64,7 +69,7 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
     """
     import cv2
 
-    from glaresim.costmap import BACKENDS, fuse_frames
+    from glaresim.costmap import BACKENDS, METHODS, fuse_frames
     from glaresim.costmap.output import run_picture
     from glaresim.errors import ConfigError, ModelError
     from glaresim.metrics import hole_rate, rmse_m, spike_rate
@@ -110,9 +115,16 @@ def run_demo(out_dir: Path, width: int = 424, height: int = 240, frames: int = 8
         reliability = None
         summary["drm"] = f"skipped: {err}"
     methods = ["naive", "gating"] + (["drm"] if reliability is not None else [])
+    if glass is None:
+        summary["glass"] = "skipped: no glass source (--glass gt|PATH, or models/glass.safetensors)"
+    else:
+        summary["glass"] = getattr(glass, "__name__", type(glass).__name__)
+        if reliability is not None:
+            methods += [m for m, cls in METHODS.items() if cls.needs_glass]
     path_xy_m = np.array([f.T_world_from_camera[:2, 3] for f in seq], float)
     for method in methods:
-        result = fuse_frames(seq, method, cmap, reliability=reliability, gt=gt)  # used by the methods that need one
+        # reliability and glass: used by the methods that need them
+        result = fuse_frames(seq, method, cmap, reliability=reliability, gt=gt, glass=glass)
         last = result.rows[-1]
         summary["methods"][method] = {"FOR": _finite(last.get("for")), "FSR": _finite(last.get("fsr")),
                                       "OR": _finite(last.get("or")), "OR_glass": _finite(last.get("or_glass")),

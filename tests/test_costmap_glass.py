@@ -246,3 +246,21 @@ def test_pixels_below_tau_glass_are_not_glass():
     drm = fuse_frames(frames, "drm", reliability=ones)
     glass = fuse_frames(frames, "drm-glass", reliability=ones, glass=weak)
     np.testing.assert_array_equal(glass.costs, drm.costs)
+
+
+# --- the command line --------------------------------------------------------------------------------------
+
+
+def test_fuse_cli_needs_a_glass_source_for_drm_glass(tmp_path, monkeypatch, capsys):
+    from glaresim import shipped
+    from glaresim.cli import main
+
+    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "no-models")  # no shipped glass head
+    args = ["fuse", "synthetic:corridor", "--method", "drm-glass", "--oracle", "--out", str(tmp_path / "out")]
+    assert main(args) == 2
+    assert "models/glass.safetensors does not exist: pass --glass gt" in capsys.readouterr().err
+    # the scripted corridor has no material classes: the oracle says so, naming the frame
+    assert main([*args, "--glass", "gt"]) == 2
+    assert "key 'material_id': frame 0: the ground-truth glass source needs" in capsys.readouterr().err
+    # the other methods ignore --glass
+    assert main(["fuse", "synthetic:corridor", "--method", "naive", "--glass", "gt", "--out", str(tmp_path / "n")]) == 0
