@@ -557,6 +557,27 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
                    help="JSON report of `benchmarks/bench_drm.py --json` (latency per backend)")
     c.add_argument("--out", type=Path, default=Path("models/MODEL_CARD.md"))
     c.set_defaults(func=_cmd_drm_card)
+    g = _parser(dsub, "glass-train", "train the glass head (P(first surface is glass) and its depth) on synthetic "
+                "dataset folders; write its weights (safetensors)",
+                "glaresim drm glass-train data/corridors data/tabletop --out models/glass.safetensors --epochs 20")
+    g.add_argument("datasets", nargs="+", type=Path, metavar="DATA",
+                   help="rendered dataset folder(s) (glaresim render)")
+    g.add_argument("--out", type=Path, required=True, help="weight file to write")
+    g.add_argument("--epochs", type=positive_int, default=20)
+    g.add_argument("--batch-size", type=positive_int, default=8)
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--max-steps", type=positive_int, default=None, help="stop after this many optimizer steps")
+    g.add_argument("--val-fraction", type=float, default=0.2, help="share of scenes held out (0: none)")
+    g.add_argument("--cache", action="store_true", help="keep decoded items in memory")
+    g.set_defaults(func=_cmd_drm_glass_train)
+    ge = _parser(dsub, "glass-eval", "score a glass head on synthetic dataset folders: AUPRC of P(glass), base rate, "
+                 "surface-depth MAE inside the glass against depth_gt_m beside the camera's own, per glare level",
+                 "glaresim drm glass-eval data/heldout --model models/glass.safetensors --out glass-eval.json")
+    ge.add_argument("datasets", nargs="+", type=Path, metavar="DATA", help="rendered dataset folder(s)")
+    ge.add_argument("--model", type=Path, default=None, help="glass weight file (default models/glass.safetensors)")
+    ge.add_argument("--backend", choices=_BACKEND_CHOICES, default="auto")
+    ge.add_argument("--out", type=Path, default=None, help="also write the report as JSON here")
+    ge.set_defaults(func=_cmd_drm_glass_eval)
 
 
 def _cmd_drm_export(args: argparse.Namespace) -> int:
@@ -642,6 +663,38 @@ def _cmd_drm_card(args: argparse.Namespace) -> int:
     inputs = read_card_inputs(args.eval, args.notes, args.latency)
     model = None if args.no_model else (args.model or default_model_path())
     print(f"wrote {write_model_card(args.out, model, inputs.eval_report, inputs.notes, inputs.latency)}")
+    return 0
+
+
+def _cmd_drm_glass_train(args: argparse.Namespace) -> int:
+    import logging
+
+    from glaresim.drm.glass import train_glass
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    result = train_glass(args.datasets, args.out, args.epochs, args.batch_size, args.seed, args.max_steps,
+                         val_fraction=args.val_fraction, cache=args.cache)
+    val = result.history[-1].get("val", {}) if result.history else {}
+    print(f"trained {result.steps} steps; validation AUPRC {val.get('auprc')} (base rate {val.get('base_rate')}), "
+          f"surface MAE {val.get('surface_mae_m')} m; wrote {result.out_path}")
+    return 0
+
+
+def _cmd_drm_glass_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from glaresim.drm.glass import GlassHead, evaluate_glass_directory
+    from glaresim.jsonutil import json_ready
+
+    report = evaluate_glass_directory(args.datasets, GlassHead.load(args.model, backend=args.backend))
+    for level, r in report["levels"].items():
+        print(f"{level}: AUPRC {r['auprc']:.4f} (base rate {r['base_rate']:.4f}), "
+              f"surface MAE {r['surface_mae_m']:.4f} m, raw MAE {r['raw_mae_m']:.4f} m, "
+              f"{r['pixels']} glass pixels in {r['frames']} frames")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(json_ready(report), indent=2, sort_keys=True, allow_nan=False) + "\n")
+        print(f"wrote {args.out}")
     return 0
 
 

@@ -95,7 +95,8 @@ def _sub_parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()) ->
 SUB_COMMANDS = {
     ("doctor",), ("demo",), ("render",), ("dataset",), ("dataset", "verify"), ("dataset", "stats"), ("emulate",),
     ("scene",), ("scene", "list"), ("scene", "show"), ("fuse",), ("train",), ("drm",), ("drm", "export"),
-    ("drm", "eval"), ("drm", "refine"), ("drm", "calibrate"), ("drm", "info"), ("drm", "card"), ("reproduce",),
+    ("drm", "eval"), ("drm", "refine"), ("drm", "calibrate"), ("drm", "info"), ("drm", "card"), ("drm", "glass-train"),
+    ("drm", "glass-eval"), ("reproduce",),
     ("validate",), ("calibrate",),
 }
 
