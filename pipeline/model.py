@@ -121,6 +121,9 @@ PLANS: dict[str, ModelPlan] = {
         fit=DataSet("v4-fit", _V4_SPECS, seeds=tuple(range(30, 33)), **_F4),
         calibration=DataSet("v4-cal", _V4_SPECS, seeds=tuple(range(40, 43)), **_F4),
         heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
+        # 4 epochs of ~1050 training frames: ~525 steps of 8, against v3.1's 480 (6 epochs of 629 frames), whose
+        # validation AUPRC had flattened by its third epoch
+        train_args=("--epochs", "4", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
     ),
     # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
     # 557 frames (L0 seeds 0-23 whole, L1 seeds 0-12 in part); the rebuild renders L0 and L1 whole. Its
