@@ -11,6 +11,11 @@ network, bilinear upsampling, validity mask), with and without the weight file's
 Last, int8 (``Reliability(precision='int8')``, ``int8_onnx_bytes``) against float, interleaved run by run
 so both see the same load: the network pass and the whole call, each int8 row with its ratio to float.
 Target: <= 5 ms per frame with onnxruntime on 2 cores (the paper: 6.5 ms on a Jetson Orin Nano GPU).
+Then the glass head (issue 42, ``glaresim.drm.glass``) beside DRM-Net in the same run, interleaved round by
+round: the network pass at 320x240 and the whole ``GlassHead`` / ``Reliability`` call on 320x240 and 848x480
+frames, and what the glass head adds to DRM-Net (goal: at most 5 ms more). ``--glass PATH`` times a trained
+glass head, else a randomly initialised ``GlassNet`` (the output says which); ``--glass-only`` runs that
+section alone.
 Weights do not change the cost; without shipped weights a randomly initialised network is timed.
 ``--json`` also writes every row (``glaresim.drm.card.LATENCY_SCHEMA``), with the machine, for
 ``glaresim drm card --latency``; rows marked ``card`` are the ones the model card shows.
@@ -74,7 +79,6 @@ def main() -> None:
     import onnxruntime as ort
 
     from glaresim.drm import DRMNet, Reliability, int8_onnx_bytes, load_model, onnx_bytes
-    from glaresim.drm.card import LATENCY_SCHEMA
     from glaresim.drm.weights import default_model_path
     from glaresim.frame import Frame, Intrinsics
 
@@ -83,6 +87,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--model", type=Path, default=None, help="weight file (default: shipped, else random)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here (for `drm card --latency`)")
+    parser.add_argument("--glass", type=Path, default=None,
+                        help="glass-head weight file (default: models/glass.safetensors if it exists, else random)")
+    parser.add_argument("--glass-only", action="store_true", help="time only the glass head beside DRM-Net")
     args = parser.parse_args()
 
     path = args.model or default_model_path()
@@ -104,6 +111,10 @@ def main() -> None:
     sections: list[dict] = []
     print(f"torch {torch.__version__}, onnxruntime {ort.__version__}, {os.cpu_count()} CPUs, load average {load}")
 
+    sections.append(_glass_section(model, args))
+    if args.glass_only:
+        _write_json(args, sections, source, path, load)
+        return
     rows = []
     with torch.inference_mode():
         rows.append((f"torch eager threads {args.threads}", *_time(lambda: model(x), args.repeats)))
@@ -205,6 +216,68 @@ def main() -> None:
                 print(f"{name:<42} {med:>10.2f} {p90:>8.2f} {ratio:>8.2f}x")
         sections.append(_section(f"int8 against float, run in turn round by round, {threads} "
                                  f"thread{'s' * (threads > 1)}", measured, ratio_to="float in the same rounds"))
+    _write_json(args, sections, source, path, load)
+
+
+def _glass_section(model: torch.nn.Module, args: argparse.Namespace) -> dict:
+    """The glass head beside DRM-Net (both onnxruntime, ``args.threads`` threads, no spinning, as the sources
+    run), interleaved round by round; prints the table and what the glass head adds."""
+    from glaresim.drm import Reliability
+    from glaresim.drm.glass import GlassHead, GlassNet, default_glass_path, glass_input
+    from glaresim.frame import Frame, Intrinsics
+    from pipeline.runtime import interleaved_samples_ms
+
+    glass_path = args.glass or default_glass_path()
+    if args.glass is not None or glass_path.exists():
+        head = GlassHead.load(glass_path, backend="onnxruntime", threads=args.threads)
+        glass_source = f"{head.info.path.name} (sha256 {head.info.sha256[:12]})"
+    else:
+        torch.manual_seed(0)
+        head = GlassHead(model=GlassNet(), backend="onnxruntime", threads=args.threads)
+        glass_source = "random initialisation (no glass weight file: the cost is the same)"
+    drm = Reliability(model=model, backend="onnxruntime", threads=args.threads, refine=False, calibrate=False)
+    params = sum(p.numel() for p in head.model.parameters())
+    print(f"\nglass head ({params} parameters; weights: {glass_source}) beside DRM-Net, onnxruntime, "
+          f"{args.threads} threads, interleaved:")
+    rng = np.random.default_rng(1)
+    xd = rng.random((1, 5, 240, 320), dtype=np.float32)
+    c = head.model.config
+    xg = glass_input(rng.random((240, 320, 3), dtype=np.float32), rng.uniform(0.3, 8.0, (240, 320)).astype(np.float32),
+                     c.norm)[None]
+    fns = {"DRM-Net network 320x240": lambda: drm.predict_input(torch.from_numpy(xd)),
+           "glass network 320x240": lambda: head.predict_input(xg)}
+    for w, h in ((320, 240), (848, 480)):
+        depth = rng.uniform(0.3, 8.0, (h, w)).astype(np.float32)
+        depth[rng.random((h, w)) < 0.1] = 0.0
+        frame = Frame(depth_m=depth, intrinsics=Intrinsics.from_hfov(w, h, 89.0),
+                      rgb=rng.integers(0, 256, (h, w, 3), dtype=np.uint8))
+        fns[f"DRM-Net call {w}x{h}"] = lambda f=frame: drm(f)
+        fns[f"glass call {w}x{h}"] = lambda f=frame: head(f)
+    samples = interleaved_samples_ms(fns, args.repeats, 5)
+    rows = []
+    print(f"{'variant':<42} {'median ms':>10} {'p90 ms':>8} {'vs DRM':>9}")
+    for name, ms in samples.items():
+        base = samples[name.replace("glass", "DRM-Net", 1)] if name.startswith("glass") else ms
+        ratio = statistics.median(a / b for a, b in zip(ms, base, strict=True))
+        srt = sorted(ms)
+        rows.append((name, statistics.median(srt), srt[int(0.9 * (len(srt) - 1))], ratio))
+        print(f"{name:<42} {rows[-1][1]:>10.2f} {rows[-1][2]:>8.2f} {ratio:>8.2f}x")
+    for kind in ("network 320x240", "call 320x240", "call 848x480"):
+        drm_ms = statistics.median(samples[f"DRM-Net {kind}"])
+        glass_ms = statistics.median(samples[f"glass {kind}"])
+        print(f"{kind}: DRM-Net {drm_ms:.2f} ms; DRM-Net + glass head {drm_ms + glass_ms:.2f} ms: the glass head "
+              f"adds {glass_ms:.2f} ms (goal <= 5 ms)")
+    return _section(f"Glass head beside DRM-Net, onnxruntime, {args.threads} threads, interleaved (weights: "
+                    f"{glass_source})", rows, ratio_to="DRM-Net's same row in the same rounds")
+
+
+def _write_json(args: argparse.Namespace, sections: list[dict], source: str, path: Path, load: str) -> None:
+    import os
+
+    import onnxruntime as ort
+
+    from glaresim.drm.card import LATENCY_SCHEMA
+
     if args.json is not None:
         import datetime
         import json
@@ -222,7 +295,8 @@ def main() -> None:
                               "threads": args.threads, "repeats": args.repeats,
                               "weights": source.replace(str(path.parent) + "/", "")},
                   "targets": ["issue 20: the network <= 5 ms at 320x240 with 2 threads; the whole Reliability "
-                              "call at 848x480 <= 8 ms"],
+                              "call at 848x480 <= 8 ms", "issue 42: the glass head at most 5 ms more than "
+                              "DRM-Net at 320x240"],
                   "sections": sections}
         args.json.write_text(json.dumps(report, indent=1) + "\n")
         print(f"\nwrote {args.json}")

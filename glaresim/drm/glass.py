@@ -803,9 +803,10 @@ class GlassHead:
         if p.shape != (h, w):
             p = cv2.resize(p, (w, h), interpolation=cv2.INTER_LINEAR)
             surface = cv2.resize(surface, (w, h), interpolation=cv2.INTER_LINEAR)
-        p = np.clip(p, 0.0, 1.0).astype(np.float32)
-        surface = np.where(p >= np.float32(self.surface_min_p), surface, np.float32(0.0)).astype(np.float32)
-        return GlassEstimate(p_glass=p, surface_depth_m=surface)
+        p = np.clip(p, 0.0, 1.0, out=np.ascontiguousarray(p, dtype=np.float32))
+        if self.surface_min_p > 0.0:
+            surface[p < np.float32(self.surface_min_p)] = 0.0
+        return GlassEstimate(p_glass=p, surface_depth_m=np.ascontiguousarray(surface, dtype=np.float32))
 
 
 # -- evaluation -------------------------------------------------------------------------------------------------
