@@ -88,6 +88,10 @@ def main() -> None:
     render_s = time.perf_counter() - t0
     source, text = reliability_source(config)
     methods = args.methods.split(",")
+    no_glass = [m for m in methods if m in METHODS and METHODS[m].needs_glass]
+    if no_glass:  # bench_rgf has no glass source (issue 42's drm-glass): skipped, as drm is without weights
+        print(f"skipping {', '.join(no_glass)}: needs a glass source, which bench_rgf has none of")
+        methods = [m for m in methods if m not in no_glass]
     maps = args.map.split(",")
     for name in maps:
         if name not in BACKENDS:
