@@ -740,6 +740,11 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
                    help="emulated resolution (default 424x240)")
     p.add_argument("--methods", type=name_list, default=None, help="comma-separated costmap methods (default: all)")
     p.add_argument("--subsample", type=int, default=1, help="use every n-th recording pixel (default 1)")
+    p.add_argument("--glass", type=Path, default=None, metavar="PATH",
+                   help="glass-head weight file: adds the glass block (AUPRC of P(glass) against the transparent "
+                   "mask, surface-depth MAE) per recording with a mask (default models/glass.safetensors if it "
+                   "exists, else none)")
+    p.add_argument("--no-glass", action="store_true", help="no glass block, even with models/glass.safetensors")
     _add_map(p)
     p.set_defaults(func=_cmd_validate)
 
@@ -758,11 +763,24 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         from glaresim.drm.infer import REFINE_MODES
 
         drm, info = drm_source(args.model, args.backend, refine=REFINE_MODES[args.refine])
-    report = validate_recordings(args.recordings, args.out, drm, config, model_info=info)
+    glass, glass_info = None, None
+    if not args.no_glass:
+        from glaresim.drm.glass import GlassHead, default_glass_path
+
+        glass_path = args.glass if args.glass is not None else default_glass_path()
+        if args.glass is not None or glass_path.is_file():
+            glass = GlassHead.load(glass_path, backend=args.backend)
+            glass_info = {"path": str(glass_path), "sha256": glass.info.sha256}
+    report = validate_recordings(args.recordings, args.out, drm, config, model_info=info, glass=glass,
+                                 glass_info=glass_info)
     for name, rec in report["recordings"].items():
         print(f"{name}: {rec['frames']} frames, AUPRC (unreliable, pixels with depth) "
               + ", ".join(f"{m} {v:.3f}" for m, v in rec["auprc"].items())
               + f"; base rate {rec['unreliable_rate']:.3f}")
+        if "glass" in rec:
+            g = rec["glass"]
+            print(f"  glass: AUPRC {g['auprc']:.3f} (base rate {g['base_rate']:.3f}), surface MAE "
+                  f"{g['surface_mae_m']:.4f} m against the camera's {g['raw_mae_m']:.4f} m")
     print(f"wrote {args.out / 'index.html'} and {args.out / 'report.json'}")
     return 0
 

@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.sim2real.inputs import safe_name
 from glaresim.sim2real.sensor import range_label
 
-__all__ = ["DEFINITIONS", "report_html", "write_figures"]
+__all__ = ["DEFINITIONS", "glass_figure", "report_html", "write_figures"]
 
 DEFINITIONS = {
     "hole_rate": "invalid or out-of-range pixels / pixels (glaresim.metrics.hole_rate, range 0.17-10 m)",
@@ -40,6 +41,11 @@ DEFINITIONS = {
     "costmap": "every method on the recording; FOR / FSR (paper eqs. 5-6) against the map the same "
                "costmap code builds from the reference depth D* (method naive): O_gt = its inflated "
                "occupied cells, F_gt = its other known cells; 'pose' says where the camera pose came from",
+    "glass": "the glass head (issue 42) on frames with a transparent mask (ClearGrasp object_mask / emulator "
+             "glass): auprc = average precision of P(glass) against the mask over every pixel; base_rate = the "
+             "mask's share of pixels (the AUPRC of an uninformative score); surface_mae_m = mean |surface depth - "
+             "D*| inside the mask (D*: ClearGrasp's opaque stand-ins); raw_mae_m = the camera's own depth there, "
+             "where it has any, against the same D*; pixels = mask pixels",
 }
 
 
@@ -102,6 +108,8 @@ def write_figures(report: Mapping[str, Any], out: Path) -> dict[str, list[str]]:
         plt.close(fig)
         files.append(f"{stem}-reliability.png")
         _reliability_plot(plt, rec, f"{name}: detecting unreliable pixels", out / files[-1])
+        if "glass" in rec:
+            files.append(rec["glass"]["figure"])
         if any("figure" in s for s in rec["costmap"]["sequences"]):
             files += [s["figure"] for s in rec["costmap"]["sequences"] if "figure" in s]
         figures[name] = files
@@ -109,6 +117,39 @@ def write_figures(report: Mapping[str, Any], out: Path) -> dict[str, list[str]]:
                       out / "overall-reliability.png")
     figures["overall"] = ["overall-reliability.png"]
     return figures
+
+
+def glass_figure(rows: Sequence[tuple[Any, np.ndarray, np.ndarray, np.ndarray]], title: str, path: Path) -> Path:
+    """The glass head's figure: per frame a row of its transparent mask, P(glass) (0-1) and the surface depth
+    (metres, 0 = no estimate, one colour scale over the rows); ``rows``: (frame id, mask, p_glass, surface)."""
+    plt = _plt()
+    rows = list(rows)
+    if not rows:
+        msg = "glass_figure needs at least one frame"
+        raise ConfigError(msg, path=path, key="glass")
+    surfaces = [r[3][r[3] > 0] for r in rows]
+    top = max((float(np.percentile(v, 99)) for v in surfaces if v.size), default=1.0)
+    h, w = rows[0][1].shape
+    fig, axes = plt.subplots(len(rows), 3, figsize=(10, 0.5 + 3.2 * len(rows) * h / w * 1.1), squeeze=False)
+    for ax_row, (frame_id, mask, p, surface) in zip(axes, rows, strict=True):
+        for ax, img, label, vmax, cmap in ((ax_row[0], mask.astype(np.float32), "transparent mask", 1.0, "gray"),
+                                           (ax_row[1], p, "P(glass)", 1.0, "magma"),
+                                           (ax_row[2], surface, "surface depth (m)", top, "viridis")):
+            im = ax.imshow(img, vmin=0.0, vmax=vmax, cmap=cmap, interpolation="nearest")
+            ax.set_title(f"{frame_id}: {label}", fontsize=8)
+            ax.set_axis_off()
+            fig.colorbar(im, ax=ax, fraction=0.035)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def _glass_table(block: Mapping[str, Any]) -> str:
+    keys = ("auprc", "base_rate", "surface_mae_m", "raw_mae_m", "pixels", "surface_pixels", "raw_pixels", "frames")
+    return _table(list(keys), [[block[k] for k in keys]])
 
 
 def _reliability_plot(plt: Any, block: Mapping[str, Any], title: str, path: Path) -> None:
@@ -186,6 +227,9 @@ def report_html(report: Mapping[str, Any]) -> str:
                          f"(with depth), {_fmt(block['unreliable_rate_all'])} (all)</p>")
             parts.append(_table(rel_header, [(m, block["auprc"][m], block["auprc_all"][m], block["f1"][m],
                                               block["f1_all"][m]) for m in block["auprc"]]))
+        if "glass" in rec:
+            parts.append("<h3>Glass head</h3>")
+            parts.append(_glass_table(rec["glass"]))
         parts.append("<h3>Costmaps</h3>")
         for seq in rec["costmap"]["sequences"]:
             ids = ", ".join(seq["frame_ids"])
@@ -206,6 +250,9 @@ def report_html(report: Mapping[str, Any]) -> str:
                  f"{_fmt(o['unreliable_rate_all'])} (all)</p>")
     parts.append(_table(rel_header, [(m, o["auprc"][m], o["auprc_all"][m], o["f1"][m], o["f1_all"][m])
                                      for m in o["auprc"]]))
+    if "glass" in o:
+        parts.append("<h3>Glass head, all recordings</h3>")
+        parts.append(_glass_table(o["glass"]))
     if "colour" in o:
         parts.append("<h3>Colour, all recordings</h3>")
         parts.append(_colour_table(o["colour"]))

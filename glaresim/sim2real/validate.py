@@ -35,6 +35,15 @@ What the report holds, per recording (``report.json`` keys in brackets):
   when it faces the camera's up direction; when none of these holds the costmap is skipped and the
   report says why. Independent views (ClearGrasp) are separate maps; a short static sequence is looped
   to ``PoseConvention.min_frames`` frames so eq. (1) can reach T_on (1 - 0.85^n >= 0.7 needs n >= 8).
+- Glass [``glass``, with a glass source (``glaresim validate --glass PATH``; default models/glass.safetensors
+  where it exists), issue 42]: per recording whose frames carry a transparent mask (``transparent_mask``:
+  ClearGrasp's ``object_mask``, or emulator material 4) and over them all in ``overall['glass']``: ``auprc``
+  of P(glass) against the mask over every pixel, ``base_rate`` (the mask's share of pixels), ``surface_mae_m``
+  (the head's surface depth inside the mask against the reference D*: ClearGrasp's opaque stand-ins),
+  ``raw_mae_m`` (the camera's own depth there, where it has any, against the same D*), ``pixels`` (mask
+  pixels; ``surface_pixels`` / ``raw_pixels``: those with a D* and an estimate / a camera depth), and a figure
+  per recording (``<name>-glass.png``: mask | P(glass) | surface depth, a row per frame, at most 4)
+  (``glaresim.drm.glass.GlassAccumulator``).
 """
 
 from __future__ import annotations
@@ -52,6 +61,7 @@ import numpy as np
 
 from glaresim.config import TAU_R_PAPER, CostmapConfig
 from glaresim.costmap import METHODS
+from glaresim.costmap.glass import GlassSource
 from glaresim.errors import ConfigError
 from glaresim.jsonutil import json_ready
 from glaresim.labels import LabelConfig
@@ -66,10 +76,14 @@ from glaresim.sim2real.reliability import (
     ReliabilitySource,
     reliability_scores,
 )
-from glaresim.sim2real.report import DEFINITIONS, report_html, write_figures
+from glaresim.sim2real.report import DEFINITIONS, glass_figure, report_html, write_figures
 from glaresim.sim2real.sensor import SensorAccumulator, surface_masks
 
-__all__ = ["ColourAccumulator", "ValidateConfig", "emulated_colour_valid", "real_colour_valid", "validate_recordings"]
+__all__ = ["ColourAccumulator", "ValidateConfig", "emulated_colour_valid", "real_colour_valid", "transparent_mask",
+           "validate_recordings"]
+
+GLASS_FIGURE_FRAMES = 4
+"""Most frames (rows) of a recording's glass figure."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +128,8 @@ def validate_recordings(
     config: ValidateConfig = ValidateConfig(),
     *,
     model_info: Mapping[str, Any] | None = None,
+    glass: GlassSource | None = None,
+    glass_info: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write the sim-to-real report (``index.html``, PNGs, ``report.json``) to ``out_dir``; return the report.
 
@@ -125,6 +141,9 @@ def validate_recordings(
         drm: the DRM reliability source (``glaresim.drm.Reliability``: ``(frame, previous=None) -> R``);
             None scores the heuristics only and runs no 'drm' costmap.
         model_info: what to record about the model (path, sha256).
+        glass: a glass source (``glaresim.drm.glass.GlassHead``: Frame -> ``GlassEstimate``); None: no
+            ``glass`` blocks.
+        glass_info: what to record about it (report key ``glass_model``).
     Raises:
         ReaderError: a recording cannot be read. ConfigError: bad options.
     """
@@ -151,6 +170,11 @@ def validate_recordings(
 
     overall = ReliabilityAccumulator(methods, config.tau)
     overall_by_surface: dict[str, ReliabilityAccumulator] = {}
+    overall_glass = None
+    if glass is not None:
+        from glaresim.drm.glass import GlassAccumulator
+
+        overall_glass = GlassAccumulator()
     report_recs: dict[str, Any] = {}
     for path in recordings:
         name = _unique(recording_name(path), report_recs)
@@ -161,8 +185,19 @@ def validate_recordings(
         by_surface: dict[str, ReliabilityAccumulator] = {}
         independent = info["format"] == "cleargrasp"
         previous = None
+        glass_acc = None if glass is None else GlassAccumulator()
+        glass_rows: list[tuple[Any, ...]] = []
         for f in frames:
             sensor.add(f)
+            mask = None if glass is None else transparent_mask(f)
+            if mask is not None:
+                estimate = glass(f)
+                reference = f.depth_gt_m if f.depth_gt_m is not None else np.zeros(f.shape, np.float32)
+                for acc in (glass_acc, overall_glass):
+                    acc.add(estimate, mask, reference, f.depth_m)
+                if len(glass_rows) < GLASS_FIGURE_FRAMES:
+                    glass_rows.append((f.meta.get("frame_id", f.meta.get("frame_index", len(glass_rows))), mask,
+                                       estimate.p_glass, estimate.surface_depth_m))
             scores = reliability_scores(f, None if independent else previous, drm)
             rel.add(f, scores)
             overall.add(f, scores)
@@ -181,6 +216,10 @@ def validate_recordings(
                     colour.add(f.rgb, real_colour_valid(f.rgb), f.meta.get("frame_index"))
             overall_colour.merge(colour)
             rec["colour"] = {**colour.result(), "emulator": emulator_colour}
+        if glass_acc is not None and glass_acc.frames:
+            rec["glass"] = {**glass_acc.result(), "figure": f"{safe_name(name)}-glass.png"}
+            glass_figure(glass_rows, f"{name}: transparent mask | P(glass) | surface depth (m)",
+                         out / rec["glass"]["figure"])
         rec["costmap"] = recording_costmaps(frames, info["format"], drm, config, out, name)
         rec["comparison"] = _comparison(rec["sensor"], synthetic)
         report_recs[name] = rec
@@ -189,10 +228,13 @@ def validate_recordings(
                      "reliability_by_surface": {k: v.result() for k, v in overall_by_surface.items()}}
     if config.colour:
         overall_block["colour"] = {**overall_colour.result(per_frame=False), "emulator": emulator_colour}
+    if overall_glass is not None and overall_glass.frames:
+        overall_block["glass"] = overall_glass.result()
     report = {
         "schema": "glaresim-validate-v1",
         "definitions": DEFINITIONS,
         "model": dict(model_info or {}) if drm is not None else None,
+        **({"glass_model": dict(glass_info or {})} if glass is not None else {}),
         "map": config.costmap.backend,
         "synthetic": synthetic,
         "recordings": report_recs,
@@ -202,6 +244,20 @@ def validate_recordings(
     (out / "index.html").write_text(report_html(report), encoding="utf-8")
     (out / "report.json").write_text(json.dumps(json_ready(report), indent=2, sort_keys=True, allow_nan=False) + "\n")
     return report
+
+
+def transparent_mask(frame: Any) -> np.ndarray | None:
+    """(H, W) bool: where the frame's first surface is transparent, if it says: ClearGrasp's
+    ``extras['object_mask']``, else emulator material class 4 (``extras['material_id']``); None otherwise."""
+    mask = frame.extras.get("object_mask")
+    if mask is not None and mask.ndim == 2 and mask.dtype == np.bool_:
+        return mask
+    material = frame.extras.get("material_id")
+    if material is not None and material.ndim == 2 and material.dtype.kind in "iu":
+        from glaresim.frame import MATERIAL_CLASSES
+
+        return material == MATERIAL_CLASSES["glass"]
+    return None
 
 
 def _unique(name: str, taken: Mapping[str, Any]) -> str:
