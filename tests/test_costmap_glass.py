@@ -152,10 +152,12 @@ def test_a_missing_or_bad_glass_source_is_a_clear_error():
 # --- the pane ----------------------------------------------------------------------------------------------
 
 
-def test_drm_clears_the_pane_and_drm_glass_marks_it():
+@pytest.mark.parametrize("backend", ["grid", "tsdf"])
+def test_drm_clears_the_pane_and_drm_glass_marks_it(backend):
     frames = pane_frames(5)
-    drm = fuse_frames(frames, "drm", reliability=ones, gt=GT)
-    glass = fuse_frames(frames, "drm-glass", reliability=ones, gt=GT, glass=glass_from_ground_truth)
+    config = CostmapConfig(backend=backend)
+    drm = fuse_frames(frames, "drm", config, reliability=ones, gt=GT)
+    glass = fuse_frames(frames, "drm-glass", config, reliability=ones, gt=GT, glass=glass_from_ground_truth)
     c_drm, c_glass = on_grid(drm.costs, drm.spec), on_grid(glass.costs, glass.spec)
     # drm: the rays through the pane cross its cells, so they are free and the cells behind it known free
     assert (c_drm[PANE] == 0).all()
