@@ -61,8 +61,8 @@ GLASS_CLASS = MATERIAL_CLASSES["glass"]
 """``Frame.extras['material_id']`` of glass (docs/contracts.md's material classes)."""
 
 _NO_GATE = -1.0
-"""Gate of the marking pass: every pixel it is given counts (the glass pixels are chosen by p >= tau_glass
-before, and the kernel's gate w > tau is strict, so p = tau_glass exactly must not meet it)."""
+"""Gate of the marking pass: every pixel it is given counts. The glass pixels are chosen before (p >= tau_glass,
+the others get depth 0), and the kernel's own gate (w > tau, strict) would drop a pixel at p = tau_glass."""
 
 
 def glass_from_ground_truth(frame: Frame) -> GlassEstimate:
