@@ -111,18 +111,18 @@ _V4_SPECS = ("corridor_L0", "corridor_L1", "corridor_L2", "randomised", "tableto
 
 PLANS: dict[str, ModelPlan] = {
     # DRM-Net v4 (issue 41): corridors, domain-randomised rooms and tabletops at emulator revision 6 (the
-    # colour imager model), 1312 training frames against v3.1's 781; fit and calibration on all five families'
-    # own seeds, held out on v3.1's held-out corridor seeds.
+    # colour imager model), 1184 training frames against v3.1's 781 (1.52x); fit and calibration on all five
+    # families' own seeds (80 frames each), held out on v3.1's held-out corridor seeds.
     "v4": ModelPlan(
         train=(DataSet("v4-train-corridor", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=tuple(range(14)),
                        **_R8),
-               DataSet("v4-train-randomised", ("randomised",), seeds=tuple(range(20)), **_R8),
-               DataSet("v4-train-tabletop", ("tabletop",), seeds=tuple(range(20)), **_R8)),
-        fit=DataSet("v4-fit", _V4_SPECS, seeds=tuple(range(30, 33)), **_F4),
-        calibration=DataSet("v4-cal", _V4_SPECS, seeds=tuple(range(40, 43)), **_F4),
+               DataSet("v4-train-randomised", ("randomised",), seeds=tuple(range(16)), **_R8),
+               DataSet("v4-train-tabletop", ("tabletop",), seeds=tuple(range(16)), **_R8)),
+        fit=DataSet("v4-fit", _V4_SPECS, seeds=(30, 31), **_F4),
+        calibration=DataSet("v4-cal", _V4_SPECS, seeds=(40, 41), **_F4),
         heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
-        # 4 epochs of ~1050 training frames: ~525 steps of 8, against v3.1's 480 (6 epochs of 629 frames), whose
-        # validation AUPRC had flattened by its third epoch
+        # 4 epochs of ~950 training frames: ~475 steps of 8, as many as v3.1's 480 (6 epochs of 629 frames),
+        # whose validation AUPRC had flattened by its third epoch
         train_args=("--epochs", "4", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
     ),
     # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
