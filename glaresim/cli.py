@@ -569,6 +569,7 @@ def _add_drm(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--max-steps", type=positive_int, default=None, help="stop after this many optimizer steps")
     g.add_argument("--val-fraction", type=float, default=0.2, help="share of scenes held out (0: none)")
     g.add_argument("--cache", action="store_true", help="keep decoded items in memory")
+    g.add_argument("--no-resume", action="store_true", help="start afresh even if OUT.ckpt/last.safetensors exists")
     g.set_defaults(func=_cmd_drm_glass_train)
     ge = _parser(dsub, "glass-eval", "score a glass head on synthetic dataset folders: AUPRC of P(glass), base rate, "
                  "surface-depth MAE inside the glass against depth_gt_m beside the camera's own, per glare level",
@@ -673,7 +674,7 @@ def _cmd_drm_glass_train(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     result = train_glass(args.datasets, args.out, args.epochs, args.batch_size, args.seed, args.max_steps,
-                         val_fraction=args.val_fraction, cache=args.cache)
+                         val_fraction=args.val_fraction, cache=args.cache, resume=not args.no_resume)
     val = result.history[-1].get("val", {}) if result.history else {}
     print(f"trained {result.steps} steps; validation AUPRC {val.get('auprc')} (base rate {val.get('base_rate')}), "
           f"surface MAE {val.get('surface_mae_m')} m; wrote {result.out_path}")

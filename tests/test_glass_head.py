@@ -249,6 +249,35 @@ def test_train_two_steps_writes_loadable_weights(toy_dataset: Path, tmp_path: Pa
     assert head(glass_toy_frame("pane_a", 0, 0, None)).p_glass.shape == (H, W)
 
 
+def test_resumed_training_gives_the_uninterrupted_weights(toy_dataset: Path, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    import glaresim.drm.glass as glass_mod
+
+    kwargs = {"val_fraction": 0.5, "progress": "none"}
+    whole = glass_mod.train_glass([toy_dataset], tmp_path / "whole.safetensors", 2, 2, 5, **kwargs)
+    assert whole.steps == 4  # 4 training frames, batches of 2, 2 epochs
+    save = glass_mod._save_glass_checkpoint
+
+    def save_then_stop(path, model, opt, epoch, *args):
+        save(path, model, opt, epoch, *args)
+        if epoch == 1:
+            raise KeyboardInterrupt  # killed after the first epoch's checkpoint
+
+    monkeypatch.setattr(glass_mod, "_save_glass_checkpoint", save_then_stop)
+    out = tmp_path / "resumed.safetensors"
+    with pytest.raises(KeyboardInterrupt):
+        glass_mod.train_glass([toy_dataset], out, 2, 2, 5, **kwargs)
+    assert not out.exists() and (tmp_path / "resumed.safetensors.ckpt" / "last.safetensors").is_file()
+    monkeypatch.setattr(glass_mod, "_save_glass_checkpoint", save)
+    resumed = glass_mod.train_glass([toy_dataset], out, 2, 2, 5, **kwargs)
+    assert resumed.steps == 4 and [h["epoch"] for h in resumed.history] == [0, 1]
+    for key, value in whole.model.state_dict().items():
+        torch.testing.assert_close(resumed.model.state_dict()[key], value, rtol=0, atol=0)
+    with pytest.raises(ConfigError, match=r"checkpoint was trained with lr=0\.002") as info:
+        glass_mod.train_glass([toy_dataset], out, 3, 2, 5, lr=1e-3, **kwargs)
+    assert info.value.key == "lr"
+
+
 def test_weight_file_errors(tmp_path: Path) -> None:
     from glaresim.drm import DRMNet, save_model
 

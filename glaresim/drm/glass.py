@@ -459,6 +459,7 @@ def train_glass(
     cache: bool = False,
     progress: str = "auto",
     info: Mapping[str, Any] | None = None,
+    resume: bool = True,
 ) -> GlassTrainResult:
     """Train ``GlassNet`` on rendered dataset folders and write its weights to ``out``.
 
@@ -466,9 +467,13 @@ def train_glass(
     ``val_fraction`` of the scenes per glare level held out; 0: no validation). AdamW at ``lr`` with
     cosine decay to 5 % over the steps; batches drawn in an order seeded by (seed, epoch), augmentation by
     (seed, epoch, step), ``torch.use_deterministic_algorithms`` on CPU: the same seed gives the same bytes.
+    After each epoch the weights and the optimizer state go to ``<out>.ckpt/last.safetensors`` (no pickle);
+    with ``resume`` a run continues from there, to the same bytes as an uninterrupted run.
 
     Raises:
-        ConfigError: no dataset, bad epochs/batch size, or a split that leaves no training frame.
+        ConfigError: no dataset, bad epochs/batch size, a split that leaves no training frame, or a checkpoint
+            made with other settings (its ``key`` names the first that differs).
+        ModelError: a checkpoint that is not one of this trainer's.
         DatasetError: a frame without ``material_id`` or ``depth_gt_m`` (``glass_targets``).
     """
     from torch.utils.data import ConcatDataset
@@ -508,12 +513,17 @@ def train_glass(
         steps_per_epoch = math.ceil(len(train_set) / batch_size)
         total = steps_per_epoch * epochs if max_steps is None else min(steps_per_epoch * epochs, max_steps)
         history: list[dict] = []
-        step = 0
-        bar = _progress(progress, total, 0)
+        step, start_epoch = 0, 0
+        ckpt = out.with_name(out.name + ".ckpt") / "last.safetensors"
+        run = {**train_args, "model": config.to_dict()}
+        if resume and ckpt.is_file():
+            start_epoch, step, history = _load_glass_checkpoint(ckpt, model, opt, run)
+            log.info("resumed from %s at epoch %d, step %d", ckpt, start_epoch, step)
+        bar = _progress(progress, total, step)
         t0 = time.perf_counter()
         model.train()
         try:
-            for epoch in range(epochs):
+            for epoch in range(start_epoch, epochs):
                 if step >= total:
                     break
                 order = torch.randperm(len(train_set), generator=torch.Generator().manual_seed(
@@ -554,6 +564,7 @@ def train_glass(
                     record["val"] = val["all"]
                 history.append(record)
                 log.info("epoch %d: %s", epoch, json.dumps(record))
+                _save_glass_checkpoint(ckpt, model, opt, epoch + 1, step, run, history)
         finally:
             bar.close()
         model.eval()
@@ -571,6 +582,45 @@ def train_glass(
         return GlassTrainResult(model=model, history=history, out_path=out, steps=step)
     finally:
         torch.use_deterministic_algorithms(prev_det)
+
+
+_CHECKPOINT_FORMAT = "glaresim-glass-checkpoint-v1"
+_RESUME_KEYS = ("seed", "batch_size", "lr", "weight_decay", "val_fraction", "dice_weight", "depth_weight",
+                "hflip_p", "model")
+"""Settings a resumed run must share with its checkpoint (epochs and max_steps may grow)."""
+
+
+def _save_glass_checkpoint(path: Path, model: GlassNet, opt: torch.optim.Optimizer, epoch: int, step: int,
+                           run: Mapping[str, Any], history: list[dict]) -> None:
+    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+    for pid, state in opt.state_dict()["state"].items():
+        for name, value in state.items():
+            tensors[f"optim.{pid}.{name}"] = torch.as_tensor(value).detach().float().reshape(-1) \
+                if name == "step" else value
+    write_tensors(path, tensors, {"format": _CHECKPOINT_FORMAT, "epoch": str(epoch), "step": str(step),
+                                  "run": json.dumps(run, sort_keys=True), "history": json.dumps(history)})
+
+
+def _load_glass_checkpoint(path: Path, model: GlassNet, opt: torch.optim.Optimizer,
+                           run: Mapping[str, Any]) -> tuple[int, int, list[dict]]:
+    tensors, meta = read_tensors(path)
+    if meta.get("format") != _CHECKPOINT_FORMAT:
+        msg = f"not a glass-head training checkpoint (format {meta.get('format')!r})"
+        raise ModelError(msg, path=path, key="format")
+    saved = json.loads(meta["run"])
+    for key in _RESUME_KEYS:
+        if saved.get(key) != json.loads(json.dumps(run.get(key))):
+            msg = f"checkpoint was trained with {key}={saved.get(key)!r}, this run has {run.get(key)!r}"
+            raise ConfigError(msg, path=path, key=key)
+    model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
+    state = opt.state_dict()
+    for pid in range(len(state["param_groups"][0]["params"])):
+        names = [k.split(".", 2)[2] for k in tensors if k.startswith(f"optim.{pid}.")]
+        if names:
+            state["state"][pid] = {n: tensors[f"optim.{pid}.{n}"].reshape(()) if n == "step"
+                                   else tensors[f"optim.{pid}.{n}"] for n in names}
+    opt.load_state_dict(state)
+    return int(meta["epoch"]), int(meta["step"]), json.loads(meta["history"])
 
 
 # -- weight files -------------------------------------------------------------------------------------------
