@@ -177,6 +177,7 @@ def test_accumulator_by_hand() -> None:
     assert r["base_rate"] == 0.5 and r["pixels"] == 2
     assert r["surface_mae_m"] == pytest.approx(0.1, rel=1e-5) and r["surface_pixels"] == 1
     assert r["raw_mae_m"] == pytest.approx((2.0 + 0.5) / 2) and r["raw_pixels"] == 2
+    assert r["surface_mae_at_raw_m"] == pytest.approx(0.1, rel=1e-5)  # the one pixel with both
     with pytest.raises(ConfigError, match="one \\(H, W\\)"):
         acc.add(GlassEstimate(p, surface), mask[:, :3], ref, raw)
 

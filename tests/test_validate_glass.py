@@ -73,6 +73,7 @@ def test_glass_block_on_a_made_cleargrasp_view(tmp_path: Path) -> None:
     top[HOLES] = True
     assert h["auprc"] == pytest.approx(two_level_ap(mask, top)) == pytest.approx(144 / (48 * 64))
     assert h["surface_mae_m"] == pytest.approx(h["raw_mae_m"])  # the head passes the camera's depth through
+    assert h["surface_mae_at_raw_m"] == pytest.approx(h["raw_mae_m"])
     # without a glass source: no glass keys
     plain = validate_recordings([grasp], tmp_path / "plain", None, QUICK)
     assert "glass" not in plain["recordings"]["grasp"] and "glass" not in plain["overall"]
@@ -108,6 +109,7 @@ def test_glass_block_on_the_shared_cleargrasp_frames(tmp_path: Path) -> None:
     assert g["surface_mae_m"] == pytest.approx(float(np.concatenate(surf_err).mean()), rel=1e-6)
     assert g["raw_mae_m"] == pytest.approx(float(np.concatenate(raw_err).mean()), rel=1e-6)
     assert g["raw_pixels"] == sum(e.size for e in raw_err)
+    assert g["surface_mae_at_raw_m"] == pytest.approx(g["raw_mae_m"], rel=1e-6)  # the head passes the depth
     assert not math.isnan(report["overall"]["glass"]["auprc"])
 
 

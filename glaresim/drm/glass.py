@@ -7,12 +7,17 @@ through onnxruntime (``GlassHead``), like ``glaresim.drm.infer.Reliability`` run
 the opaque depth around it.
 
 - Input (``glass_input``), at 320x240: RGB (3 channels, ``(rgb - 0.5) / 0.25`` as DRM-Net's), the
-  measured depth (1, scaled as DRM-Net's ``InputNorm``: 0 invalid, else ``0.2 + 0.8 min(D, 10) / 10``) and
-  its validity (1, 1 = the camera has a depth in 0.17-10 m).
+  measured depth (1, scaled as DRM-Net's ``InputNorm``: 0 where invalid (outside 0.17-10 m), else
+  ``0.2 + 0.8 D / 10``) and its validity (1, 1 = the camera has a depth in 0.17-10 m).
+- Network (``GlassConfig``): a stride-2 stem conv, three strided depthwise-separable encoder blocks (four
+  levels below the input: 160x120 down to 20x15), three decoder blocks with skips back to 160x120, two 1x1
+  heads; 15,266 parameters. It predicts at 160x120, which is what keeps it cheap: the network pass took
+  0.17x DRM-Net's in the same run (benchmarks/bench_drm.py, 2 threads; at stride 1 it took 0.7x).
 - Output: the logit of P(glass), and the log-depth residual r of the first surface against an in-filled
   copy F of the measured depth (``fill_depth_m``: log-depth normalised convolution over wide boxes), so
   that surface depth = F exp(r), |r| <= ``max_log_residual``. A pane's depth is usually near the frame
-  around it, while the camera reads what is behind it, or nothing.
+  around it, while the camera reads what is behind it, or nothing. ``GlassHead`` brings both to the frame's
+  size bilinearly.
 - Targets (``glass_targets``): glass = ``extras['material_id'] == 4`` (``glaresim.frame.MATERIAL_CLASSES``)
   and the first surface's depth = ``depth_gt_m``, the exact pass's depth, which stops at glass panes
   (tests/test_glass_head.py checks it on a glass_partition frame: nearer than the measured depth behind
@@ -870,6 +875,7 @@ class GlassAccumulator:
         self.frames = 0
         self._surface = [0.0, 0]
         self._raw = [0.0, 0]
+        self._surface_at_raw = [0.0, 0]
 
     def add(self, estimate: GlassEstimate, mask: np.ndarray, reference_m: np.ndarray, raw_depth_m: np.ndarray) -> None:
         """Count one frame.
@@ -893,21 +899,25 @@ class GlassAccumulator:
         self.frames += 1
         ref = np.asarray(reference_m, dtype=np.float64)
         known = mask & (ref > 0) & np.isfinite(ref)
-        for acc, depth in ((self._surface, estimate.surface_depth_m), (self._raw, raw_depth_m)):
-            d = np.asarray(depth, dtype=np.float64)
-            use = known & (d > 0) & np.isfinite(d)
-            acc[0] += float(np.abs(d[use] - ref[use]).sum())
+        surface = np.asarray(estimate.surface_depth_m, dtype=np.float64)
+        raw = np.asarray(raw_depth_m, dtype=np.float64)
+        has_surface, has_raw = known & (surface > 0), known & (raw > 0) & np.isfinite(raw)
+        for acc, depth, use in ((self._surface, surface, has_surface), (self._raw, raw, has_raw),
+                                (self._surface_at_raw, surface, has_surface & has_raw)):
+            acc[0] += float(np.abs(depth[use] - ref[use]).sum())
             acc[1] += int(use.sum())
 
     def result(self) -> dict[str, Any]:
         """{'auprc', 'base_rate', 'surface_mae_m', 'raw_mae_m', 'pixels' (mask pixels), 'surface_pixels',
-        'raw_pixels' (mask pixels with a reference and an estimate / a camera depth), 'all_pixels',
-        'frames'}; NaN where a figure has no denominator."""
+        'raw_pixels' (mask pixels with a reference and an estimate / a camera depth), 'surface_mae_at_raw_m'
+        (the head's MAE on the pixels ``raw_mae_m`` counts: like for like, since the camera's depth is missing
+        at the harder pixels), 'all_pixels', 'frames'}; NaN where a figure has no denominator."""
         def mae(acc: list) -> float:
             return acc[0] / acc[1] if acc[1] else math.nan
 
         return {"auprc": self.hist.average_precision(), "base_rate": self.hist.positive_rate,
                 "surface_mae_m": mae(self._surface), "raw_mae_m": mae(self._raw),
+                "surface_mae_at_raw_m": mae(self._surface_at_raw),
                 "pixels": int(self.hist.pos.sum()), "surface_pixels": self._surface[1], "raw_pixels": self._raw[1],
                 "all_pixels": self.hist.n, "frames": self.frames}
 

@@ -45,7 +45,8 @@ DEFINITIONS = {
              "glass): auprc = average precision of P(glass) against the mask over every pixel; base_rate = the "
              "mask's share of pixels (the AUPRC of an uninformative score); surface_mae_m = mean |surface depth - "
              "D*| inside the mask (D*: ClearGrasp's opaque stand-ins); raw_mae_m = the camera's own depth there, "
-             "where it has any, against the same D*; pixels = mask pixels",
+             "where it has any, against the same D*; surface_mae_at_raw_m = the head's MAE on those same pixels (the "
+             "camera has no depth at the harder ones); pixels = mask pixels",
 }
 
 
@@ -148,7 +149,8 @@ def glass_figure(rows: Sequence[tuple[Any, np.ndarray, np.ndarray, np.ndarray]],
 
 
 def _glass_table(block: Mapping[str, Any]) -> str:
-    keys = ("auprc", "base_rate", "surface_mae_m", "raw_mae_m", "pixels", "surface_pixels", "raw_pixels", "frames")
+    keys = ("auprc", "base_rate", "surface_mae_m", "raw_mae_m", "surface_mae_at_raw_m", "pixels", "surface_pixels",
+            "raw_pixels", "frames")
     return _table(list(keys), [[block[k] for k in keys]])
 
 
