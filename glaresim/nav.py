@@ -60,6 +60,9 @@ class NavConfig:
     """A trial that has not reached the goal by then fails."""
     unknown_cost: int = 0
     """Planner cost of unknown (255) cells: 0 treats unknown as free (Nav2 allow_unknown)."""
+    allow_unknown: bool = True
+    """Nav2's ``allow_unknown``: True = A* may plan through unknown (255) cells, at ``unknown_cost``; False = they
+    are impassable as lethal cells are (the robot's own cell excepted), and a goal in one has no path."""
     cost_weight: float = 3.0
     """Extra traversal cost per unit of normalised cell cost (c / 252), as NavFn's cost-aware planning."""
     stop_wait_s: float = 1.0
@@ -142,7 +145,8 @@ _MOVES = [(di, dj, math.hypot(di, dj)) for di in (-1, 0, 1) for dj in (-1, 0, 1)
 
 def plan_path(costs: np.ndarray, spec: GridSpec, start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float],
               config: NavConfig = NavConfig()) -> np.ndarray | None:
-    """A* over 8-connected cells; cells costing >= 253 (inscribed or lethal) are impassable.
+    """A* over 8-connected cells; cells costing >= 253 (inscribed or lethal) are impassable, unknown (255) ones too
+    unless ``config.allow_unknown``.
 
     Args:
         costs: spec.shape uint8 Nav2 costs.
@@ -155,7 +159,7 @@ def plan_path(costs: np.ndarray, spec: GridSpec, start_xy_m: tuple[float, float]
         raise ValueError(msg)
     c = costs.astype(np.float64)
     c[costs == UNKNOWN] = config.unknown_cost
-    blocked = (costs >= INSCRIBED) & (costs != UNKNOWN)
+    blocked = (costs >= INSCRIBED) & ((costs != UNKNOWN) | (not config.allow_unknown))
     step_cost = 1.0 + config.cost_weight * np.clip(c, 0, 252) / 252.0
     start, goal = spec.cell_of(np.array([start_xy_m, goal_xy_m]))
     if not spec.inside(np.array([start, goal])).all():
