@@ -19,8 +19,8 @@ from glaresim.costmap import BACKENDS, METHODS
 from glaresim.errors import ConfigError
 from pipeline.scenarios import SCENARIO_KINDS
 
-__all__ = ["EVAL_SEED_BASE", "METHOD_LABELS", "METHOD_ORDER", "NAV_CONTROLS", "PRESETS", "TRAINING_SEEDS",
-           "NavControl", "ReproConfig", "load_config"]
+__all__ = ["EVAL_SEED_BASE", "GLASS_GAP_SEED_BASE", "GLASS_SOURCES", "METHOD_LABELS", "METHOD_ORDER", "NAV_CONTROLS",
+           "PRESETS", "TRAINING_SEEDS", "NavControl", "ReproConfig", "load_config"]
 
 EVAL_SEED_BASE = 10000
 """First scene seed of the held-out evaluation scenes. Training data is rendered with seeds 0..999
@@ -31,8 +31,20 @@ TRAINING_SEEDS = range(0, 1000)
 
 METHOD_ORDER = tuple(m for m, cls in METHODS.items() if not cls.needs_glass)
 """Methods in table order: glaresim.costmap.METHODS' names when this module was imported, less the methods that
-need a glass source ('drm-glass'): the reproduction has none, so they are skipped and its configs and cache keys
-stay as they were."""
+need a glass source ('drm-glass'): without ``ReproConfig.glass`` the reproduction has none, so they are left out and
+its configs and cache keys stay as they were; with it they join right after 'drm' (``ReproConfig.methods_run``)."""
+
+GLASS_METHODS = tuple(m for m, cls in METHODS.items() if cls.needs_glass)
+"""The methods that need a glass source ('drm-glass'): run only when ``ReproConfig.glass`` names one."""
+
+GLASS_SOURCES = ("gt", "head")
+"""Named glass sources of ``ReproConfig.glass`` besides a weight-file path: 'gt' = the oracle
+(``glaresim.costmap.glass_from_ground_truth``: material_id 4 at the exact depth), 'head' = the shipped glass head
+models/glass.safetensors (``glaresim.drm.glass.default_glass_path``)."""
+
+GLASS_GAP_SEED_BASE = 20000
+"""First scene seed of the extra glass_gap scenarios (``ReproConfig.glass_gap_scenarios``): apart from the
+trials' seeds EVAL_SEED_BASE + k (k < 10000) and from the training seeds 0..999, so they are new scenarios."""
 
 
 @dataclass(frozen=True)
@@ -164,6 +176,27 @@ class ReproConfig:
     """First held-out scene seed (see EVAL_SEED_BASE)."""
     workers: int = 0
     """Render processes: 0 = in this process, N = a pool of N (glaresim.jobs)."""
+    glass: str | None = field(default=None, metadata={"omit_default": True})
+    """Glass source of the methods that need one ('drm-glass', issue 42): None = none, those methods are left out
+    (as before the field existed); 'gt' = the oracle (material_id 4 at the exact depth; emulated frames only);
+    'head' = models/glass.safetensors; else a glass-head weight file path (.safetensors). When set, 'drm-glass'
+    joins ``methods`` and ``nav_methods`` right after 'drm' and its cache keys hold the source ('gt' or the
+    weight file's sha256). Left out of ``to_dict`` at None."""
+    nav_allow_unknown: bool = field(default=True, metadata={"omit_default": True})
+    """Planner treatment of unknown cells in the closed-loop trials (Nav2's ``allow_unknown``): True = A* plans
+    through cells no frame has seen, at the cost of free cells (as every trial before the field existed); False =
+    they are impassable, as lethal ones (``glaresim.nav.NavConfig.allow_unknown``); the emergency stop and the
+    collision test do not depend on it. Left out of ``to_dict`` and of the trials' cache keys at True."""
+    glass_gap_scenarios: tuple[tuple[str, int], ...] | None = field(default=None, metadata={"omit_default": True})
+    """Extra closed-loop scenarios of kind 'glass_gap' per level, besides the ``nav_trials_per_level`` ones: a
+    mapping {level: count} (in JSON ``{"L1": 10, "L2": 10}``; stored as ((level, count), ...) in ``levels``'
+    order). Level L's extras use scene seeds GLASS_GAP_SEED_BASE + k in turn; a seed whose placement fails
+    (SceneError) is skipped and said so in results.json (``meta.glass_gap_skipped``). Every method of
+    ``nav_methods`` drives them; they count in the level's figures and in ``meta.nav_by_kind``. None = none
+    (left out of ``to_dict``: configs before the field read back equal)."""
+    description: str | None = field(default=None, metadata={"omit_default": True})
+    """What a config file is for and what it costs (free text; no stage depends on it, so it is in no cache key);
+    recorded in results.json's ``meta.config`` and the results' README. Left out of ``to_dict`` at None."""
     map: str = field(default="grid", metadata={"omit_default": True})
     """Map backend every costmap of the run is fused into (``CostmapConfig.backend``: 'grid', the 2-D occupancy
     grid, or 'tsdf', the nvblox-style TSDF and its 2-D slice); every method runs through it unchanged. Left out
@@ -171,6 +204,7 @@ class ReproConfig:
     valid; results.json says which map made it (``meta.map``)."""
 
     def __post_init__(self) -> None:
+        self._check_glass()
         for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
                      "costmap_stride", "nav_width", "nav_height", "nav_spp", "runtime_width", "runtime_height",
                      "runtime_spp", "runtime_repeats", "nav_picture_tile_px", "nav_picture_columns"):
@@ -205,6 +239,58 @@ class ReproConfig:
                               "obstacle; the goal must stay inside the robot's 12 m local map), got "
                               f"{self.nav_goal_distance_m}", key="nav_goal_distance_m")
 
+    def _check_glass(self) -> None:
+        """Validate ``glass`` and ``glass_gap_scenarios`` (the latter normalised to ((level, count), ...))."""
+        if self.glass is not None:
+            g = self.glass
+            if not isinstance(g, str) or not (g in GLASS_SOURCES or g.endswith(".safetensors")):
+                raise ConfigError(f"unknown glass source {g!r}; choose {', '.join(map(repr, GLASS_SOURCES))} or a "
+                                  "glass-head weight file (.safetensors)", key="glass")
+        named = [m for m in (*self.methods, *self.nav_methods) if m in GLASS_METHODS]
+        if named and self.glass is None:
+            raise ConfigError(f"method(s) {sorted(set(named))} need a glass source: set glass to 'gt' (the oracle), "
+                              "'head' (models/glass.safetensors) or a glass-head weight file", key="glass")
+        if not isinstance(self.nav_allow_unknown, bool):
+            raise ConfigError(f"nav_allow_unknown must be true or false, got {self.nav_allow_unknown!r}",
+                              key="nav_allow_unknown")
+        extra = self.glass_gap_scenarios
+        if extra is None:
+            return
+        pairs = list(extra.items()) if isinstance(extra, Mapping) else [tuple(p) for p in extra]
+        bad = [p for p in pairs if len(p) != 2 or p[0] not in self.levels or isinstance(p[1], bool)
+               or not isinstance(p[1], int) or p[1] < 0]
+        if bad or len({p[0] for p in pairs}) != len(pairs):
+            raise ConfigError(f"glass_gap_scenarios must map levels of {list(self.levels)} to counts >= 0, once "
+                              f"each, got {extra!r}", key="glass_gap_scenarios")
+        order = {lv: k for k, lv in enumerate(self.levels)}
+        object.__setattr__(self, "glass_gap_scenarios", tuple(sorted(pairs, key=lambda p: order[p[0]])))
+
+    def with_glass(self, methods: tuple[str, ...]) -> tuple[str, ...]:
+        """``methods`` with GLASS_METHODS right after 'drm' (else after the last method that is no nav control)
+        when ``glass`` names a source and ``methods`` names none of them; unchanged otherwise."""
+        if self.glass is None or any(m in GLASS_METHODS for m in methods):
+            return tuple(methods)
+        at = [k for k, m in enumerate(methods) if m == "drm"] or [k for k, m in enumerate(methods)
+                                                                 if m not in NAV_CONTROLS]
+        k = at[-1] + 1 if at else 0
+        return (*methods[:k], *GLASS_METHODS, *methods[k:])
+
+    @property
+    def methods_run(self) -> tuple[str, ...]:
+        """The costmap methods the fuse stage runs: ``methods``, plus 'drm-glass' after 'drm' when ``glass`` is set."""
+        return self.with_glass(self.methods)
+
+    @property
+    def nav_methods_run(self) -> tuple[str, ...]:
+        """The methods the closed-loop trials drive: ``nav_methods``, plus 'drm-glass' after 'drm' when ``glass``
+        is set."""
+        return self.with_glass(self.nav_methods)
+
+    @property
+    def glass_gap_counts(self) -> dict[str, int]:
+        """{level: extra glass_gap scenarios} of the levels the trials run at (``glass_gap_scenarios``)."""
+        return {lv: n for lv, n in (self.glass_gap_scenarios or ()) if lv in self.nav_levels_run}
+
     @property
     def nav_levels_run(self) -> tuple[str, ...]:
         """The levels the closed-loop trials run at (``nav_levels``, or every level), in ``levels``' order."""
@@ -226,6 +312,8 @@ class ReproConfig:
             v = getattr(self, f.name)
             if f.metadata.get("omit_default") and v == f.default:
                 continue
+            if f.name == "glass_gap_scenarios":
+                v = dict(v)
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
@@ -276,7 +364,11 @@ def load_config(preset: str = "full", path: str | Path | None = None, **override
         raise ConfigError(f"unknown field(s) {unknown}; known: {', '.join(sorted(names))}",
                           path=path, key=unknown[0])
     fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    if isinstance(fixed.get("glass_gap_scenarios"), dict):
+        fixed["glass_gap_scenarios"] = tuple(fixed["glass_gap_scenarios"].items())
     try:
         return dataclasses.replace(PRESETS[preset], **fixed)
+    except ConfigError as err:  # a field's own check: keep its key, add the file
+        raise ConfigError(err.msg, path=path, key=err.key) from err
     except (TypeError, ValueError) as err:
         raise ConfigError(f"bad reproduction config value ({err})", path=path) from err

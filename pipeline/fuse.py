@@ -28,7 +28,8 @@ from glaresim.frame import Frame
 from pipeline.config import ReproConfig
 from pipeline.stages import Progress, cached_json, content_hash
 
-__all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "ground_truth_for", "reliability_source"]
+__all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "glass_source", "ground_truth_for",
+           "reliability_source"]
 
 FUSE_METRICS = ("FOR", "FSR", "OR", "OR_glass", "OR_other", "HR_raw", "SR_raw", "RMSE_raw_m", "HR_evidence",
                 "SR_evidence", "RMSE_evidence_m")
@@ -77,6 +78,46 @@ def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
     return source, f"DRM-Net weights {where}" + (f" (sha256 {sha[:12]})" if isinstance(sha, str) else "") + refined
 
 
+def glass_path(config: ReproConfig) -> Path | None:
+    """The glass-head weight file ``config.glass`` names ('head': models/glass.safetensors); None for 'gt' or no
+    source."""
+    if config.glass is None or config.glass == "gt":
+        return None
+    if config.glass == "head":
+        from glaresim.shipped import shipped_dir  # glaresim.drm.glass.default_glass_path, without importing torch
+
+        return shipped_dir("models") / "glass.safetensors"
+    return Path(config.glass)
+
+
+def glass_source(config: ReproConfig) -> tuple[Callable | None, str | None]:
+    """(glass source of the methods that need one, e.g. 'drm-glass'; description for results.json), (None, None)
+    without ``config.glass``.
+
+    'gt' is the oracle ``glaresim.costmap.glass_from_ground_truth`` (material_id 4 at the exact depth); a weight
+    file (or 'head': models/glass.safetensors) loads ``glaresim.drm.glass.GlassHead``.
+
+    Raises:
+        ModelError: the weight file does not exist (naming it).
+    """
+    if config.glass is None:
+        return None, None
+    if config.glass == "gt":
+        from glaresim.costmap import glass_from_ground_truth
+
+        return glass_from_ground_truth, "oracle: material_id 4 at the exact rendered depth (glass_from_ground_truth)"
+    path = glass_path(config)
+    if not path.is_file():
+        from glaresim.errors import ModelError
+
+        raise ModelError("glass-head weights not found (train them with glaresim drm glass-train, or set glass to "
+                         "'gt' for the oracle)", path=path, key="glass")
+    from glaresim.drm.glass import GlassHead  # lazily: torch, only when a head is asked for
+    from glaresim.drm.weights import file_sha256
+
+    return GlassHead.load(path), f"glass head {config.glass} (sha256 {file_sha256(path)[:12]})"
+
+
 def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics):
     """The ``glaresim.grid.GroundTruthMap`` of a scene seen from ``poses`` (O_gt, observed cells, O_vis, glass)."""
     from glaresim.scene import build, ground_truth, load_spec
@@ -87,15 +128,16 @@ def ground_truth_for(spec: str, seed: int, poses: list[np.ndarray], intrinsics):
 
 def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[str, ...],
                       reliability: Callable | None, stride: int = 1,
-                      costmap: CostmapConfig = CostmapConfig()) -> dict:
+                      costmap: CostmapConfig = CostmapConfig(), glass: Callable | None = None) -> dict:
     """All methods over one sequence: {method: {metric: value}} (see the module docstring); ``costmap`` is the
-    shared costmap configuration (its ``backend`` the map every method is fused into)."""
+    shared costmap configuration (its ``backend`` the map every method is fused into); ``glass`` the glass source
+    of the methods that need one ('drm-glass'; ignored by the others)."""
     from glaresim.costmap import fuse_frames
 
     gt_map = ground_truth_for(spec, seed, [f.T_world_from_camera for f in frames], frames[0].intrinsics)
     out: dict[str, dict[str, float]] = {}
     for method in methods:
-        res = fuse_frames(frames, method, costmap, reliability=reliability, gt=gt_map, stride=stride)
+        res = fuse_frames(frames, method, costmap, reliability=reliability, gt=gt_map, stride=stride, glass=glass)
         last = res.rows[-1]
         row = {"FOR": float(last["for"]), "FSR": float(last["fsr"]), "OR": float(last.get("or", float("nan"))),
                "OR_glass": float(last.get("or_glass", float("nan"))),
@@ -111,19 +153,24 @@ def evaluate_sequence(frames: list[Frame], spec: str, seed: int, methods: tuple[
     return out
 
 
-def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str) -> str:
+def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str, glass_key: str | None = None) -> str:
     """Cache key of one sequence's costmap results. The run's ``CostmapConfig`` is part of it: a change of the
     fusion defaults (tau_R, the update rule) or of the map backend must not reuse maps made with the old ones
-    (at the 'grid' backend it hashes as ``CostmapConfig()`` did)."""
+    (at the 'grid' backend it hashes as ``CostmapConfig()`` did). ``glass_key`` (pipeline.run.glass_key: 'gt' or
+    the head's sha256) is added only when the run has a glass source, so the keys without one are unchanged."""
     from pipeline.render import preset_fingerprint, render_config
 
-    return content_hash("fuse", render_config(config), preset_fingerprint(config), spec, seed, list(config.methods),
-                        config.costmap_stride, reliability_key, config.costmap_config(), FUSE_VERSION)
+    glass = () if glass_key is None else (glass_key,)
+    return content_hash("fuse", render_config(config), preset_fingerprint(config), spec, seed,
+                        list(config.methods_run), config.costmap_stride, reliability_key, config.costmap_config(),
+                        FUSE_VERSION, *glass)
 
 
 def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,
-               reliability_key: str, log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
-    """Evaluate every (level, seed) sequence; returns {level: [per-sequence result]} (cached per sequence)."""
+               reliability_key: str, log: Callable[[str], None] | None = None, glass: Callable | None = None,
+               glass_key: str | None = None) -> dict[str, list[dict]]:
+    """Evaluate every (level, seed) sequence; returns {level: [per-sequence result]} (cached per sequence).
+    ``glass`` / ``glass_key``: the glass source of 'drm-glass' and what identifies it (both None without one)."""
     from pipeline.render import load_sequence
 
     results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
@@ -131,14 +178,14 @@ def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliabi
     for seed, folder in folders.items():
         for level in config.levels:
             spec = config.spec_of(level)
-            key = fuse_key(config, spec, seed, reliability_key)
+            key = fuse_key(config, spec, seed, reliability_key, glass_key)
             progress.start_item()
 
             def compute(spec: str = spec, seed: int = seed, folder: Path = folder) -> dict:
                 frames = load_sequence(folder, spec)
                 return {"level": spec[-2:], "seed": seed, "frames": len(frames),
-                        "methods": evaluate_sequence(frames, spec, seed, config.methods, reliability,
-                                                     config.costmap_stride, config.costmap_config())}
+                        "methods": evaluate_sequence(frames, spec, seed, config.methods_run, reliability,
+                                                     config.costmap_stride, config.costmap_config(), glass)}
 
             res, reused = cached_json(out / "costmap" / f"{level}_s{seed}.json", key, compute)
             results[level].append(res)

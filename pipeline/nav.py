@@ -8,7 +8,8 @@ drives the same scenario from the same start to the same goal. The robot (glares
 ``nav_start_x_m`` facing along it and drives to the lane point ``nav_goal_distance_m`` further on. At each
 control step it renders the emulated D435 frame at its current pose (the camera on the robot centre at the
 scene rig's mount height and pitch, looking along the robot's heading), folds it into the method's costmap,
-replans with A* on the inflated map (unknown cells count as free, as Nav2's ``allow_unknown: true``) and
+replans with A* on the inflated map (unknown cells count as free, as Nav2's ``allow_unknown: true``, unless
+``ReproConfig.nav_allow_unknown`` is False: then they are impassable) and
 performs an emergency stop when a lethal cell lies within its stopping distance ahead
 (glaresim.nav.run_trial). Two controls drive too, without rendering (pipeline.config.NAV_CONTROLS): ``none``
 (a map that marks nothing: it must collide) and ``gt`` (the ground truth's inflated map: an oracle).
@@ -21,8 +22,13 @@ it enters the goal tolerance, as the trial does), detour (PLR > NavConfig.detour
 Collision = the footprint disc meets a ground-truth occupied cell (not inflated), whatever the method's map
 says. Each scenario writes a picture (pipeline.trial_picture): its methods' costmaps over time with the paths.
 
+With ``ReproConfig.glass_gap_scenarios`` each level named there also runs that many extra scenarios of kind
+'glass_gap' (scene seeds GLASS_GAP_SEED_BASE + k; a seed whose placement fails is skipped and listed), marked
+``glass_gap_extra`` in their result. With ``ReproConfig.glass`` 'drm-glass' drives too, with that glass source.
+
 Each method's trial is cached on its own (``nav/<level>_s<seed>_<method>.json`` and its picture input ``.npz``;
-only 'drm' has the reliability source in its key), so new DRM weights drive the 'drm' trials alone; the
+only 'drm' and 'drm-glass' have the reliability source in their key, only 'drm-glass' the glass source), so new
+DRM weights drive the DRM trials alone; the
 scenario's picture ``nav/<level>_s<seed>.png`` is recomposed from every method's input when one of them changed.
 """
 
@@ -35,15 +41,26 @@ from pathlib import Path
 
 import numpy as np
 
+from glaresim.errors import SceneError
 from glaresim.frame import Frame
 from glaresim.grid import GridSpec
 from glaresim.jsonutil import json_ready
-from pipeline.config import NAV_CONTROLS, ReproConfig
+from pipeline.config import GLASS_GAP_SEED_BASE, NAV_CONTROLS, ReproConfig
 from pipeline.scenarios import SCENARIO_VERSION, ScenarioConfig, footprint_collision, lane_endpoints
 from pipeline.stages import Progress, cached_json, content_hash, read_json, write_json
 from pipeline.trial_picture import PICTURE_VERSION, RunPicture
 
-__all__ = ["FuserCostmap", "nav_config", "nav_stage", "run_nav_trial", "scenario_config", "trial_endpoints"]
+__all__ = ["FuserCostmap", "NavResults", "nav_config", "nav_stage", "run_nav_trial", "scenario_config",
+           "trial_endpoints"]
+
+
+class NavResults(dict):
+    """{level: [per-scenario result]} of the nav stage, with ``skipped`` {level: [seeds]}: the extra glass_gap seeds
+    whose placement failed (``ReproConfig.glass_gap_scenarios``)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.skipped: dict[str, list[int]] = {}
 
 
 class FuserCostmap:
@@ -64,19 +81,22 @@ class FuserCostmap:
 
 
 def nav_config(config: ReproConfig):
-    """glaresim.nav.NavConfig of the trials (paper robot: 0.5 m/s; radius = CostmapConfig.inscribed_radius_m)."""
+    """glaresim.nav.NavConfig of the trials (paper robot: 0.5 m/s; radius = CostmapConfig.inscribed_radius_m;
+    ``allow_unknown`` = ``config.nav_allow_unknown``)."""
     from glaresim.config import CostmapConfig
     from glaresim.nav import NavConfig
 
     return dataclasses.replace(NavConfig(), control_dt_s=config.nav_control_dt_s,
                                time_limit_s=config.nav_time_limit_s,
-                               footprint_radius_m=CostmapConfig().inscribed_radius_m)
+                               footprint_radius_m=CostmapConfig().inscribed_radius_m,
+                               allow_unknown=config.nav_allow_unknown)
 
 
-def scenario_config(config: ReproConfig) -> ScenarioConfig:
-    """The pipeline.scenarios settings of the reproduction's trials."""
+def scenario_config(config: ReproConfig, kinds: tuple[str, ...] | None = None) -> ScenarioConfig:
+    """The pipeline.scenarios settings of the reproduction's trials (``kinds``: instead of
+    ``config.nav_scenario_kinds``, e.g. ('glass_gap',) for the extra glass_gap scenarios)."""
     return ScenarioConfig(start_x_m=config.nav_start_x_m, goal_distance_m=config.nav_goal_distance_m,
-                          kinds=tuple(config.nav_scenario_kinds))
+                          kinds=tuple(kinds or config.nav_scenario_kinds))
 
 
 def trial_endpoints(scene, config: ReproConfig) -> tuple[tuple[float, float, float], tuple[float, float]]:
@@ -109,30 +129,34 @@ def _length_to_tolerance(path_xy_m: np.ndarray, goal_xy_m: tuple[float, float], 
     return path_length_m(path_xy_m[:k]) + float(np.clip(t, 0.0, 1.0)) * math.sqrt(qa)
 
 
-def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig):
-    """The CostmapLike a method drives on: a Fuser, or a control of NAV_CONTROLS built from the ground truth."""
+def _costmap(method: str, gt, reliability: Callable | None, config: ReproConfig, glass: Callable | None = None):
+    """The CostmapLike a method drives on: a Fuser (``glass``: the glass source of 'drm-glass', ignored by the
+    others), or a control of NAV_CONTROLS built from the ground truth."""
     from glaresim.costmap import Fuser
 
     control = NAV_CONTROLS.get(method)
     if control is not None:
         return control.costmap(gt)
-    return FuserCostmap(Fuser(method, config.costmap_config(), reliability=reliability, stride=config.costmap_stride))
+    return FuserCostmap(Fuser(method, config.costmap_config(), reliability=reliability, stride=config.costmap_stride,
+                              glass=glass))
 
 
 def _reads(method: str, need: str) -> bool:
     """Whether a method's map reads ``need`` ('rgb': ``Frame.rgb``, DRM-Net's input; 'reliability': the
-    reliability source); a control of NAV_CONTROLS reads neither. Frames of the methods that do not read RGB are
-    rendered without the RGB camera: 0.66x / 0.83x the time of a corridor_L0 / corridor_L2 frame with it at
-    424x240, 4 spp (measured interleaved in one run on 2 cores)."""
+    reliability source; 'glass': a glass source); a control of NAV_CONTROLS reads none. Frames of the methods
+    that do not read RGB are rendered without the RGB camera: 0.66x / 0.83x the time of a corridor_L0 /
+    corridor_L2 frame with it at 424x240, 4 spp (measured interleaved in one run on 2 cores)."""
     from glaresim.costmap import get_method
 
     return method not in NAV_CONTROLS and bool(getattr(get_method(method), f"needs_{need}"))
 
 
 def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
-           reliability: Callable | None) -> tuple[dict, dict[str, RunPicture]]:
+           reliability: Callable | None, glass: Callable | None = None,
+           kinds: tuple[str, ...] | None = None) -> tuple[dict, dict[str, RunPicture]]:
     """Drive the methods through the scenario of (level, seed), rendering each (pose, step) once for all of them;
-    (JSON-ready trial with per-method dicts and no picture, {method: its picture input})."""
+    (JSON-ready trial with per-method dicts and no picture, {method: its picture input}). ``kinds``: the scenario
+    kinds the seed picks from (default ``config.nav_scenario_kinds``)."""
     from types import SimpleNamespace
 
     from glaresim.frame import robot_camera_pose
@@ -145,7 +169,7 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
     from pipeline.trial_picture import SnapshotCostmap, picture_grid
 
     ncfg = nav_config(config)
-    scene, scenario = build_scenario(level, int(seed), scenario_config(config), ncfg)
+    scene, scenario = build_scenario(level, int(seed), scenario_config(config, kinds), ncfg)
     gt = ground_truth(scene, poses=[])  # occupancy and inflated costs (no visibility needed here)
     (x0, y0, yaw0), goal = scenario.start, scenario.goal_xy_m
     ref = plan_path(gt.costs, gt.grid, (x0, y0), goal, ncfg)
@@ -186,7 +210,7 @@ def _drive(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
             step[0] += 1
             return pose_frame(state, (step[0] - 1) * ncfg.control_dt_s)
 
-        inner = _costmap(method, gt, reliability, config)
+        inner = _costmap(method, gt, reliability, config, glass)
         costmap = SnapshotCostmap(inner, pgrid)
         res = run_trial(RobotState(x0, y0, yaw0), goal, sense_pose if method in NAV_CONTROLS else sense, costmap,
                         collides, ncfg)
@@ -226,21 +250,29 @@ def _write_picture(path: Path, trial: dict, pictures: dict[str, RunPicture], con
 
 
 def run_nav_trial(level: str, seed: int, methods: tuple[str, ...], config: ReproConfig,
-                  reliability: Callable | None, picture_path: Path | None = None) -> dict:
+                  reliability: Callable | None, picture_path: Path | None = None, glass: Callable | None = None,
+                  kinds: tuple[str, ...] | None = None) -> dict:
     """Drive every method through the scenario of (level, seed); JSON-ready per-method dicts.
 
     Args:
         picture_path: where to write the scenario's picture (pipeline.trial_picture); None = none.
+        glass: the glass source of 'drm-glass' (ignored by the other methods).
+        kinds: scenario kinds the seed picks from (default ``config.nav_scenario_kinds``).
     """
-    trial, pictures = _drive(level, seed, methods, config, reliability)
+    trial, pictures = _drive(level, seed, methods, config, reliability, glass, kinds)
     if picture_path is not None and pictures:
         trial["picture"] = _write_picture(Path(picture_path), trial, pictures, config)
     return trial
 
 
-def _method_key(level: str, seed: int, method: str, sub: dict, reliability_key: str) -> str:
-    """Cache key of one method's trial: the reliability source counts only for the methods reading it ('drm')."""
-    return content_hash("nav", level, seed, method, sub, reliability_key if _reads(method, "reliability") else None)
+def _method_key(level: str, seed: int, method: str, sub: dict, reliability_key: str,
+                glass_key: str | None = None) -> str:
+    """Cache key of one method's trial: the reliability source counts only for the methods reading it ('drm',
+    'drm-glass'), the glass source (pipeline.run.glass_key) only for those reading one ('drm-glass'; the other
+    methods' keys are as before glass sources existed)."""
+    glass = (glass_key,) if _reads(method, "glass") else ()
+    return content_hash("nav", level, seed, method, sub, reliability_key if _reads(method, "reliability") else None,
+                        *glass)
 
 
 def _cached_method(json_path: Path, npz_path: Path, key: str) -> tuple[dict, RunPicture] | None:
@@ -268,7 +300,8 @@ _SHARED = ("level", "seed", "start", "goal", "scenario", "picture", "gt_path_len
 
 
 def _nav_scenario(level: str, seed: int, config: ReproConfig, folder: Path, keys: dict[str, str],
-                  reliability: Callable | None) -> tuple[dict, tuple[str, ...]]:
+                  reliability: Callable | None, glass: Callable | None = None,
+                  kinds: tuple[str, ...] | None = None) -> tuple[dict, tuple[str, ...]]:
     """One scenario's result: each method from its cache (``folder/<level>_s<seed>_<method>.json`` and ``.npz``),
     the others driven together in one call, the picture recomposed from every method's input when it is stale;
     (result, the methods driven)."""
@@ -277,9 +310,9 @@ def _nav_scenario(level: str, seed: int, config: ReproConfig, folder: Path, keys
     cached = {m: _cached_method(*paths[m], keys[m]) for m in keys}
     todo = tuple(m for m, c in cached.items() if c is None)
     if not keys:  # no method: the scenario alone (cheap)
-        return json_ready(_drive(level, seed, (), config, reliability)[0]), todo
+        return json_ready(_drive(level, seed, (), config, reliability, glass, kinds)[0]), todo
     if todo:
-        fresh, pictures = _drive(level, seed, todo, config, reliability)
+        fresh, pictures = _drive(level, seed, todo, config, reliability, glass, kinds)
         for m in todo:
             pictures[m].save(paths[m][1], keys[m])  # the picture input first: a json without it is recomputed
             write_json(paths[m][0], {k: fresh[k] for k in _SHARED if k != "picture"}
@@ -308,7 +341,8 @@ def nav_key_fields(config: ReproConfig) -> dict:
 
     The run's ``CostmapConfig`` is among them: the fusion defaults and the map backend drive every map the robot
     plans on, so a change of them must not reuse trials driven with the old ones (at the 'grid' backend it
-    hashes as ``CostmapConfig()`` did).
+    hashes as ``CostmapConfig()`` did). ``allow_unknown`` joins them only when False (the trials' planner before
+    the field existed allowed unknown cells: their keys are unchanged).
     """
     from pipeline.render import preset_fingerprint
 
@@ -317,25 +351,54 @@ def nav_key_fields(config: ReproConfig) -> dict:
     return {f: getattr(config, f) for f in fields} | {"preset": preset_fingerprint(config),
                                                       "scenario_version": SCENARIO_VERSION,
                                                       "trial_version": TRIAL_VERSION,
-                                                      "costmap": config.costmap_config()}
+                                                      "costmap": config.costmap_config()} | (
+        {} if config.nav_allow_unknown else {"allow_unknown": False})
 
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,
-              log: Callable[[str], None] | None = None) -> dict[str, list[dict]]:
-    """All closed-loop trials, cached per method (only 'drm' depends on the reliability source), with one picture
-    per scenario ``out/nav/<level>_s<seed>.png``; returns {level: [per-scenario result]}."""
+              log: Callable[[str], None] | None = None, glass: Callable | None = None,
+              glass_key: str | None = None) -> NavResults:
+    """All closed-loop trials, cached per method (only the DRM methods depend on the reliability source, only
+    'drm-glass' on ``glass_key``), with one picture per scenario ``out/nav/<level>_s<seed>.png``; then the extra
+    glass_gap scenarios of ``config.glass_gap_scenarios``; returns {level: [per-scenario result]} (NavResults)."""
     levels = config.nav_levels_run
-    results: dict[str, list[dict]] = {lv: [] for lv in levels}
-    total = len(levels) * config.nav_trials_per_level
+    results = NavResults({lv: [] for lv in levels})
+    extras = config.glass_gap_counts
+    total = len(levels) * config.nav_trials_per_level + sum(extras.values())
     progress = Progress("nav", total, log)
     sub = nav_key_fields(config)
+    methods = config.nav_methods_run
     for k in range(config.nav_trials_per_level):
         seed = config.seed_base + k
         for level in levels:
-            keys = {m: _method_key(level, seed, m, sub, reliability_key) for m in config.nav_methods}
+            keys = {m: _method_key(level, seed, m, sub, reliability_key, glass_key) for m in methods}
             progress.start_item()
-            res, driven = _nav_scenario(level, seed, config, out / "nav", keys, reliability)
+            res, driven = _nav_scenario(level, seed, config, out / "nav", keys, reliability, glass)
             results[level].append(res)
             label = f"{level} trial seed {seed} ({(res.get('scenario') or {}).get('kind')})"
             progress.finish_item(label + (f": drove {', '.join(driven)}" if driven else ""), not driven)
+    kinds = ("glass_gap",)
+    sub_glass = sub | {"nav_scenario_kinds": kinds}
+    for level, wanted in extras.items():
+        skipped = results.skipped.setdefault(level, [])
+        seed, found = GLASS_GAP_SEED_BASE, 0
+        while found < wanted and seed < GLASS_GAP_SEED_BASE + 3 * wanted + 5:  # placements rarely fail
+            keys = {m: _method_key(level, seed, m, sub_glass, reliability_key, glass_key) for m in methods}
+            progress.start_item()
+            try:
+                res, driven = _nav_scenario(level, seed, config, out / "nav", keys, reliability, glass, kinds)
+            except SceneError as err:
+                skipped.append(seed)
+                if log is not None:
+                    log(f"[nav] {level} glass_gap seed {seed} skipped: {err}")
+                seed += 1
+                continue
+            res["glass_gap_extra"] = True
+            results[level].append(res)
+            found += 1
+            progress.finish_item(f"{level} glass_gap seed {seed}" + (f": drove {', '.join(driven)}" if driven else ""),
+                                 not driven)
+            seed += 1
+        if found < wanted and log is not None:
+            log(f"[nav] WARNING: {level}: {found} of {wanted} glass_gap scenarios placed (seeds {skipped} failed)")
     return results

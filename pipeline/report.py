@@ -61,10 +61,22 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         f"{', '.join(m['config'].get('nav_scenario_kinds', []))}), each driven by "
         f"{', '.join(m['config'].get('nav_methods') or ['every method'])}, "
         f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "
-        f"control period {m['config']['nav_control_dt_s']} s",
+        f"control period {m['config']['nav_control_dt_s']} s; unknown cells "
+        f"{(m.get('nav') or {}).get('unknown_cells') or 'free to the planner (Nav2 allow_unknown: true)'} "
+        f"(`meta.nav.allow_unknown`: {str((m.get('nav') or {}).get('allow_unknown', True)).lower()})",
         "- files: `results.json` (results[level][method][metric], with `_ci95` and `_n`), `tables.md`, "
         "`fig3.png`, `fig4.png`, `nav/<level>_s<seed>.png` (a row per method, the costmap over time with the path)",
     ]
+    if m["config"].get("description"):
+        lines.insert(5, f"- config: {m['config']['description']}")
+    if m.get("glass"):
+        lines.append(f"- glass source of DRM+RGF+glass (drm-glass): {m['glass']}")
+    extra = m.get("glass_gap_seeds") or {}
+    if extra:
+        skipped = m.get("glass_gap_skipped") or {}
+        lines.append("- extra glass_gap scenarios: " + "; ".join(
+            f"{lv}: {len(seeds)} (seeds {seeds[0]}..{seeds[-1]})" for lv, seeds in extra.items() if seeds)
+            + "".join(f"; {lv} seeds {s} skipped (no placement)" for lv, s in skipped.items()))
     if not m["config"]["nav_trials_per_level"]:
         lines.append("- **navigation not run** (`--nav-trials 0`): Table V's navigation columns and Table VI are "
                      "empty; they say nothing about any method")

@@ -16,7 +16,7 @@ from glaresim.dataset.format import atomic_write_bytes
 from pipeline.config import ReproConfig
 from pipeline.stages import write_json
 
-__all__ = ["reliability_key", "reproduce"]
+__all__ = ["glass_key", "reliability_key", "reproduce"]
 
 
 def reliability_key(config: ReproConfig) -> str:
@@ -34,6 +34,27 @@ def reliability_key(config: ReproConfig) -> str:
     return f"drm:{file_sha256(path)}"
 
 
+def glass_key(config: ReproConfig) -> str | None:
+    """What identifies the glass source in the cache keys of the methods that read it ('drm-glass'): None without
+    ``config.glass``, 'gt' for the oracle, else 'glass:' + the weight file's sha256.
+
+    Raises:
+        ModelError: the weight file does not exist (naming it).
+    """
+    from pipeline.fuse import glass_path
+
+    if config.glass is None or config.glass == "gt":
+        return config.glass
+    from glaresim.drm.weights import file_sha256
+    from glaresim.errors import ModelError
+
+    path = glass_path(config)
+    if not path.is_file():
+        raise ModelError("glass-head weights not found (train them with glaresim drm glass-train, or set glass to "
+                         "'gt' for the oracle)", path=path, key="glass")
+    return f"glass:{file_sha256(path)}"
+
+
 def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] | None = None,
               command: str | None = None, cache: str | Path | None = None) -> dict:
     """Run every stage into ``out``; returns the results dict written to ``out/results.json``.
@@ -48,12 +69,12 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     """
     from glaresim.jobs import EMULATOR_REVISION
     from pipeline.figures import figure3, figure4
-    from pipeline.fuse import fuse_stage, reliability_source
+    from pipeline.fuse import fuse_stage, glass_source, reliability_source
     from pipeline.nav import nav_stage
     from pipeline.render import render_sequences
     from pipeline.report import git_commit, machine_info, write_readme
     from pipeline.runtime import runtime_stage
-    from pipeline.tables import aggregate, nav_checks, render_tables, too_easy_levels
+    from pipeline.tables import aggregate, aggregate_by_kind, nav_checks, render_tables, too_easy_levels
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -63,6 +84,8 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     seconds: dict[str, float] = {}
     rel_key = reliability_key(config)
     source, source_text = reliability_source(config)
+    g_key = glass_key(config)
+    glass, glass_text = glass_source(config)
 
     def timed(name: str, fn: Callable[[], object]) -> object:
         t0 = time.perf_counter()
@@ -73,8 +96,8 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
         return value
 
     folders = timed("render", lambda: render_sequences(config, work, log))
-    fuse = timed("costmap", lambda: fuse_stage(config, folders, work, source, rel_key, log))
-    nav = timed("nav", lambda: nav_stage(config, work, source, rel_key, log))
+    fuse = timed("costmap", lambda: fuse_stage(config, folders, work, source, rel_key, log, glass, g_key))
+    nav = timed("nav", lambda: nav_stage(config, work, source, rel_key, log, glass, g_key))
     runtime = timed("runtime", lambda: runtime_stage(config, work, rel_key))
 
     results = aggregate(fuse, nav)
@@ -90,12 +113,23 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
         "seeds": [config.seed_base + k for k in range(config.sequences_per_level)],
         "nav_seeds": [config.seed_base + k for k in range(config.nav_trials_per_level)],
         "nav_levels": list(config.nav_levels_run),
+        "glass": glass_text, "glass_key": g_key, "methods": list(config.methods_run),
+        "nav_methods": list(config.nav_methods_run),
+        "nav": {"allow_unknown": config.nav_allow_unknown,
+                "unknown_cells": ("free to the planner (Nav2 allow_unknown: true)" if config.nav_allow_unknown else
+                                  "impassable to the planner (Nav2 allow_unknown: false)")},
+        "glass_gap_seeds": {lv: [t["seed"] for t in trials if t.get("glass_gap_extra")]
+                            for lv, trials in nav.items() if any(t.get("glass_gap_extra") for t in trials)},
+        "glass_gap_skipped": {lv: seeds for lv, seeds in nav.skipped.items() if seeds},
+        "nav_by_kind": aggregate_by_kind(nav),
         "nav_pictures": pictures, "nav_checks": nav_checks(results), "nav_too_easy_levels": too_easy,
         "stage_seconds": seconds,
     }
     figures = {}
     figures["fig3"] = str(figure3(results, out / "fig3.png").name)
-    l2 = nav.get("L2") or next((v for v in nav.values() if v), [])
+    # Fig. 4 shows a trial of the configured kinds (the extra glass_gap scenarios are placed with other kinds)
+    regular = {lv: [t for t in trials if not t.get("glass_gap_extra")] for lv, trials in nav.items()}
+    l2 = regular.get("L2") or next((v for v in regular.values() if v), [])
     if l2:
         figures["fig4"] = str(figure4(l2[0], out / "fig4.png", config=config).name)
     meta["figures"] = figures

@@ -11,7 +11,9 @@ geometry), ``timeout_rate`` (neither by the time limit), ``estop_rate`` (trials 
 stop); the counts ``successes``, ``collisions``, ``timeouts``, ``estop_trials`` and ``nav_trials``;
 ``stops_per_10m`` (mean, t-interval), ``PLR``, ``PLR_sd``, ``detour_rate``, ``time_to_goal_s`` (successful
 trials only). Rows ``none`` (a map that marks nothing) and ``gt`` (the ground-truth map) are the controls of
-pipeline.config.NAV_CONTROLS; ``nav_checks`` says whether the control collided in most trials.
+pipeline.config.NAV_CONTROLS; ``nav_checks`` says whether the control collided in most trials. The same navigation
+figures per obstacle kind are ``meta.nav_by_kind.<level>.<kind>.<method>`` (``aggregate_by_kind``); whether the
+planner allowed unknown cells is ``meta.nav.allow_unknown``.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from glaresim.costmap import PAPER_METHOD
 from pipeline.config import METHOD_LABELS
 from pipeline.fuse import FUSE_METRICS
 
-__all__ = ["PAPER", "aggregate", "claims_check", "mean_ci", "nav_checks", "render_tables", "too_easy_levels",
-           "wilson_ci"]
+__all__ = ["PAPER", "aggregate", "aggregate_by_kind", "claims_check", "mean_ci", "nav_checks", "render_tables",
+           "too_easy_levels", "wilson_ci"]
 
 PAPER: dict = {
     "table4": {  # level -> row -> (HR %, SR %, RMSE m)
@@ -110,8 +112,27 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
             for metric in FUSE_METRICS:
                 _put(row, metric, mean_ci([s["methods"][m].get(metric, float("nan")) for s in seqs]))
     for level, trials in nav.items():
-        lv = out.setdefault(level, {})
-        methods = list(trials[0]["methods"]) if trials else []
+        _nav_rows(out.setdefault(level, {}), trials)
+    return out
+
+
+def aggregate_by_kind(nav: dict[str, list[dict]]) -> dict[str, dict[str, dict[str, dict]]]:
+    """{level: {kind: {method: navigation figures}}}: ``aggregate``'s navigation figures over each obstacle kind's
+    trials alone (the kind is the scenario's, pipeline.scenarios.SCENARIO_KINDS)."""
+    out: dict[str, dict[str, dict[str, dict]]] = {}
+    for level, trials in nav.items():
+        kinds: dict[str, list[dict]] = {}
+        for t in trials:
+            kinds.setdefault((t.get("scenario") or {}).get("kind") or "unknown", []).append(t)
+        if kinds:
+            out[level] = {kind: _nav_rows({}, ts) for kind, ts in kinds.items()}
+    return out
+
+
+def _nav_rows(lv: dict[str, dict], trials: list[dict]) -> dict[str, dict]:
+    """Add the navigation figures of ``trials`` to ``lv`` ({method: row}, updated in place and returned)."""
+    if trials:
+        methods = list(dict.fromkeys(m for t in trials for m in t["methods"]))
         for m in methods:
             row = lv.setdefault(m, {})
             runs = [t["methods"][m] for t in trials if m in t["methods"]]
@@ -133,7 +154,7 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
             _put(row, "detour_rate", wilson_ci(sum(bool(r["detour"]) for r in ok), len(ok)))
             _put(row, "time_to_goal_s", mean_ci([r["time_to_goal_s"] for r in ok]))
             row["nav_trials"] = len(runs)
-    return out
+    return lv
 
 
 def _f(x: float | None, digits: int = 3, scale: float = 1.0) -> str:
@@ -224,6 +245,22 @@ def render_tables(results: dict, meta: dict) -> str:
             add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {row['nav_trials']} | {_ci(row, 'success_rate', 1, 100)} | "
                 f"{_ci(row, 'collision_rate', 1, 100)} | {_ci(row, 'timeout_rate', 1, 100)} | "
                 f"{_ci(row, 'estop_rate', 1, 100)} | {_ci(row, 'stops_per_10m', 2)} |")
+        by_kind = meta.get("nav_by_kind") or {}
+        if any(len(kinds) > 1 or meta.get("glass_gap_seeds") for kinds in by_kind.values()):
+            add("")
+            add("## Navigation outcomes per obstacle kind")
+            add("")
+            add("The same trials split by the scenario's obstacle kind (box, pillar, glass_gap, narrowing); "
+                "results.json: `meta.nav_by_kind.<level>.<kind>.<method>`.")
+            add("")
+            add("| Level | Kind | Method | trials | success (%) (↑) | collision (%) (↓) | timeout (%) (↓) |")
+            add("|---|---|---|---|---|---|---|")
+            for lv in levels:
+                for kind, rows in sorted((by_kind.get(lv) or {}).items()):
+                    for m, row in rows.items():
+                        add(f"| {lv} | {kind} | {METHOD_LABELS.get(m, m)} | {row['nav_trials']} | "
+                            f"{_ci(row, 'success_rate', 1, 100)} | {_ci(row, 'collision_rate', 1, 100)} | "
+                            f"{_ci(row, 'timeout_rate', 1, 100)} |")
         checks = nav_checks(results)
         if checks:
             add("")
@@ -267,7 +304,7 @@ def render_tables(results: dict, meta: dict) -> str:
         "in the image), O_hat = lethal cells (254) within one cell; OR glass counts glass cells only.")
     add("- Stops / 10 m: emergency stops per 10 m driven; success: goal reached within the time limit without "
         "collision; collision: the robot's footprint (radius 0.22 m) met ground-truth geometry (checked against "
-        "the ground truth, not the map: unknown cells are free to the planner, as Nav2's allow_unknown); "
+        f"the ground truth, not the map; unknown cells are {_unknown_cells(meta)}); "
         "timeout: neither by the time limit; trials with e-stop: at least one emergency stop; PLR: distance "
         "driven / A* path length on the ground-truth inflated map; detour: PLR > 1.2; time to goal: simulated "
         "seconds. PLR, detour and time over successful trials only. results.json keys: `<level>.<method>."
@@ -275,6 +312,13 @@ def render_tables(results: dict, meta: dict) -> str:
         "counts `.successes`, `.collisions`, `.timeouts`, `.estop_trials`, `.nav_trials`.")
     add("- Brackets: 95 % confidence intervals over sequences / trials (Student-t for means, Wilson for rates).")
     return "\n".join(lines) + "\n"
+
+
+def _unknown_cells(meta: dict) -> str:
+    """How the trials' planner treated unknown cells (``meta.nav.allow_unknown``; runs before the field: free)."""
+    allow = (meta.get("nav") or {}).get("allow_unknown", True)
+    return ("free to the planner (Nav2 allow_unknown: true)" if allow else
+            "impassable to the planner (Nav2 allow_unknown: false)")
 
 
 def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
