@@ -375,6 +375,12 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="render processes (0 = in this process)")
     p.add_argument("--map", choices=_MAP_CHOICES, default=None,
                    help="map backend of every costmap (ReproConfig.map): grid or tsdf (default: the config's, grid)")
+    p.add_argument("--glass", default=None, metavar="gt|head|PATH",
+                   help="glass source of drm-glass (ReproConfig.glass), which then runs after drm: gt (the oracle), "
+                        "head (models/glass.safetensors) or a glass-head weight file (default: the config's, none)")
+    p.add_argument("--nav-allow-unknown", choices=("true", "false"), default=None,
+                   help="whether the trials' planner may cross unknown cells (ReproConfig.nav_allow_unknown, Nav2's "
+                        "allow_unknown; default: the config's, true)")
     p.set_defaults(func=_cmd_reproduce)
 
 
@@ -391,12 +397,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     config = pipeline.load_config(
         preset, args.config, reliability=args.reliability, model_path=str(args.model) if args.model else None,
         sequences_per_level=args.sequences, frames_per_sequence=args.frames, width=width, height=height,
-        nav_trials_per_level=args.nav_trials, workers=args.workers, map=args.map)
+        nav_trials_per_level=args.nav_trials, workers=args.workers, map=args.map, glass=args.glass,
+        nav_allow_unknown=None if args.nav_allow_unknown is None else args.nav_allow_unknown == "true")
     # the command line as the results' README shows it (flags in a fixed order, --resolution as WxH)
     words = ["glaresim", "reproduce", "--out", str(args.out)] + (["--tiny"] if args.tiny else []) + (
         ["--quick"] if args.quick else [])
     for flag in ("cache", "config", "reliability", "model", "sequences", "frames", "resolution", "nav_trials",
-                 "workers", "map"):
+                 "workers", "map", "glass", "nav_allow_unknown"):
         if getattr(args, flag) is not None:
             words += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
     command = " ".join(shlex.quote(w) for w in words)
