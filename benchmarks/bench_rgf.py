@@ -18,6 +18,12 @@ every per-sequence figure.
     .venv/bin/python benchmarks/bench_rgf.py --model other.safetensors          # another DRM weight file
     .venv/bin/python benchmarks/bench_rgf.py --dataset data/glass_partition   # every sequence of a dataset
     .venv/bin/python benchmarks/bench_rgf.py --preset full --sequences 20 --map grid,tsdf --json rgf.json
+    .venv/bin/python benchmarks/bench_rgf.py --glass gt                       # drm-glass beside drm (the oracle)
+    .venv/bin/python benchmarks/bench_rgf.py --glass models/glass.safetensors # drm-glass with the glass head
+
+``--glass gt|head|PATH`` is the glass source of 'drm-glass' (issue 42; ``pipeline.config.ReproConfig.glass``: the
+oracle, models/glass.safetensors, or a glass-head weight file); with it 'drm-glass' runs right after 'drm' (added
+to ``--methods`` when not named there); without it a ``--methods`` entry that needs one is skipped with a note.
 
 ``--dataset DIR`` evaluates every (spec, seed) sequence of a ``glaresim render`` folder instead (ground truth
 from the shipped scene, ``glaresim.sources.scene_ground_truth``), e.g. glass_partition for glass OR.
@@ -70,12 +76,16 @@ def main() -> None:
     parser.add_argument("--tsdf", action="append", default=[], metavar="FIELD=VALUE",
                         help="another TsdfConfig field, e.g. weight_by_reliability=false or min_weight=0.05 "
                              "(JSON value, else a string; repeatable)")
+    parser.add_argument("--glass", default=None, metavar="gt|head|PATH",
+                        help="glass source of drm-glass: gt (the oracle: material_id 4 at the exact depth), head "
+                             "(models/glass.safetensors) or a glass-head weight file; drm-glass then runs after drm")
     parser.add_argument("--json", type=Path, default=None, help="write every sequence's figures to this JSON file")
     args = parser.parse_args()
 
     from glaresim.costmap import BACKENDS, METHODS, fuse_frames
+    from glaresim.errors import GlaresimError
     from pipeline.config import PRESETS
-    from pipeline.fuse import reliability_source
+    from pipeline.fuse import glass_source, reliability_source
 
     config = dataclasses.replace(PRESETS[args.preset], sequences_per_level=args.sequences,
                                  reliability=args.reliability, model_path=args.model)
@@ -83,15 +93,26 @@ def main() -> None:
         config = dataclasses.replace(config, spp=args.spp)
     if args.seed_base is not None:
         config = dataclasses.replace(config, seed_base=args.seed_base)
+    methods = args.methods.split(",")
+    glass = glass_text = None
+    if args.glass is not None:
+        try:  # an unknown value or a missing weight file: a usage error naming it
+            config = dataclasses.replace(config, glass=args.glass)
+            glass, glass_text = glass_source(config)
+        except GlaresimError as err:
+            parser.error(f"--glass: {err}")
+        methods = list(config.with_glass(tuple(methods)))
+        print(f"glass source of drm-glass: {glass_text}")
+    no_glass = [m for m in methods if m in METHODS and METHODS[m].needs_glass]
+    if no_glass and glass is None:  # no glass source (issue 42's drm-glass): skipped, as drm is without weights
+        print(f"skipping {', '.join(no_glass)}: needs a glass source (--glass gt|head|PATH)")
+        methods = [m for m in methods if m not in no_glass]
     t0 = time.perf_counter()
     sequences = list(_dataset_sequences(args.dataset) if args.dataset else _pipeline_sequences(config, args.cache))
     render_s = time.perf_counter() - t0
     source, text = reliability_source(config)
-    methods = args.methods.split(",")
-    no_glass = [m for m in methods if m in METHODS and METHODS[m].needs_glass]
-    if no_glass:  # bench_rgf has no glass source (issue 42's drm-glass): skipped, as drm is without weights
-        print(f"skipping {', '.join(no_glass)}: needs a glass source, which bench_rgf has none of")
-        methods = [m for m in methods if m not in no_glass]
+    if glass_text is not None:
+        text += f"; glass source of drm-glass: {glass_text}"
     maps = args.map.split(",")
     for name in maps:
         if name not in BACKENDS:
@@ -129,7 +150,7 @@ def main() -> None:
                 for m in methods:
                     if METHODS[m].needs_reliability:
                         last = fuse_frames(frames, m, cmap, reliability=source, gt=gt,
-                                           stride=config.costmap_stride).rows[-1]
+                                           stride=config.costmap_stride, glass=glass).rows[-1]
                     else:
                         if m not in baseline_rows:
                             baseline_rows[m] = fuse_frames(frames, m, cmap, gt=gt,
