@@ -16,6 +16,8 @@ it, so edges of geometry and texture stay sharp) and develops it through the ima
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -47,11 +49,35 @@ def colour_image(emulator: Emulator, rgb_scene: LoadedScene, T: np.ndarray, seed
     through the exact depth ``depth_gt_m`` (H, W metres, 0 = miss); rendered by ``emulator._render``."""
     s = emulator.config.sensor
     emulator._place(rgb_scene, {"d435_rgb": T @ translate(s.rgb_offset_m)})
-    linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
     camera = emulator.config.rgb_camera
+    if camera is None:
+        linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
+    else:
+        with _one_render_thread():
+            linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
     srgb = to_srgb8(linear) if camera is None else imager_image(rgb_scene, linear, emulator.rgb_spp, seed, camera)
     return align_rgb(srgb, emulator.rgb_intrinsics, emulator.intrinsics, depth_gt_m,
                      np.asarray(s.rgb_offset_m, dtype=np.float64))
+
+
+@contextmanager
+def _one_render_thread() -> Iterator[None]:
+    """Run drjit on one thread inside the block. Mitsuba's film adds a pixel's samples with atomic adds, in
+    the order the threads reach them, so with two threads the same seed gave colour sums differing by ~1e-9,
+    which the imager's gain and 8-bit rounding turned into a few values one level apart (corridor_L1 at
+    160x96, tests/test_colour_camera.py's same-seed check). The render jobs' pool workers already run one thread each; under load the
+    colour render took 0.31 s on either count (160x96, 6 spp), idle it is slower on one."""
+    import drjit as dr
+
+    threads = dr.thread_count()
+    if threads == 1:
+        yield
+        return
+    dr.set_thread_count(1)
+    try:
+        yield
+    finally:
+        dr.set_thread_count(threads)
 
 
 def imager_image(rgb_scene: LoadedScene, linear: np.ndarray, spp: int, seed: int,
