@@ -65,8 +65,9 @@ def _one_render_thread() -> Iterator[None]:
     """Run drjit on one thread inside the block. Mitsuba's film adds a pixel's samples with atomic adds, in
     the order the threads reach them, so with two threads the same seed gave colour sums differing by ~1e-9,
     which the imager's gain and 8-bit rounding turned into a few values one level apart (corridor_L1 at
-    160x96, tests/test_colour_camera.py's same-seed check). The render jobs' pool workers already run one thread each; under load the
-    colour render took 0.31 s on either count (160x96, 6 spp), idle it is slower on one."""
+    160x96, tests/test_colour_camera.py's same-seed check). The render jobs' pool workers already run one
+    thread each; under load the colour render took 0.31 s on either count (160x96, 6 spp), idle it is
+    slower on one."""
     import drjit as dr
 
     threads = dr.thread_count()
