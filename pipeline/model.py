@@ -1,9 +1,9 @@
 """Rebuild the shipped DRM-Net from a clone (issue 40 item 3): ``make model`` / ``python -m pipeline.model``.
 
 Renders the model card's training, refinement-fit, calibration and held-out sets by the card's commands
-(``PLANS['full']``: the data of models/drm.safetensors), trains, fits the native refinement, calibrates
-(each step records its data by render command: ``glaresim.dataset.provenance``), evaluates the rebuilt and
-the shipped weights on the same held-out render, and writes ``comparison.json`` / ``comparison.md``: held-out
+(``PLANS['full']``: the data of models/drm.safetensors; ``--plan v4`` the measured v4), trains, fits the native
+refinement, calibrates (each step records its data by render command: ``glaresim.dataset.provenance``),
+evaluates the rebuilt and the shipped weights on the same held-out render, and writes ``comparison.json`` / ``comparison.md``: held-out
 AUPRC per glare level of both, and whether they agree within ``AUPRC_TOLERANCE``.
 
 Every step runs the ``glaresim`` command the card prints (``glaresim.cli.main``), so the card's commands and
@@ -148,9 +148,9 @@ PLANS: dict[str, ModelPlan] = {
         refine_args=("--tables", "4", "--target", "binary", "--pixels-per-frame", "500"),
     ),
 }
-PLANS["full"] = PLANS["v4"]
-"""Named builds: 'full' (the shipped model's, ``make model``), 'v4' and 'v31' (by version) and 'small' (the
-code path at toy sizes)."""
+PLANS["full"] = PLANS["v31"]
+"""Named builds: 'full' (the shipped model's, ``make model``: v3.1), 'v31' and 'v4' (by version; v4 was built
+and measured on 2026-12-25, not shipped: models/card-notes.md) and 'small' (the code path at toy sizes)."""
 
 
 def _run(cmd: str, log: Callable[[str], None]) -> None:
