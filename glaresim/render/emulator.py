@@ -155,7 +155,8 @@ class Emulator:
             emitters["d435_ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": [ambient] * 3}}
         source = self.source.ir_dict if mode == "mono" else self.source.rgb_dict
         loaded = load_scene(mi, mode, source, self.source.name, cfg.max_depth if mode == "mono" else self.rgb_max_depth,
-                            sensors, emitters, rr_depth=None if mode == "mono" else self.rgb_rr_depth)
+                            sensors, emitters, rr_depth=None if mode == "mono" else self.rgb_rr_depth,
+                            solid_glass=cfg.ir_solid_glass if mode == "mono" else "refract")
         self._loaded[mode] = loaded
         return mi, loaded
 

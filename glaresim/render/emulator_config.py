@@ -34,6 +34,7 @@ from glaresim.render.ir_sensor import IRSensorConfig
 from glaresim.render.lamp_pass import LampPassConfig
 from glaresim.render.pattern import REFERENCE_MATCHED, PatternConfig
 from glaresim.render.projector_pass import ProjectorPassConfig
+from glaresim.render.scene_dict import SOLID_GLASS_MODES
 
 __all__ = [
     "CURRENT_REVISION",
@@ -41,10 +42,12 @@ __all__ = [
     "DEFAULT_RGB_SPP",
     "DEFAULT_RGB_WIDTH",
     "REVISION_OVERRIDES",
+    "SOLID_GLASS_EXTRA_BOUNCES",
     "EmulatorConfig",
     "FromField",
     "ProjectorConfig",
     "auto_spp",
+    "ir_continuations",
     "revision_config",
     "with_projector",
     "with_resolution",
@@ -154,6 +157,16 @@ class EmulatorConfig:
     the pose, ``Emulator.temporal_reference``) into ``Frame.extras['depth_ref_temporal_m']``; costs that many
     extra IR renders and matches. 0 (default) leaves it out (and out of config hashes, so jobs and caches made
     before the field existed keep theirs)."""
+    ir_solid_glass: str = field(default="refract", metadata={"jsonable_omit_default": True})
+    """Solid glass (Mitsuba ``dielectric`` / ``roughdielectric``: the tabletop's cups, bottles and vases) in the
+    IR views: 'refract' (default) keeps its refraction, which the deterministic projector and lamp passes
+    cannot connect the projector through, so the glass is dark and gets no dots (its depth is a hole or the
+    matcher's fill from the surfaces around it); 'thin' renders it there like thin glass
+    (``glaresim.render.scene_dict``: a mask of one interface's reflectance R0 over a mirror) and lets the
+    deterministic passes follow ``SOLID_GLASS_EXTRA_BOUNCES`` more interfaces, so the IR views see straight
+    through it and the pair matches the scene behind it: valid depth that is wrong, as on many real D435
+    glass pixels. The exact pass still reports the glass as the first surface; the colour camera keeps the
+    refraction. Left out of config hashes at 'refract' (docs/emulator-revisions.md has the figures)."""
 
     def __post_init__(self) -> None:
         if self.spp is not None and self.spp < 1:
@@ -195,6 +208,9 @@ class EmulatorConfig:
         if not isinstance(self.reference_renders, (int, np.integer)) or self.reference_renders < 0:
             raise ConfigError(f"EmulatorConfig.reference_renders must be an integer >= 0, got "
                               f"{self.reference_renders!r}", key="reference_renders")
+        if self.ir_solid_glass not in SOLID_GLASS_MODES:
+            raise ConfigError(f"EmulatorConfig.ir_solid_glass must be one of {SOLID_GLASS_MODES}, got "
+                              f"{self.ir_solid_glass!r}", key="ir_solid_glass")
 
     def pattern_config(self) -> PatternConfig:
         """The projector pattern in use (the sensor's dot count and field unless one is given)."""
@@ -233,6 +249,23 @@ def auto_spp(width: int, height: int) -> int:
     side = max(2, min(8, round(math.sqrt(target))))
     return side * side
 
+
+
+SOLID_GLASS_EXTRA_BOUNCES = 2
+"""Surface interactions the deterministic passes' camera rays follow beyond their ``max_bounces`` (3) where
+``EmulatorConfig.ir_solid_glass`` is 'thin': a line of sight through a thin-walled vessel crosses four faces
+(two walls) before what is behind it, a thin pane (a slab's two faces) the two that ``max_bounces`` 3 was set
+for. Without them a cup stayed dark (tabletop seed 0 at 424x240: glass IR level 22 with max_bounces 3, 68 with
+5, the rest of the view 97)."""
+
+
+def ir_continuations(config: EmulatorConfig, rays: ProjectorPassConfig) -> ProjectorPassConfig:
+    """The continuation settings ``rays`` (``config.projector.sampling`` or ``config.lamp_pass.rays``) as the
+    IR views' deterministic passes use them: ``max_bounces`` + ``SOLID_GLASS_EXTRA_BOUNCES`` where
+    ``config.ir_solid_glass`` is 'thin', ``rays`` itself otherwise."""
+    if config.ir_solid_glass != "thin":
+        return rays
+    return replace(rays, max_bounces=rays.max_bounces + SOLID_GLASS_EXTRA_BOUNCES)
 
 
 def with_resolution(config: EmulatorConfig, width: int, height: int) -> EmulatorConfig:

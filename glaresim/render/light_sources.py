@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
+from glaresim.render.emulator_config import ir_continuations
 from glaresim.render.lamp_pass import lamp_radiance, lamp_tracer
 from glaresim.render.mitsuba_scene import translate
 from glaresim.render.projector_pass import ProjectorPassConfig, projector_tracer, subpixel_side, trace_views
@@ -80,7 +81,7 @@ class LampPassLight:
         tracer = lamp_tracer(mono.scene, cfg.lamp_pass, cfg.ambient_ir_radiance, emulator._occluders(mono))
         if tracer is None:  # no lamp light: the image is 0
             return [np.zeros(emulator.intrinsics.shape, np.float32)] * 2
-        return TracedLight(tracer, cfg.lamp_pass.subpixel, cfg.lamp_pass.rays)
+        return TracedLight(tracer, cfg.lamp_pass.subpixel, ir_continuations(cfg, cfg.lamp_pass.rays))
 
     def deterministic(self, emulator: Emulator, mono: LoadedScene) -> bool:
         return True
@@ -110,7 +111,7 @@ class AnalyticDots:
         pattern, hfov = emulator._pattern()
         dot_px = math.radians(cfg.pattern_config().dot_sigma_deg) * emulator.intrinsics.fx_px
         T_proj = views[0] @ translate(cfg.sensor.projector_offset_m)
-        rays = cfg.projector.sampling
+        rays = ir_continuations(cfg, cfg.projector.sampling)
         tracer = projector_tracer(mono.scene, T_proj, pattern, hfov, cfg.projector.power)
         return TracedLight(tracer, rays.subpixel or subpixel_side(dot_px), rays)
 

@@ -129,14 +129,16 @@ class LoadedScene:
 
 def load_scene(mi: Any, mode: str, source: Mapping[str, Any], name: str, max_depth: int,
                sensors: Mapping[str, dict[str, Any]], emitters: Mapping[str, dict[str, Any]],
-               rr_depth: int | None = None) -> LoadedScene:
+               rr_depth: int | None = None, solid_glass: str = "refract") -> LoadedScene:
     """Load ``source`` (shapes and emitters, world frame) with ``sensors`` (in order) and the emulator's own
     ``emitters`` added, under a path tracer of ``max_depth`` (``volpath`` where thin glass became masks),
-    Russian roulette from path depth ``rr_depth`` (None: Mitsuba's default, 5).
+    Russian roulette from path depth ``rr_depth`` (None: Mitsuba's default, 5). ``solid_glass``: 'refract'
+    keeps solid glass refracting, 'thin' renders it as thin glass (``glaresim.render.scene_dict``; the emulator
+    asks for it in the IR scene only, ``EmulatorConfig.ir_solid_glass``).
 
     SceneError where the dict uses a ``RESERVED_KEYS`` key; RenderError where Mitsuba cannot load it.
     """
-    scene_dict, thin_glass = clean_scene_dict(source, mi)
+    scene_dict, thin_glass = clean_scene_dict(source, mi, solid_glass)
     if set(scene_dict) & RESERVED_KEYS:
         raise SceneError("scene dict uses a key reserved by the emulator ('d435_*')")
     scene_dict["integrator"] = {"type": "volpath" if thin_glass else "path", "max_depth": max_depth}

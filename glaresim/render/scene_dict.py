@@ -10,7 +10,17 @@ of the 850 nm light. We therefore render a ``thindielectric`` as a ``mask`` (nul
 reflectance as opacity) over a perfect mirror, which the ``volpath`` integrator's shadow rays cross with
 transmission 1 - R: the same straight-through transmission and mirror reflection, with the Fresnel
 reflectance at normal incidence R = 2 R0 / (1 + R0), R0 = ((n1 - n2) / (n1 + n2))^2, at every angle.
-Solid ``dielectric`` glass keeps its refraction (and so casts a projector shadow: a known limit).
+Solid glass (``dielectric``, ``roughdielectric``: cups, bottles, vases, spheres) keeps its refraction by
+default (``solid_glass='refract'``), and so casts a projector shadow and reads as holes: the deterministic
+projector and lamp passes cannot connect the projector through a refracting surface. With
+``solid_glass='thin'`` (``EmulatorConfig.ir_solid_glass``; the emulator asks for it in the IR scene only, the
+colour camera keeps the refraction) it is rendered like thin glass, a ``mask`` over a mirror, so the IR views
+see the scene straight behind it, as a real D435 often does (valid depth, but of what is behind the glass).
+The opacity of such a mask is the single-interface reflectance R0 at normal incidence, not the slab's
+2 R0 / (1 + R0): every face of a solid body's mesh is one air-glass interface (a ray through a sphere crosses
+two, through a thin-walled cup four), whereas a ``thindielectric`` face stands for a whole slab. Two R0 masks
+in a row pass (1 - R0)^2 = 0.920 at n = 1.5, within 0.2 % of a slab's (1 - R0) / (1 + R0) = 0.921; the slab's
+value per face would count each interface twice (0.848). ``roughdielectric`` loses its roughness.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from glaresim.errors import ConfigError
 from glaresim.frame import MATERIAL_CLASSES
 
 __all__ = [
@@ -27,10 +38,12 @@ __all__ = [
     "MATERIAL_CLASSES",
     "SENSOR_TYPES",
     "SHAPE_TYPES",
+    "SOLID_GLASS_MODES",
     "clean_scene_dict",
     "material_class_of_bsdf",
     "material_classes_from_dict",
     "mitsuba_to_world",
+    "solid_glass_reflectance",
     "thin_glass_reflectance",
 ]
 
@@ -47,6 +60,9 @@ SHAPE_TYPES = frozenset({
     "instance", "bsplinecurve", "linearcurve", "sdfgrid", "ellipsoids", "ellipsoidsmesh",
 })
 """Plugin types that are shapes (their keys are the shape ids)."""
+SOLID_GLASS_MODES = ("refract", "thin")
+"""How ``clean_scene_dict`` renders solid glass (``dielectric``, ``roughdielectric``): 'refract' as it is,
+'thin' as a shadow-transmissive mask of one interface's reflectance (module docstring)."""
 
 _MIRROR_ROUGHNESS = 0.05  # near-mirror: roughness <= 0.05 (docs/contracts.md, DESIGN glare levels)
 _GLASS = frozenset({"dielectric", "thindielectric", "roughdielectric"})
@@ -68,26 +84,79 @@ def thin_glass_reflectance(int_ior: float = 1.5046, ext_ior: float = 1.000277) -
     return 2.0 * r0 / (1.0 + r0)
 
 
+def solid_glass_reflectance(int_ior: float = 1.5046, ext_ior: float = 1.000277) -> float:
+    """Reflectance of one air-glass interface at normal incidence, R0 = ((n1 - n2) / (n1 + n2))^2: the opacity
+    of each face of solid glass under ``solid_glass='thin'`` (module docstring)."""
+    return ((int_ior - ext_ior) / (int_ior + ext_ior)) ** 2
+
+
 def _ior(value: Any, default: float) -> float:
+    # a named index ('bk7', 'water') falls back to the default (Mitsuba's 'bk7' and 'air')
     return float(value) if isinstance(value, (int, float)) else default
 
 
-def _convert(value: Any, mi: Any, stats: dict[str, int]) -> Any:
+def _mask(reflectance: float) -> dict[str, Any]:
+    """Null BSDF with ``reflectance`` as opacity over a perfect mirror (Mitsuba's default ``conductor``)."""
+    r = float(reflectance)
+    return {"type": "mask", "opacity": {"type": "rgb", "value": [r, r, r]}, "bsdf": {"type": "conductor"}}
+
+
+_SOLID_GLASS_CLASSES = frozenset({"SmoothDielectric", "RoughDielectric"})
+"""Mitsuba class names of loaded ``dielectric`` and ``roughdielectric`` BSDFs (a mesh made in memory, as
+``glaresim.render.scene_export`` makes a generated scene's vessels, holds its BSDF loaded)."""
+
+
+def _solid_glass_mesh(mesh: Any, mi: Any) -> Any | None:
+    """A copy of a loaded ``mi.Mesh`` of solid glass with its BSDF swapped for the thin-glass mask; None when the
+    mesh is not solid glass. The mesh itself is left as it is: a scene's cached dict shares it with every
+    emulator of that scene, 'refract' ones too."""
+    bsdf = mesh.bsdf()
+    if bsdf is None or bsdf.class_name() not in _SOLID_GLASS_CLASSES or mesh.emitter() is not None:
+        return None
+    eta = float(np.ravel(np.array(mi.traverse(bsdf)["eta"]))[0])  # int_ior / ext_ior
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(_mask(solid_glass_reflectance(eta, 1.0)))
+    normals, texcoords = mesh.has_vertex_normals(), mesh.has_vertex_texcoords()
+    copy = mi.Mesh(mesh.id(), mesh.vertex_count(), mesh.face_count(), props=props, has_vertex_normals=normals,
+                   has_vertex_texcoords=texcoords)
+    params = mi.traverse(copy)
+    params["vertex_positions"] = type(mesh.vertex_positions_buffer())(mesh.vertex_positions_buffer())
+    params["faces"] = type(mesh.faces_buffer())(mesh.faces_buffer())
+    if normals:
+        params["vertex_normals"] = type(mesh.vertex_normals_buffer())(mesh.vertex_normals_buffer())
+    if texcoords:
+        params["vertex_texcoords"] = type(mesh.vertex_texcoords_buffer())(mesh.vertex_texcoords_buffer())
+    params.update()
+    copy.set_id(mesh.id())  # '' until a scene holds it: loading sets the dict key as the id
+    return copy
+
+
+def _convert(value: Any, mi: Any, stats: dict[str, int], solid_glass: str) -> Any:
+    if solid_glass == "thin" and isinstance(value, mi.Mesh):
+        copy = _solid_glass_mesh(value, mi)
+        if copy is not None:
+            stats["thin_glass"] += 1
+            return copy
+        return value
     if isinstance(value, Mapping):
         kind = value.get("type")
         if kind == "thindielectric":
             stats["thin_glass"] += 1
-            r = thin_glass_reflectance(_ior(value.get("int_ior"), 1.5046), _ior(value.get("ext_ior"), 1.000277))
-            return {"type": "mask", "opacity": {"type": "rgb", "value": [r, r, r]}, "bsdf": {"type": "conductor"}}
+            return _mask(thin_glass_reflectance(_ior(value.get("int_ior"), 1.5046),
+                                                _ior(value.get("ext_ior"), 1.000277)))
+        if solid_glass == "thin" and kind in ("dielectric", "roughdielectric"):
+            stats["thin_glass"] += 1
+            return _mask(solid_glass_reflectance(_ior(value.get("int_ior"), 1.5046),
+                                                 _ior(value.get("ext_ior"), 1.000277)))
         out = {}
         for key, item in value.items():
             if key == "to_world":
                 out[key] = _transform(item, mi)
             else:
-                out[key] = _convert(item, mi, stats)
+                out[key] = _convert(item, mi, stats, solid_glass)
         return out
     if isinstance(value, list):
-        return [_convert(v, mi, stats) for v in value]
+        return [_convert(v, mi, stats, solid_glass) for v in value]
     return value
 
 
@@ -100,14 +169,20 @@ def _transform(value: Any, mi: Any) -> Any:
     return value
 
 
-def clean_scene_dict(scene_dict: Mapping[str, Any], mi: Any) -> tuple[dict[str, Any], bool]:
+def clean_scene_dict(scene_dict: Mapping[str, Any], mi: Any,
+                     solid_glass: str = "refract") -> tuple[dict[str, Any], bool]:
     """A copy of ``scene_dict`` without sensors and integrators, with transforms for the active variant.
 
-    ``thindielectric`` BSDFs become shadow-transmissive masks (module docstring).
+    ``thindielectric`` BSDFs become shadow-transmissive masks (module docstring); so do ``dielectric`` and
+    ``roughdielectric`` ones where ``solid_glass`` is 'thin' ('refract', the default, keeps them;
+    ``SOLID_GLASS_MODES``; anything else: ConfigError, key 'ir_solid_glass').
 
     Returns:
-        (dict with "type": "scene", whether thin glass was converted: then render with ``volpath``).
+        (dict with "type": "scene", whether glass was converted: then render with ``volpath``).
     """
+    if solid_glass not in SOLID_GLASS_MODES:
+        msg = f"solid glass mode must be one of {SOLID_GLASS_MODES}, got {solid_glass!r}"
+        raise ConfigError(msg, key="ir_solid_glass")
     stats = {"thin_glass": 0}
     out: dict[str, Any] = {"type": "scene"}
     for key, value in scene_dict.items():
@@ -115,7 +190,7 @@ def clean_scene_dict(scene_dict: Mapping[str, Any], mi: Any) -> tuple[dict[str, 
             continue
         if isinstance(value, Mapping) and (value.get("type") in SENSOR_TYPES or value.get("type") in INTEGRATOR_TYPES):
             continue
-        out[key] = _convert(value, mi, stats)
+        out[key] = _convert(value, mi, stats, solid_glass)
     return out, stats["thin_glass"] > 0
 
 
