@@ -3,8 +3,8 @@
 Renders the model card's training, refinement-fit, calibration and held-out sets by the card's commands
 (``PLANS['full']``: the data of models/drm.safetensors; ``--plan v4`` the measured v4), trains, fits the native
 refinement, calibrates (each step records its data by render command: ``glaresim.dataset.provenance``),
-evaluates the rebuilt and the shipped weights on the same held-out render, and writes ``comparison.json`` / ``comparison.md``: held-out
-AUPRC per glare level of both, and whether they agree within ``AUPRC_TOLERANCE``.
+evaluates the rebuilt and the shipped weights on the same held-out render, and writes ``comparison.json`` /
+``comparison.md``: held-out AUPRC per glare level of both, and whether they agree within ``AUPRC_TOLERANCE``.
 
 Every step runs the ``glaresim`` command the card prints (``glaresim.cli.main``), so the card's commands and
 the rebuild cannot drift apart. Resumable: a rerun with the same ``--out`` and ``--cache`` keeps complete
