@@ -56,7 +56,7 @@ from torch.utils.data import Dataset
 from glaresim.costmap.glass import GlassEstimate
 from glaresim.dataset.torch_dataset import resize_nearest, resize_rgb
 from glaresim.drm.model import INPUT_HW, DecoderBlock, InputNorm, SeparableBlock, _conv_norm, fused_conv_params
-from glaresim.drm.weights import file_sha256, read_tensors, state_sha256, write_tensors
+from glaresim.drm.weights import check_state, file_sha256, read_tensors, read_weight_file, state_sha256, write_tensors
 from glaresim.errors import ConfigError, DatasetError, ModelError
 from glaresim.frame import MATERIAL_CLASSES, Frame
 from glaresim.metrics import PRHistogram
@@ -599,11 +599,9 @@ _RESUME_KEYS = ("seed", "batch_size", "lr", "weight_decay", "val_fraction", "dic
 
 def _save_glass_checkpoint(path: Path, model: GlassNet, opt: torch.optim.Optimizer, epoch: int, step: int,
                            run: Mapping[str, Any], history: list[dict]) -> None:
-    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
-    for pid, state in opt.state_dict()["state"].items():
-        for name, value in state.items():
-            tensors[f"optim.{pid}.{name}"] = torch.as_tensor(value).detach().float().reshape(-1) \
-                if name == "step" else value
+    from glaresim.drm.train import checkpoint_tensors
+
+    tensors = checkpoint_tensors(model, opt)
     write_tensors(path, tensors, {"format": _CHECKPOINT_FORMAT, "epoch": str(epoch), "step": str(step),
                                   "run": json.dumps(run, sort_keys=True), "history": json.dumps(history)})
 
@@ -619,14 +617,9 @@ def _load_glass_checkpoint(path: Path, model: GlassNet, opt: torch.optim.Optimiz
         if saved.get(key) != json.loads(json.dumps(run.get(key))):
             msg = f"checkpoint was trained with {key}={saved.get(key)!r}, this run has {run.get(key)!r}"
             raise ConfigError(msg, path=path, key=key)
-    model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
-    state = opt.state_dict()
-    for pid in range(len(state["param_groups"][0]["params"])):
-        names = [k.split(".", 2)[2] for k in tensors if k.startswith(f"optim.{pid}.")]
-        if names:
-            state["state"][pid] = {n: tensors[f"optim.{pid}.{n}"].reshape(()) if n == "step"
-                                   else tensors[f"optim.{pid}.{n}"] for n in names}
-    opt.load_state_dict(state)
+    from glaresim.drm.train import restore_checkpoint
+
+    restore_checkpoint(tensors, model, opt)
     return int(meta["epoch"]), int(meta["step"]), json.loads(meta["history"])
 
 
@@ -669,14 +662,8 @@ def load_glass(path: str | Path | None = None) -> tuple[GlassNet, GlassWeightInf
         ModelError: missing, truncated, corrupt, not a glass file, or tensors that do not fit the config.
     """
     path = Path(path) if path is not None else default_glass_path()
-    if not path.exists() and path == default_glass_path():
-        msg = ("no shipped glass-head weights yet: train them with `glaresim drm glass-train DATA --out "
-               "models/glass.safetensors` or pass a path")
-        raise ModelError(msg, path=path)
-    tensors, meta = read_tensors(path)
-    if meta.get("format") != FORMAT:
-        msg = f"format is {meta.get('format')!r}, expected {FORMAT!r}: not a glass-head weight file"
-        raise ModelError(msg, path=path, key="format")
+    tensors, meta = read_weight_file(path, default_glass_path(), FORMAT, "glass-head",
+                                     "`glaresim drm glass-train DATA --out models/glass.safetensors` or pass a path")
     try:
         config = GlassConfig.from_dict(json.loads(meta["config"]))
         info = json.loads(meta.get("info", "{}"))
@@ -684,19 +671,7 @@ def load_glass(path: str | Path | None = None) -> tuple[GlassNet, GlassWeightInf
         msg = f"malformed glass-head config in the metadata ({err!r})"
         raise ModelError(msg, path=path, key="config") from err
     model = GlassNet(config)
-    expected = model.state_dict()
-    if set(expected) != set(tensors):
-        msg = (f"weights do not fit GlassNet: missing {sorted(set(expected) - set(tensors))[:5]}, "
-               f"unexpected {sorted(set(tensors) - set(expected))[:5]}")
-        raise ModelError(msg, path=path)
-    for key, ref in expected.items():
-        if tuple(tensors[key].shape) != tuple(ref.shape) or tensors[key].dtype != ref.dtype:
-            msg = (f"weights do not fit GlassNet: {tensors[key].dtype} {tuple(tensors[key].shape)}, expected "
-                   f"{ref.dtype} {tuple(ref.shape)}")
-            raise ModelError(msg, path=path, key=key)
-        if ref.is_floating_point() and not bool(torch.isfinite(tensors[key]).all()):
-            msg = "weights contain NaN or inf"
-            raise ModelError(msg, path=path, key=key)
+    check_state(tensors, model.state_dict(), "GlassNet", path)
     model.load_state_dict(tensors)
     model.eval()
     return model, GlassWeightInfo(path=path, config=config, sha256=file_sha256(path),

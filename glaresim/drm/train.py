@@ -59,10 +59,12 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "augment_item",
+    "checkpoint_tensors",
     "hflip_item",
     "pixel_loss",
     "plot_log",
     "read_log",
+    "restore_checkpoint",
     "split_by_scene",
     "train",
     "train_from_directory",
@@ -328,12 +330,7 @@ def _validate(model: DRMNet, val_set: Dataset, config: TrainConfig) -> dict[str,
 
 def _save_checkpoint(path: Path, model: DRMNet, opt: torch.optim.Optimizer, epoch: int, step: int,
                      config: TrainConfig, history: list[dict]) -> None:
-    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
-    state = opt.state_dict()
-    for pid, st in state["state"].items():
-        for name, value in st.items():
-            tensors[f"optim.{pid}.{name}"] = torch.as_tensor(value).detach().cpu().float().reshape(-1) \
-                if name == "step" else value
+    tensors = checkpoint_tensors(model, opt)
     meta = {
         "format": "glaresim-drm-checkpoint-v1",
         "epoch": str(epoch),
@@ -356,6 +353,24 @@ def _load_checkpoint(path: Path, model: DRMNet, opt: torch.optim.Optimizer,
         if saved.get(key) != now.get(key):
             msg = f"checkpoint was trained with {key}={saved.get(key)!r}, this run has {now.get(key)!r}"
             raise ConfigError(msg, path=path, key=key)
+    restore_checkpoint(tensors, model, opt)
+    return int(meta["epoch"]), int(meta["step"]), json.loads(meta["history"])
+
+
+def checkpoint_tensors(model: torch.nn.Module, opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """A training checkpoint's tensors: ``model.<name>`` and ``optim.<param id>.<state>`` (the step count as a
+    (1,) float tensor), for ``write_tensors`` (no pickle)."""
+    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+    for pid, st in opt.state_dict()["state"].items():
+        for name, value in st.items():
+            tensors[f"optim.{pid}.{name}"] = torch.as_tensor(value).detach().cpu().float().reshape(-1) \
+                if name == "step" else value
+    return tensors
+
+
+def restore_checkpoint(tensors: Mapping[str, torch.Tensor], model: torch.nn.Module,
+                       opt: torch.optim.Optimizer) -> None:
+    """Load ``checkpoint_tensors``'s output back into ``model`` and ``opt``."""
     model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
     state = opt.state_dict()
     for pid in range(len(state["param_groups"][0]["params"])):
@@ -366,7 +381,6 @@ def _load_checkpoint(path: Path, model: DRMNet, opt: torch.optim.Optimizer,
                 for n in names
             }
     opt.load_state_dict(state)
-    return int(meta["epoch"]), int(meta["step"]), json.loads(meta["history"])
 
 
 def _progress(mode: str, total: int, initial: int) -> Progress:

@@ -38,10 +38,12 @@ from glaresim.errors import ModelError
 __all__ = [
     "FORMAT",
     "WeightInfo",
+    "check_state",
     "default_model_path",
     "file_sha256",
     "load_model",
     "read_tensors",
+    "read_weight_file",
     "save_model",
     "set_calibration",
     "set_refinement",
@@ -222,6 +224,42 @@ def set_calibration(path: str | Path, calibration: ReliabilityCalibration | None
     return _set_metadata(path, "calibration", value, out_path)
 
 
+
+def read_weight_file(path: Path, default_path: Path, fmt: str, what: str,
+                     train_hint: str) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    """(tensors, metadata) of a weight file whose metadata ``format`` must be ``fmt``; ModelError naming the
+    file where it is missing (with ``train_hint`` where it is the shipped ``default_path``), unreadable or of
+    another format. ``what`` names the kind in messages ('DRM', 'glass-head')."""
+    if not path.exists() and path == default_path:
+        msg = f"no shipped {what} weights yet: train them with {train_hint}"
+        raise ModelError(msg, path=path)
+    tensors, meta = read_tensors(path)
+    if meta.get("format") != fmt:
+        msg = f"format is {meta.get('format')!r}, expected {fmt!r}: not a {what} weight file"
+        raise ModelError(msg, path=path, key="format")
+    return tensors, meta
+
+
+def check_state(tensors: Mapping[str, torch.Tensor], expected: Mapping[str, torch.Tensor], net: str,
+                path: Path) -> None:
+    """ModelError naming ``path`` (and the tensor) unless ``tensors`` has exactly ``expected``'s keys, shapes
+    and dtypes and only finite floats; ``net`` names the network in messages."""
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    if missing or unexpected:
+        msg = f"weights do not fit {net}: missing {missing[:5]}, unexpected {unexpected[:5]}"
+        raise ModelError(msg, path=path)
+    for key, ref in expected.items():
+        if tuple(tensors[key].shape) != tuple(ref.shape):
+            msg = f"weights do not fit {net}: shape {tuple(tensors[key].shape)}, expected {tuple(ref.shape)}"
+            raise ModelError(msg, path=path, key=key)
+        if tensors[key].dtype != ref.dtype:
+            msg = f"weights do not fit {net}: dtype {tensors[key].dtype}, expected {ref.dtype}"
+            raise ModelError(msg, path=path, key=key)
+        if ref.is_floating_point() and not bool(torch.isfinite(tensors[key]).all()):
+            msg = "weights contain NaN or inf"
+            raise ModelError(msg, path=path, key=key)
+
 def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
     """Load a DRM weight file (``default_model_path()`` if None) into an eval-mode ``DRMNet``.
 
@@ -229,14 +267,8 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
         ModelError: the file is missing, truncated, corrupt, not a DRM file, or does not fit the model.
     """
     path = Path(path) if path is not None else default_model_path()
-    if not path.exists() and path == default_model_path():
-        msg = ("no shipped DRM weights yet: train them with `glaresim train DATASET --out "
-               "models/drm.safetensors` or pass model_path")
-        raise ModelError(msg, path=path)
-    tensors, meta = read_tensors(path)
-    if meta.get("format") != FORMAT:
-        msg = f"format is {meta.get('format')!r}, expected {FORMAT!r}: not a DRM weight file"
-        raise ModelError(msg, path=path, key="format")
+    tensors, meta = read_weight_file(path, default_model_path(), FORMAT, "DRM",
+                                     "`glaresim train DATASET --out models/drm.safetensors` or pass model_path")
     try:
         config = DRMConfig.from_dict(json.loads(meta["config"]))
         info = json.loads(meta.get("info", "{}"))
@@ -258,22 +290,7 @@ def load_model(path: str | Path | None = None) -> tuple[DRMNet, WeightInfo]:
             msg = f"malformed reliability calibration in the metadata ({err})"
             raise ModelError(msg, path=path, key="calibration") from err
     model = DRMNet(config)
-    expected = model.state_dict()
-    missing = sorted(set(expected) - set(tensors))
-    unexpected = sorted(set(tensors) - set(expected))
-    if missing or unexpected:
-        msg = f"weights do not fit DRMNet: missing {missing[:5]}, unexpected {unexpected[:5]}"
-        raise ModelError(msg, path=path)
-    for key, ref in expected.items():
-        if tuple(tensors[key].shape) != tuple(ref.shape):
-            msg = f"weights do not fit DRMNet: shape {tuple(tensors[key].shape)}, expected {tuple(ref.shape)}"
-            raise ModelError(msg, path=path, key=key)
-        if tensors[key].dtype != ref.dtype:
-            msg = f"weights do not fit DRMNet: dtype {tensors[key].dtype}, expected {ref.dtype}"
-            raise ModelError(msg, path=path, key=key)
-        if ref.is_floating_point() and not bool(torch.isfinite(tensors[key]).all()):
-            msg = "weights contain NaN or inf"
-            raise ModelError(msg, path=path, key=key)
+    check_state(tensors, model.state_dict(), "DRMNet", path)
     model.load_state_dict(tensors)
     model.eval()
     winfo = WeightInfo(
