@@ -55,7 +55,15 @@ from torch.utils.data import Dataset
 
 from glaresim.costmap.glass import GlassEstimate
 from glaresim.dataset.torch_dataset import resize_nearest, resize_rgb
-from glaresim.drm.model import INPUT_HW, DecoderBlock, InputNorm, SeparableBlock, _conv_norm, fused_conv_params
+from glaresim.drm.model import (
+    INPUT_HW,
+    DecoderBlock,
+    InputNorm,
+    SeparableBlock,
+    _conv_norm,
+    fused_conv_params,
+    init_convs,
+)
 from glaresim.drm.weights import check_state, file_sha256, read_tensors, read_weight_file, state_sha256, write_tensors
 from glaresim.errors import ConfigError, DatasetError, ModelError
 from glaresim.frame import MATERIAL_CLASSES, Frame
@@ -194,11 +202,7 @@ class GlassNet(nn.Module):
         )
         self.head_glass = nn.Conv2d(c.decoder_channels[-1], 1, 1, bias=True)
         self.head_depth = nn.Conv2d(c.decoder_channels[-1], 1, 1, bias=True)
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
-                if m.bias is not None:
-                    nn.init.zeros_(m.bias)
+        init_convs(self)
         nn.init.normal_(self.head_glass.weight, std=0.01)
         nn.init.normal_(self.head_depth.weight, std=0.01)
 

@@ -44,6 +44,7 @@ __all__ = [
     "InputNorm",
     "block_parameter_counts",
     "fused_conv_params",
+    "init_convs",
     "prepare_input",
     "to_native",
     "upsample_to",
@@ -173,6 +174,16 @@ class DecoderBlock(nn.Module):
         return self.conv(torch.cat([x, skip], dim=1))
 
 
+
+def init_convs(module: nn.Module) -> None:
+    """Kaiming-normal weights (ReLU gain) and zero biases for every Conv2d in ``module``, in module order (the
+    order fixes what a seed draws)."""
+    for m in module.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+
 class DRMNet(nn.Module):
     """DRM-Net (paper Table I). ``forward`` maps (N, 5, 240, 320) inputs to (N, 1, 240, 320) R in [0, 1].
 
@@ -199,11 +210,7 @@ class DRMNet(nn.Module):
         self._init_weights()
 
     def _init_weights(self) -> None:
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
-                if m.bias is not None:
-                    nn.init.zeros_(m.bias)
+        init_convs(self)
         nn.init.normal_(self.head.weight, std=0.01)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
