@@ -15,12 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from glaresim.config import CostmapConfig
-from glaresim.costmap import BACKENDS, METHODS
+from glaresim.costmap import BACKENDS, METHODS, PAPER_METHOD
 from glaresim.errors import ConfigError
 from pipeline.scenarios import SCENARIO_KINDS
 
-__all__ = ["EVAL_SEED_BASE", "GLASS_GAP_SEED_BASE", "GLASS_SOURCES", "METHOD_LABELS", "METHOD_ORDER", "NAV_CONTROLS",
-           "PRESETS", "TRAINING_SEEDS", "NavControl", "ReproConfig", "load_config"]
+__all__ = ["EVAL_SEED_BASE", "GLASS_GAP_SEED_BASE", "GLASS_HEAD", "GLASS_ORACLE", "GLASS_SOURCES", "METHOD_LABELS",
+           "METHOD_ORDER", "NAV_CONTROLS", "PRESETS", "TRAINING_SEEDS", "NavControl", "ReproConfig", "load_config"]
 
 EVAL_SEED_BASE = 10000
 """First scene seed of the held-out evaluation scenes. Training data is rendered with seeds 0..999
@@ -37,7 +37,11 @@ its configs and cache keys stay as they were; with it they join right after 'drm
 GLASS_METHODS = tuple(m for m, cls in METHODS.items() if cls.needs_glass)
 """The methods that need a glass source ('drm-glass'): run only when ``ReproConfig.glass`` names one."""
 
-GLASS_SOURCES = ("gt", "head")
+GLASS_ORACLE = "gt"
+"""``ReproConfig.glass`` for the oracle source (glaresim.costmap.glass_from_ground_truth)."""
+GLASS_HEAD = "head"
+"""``ReproConfig.glass`` for the shipped glass head (models/glass.safetensors)."""
+GLASS_SOURCES = (GLASS_ORACLE, GLASS_HEAD)
 """Named glass sources of ``ReproConfig.glass`` besides a weight-file path: 'gt' = the oracle
 (``glaresim.costmap.glass_from_ground_truth``: material_id 4 at the exact depth), 'head' = the shipped glass head
 models/glass.safetensors (``glaresim.drm.glass.default_glass_path``)."""
@@ -270,7 +274,7 @@ class ReproConfig:
         when ``glass`` names a source and ``methods`` names none of them; unchanged otherwise."""
         if self.glass is None or any(m in GLASS_METHODS for m in methods):
             return tuple(methods)
-        at = [k for k, m in enumerate(methods) if m == "drm"] or [k for k, m in enumerate(methods)
+        at = [k for k, m in enumerate(methods) if m == PAPER_METHOD] or [k for k, m in enumerate(methods)
                                                                  if m not in NAV_CONTROLS]
         k = at[-1] + 1 if at else 0
         return (*methods[:k], *GLASS_METHODS, *methods[k:])

@@ -25,7 +25,7 @@ import numpy as np
 
 from glaresim.config import CostmapConfig
 from glaresim.frame import Frame
-from pipeline.config import ReproConfig
+from pipeline.config import GLASS_HEAD, GLASS_ORACLE, ReproConfig
 from pipeline.stages import Progress, cached_json, content_hash
 
 __all__ = ["FUSE_METRICS", "evaluate_sequence", "fuse_stage", "glass_source", "ground_truth_for",
@@ -81,9 +81,9 @@ def reliability_source(config: ReproConfig) -> tuple[Callable | None, str]:
 def glass_path(config: ReproConfig) -> Path | None:
     """The glass-head weight file ``config.glass`` names ('head': models/glass.safetensors); None for 'gt' or no
     source."""
-    if config.glass is None or config.glass == "gt":
+    if config.glass is None or config.glass == GLASS_ORACLE:
         return None
-    if config.glass == "head":
+    if config.glass == GLASS_HEAD:
         from glaresim.shipped import shipped_dir  # glaresim.drm.glass.default_glass_path, without importing torch
 
         return shipped_dir("models") / "glass.safetensors"
@@ -102,7 +102,7 @@ def glass_source(config: ReproConfig) -> tuple[Callable | None, str | None]:
     """
     if config.glass is None:
         return None, None
-    if config.glass == "gt":
+    if config.glass == GLASS_ORACLE:
         from glaresim.costmap import glass_from_ground_truth
 
         return glass_from_ground_truth, "oracle: material_id 4 at the exact rendered depth (glass_from_ground_truth)"

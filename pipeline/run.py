@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from glaresim.dataset.format import atomic_write_bytes
-from pipeline.config import ReproConfig
+from pipeline.config import GLASS_ORACLE, ReproConfig
 from pipeline.stages import write_json
 
 __all__ = ["glass_key", "reliability_key", "reproduce"]
@@ -43,7 +43,7 @@ def glass_key(config: ReproConfig) -> str | None:
     """
     from pipeline.fuse import glass_path
 
-    if config.glass is None or config.glass == "gt":
+    if config.glass is None or config.glass == GLASS_ORACLE:
         return config.glass
     from glaresim.drm.weights import file_sha256
     from glaresim.errors import ModelError
