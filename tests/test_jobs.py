@@ -183,6 +183,66 @@ def test_sigkill_midway_then_rerun_is_complete(tmp_path: Path) -> None:
     assert verify.returncode == 0 and f"{frames}/{frames} frames ok" in verify.stdout
 
 
+def _pool_workers_of(pid: int) -> list[int]:
+    """Pids of the processes whose parent is ``pid`` and whose command line is a multiprocessing spawn."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in cmdline:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers die with their parent via Linux's "
+                    "PR_SET_PDEATHSIG")
+def test_a_killed_render_takes_its_pool_workers_with_it(tmp_path: Path) -> None:
+    """SIGKILL to the job's process alone (no cleanup runs): its two workers stop within seconds instead of
+    rendering on into the folder, as they did before (found when a killed pipeline.model left two behind)."""
+    root = tmp_path / "ds"
+    args = ["render", "plane", "--frames", "40", "--out", str(root), "--width", "64", "--height", "48",
+            "--workers", "2", "--shard-size", "4", "--producer", PRODUCER,
+            "--config-factory", "jobs_helpers:plane_config"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]),
+           "GLARESIM_TEST_FRAME_DELAY_S": "0.3"}
+    proc = _cli(args, env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        workers: list[int] = []
+        while time.monotonic() < deadline and not (len(workers) == 2 and list(root.glob(f"{SHARDS_DIR}/*/*.exr"))):
+            if proc.poll() is not None:
+                pytest.fail(f"render exited early: {proc.communicate()}")
+            workers = _pool_workers_of(proc.pid)
+            time.sleep(0.05)
+        assert len(workers) == 2, f"expected 2 pool workers of {proc.pid}, found {workers}"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)  # not communicate(): a surviving worker holds the pipes open
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), "pool workers outlived the killed job"
+        done = len(list(root.glob(f"{SHARDS_DIR}/*/*.exr")))
+        time.sleep(1.0)
+        assert len(list(root.glob(f"{SHARDS_DIR}/*/*.exr"))) == done  # nothing writes on
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.communicate()
+
+
 def test_run_shard_rejects_non_frames(tmp_path: Path) -> None:
     shard = plan_shards(["plane"], 1)[0]
     with pytest.raises(DatasetError, match="producer returned dict, not a glaresim Frame"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,29 @@ def default_workers() -> int:
 _PROGRESS_QUEUE: Any = None
 
 
-def _init_pool_worker(queue: Any, threads: int) -> None:
+def _die_with_parent(parent_pid: int) -> None:
+    """On Linux, ask the kernel to send this worker SIGTERM when the process that spawned it dies
+    (prctl PR_SET_PDEATHSIG), so a job killed without its cleanup (SIGTERM, SIGKILL) leaves no worker rendering
+    into its folder; exits at once if that process is already gone. Elsewhere nothing (the pool's own shutdown
+    still stops the workers on an orderly exit)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _init_pool_worker(queue: Any, threads: int, parent_pid: int | None = None) -> None:
     global _PROGRESS_QUEUE  # one queue per worker process, set by the pool initializer
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
     _PROGRESS_QUEUE = queue
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, str(threads))
@@ -52,7 +74,7 @@ def run_pool(out: Path, shards: Sequence[Shard], config: Any, producer: str, n: 
     threads = max(1, default_workers() // n)
     results = []
     with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_pool_worker,
-                             initargs=(progress_q, threads)) as pool:
+                             initargs=(progress_q, threads, os.getpid())) as pool:
         pending = {pool.submit(_pool_task, str(out), s, config, producer) for s in shards}
         try:
             while pending:
