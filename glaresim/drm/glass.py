@@ -63,6 +63,7 @@ from glaresim.drm.model import (
     _conv_norm,
     fused_conv_params,
     init_convs,
+    unet_features,
 )
 from glaresim.drm.weights import check_state, file_sha256, read_tensors, read_weight_file, state_sha256, write_tensors
 from glaresim.errors import ConfigError, DatasetError, ModelError
@@ -216,12 +217,7 @@ class GlassNet(nn.Module):
         if x.shape[2] % div or x.shape[3] % div:
             msg = f"GlassNet input height and width must be divisible by {div}, got {tuple(x.shape[2:])}"
             raise ConfigError(msg, key="input")
-        feats = [F.relu(self.stem(x))]
-        for block in self.encoder:
-            feats.append(block(feats[-1]))
-        y = feats[-1]
-        for block, skip in zip(self.decoder, feats[-2::-1], strict=True):
-            y = block(y, skip)
+        y = unet_features(x, self.stem, self.encoder, self.decoder)
         return self.head_glass(y), self.config.max_log_residual * torch.tanh(self.head_depth(y))
 
 
@@ -485,10 +481,8 @@ def train_glass(
         ModelError: a checkpoint that is not one of this trainer's.
         DatasetError: a frame without ``material_id`` or ``depth_gt_m`` (``glass_targets``).
     """
-    from torch.utils.data import ConcatDataset
-
     from glaresim.dataset.provenance import dataset_record
-    from glaresim.drm.train import _progress, _scenes_and_levels, split_by_scene
+    from glaresim.drm.train import _progress, pool_and_split
 
     dirs = [Path(d) for d in datasets]
     if not dirs:
@@ -499,13 +493,7 @@ def train_glass(
         raise ConfigError(msg, key="epochs")
     config = config if config is not None else GlassConfig()
     parts = [GlassDataset(d, config, cache=cache) for d in dirs]
-    scenes, levels = [], []
-    for part in parts:
-        s, lv = _scenes_and_levels(part)
-        scenes += s
-        levels += lv
-    data = parts[0] if len(parts) == 1 else ConcatDataset(parts)
-    train_set, val_set = split_by_scene(data, val_fraction, seed, scenes=scenes, levels=levels)
+    data, train_set, val_set, scenes = pool_and_split(parts, val_fraction, seed)
     if len(train_set) == 0:
         msg = "the training split is empty"
         raise ConfigError(msg, key="train_set")

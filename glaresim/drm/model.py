@@ -28,6 +28,7 @@ bilinearly, as the paper does, and sets R = 0 where the native depth is invalid 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ __all__ = [
     "init_convs",
     "prepare_input",
     "to_native",
+    "unet_features",
     "upsample_to",
 ]
 
@@ -175,6 +177,20 @@ class DecoderBlock(nn.Module):
 
 
 
+
+def unet_features(x: torch.Tensor, stem: nn.Module, encoder: Sequence[nn.Module],
+                  decoder: Sequence[nn.Module]) -> torch.Tensor:
+    """The U-Net pass of DRM-Net and the glass head: ReLU(stem(x)), the encoder blocks in turn, then each
+    decoder block with the encoder feature of its scale as the skip. (N, C, H, W) -> the last decoder
+    block's features."""
+    feats = [F.relu(stem(x))]
+    for block in encoder:
+        feats.append(block(feats[-1]))
+    y = feats[-1]
+    for block, skip in zip(decoder, feats[-2::-1], strict=True):
+        y = block(y, skip)
+    return y
+
 def init_convs(module: nn.Module) -> None:
     """Kaiming-normal weights (ReLU gain) and zero biases for every Conv2d in ``module``, in module order (the
     order fixes what a seed draws)."""
@@ -222,13 +238,7 @@ class DRMNet(nn.Module):
         if x.shape[2] % div or x.shape[3] % div:
             msg = f"DRMNet input height and width must be divisible by {div}, got {tuple(x.shape[2:])}"
             raise ValueError(msg)
-        feats = [F.relu(self.stem(x))]
-        for block in self.encoder:
-            feats.append(block(feats[-1]))
-        y = feats[-1]
-        for block, skip in zip(self.decoder, feats[-2::-1], strict=True):
-            y = block(y, skip)
-        return self.head(y)
+        return self.head(unet_features(x, self.stem, self.encoder, self.decoder))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(N, 5, H, W) normalised input -> (N, 1, H, W) reliability R in [0, 1]."""

@@ -63,6 +63,7 @@ __all__ = [
     "hflip_item",
     "pixel_loss",
     "plot_log",
+    "pool_and_split",
     "read_log",
     "restore_checkpoint",
     "split_by_scene",
@@ -182,6 +183,24 @@ def _scenes_and_levels(dataset: Dataset) -> tuple[list[str], list[str]]:
     items = [dataset[i] for i in range(n)]
     return [str(it["scene"]) for it in items], [str(it.get("glare_level") or "") for it in items]
 
+
+
+def pool_and_split(parts: Sequence[Dataset], val_fraction: float,
+                   seed: int) -> tuple[Dataset, Subset, Subset, list[str]]:
+    """(the pooled dataset, its training and validation subsets, the scene instance of each pooled item):
+    ``parts`` (one per dataset folder, each with a ``reader``) concatenated and split by scene instance with
+    ``split_by_scene``, each part's scenes and glare levels read from its own records."""
+    from torch.utils.data import ConcatDataset
+
+    scenes: list[str] = []
+    levels: list[str] = []
+    for part in parts:
+        s, lv = _scenes_and_levels(part)
+        scenes += s
+        levels += lv
+    pooled = parts[0] if len(parts) == 1 else ConcatDataset(parts)
+    train_set, val_set = split_by_scene(pooled, val_fraction, seed, scenes=scenes, levels=levels)
+    return pooled, train_set, val_set, scenes
 
 def split_by_scene(
     dataset: Dataset, val_fraction: float = 0.2, seed: int = 0,
@@ -543,8 +562,6 @@ def train_from_directory(
         cache: keep decoded items in memory (``DRMDataset(cache=True)``).
         kwargs: passed to ``train`` (log_path, checkpoint_dir, resume, progress, on_epoch, init_path).
     """
-    from torch.utils.data import ConcatDataset
-
     from glaresim.dataset import DRMDataset
 
     dirs = [dataset_dir] if isinstance(dataset_dir, (str, Path)) else list(dataset_dir)
@@ -552,13 +569,7 @@ def train_from_directory(
         msg = "no dataset folder given"
         raise ConfigError(msg, key="dataset")
     parts = [DRMDataset(d, size=size, cache=cache) for d in dirs]
-    scenes, levels = [], []
-    for part in parts:
-        s, lv = _scenes_and_levels(part)
-        scenes += s
-        levels += lv
-    dataset = parts[0] if len(parts) == 1 else ConcatDataset(parts)
-    train_set, val_set = split_by_scene(dataset, config.val_fraction, config.seed, scenes=scenes, levels=levels)
+    dataset, train_set, val_set, scenes = pool_and_split(parts, config.val_fraction, config.seed)
     resolved = [dataset_record(d) for d in dirs]  # commands, never this machine's folders
     info = {
         "dataset": resolved[0] if len(resolved) == 1 else resolved,
