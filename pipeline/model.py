@@ -51,6 +51,8 @@ class DataSet:
     burst: int = 1
     extra: tuple[str, ...] = ()
     """Further ``glaresim render`` arguments (the small plan's ``--workers 0``)."""
+    solid_glass: str | None = None
+    """The IR views' solid-glass model (``glaresim render --ir-solid-glass``); None: the emulator's default."""
 
     def command(self, out: str | Path | None = None) -> str:
         """The command line that renders this set into ``out`` (default: its name)."""
@@ -58,14 +60,16 @@ class DataSet:
 
         cmd = render_command(self.specs, self.frames, self.seeds, width=self.width, height=self.height,
                              stride=self.stride, burst=self.burst, out=str(out if out is not None else self.name))
-        return " ".join([cmd, *self.extra])
+        glass = () if self.solid_glass is None else ("--ir-solid-glass", self.solid_glass)
+        return " ".join([cmd, *glass, *self.extra])
 
     def config_hash(self) -> str:
         """The config hash ``glaresim render`` gives this set's frames with this glaresim."""
         from glaresim import jobs
         from glaresim.jobs.runner import job_config_hash
 
-        return job_config_hash(jobs.emulator_config(self.width, self.height), jobs.DEFAULT_PRODUCER)
+        config = jobs.with_ir_solid_glass(jobs.emulator_config(self.width, self.height), self.solid_glass)
+        return job_config_hash(config, jobs.DEFAULT_PRODUCER)
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,21 @@ PLANS: dict[str, ModelPlan] = {
         # 4 epochs of ~950 training frames: ~475 steps of 8, as many as v3.1's 480 (6 epochs of 629 frames),
         # whose validation AUPRC had flattened by its third epoch
         train_args=("--epochs", "4", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
+    ),
+    # DRM-Net v5 (issue 41): v4's corridors and held-out set, with the randomised rooms, the tabletops and the
+    # fit and calibration sets rendered with thin-walled solid glass in the IR views (--ir-solid-glass thin):
+    # a real D435 reads the table through a ClearGrasp cup (62-85 % of its valid glass pixels further than the
+    # cup), where the refracting solid body of revision 6 is dark, dotless and matched into noise; 6 epochs,
+    # where v4's validation AUPRC was still rising after 4.
+    "v5": ModelPlan(
+        train=(DataSet("v4-train-corridor", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=tuple(range(14)),
+                       **_R8),
+               DataSet("v5-train-randomised", ("randomised",), seeds=tuple(range(16)), solid_glass="thin", **_R8),
+               DataSet("v5-train-tabletop", ("tabletop",), seeds=tuple(range(16)), solid_glass="thin", **_R8)),
+        fit=DataSet("v5-fit", _V4_SPECS, seeds=(30, 31), solid_glass="thin", **_F4),
+        calibration=DataSet("v5-cal", _V4_SPECS, seeds=(40, 41), solid_glass="thin", **_F4),
+        heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
+        train_args=("--epochs", "6", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
     ),
     # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
     # 557 frames (L0 seeds 0-23 whole, L1 seeds 0-12 in part); the rebuild renders L0 and L1 whole. Its

@@ -211,6 +211,20 @@ def with_rgb_spp(config: Any, spp: int | None) -> Any:
     return _with_field(config, "rgb_spp", int(spp))
 
 
+def with_ir_solid_glass(config: Any, mode: str | None) -> Any:
+    """``config`` with the IR views' solid-glass model ``mode`` (``EmulatorConfig.ir_solid_glass``: 'refract',
+    the default, or 'thin', where cups and bottles pass the dots to what is behind them; part of the config
+    hash where not the default); None returns ``config`` unchanged.
+
+    Raises:
+        ConfigError: a config without an ``ir_solid_glass`` field (a custom producer's), or an unknown mode
+            (the config's own check).
+    """
+    if mode is None:
+        return config
+    return _with_field(config, "ir_solid_glass", str(mode))
+
+
 def _with_field(config: Any, name: str, value: Any) -> Any:
     """``dataclasses.replace(config, name=value)``, or ConfigError where ``config`` has no such field."""
     if not (dataclasses.is_dataclass(config) and name in {f.name for f in dataclasses.fields(config)}):
