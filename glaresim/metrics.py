@@ -47,6 +47,7 @@ __all__ = [
     "hole_rate",
     "immerkaer_sigma",
     "map_sets",
+    "navigation_range_mask",
     "obstacle_recall",
     "rmse_m",
     "spike_rate",
@@ -118,6 +119,36 @@ def rmse_m(depth_m: np.ndarray, depth_ref_m: np.ndarray, mask: np.ndarray | None
     if not base.any():
         return float("nan")
     return float(np.sqrt(np.mean((d[base] - ref[base]) ** 2)))
+
+
+def navigation_range_mask(depth_gt_m: np.ndarray, fx_px: float, baseline_m: float, range_m: float = 5.0) -> np.ndarray:
+    """Table IV's pixels by the project's ruling (issue 43): the scene lies within ``range_m`` (the costmap's mark
+    range) and outside the left band that the right imager cannot see.
+
+    A pixel at column u whose surface is at depth D* matches at u - fx B / D* in the right image, so columns
+    u < fx B / D* (the left band, ~14 px at 3 m for 848 px) have no match by geometry, not by glare.
+
+    Args:
+        depth_gt_m: (H, W) exact rendered depth D*, metres, 0 = nothing (a miss).
+        fx_px: focal length of the depth (left IR) camera, pixels.
+        baseline_m: stereo baseline B, metres (the D435's 0.050).
+        range_m: the range limit, metres.
+
+    Returns:
+        (H, W) bool: 0 < D* <= range_m and u >= fx B / D*.
+    """
+    gt = np.asarray(depth_gt_m, dtype=np.float64)
+    if gt.ndim != 2:
+        msg = f"depth_gt_m must have shape (H, W), got {gt.shape}"
+        raise ValueError(msg)
+    if not (fx_px > 0 and baseline_m > 0 and range_m > 0):
+        msg = f"fx_px, baseline_m and range_m must be > 0, got {fx_px}, {baseline_m}, {range_m}"
+        raise ValueError(msg)
+    gt = np.nan_to_num(gt, nan=0.0)
+    inside = (gt > 0) & (gt <= range_m)
+    band_px = np.where(inside, fx_px * baseline_m / np.where(inside, gt, 1.0), np.inf)
+    cols = np.arange(gt.shape[1], dtype=np.float64)[None, :]
+    return inside & (cols >= band_px)
 
 
 def _scores_targets(reliability: np.ndarray, target: np.ndarray, mask: np.ndarray | None,
