@@ -59,9 +59,9 @@ class DataSet:
         from glaresim.drm.card import render_command
 
         cmd = render_command(self.specs, self.frames, self.seeds, width=self.width, height=self.height,
-                             stride=self.stride, burst=self.burst, out=str(out if out is not None else self.name))
-        glass = () if self.solid_glass is None else ("--ir-solid-glass", self.solid_glass)
-        return " ".join([cmd, *glass, *self.extra])
+                             stride=self.stride, burst=self.burst, solid_glass=self.solid_glass,
+                             out=str(out if out is not None else self.name))
+        return " ".join([cmd, *self.extra])
 
     def config_hash(self) -> str:
         """The config hash ``glaresim render`` gives this set's frames with this glaresim."""

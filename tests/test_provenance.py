@@ -169,3 +169,39 @@ def test_model_card_gives_the_rebuilds_commands() -> None:
     assert not missing, f"models/card-notes.md lacks the rebuild's commands: {missing}"
     card = (ROOT / "models" / "MODEL_CARD.md").read_text()
     assert "glaresim render corridor_L0 corridor_L1 corridor_L2 --frames 4 --stride 10 --burst 2 --seed 30-33" in card
+
+
+def test_solid_glass_mode_is_part_of_the_job_and_its_command(tmp_path: Path) -> None:
+    """``--ir-solid-glass thin`` changes the config hash and comes back from the folder's dataset.json, so a model
+    card names such data by a command that renders it again; the default leaves command and hash as they were."""
+    from glaresim import jobs
+    from glaresim.dataset.provenance import render_command_of
+    from glaresim.drm.card import dataset_command
+    from glaresim.errors import ConfigError
+    from glaresim.jobs.runner import job_config_hash
+    from pipeline.model import DataSet
+
+    base = jobs.emulator_config(64, 40)
+    assert jobs.with_ir_solid_glass(base, None) is base
+    thin = jobs.with_ir_solid_glass(base, "thin")
+    assert thin.ir_solid_glass == "thin"
+    h_base, h_thin = (job_config_hash(c, jobs.DEFAULT_PRODUCER) for c in (base, thin))
+    assert h_base == job_config_hash(jobs.with_ir_solid_glass(base, "refract"), jobs.DEFAULT_PRODUCER)
+    assert h_thin != h_base
+    with pytest.raises(ConfigError, match="ir_solid_glass must be one of"):
+        jobs.with_ir_solid_glass(base, "frosted")
+    ds = DataSet("g", ("tabletop",), frames=1, seeds=(3,), stride=2, width=64, height=40, solid_glass="thin")
+    assert ds.command() == ("glaresim render tabletop --frames 1 --stride 2 --seed 3 --width 64 --height 40 "
+                            "--ir-solid-glass thin --out g")
+    assert ds.config_hash() == h_thin
+    # a folder's dataset.json as the render job writes it (the config's canonical JSON records the mode)
+    from glaresim.dataset.format import jsonable
+
+    folder = tmp_path / "g"
+    folder.mkdir()
+    (folder / "dataset.json").write_text(json.dumps({
+        "config": jsonable(thin), "config_hash": h_thin, "specs": ["tabletop"], "frames_per_spec": 1, "seeds": [3],
+        "stride": 2, "burst": 1}))
+    job = render_command_of(folder)
+    assert job is not None and job.solid_glass == "thin" and job.command == ds.command()
+    assert dataset_command(folder) == f"`{ds.command()}` (config hash {h_thin[:12]})"

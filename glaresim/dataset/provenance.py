@@ -21,13 +21,16 @@ def seed_arg(seeds: Sequence[int]) -> str:
 
 
 def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, width: int, height: int,
-                   stride: int = 1, burst: int = 1, spp: int | None = None, out: str = "DATA") -> str:
-    """The ``glaresim render`` command line of a job (what a model card names its data by)."""
+                   stride: int = 1, burst: int = 1, spp: int | None = None, solid_glass: str | None = None,
+                   out: str = "DATA") -> str:
+    """The ``glaresim render`` command line of a job (what a model card names its data by); ``solid_glass``
+    its ``--ir-solid-glass`` (None: the emulator's default, left out)."""
     words = ["glaresim render", *specs, f"--frames {frames}"]
     words += [f"--stride {stride}"] if stride != 1 else []
     words += [f"--burst {burst}"] if burst != 1 else []
     words += [f"--seed {seed_arg(seeds)}", f"--width {width} --height {height}"]
     words += [f"--spp {spp}"] if spp is not None else []
+    words += [f"--ir-solid-glass {solid_glass}"] if solid_glass is not None else []
     return " ".join([*words, f"--out {out}"])
 
 
@@ -42,6 +45,9 @@ class DatasetJob(NamedTuple):
     spp: int | None
     producer: str | None
     """The frame producer it recorded (None: the default one)."""
+    solid_glass: str | None = None
+    """Its ``--ir-solid-glass`` (``EmulatorConfig.ir_solid_glass`` where the config records one; None: the
+    default)."""
 
 
 def render_command_of(folder: str | Path) -> DatasetJob | None:
@@ -52,10 +58,11 @@ def render_command_of(folder: str | Path) -> DatasetJob | None:
         info = json.loads((folder / "dataset.json").read_text())
         sensor = info["config"]["sensor"]
         width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
+        glass = info["config"].get("ir_solid_glass")  # recorded only where not the default
         cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
                              width=width, height=height, stride=int(info.get("stride", 1)),
-                             burst=int(info.get("burst", 1)), spp=spp, out=folder.name)
-        return DatasetJob(cmd, str(info["config_hash"]), width, height, spp, info.get("producer"))
+                             burst=int(info.get("burst", 1)), spp=spp, solid_glass=glass, out=folder.name)
+        return DatasetJob(cmd, str(info["config_hash"]), width, height, spp, info.get("producer"), glass)
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
