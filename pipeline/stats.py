@@ -24,11 +24,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["ALPHA", "BOOTSTRAP_RESAMPLES", "MAP_DIFF_METRICS", "VS_KEYS", "bootstrap_paired_diff", "mcnemar_exact",
-           "significant", "vs_reference", "wilcoxon_paired"]
+__all__ = ["ALPHA", "BOOTSTRAP_RESAMPLES", "MAP_DIFF_METRICS", "MIN_BOOTSTRAP_PAIRS", "VS_KEYS",
+           "bootstrap_paired_diff", "mcnemar_exact", "significant", "vs_reference", "wilcoxon_paired"]
 
 ALPHA = 0.05
 """Significance level of the results' README table."""
+
+MIN_BOOTSTRAP_PAIRS = 5
+"""Fewer paired sequences than this and a bootstrap interval says nothing (with 2 pairs it is their range, and two
+differences of one sign would read as significant): ``significant`` gives None."""
 
 BOOTSTRAP_RESAMPLES = 10000
 """Bootstrap resamples of a paired difference (the interval's ends move by ~0.1 of its half-width between seeds)."""
@@ -147,11 +151,13 @@ def bootstrap_paired_diff(reference: Sequence[float], other: Sequence[float], re
 def significant(entry: dict, test: str, alpha: float = ALPHA) -> bool | None:
     """Whether ``entry`` (a ``vs_drm`` dict) shows a difference at ``alpha`` for ``test``: 'success' or
     'stops_per_10m' (p < alpha), or a map metric's ``<metric>_diff`` (its interval excludes 0); None when the entry
-    has no such figure or an undefined one."""
+    has no such figure, an undefined one, or a bootstrap over fewer than MIN_BOOTSTRAP_PAIRS sequences."""
     if test in ("success", "stops_per_10m"):
         p = entry.get(f"{test}_p")
         return None if p is None or not math.isfinite(p) else bool(p < alpha)
     ci = entry.get(f"{test.lower()}_diff_ci95")
+    if entry.get(f"{test.lower()}_diff_n", 0) < MIN_BOOTSTRAP_PAIRS:
+        return None
     if not ci or ci[0] is None or ci[1] is None or not (math.isfinite(ci[0]) and math.isfinite(ci[1])):
         return None
     return bool(ci[0] > 0 or ci[1] < 0)
