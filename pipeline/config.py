@@ -136,10 +136,11 @@ class ReproConfig:
     """DRM weight file; None = the shipped models/drm.safetensors."""
     costmap_stride: int = 1
     """Pixel stride of the costmap projection (1 at reduced resolutions: every pixel counts)."""
-    nav_trials_per_level: int = 10
+    nav_trials_per_level: int = 20
     """Closed-loop scenarios per level (pipeline.scenarios: held-out corridor seed EVAL_SEED_BASE + k with an
-    obstacle in the way), each driven by every nav method; fewer than the paper's N >= 20 because every step
-    of every method renders a frame."""
+    obstacle in the way), each driven by every nav method: the paper's N >= 20 runs per setting (Table II). The
+    kinds cycle with the seed (``kinds[seed % len(kinds)]``), so a multiple of ``len(nav_scenario_kinds)``
+    balances them: 20 = 5 each of box, pillar, glass_gap and narrowing (issue 43; 10 before it)."""
     nav_methods: tuple[str, ...] = METHOD_ORDER + tuple(NAV_CONTROLS)
     """Methods driven in the closed-loop trials (names from glaresim.costmap.METHODS and NAV_CONTROLS)."""
     nav_levels: tuple[str, ...] | None = None
@@ -207,6 +208,40 @@ class ReproConfig:
     of ``to_dict`` and of every cache key at 'grid', so the grid's recorded configs and cached stages stay
     valid; results.json says which map made it (``meta.map``)."""
 
+    extra_maps: tuple[str, ...] = field(default=(), metadata={"omit_default": True})
+    """Map backends besides ``map`` that the same run also evaluates (issue 43: ``("tsdf",)`` beside the grid): for
+    each, the map-level figures of every method of ``methods`` over the same sequence renders (the renders do not
+    depend on the backend: they are rendered once) and the closed loop driven by ``extra_map_nav_methods``, under a
+    top-level results.json key named by the backend (``tsdf.<level>.<method>.FOR``, ...), with their own caches
+    (``<cache>/<backend>/costmap``, ``<cache>/<backend>/nav``). Left out of ``to_dict`` at ()."""
+    extra_map_nav_methods: tuple[str, ...] = field(default=("naive", "gating", PAPER_METHOD),
+                                                   metadata={"omit_default": True})
+    """Methods driven in the closed loop on each of ``extra_maps`` (names from glaresim.costmap.METHODS and
+    NAV_CONTROLS), plus 'drm-glass' after 'drm' when ``glass`` is set (as ``nav_methods``); () = map tables only.
+    Left out of ``to_dict`` at its default."""
+    table4_sequences: int = field(default=20, metadata={"omit_default": True})
+    """Held-out sequences per level of the Table IV stage (issue 43's ruling: the paper's 848x480, the pixels within
+    the mark range outside the left band, SR against the temporal reference); scene seeds ``seed_base + k``, as
+    the costmap sequences but rendered apart at ``table4_width`` x ``table4_height``. 0 = no Table IV stage (the
+    costmap sequences' whole-frame figures stay in the table, as before). Left out of ``to_dict`` at 20."""
+    table4_frames: int = field(default=4, metadata={"omit_default": True})
+    """Frames per Table IV sequence (trajectory poses ``pose_stride`` apart, as the costmap sequences). At 848x480,
+    4 spp, 5 reference renders and the RGB camera a frame took 5.7 s on the loaded 2-core machine (2026-12-25), so
+    the default's 20 x 3 x 4 = 240 frames are ~25 minutes. Left out of ``to_dict`` at 4."""
+    table4_width: int = field(default=848, metadata={"omit_default": True})
+    """Render width of the Table IV frames, pixels (the D435's and the paper's 848). Left out of ``to_dict`` at 848."""
+    table4_height: int = field(default=480, metadata={"omit_default": True})
+    """Render height of the Table IV frames, pixels. Left out of ``to_dict`` at 480."""
+    table4_spp: int = field(default=4, metadata={"omit_default": True})
+    """Samples per pixel of the Table IV renders. Left out of ``to_dict`` at 4."""
+    table4_reference_renders: int = field(default=5, metadata={"omit_default": True})
+    """Renders of each Table IV frame's temporally filtered reference (paper Fig. 2a, eqs. (2)-(3):
+    ``EmulatorConfig.reference_renders``, ``extras['depth_ref_temporal_m']``: the per-pixel median, 0 where fewer
+    than half are valid). Left out of ``to_dict`` at 5."""
+    table4_range_m: float = field(default=5.0, metadata={"omit_default": True})
+    """Table IV's pixels: reference depth within this range (the costmap's 5 m mark range,
+    ``CostmapConfig.mark_range_m``). Left out of ``to_dict`` at 5.0."""
+
     def __post_init__(self) -> None:
         self._check_glass()
         for name in ("sequences_per_level", "frames_per_sequence", "pose_stride", "width", "height", "spp",
@@ -214,9 +249,21 @@ class ReproConfig:
                      "runtime_spp", "runtime_repeats", "nav_picture_tile_px", "nav_picture_columns"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}", key=name)
+        for name in ("table4_frames", "table4_width", "table4_height", "table4_spp", "table4_reference_renders"):
+            if isinstance(getattr(self, name), bool) or int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}", key=name)
+        if self.table4_sequences < 0:
+            raise ConfigError(f"table4_sequences must be >= 0, got {self.table4_sequences!r}", key="table4_sequences")
+        if not self.table4_range_m > 0:
+            raise ConfigError(f"table4_range_m must be > 0, got {self.table4_range_m!r}", key="table4_range_m")
+        bad_maps = [m for m in self.extra_maps if m not in BACKENDS or m == self.map]
+        if bad_maps or len(set(self.extra_maps)) != len(self.extra_maps):
+            raise ConfigError(f"extra_maps must name backends of {', '.join(BACKENDS)} other than map {self.map!r}, "
+                              f"once each, got {list(self.extra_maps)}", key="extra_maps")
         if self.nav_trials_per_level < 0 or self.workers < 0:
             raise ConfigError("nav_trials_per_level and workers must be >= 0", key="nav_trials_per_level")
-        for key, known in (("methods", tuple(METHODS)), ("nav_methods", (*METHODS, *NAV_CONTROLS))):
+        for key, known in (("methods", tuple(METHODS)), ("nav_methods", (*METHODS, *NAV_CONTROLS)),
+                           ("extra_map_nav_methods", (*METHODS, *NAV_CONTROLS))):
             bad = [m for m in getattr(self, key) if m not in known]
             if bad:
                 raise ConfigError(f"unknown method(s) {bad}; choose from {', '.join(known)}", key=key)
@@ -250,7 +297,7 @@ class ReproConfig:
             if not isinstance(g, str) or not (g in GLASS_SOURCES or g.endswith(".safetensors")):
                 raise ConfigError(f"unknown glass source {g!r}; choose {', '.join(map(repr, GLASS_SOURCES))} or a "
                                   "glass-head weight file (.safetensors)", key="glass")
-        named = [m for m in (*self.methods, *self.nav_methods) if m in GLASS_METHODS]
+        named = [m for m in (*self.methods, *self.nav_methods, *self.extra_map_nav_methods) if m in GLASS_METHODS]
         if named and self.glass is None:
             raise ConfigError(f"method(s) {sorted(set(named))} need a glass source: set glass to 'gt' (the oracle), "
                               "'head' (models/glass.safetensors) or a glass-head weight file", key="glass")
@@ -290,6 +337,11 @@ class ReproConfig:
         is set."""
         return self.with_glass(self.nav_methods)
 
+    def on_map(self, backend: str) -> ReproConfig:
+        """This config on the map backend ``backend`` of ``extra_maps``: ``map`` = it, no extra maps, and the closed
+        loop driven by ``extra_map_nav_methods`` (the sequences, renders and scenarios are the same)."""
+        return dataclasses.replace(self, map=backend, extra_maps=(), nav_methods=self.extra_map_nav_methods)
+
     @property
     def glass_gap_counts(self) -> dict[str, int]:
         """{level: extra glass_gap scenarios} of the levels the trials run at (``glass_gap_scenarios``)."""
@@ -326,13 +378,16 @@ PRESETS: dict[str, ReproConfig] = {
     "full": ReproConfig(),
     "quick": ReproConfig(sequences_per_level=3, frames_per_sequence=8, width=128, height=72, spp=4,
                          nav_trials_per_level=2, nav_width=80, nav_height=48, nav_goal_distance_m=3.0,
-                         nav_time_limit_s=30.0, runtime_width=424, runtime_height=240, runtime_repeats=5),
+                         nav_time_limit_s=30.0, runtime_width=424, runtime_height=240, runtime_repeats=5,
+                         table4_sequences=2, table4_frames=2, table4_width=424, table4_height=240,
+                         table4_reference_renders=3),
     "tiny": ReproConfig(sequences_per_level=2, frames_per_sequence=2, width=48, height=32, spp=1,
                         methods=("naive", "gating", "drm"), nav_trials_per_level=1,
                         nav_methods=("naive", "drm", "none", "gt"), nav_width=32, nav_height=24, nav_spp=1,
                         nav_goal_distance_m=2.0, nav_control_dt_s=0.5, nav_time_limit_s=6.0,
                         nav_picture_tile_px=64, nav_picture_columns=4, runtime_width=64, runtime_height=40,
-                        runtime_repeats=2),
+                        runtime_repeats=2, table4_sequences=1, table4_frames=2, table4_width=64, table4_height=40,
+                        table4_spp=1, table4_reference_renders=2),
 }
 """Named configurations: 'full' (the committed run), 'quick' (minutes on 2 cores), 'tiny' (the test)."""
 

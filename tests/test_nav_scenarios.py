@@ -235,7 +235,7 @@ def test_closed_loop_claim_compares_drm_with_naive_and_gating():
 
 
 def test_config_defaults_and_validation():
-    assert FULL.nav_trials_per_level == 10 and (FULL.nav_width, FULL.nav_height) == (424, 240)
+    assert FULL.nav_trials_per_level == 20 and (FULL.nav_width, FULL.nav_height) == (424, 240)
     assert {"none", "gt"} <= set(FULL.nav_methods) and FULL.nav_scenario_kinds == SCENARIO_KINDS
     with pytest.raises(ConfigError, match="unknown method"):
         load_config("full", nav_methods=["naive", "blind"])

@@ -128,8 +128,10 @@ def test_committed_configs_keep_their_cache_keys(monkeypatch):
         for level in config.levels:
             spec = config.spec_of(level)
             assert fuse_key(config, spec, 10000, "drm:abc") == _old_fuse_key(config, spec, 10000, "drm:abc")
-    rev5 = load_config("full", COMMITTED)
-    assert rev5.to_dict() == recorded  # the committed results' config, field for field
+    # the committed results' config, field for field, with its command's --nav-trials 10 (the default is 20 since
+    # issue 43; the trials' keys do not hold the count)
+    rev5 = load_config("full", COMMITTED, nav_trials_per_level=10)
+    assert rev5.to_dict() == recorded
     monkeypatch.setattr(glaresim.jobs, "EMULATOR_REVISION", 6)
     monkeypatch.setattr(pipeline.stages, "PIPELINE_VERSION", 3)
     sub = nav_key_fields(rev5)
