@@ -25,7 +25,8 @@ from pipeline.config import ReproConfig
 from pipeline.stages import Progress
 
 __all__ = ["EvalRenderConfig", "emulator_settings", "eval_frame", "load_sequence", "preset_fingerprint",
-           "render_config", "render_sequences", "sequence_pose_indices"]
+           "render_config", "render_sequences", "render_table4_sequences", "sequence_pose_indices",
+           "table4_render_config"]
 
 PRODUCER = "pipeline.render:eval_frame"
 """The glaresim.jobs frame producer of the evaluation renders."""
@@ -62,6 +63,17 @@ def render_config(config: ReproConfig) -> EvalRenderConfig:
     """The producer config of ``config``'s sequences."""
     return EvalRenderConfig(emulator_settings(config, config.width, config.height, config.spp),
                             config.frames_per_sequence, config.pose_stride)
+
+
+def table4_render_config(config: ReproConfig) -> EvalRenderConfig:
+    """The producer config of ``config``'s Table IV sequences: ``table4_width`` x ``table4_height`` at
+    ``table4_spp`` with ``table4_reference_renders`` temporal reference renders per frame, ``table4_frames``
+    frames ``pose_stride`` apart."""
+    from glaresim.jobs import with_reference_renders
+
+    emulator = emulator_settings(config, config.table4_width, config.table4_height, config.table4_spp)
+    return EvalRenderConfig(with_reference_renders(emulator, config.table4_reference_renders), config.table4_frames,
+                            config.pose_stride)
 
 
 def sequence_pose_indices(n_poses: int, seed: int, frames: int, stride: int) -> np.ndarray:
@@ -113,14 +125,35 @@ def eval_frame(spec: str, seed: int, frame_index: int, config: EvalRenderConfig)
     return dataclasses.replace(frame, meta=meta)
 
 
-def _dataset_dir(out: Path, config: ReproConfig, seed: int) -> Path:
-    # the renders depend on the producer config, specs and emulator revision only (not on PIPELINE_VERSION)
+def _dataset_dir(out: Path, config: ReproConfig, seed: int, rcfg: EvalRenderConfig | None = None,
+                 prefix: str = "s") -> Path:
+    # the renders depend on the producer config, specs and emulator revision only (not on PIPELINE_VERSION, nor on
+    # the map backend: every backend of a run reads the same folders)
     from glaresim.jobs import EMULATOR_REVISION
 
-    blob = canonical_json(["render", render_config(config), [config.spec_of(lv) for lv in config.levels],
-                           preset_fingerprint(config), EMULATOR_REVISION])
+    blob = canonical_json(["render", render_config(config) if rcfg is None else rcfg,
+                           [config.spec_of(lv) for lv in config.levels], preset_fingerprint(config), EMULATOR_REVISION])
     key = hashlib.sha256(blob.encode()).hexdigest()[:10]
-    return out / "renders" / f"s{seed}_{key}"
+    return out / "renders" / f"{prefix}{seed}_{key}"
+
+
+def _render(stage: str, config: ReproConfig, out: Path, count: int, rcfg: EvalRenderConfig, prefix: str,
+            log: Callable[[str], None] | None) -> dict[int, Path]:
+    from glaresim.jobs import render_dataset
+
+    seeds = [config.seed_base + k for k in range(count)]
+    specs = [config.spec_of(lv) for lv in config.levels]
+    progress = Progress(stage, len(seeds), log)
+    folders: dict[int, Path] = {}
+    for seed in seeds:
+        folder = _dataset_dir(out, config, seed, rcfg, prefix)
+        progress.start_item()
+        result = render_dataset(specs, folder, rcfg.frames, rcfg, seed=seed, producer=PRODUCER,
+                                workers=config.workers, progress="off")
+        folders[seed] = folder
+        progress.finish_item(f"seed {seed}: {result.rendered} frames rendered, {result.skipped} reused",
+                             reused=result.rendered == 0)
+    return folders
 
 
 def render_sequences(config: ReproConfig, out: Path, log: Callable[[str], None] | None = None) -> dict[int, Path]:
@@ -128,22 +161,14 @@ def render_sequences(config: ReproConfig, out: Path, log: Callable[[str], None] 
 
     Logs one line per seed with an ETA from the seeds rendered so far.
     """
-    from glaresim.jobs import render_dataset
+    return _render("render", config, out, config.sequences_per_level, render_config(config), "s", log)
 
-    seeds = [config.seed_base + k for k in range(config.sequences_per_level)]
-    rcfg = render_config(config)
-    specs = [config.spec_of(lv) for lv in config.levels]
-    progress = Progress("render", len(seeds), log)
-    folders: dict[int, Path] = {}
-    for seed in seeds:
-        folder = _dataset_dir(out, config, seed)
-        progress.start_item()
-        result = render_dataset(specs, folder, config.frames_per_sequence, rcfg, seed=seed, producer=PRODUCER,
-                                workers=config.workers, progress="off")
-        folders[seed] = folder
-        progress.finish_item(f"seed {seed}: {result.rendered} frames rendered, {result.skipped} reused",
-                             reused=result.rendered == 0)
-    return folders
+
+def render_table4_sequences(config: ReproConfig, out: Path,
+                            log: Callable[[str], None] | None = None) -> dict[int, Path]:
+    """Render (or resume) the Table IV sequences (``table4_render_config``: 848x480 by default, with the temporal
+    reference) of the first ``table4_sequences`` held-out seeds; {scene seed: dataset folder ``renders/t<seed>_*``}."""
+    return _render("table4 render", config, out, config.table4_sequences, table4_render_config(config), "t", log)
 
 
 def load_sequence(folder: Path, spec: str) -> list[Frame]:

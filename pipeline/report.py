@@ -35,8 +35,11 @@ def machine_info() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(), "python": platform.python_version()}
 
 
-def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
-    """README.md of a results folder: provenance, then the tables."""
+def write_readme(path: Path, meta: dict, tables_md: str, results: dict | None = None) -> Path:
+    """README.md of a results folder: the table of which differences from DRM+RGF are significant (with
+    ``results``, pipeline.tables.significance_table), provenance and cost, then the tables."""
+    from pipeline.tables import significance_table
+
     m = meta
     lines = [
         "# glaresim reproduction of the paper's Tables IV-VII",
@@ -44,6 +47,7 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         "Synthetic held-out corridors (glaresim emulator), not the paper's real robot: compare trends and "
         "ratios, not absolute figures.",
         "",
+        *significance_table(results or {}, tuple((m.get("maps") or [])[1:])),
         f"- command: `{m.get('command', '?')}`",
         f"- git commit: `{m.get('git_commit') or 'unknown'}`, emulator revision "
         f"{m.get('emulator_revision', 'not recorded (2 or older)')}",
@@ -67,8 +71,15 @@ def write_readme(path: Path, meta: dict, tables_md: str) -> Path:
         "- files: `results.json` (results[level][method][metric], with `_ci95` and `_n`), `tables.md`, "
         "`fig3.png`, `fig4.png`, `nav/<level>_s<seed>.png` (a row per method, the costmap over time with the path)",
     ]
+    frames = m.get("frames")
+    if frames:
+        lines.append(f"- cost of this run: {m.get('wall_time_s', float('nan')) / 3600:.2f} h wall time on the machine "
+                     "above; frames: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in frames.items())
+                     + " (nav steps: the rendering methods' sensed steps; cached stages cost seconds, so a resumed "
+                     "run's wall time is not the cost of a fresh one)")
     if m["config"].get("description"):
-        lines.insert(5, f"- config: {m['config']['description']}")
+        at = lines.index(f"- command: `{m.get('command', '?')}`") + 1
+        lines.insert(at, f"- config: {m['config']['description']}")
     if m.get("glass"):
         lines.append(f"- glass source of DRM+RGF+glass (drm-glass): {m['glass']}")
     extra = m.get("glass_gap_seeds") or {}

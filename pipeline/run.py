@@ -71,10 +71,18 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     from pipeline.figures import figure3, figure4
     from pipeline.fuse import fuse_stage, glass_source, reliability_source
     from pipeline.nav import nav_stage
-    from pipeline.render import render_sequences
+    from pipeline.render import render_sequences, render_table4_sequences, table4_render_config
     from pipeline.report import git_commit, machine_info, write_readme
     from pipeline.runtime import runtime_stage
-    from pipeline.tables import aggregate, aggregate_by_kind, nav_checks, render_tables, too_easy_levels
+    from pipeline.sensor import sensor_stage
+    from pipeline.tables import (
+        aggregate,
+        aggregate_by_kind,
+        aggregate_table4,
+        nav_checks,
+        render_tables,
+        too_easy_levels,
+    )
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -98,9 +106,27 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     folders = timed("render", lambda: render_sequences(config, work, log))
     fuse = timed("costmap", lambda: fuse_stage(config, folders, work, source, rel_key, log, glass, g_key))
     nav = timed("nav", lambda: nav_stage(config, work, source, rel_key, log, glass, g_key))
+    extra: dict[str, tuple[dict, dict]] = {}
+    for backend in config.extra_maps:  # the same renders and scenarios on another map backend, its own caches
+        sub, sub_work = config.on_map(backend), work / backend
+        fuse_b = timed(f"{backend} costmap",
+                       lambda sub=sub, sub_work=sub_work: fuse_stage(sub, folders, sub_work, source, rel_key, log,
+                                                                     glass, g_key))
+        nav_b = timed(f"{backend} nav",
+                      lambda sub=sub, sub_work=sub_work: nav_stage(sub, sub_work, source, rel_key, log, glass, g_key))
+        extra[backend] = (fuse_b, nav_b)
+    sensor = {}
+    if config.table4_sequences:
+        t4_folders = timed("table4 render", lambda: render_table4_sequences(config, work, log))
+        sensor = timed("table4", lambda: sensor_stage(config, t4_folders, work, source, rel_key, log))
     runtime = timed("runtime", lambda: runtime_stage(config, work, rel_key))
 
     results = aggregate(fuse, nav)
+    for backend, (fuse_b, nav_b) in extra.items():
+        results[backend] = aggregate(fuse_b, nav_b)
+    _label_glass_rows(results, config)
+    if sensor:
+        results["table4"] = aggregate_table4(sensor)
     pictures = _copy_nav_pictures(nav, work / "nav", out / "nav")
     too_easy = too_easy_levels(results)
     if too_easy and log is not None:
@@ -123,8 +149,17 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
         "glass_gap_skipped": {lv: seeds for lv, seeds in nav.skipped.items() if seeds},
         "nav_by_kind": aggregate_by_kind(nav),
         "nav_pictures": pictures, "nav_checks": nav_checks(results), "nav_too_easy_levels": too_easy,
-        "stage_seconds": seconds,
+        "stage_seconds": seconds, "maps": [config.map, *config.extra_maps],
+        "extra_map_nav_methods": {b: list(config.on_map(b).nav_methods_run) for b in config.extra_maps},
+        "frames": _frame_counts(config, nav, {b: v[1] for b, v in extra.items()}),
     }
+    if config.table4_sequences:
+        rcfg = table4_render_config(config)
+        meta["table4"] = {"resolution": [config.table4_width, config.table4_height], "spp": config.table4_spp,
+                          "sequences": config.table4_sequences, "frames": config.table4_frames,
+                          "reference_renders": config.table4_reference_renders, "range_m": config.table4_range_m,
+                          "baseline_m": float(rcfg.emulator.sensor.baseline_m),
+                          "seeds": [config.seed_base + k for k in range(config.table4_sequences)]}
     figures = {}
     figures["fig3"] = str(figure3(results, out / "fig3.png").name)
     # Fig. 4 shows a trial of the configured kinds (the extra glass_gap scenarios are placed with other kinds)
@@ -138,8 +173,39 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     atomic_write_bytes(out / "tables.md", tables_md.encode())
     payload = {**results, "meta": meta}
     write_json(out / "results.json", payload)
-    write_readme(out / "README.md", meta, tables_md)
+    write_readme(out / "README.md", meta, tables_md, results)
     return payload
+
+
+def _label_glass_rows(results: dict, config: ReproConfig) -> None:
+    """Mark every row of a method that needs a glass source with ``glass_source`` (``config.glass``: 'gt' = the
+    oracle), so no table presents the oracle's rows as a learned head's."""
+    from pipeline.config import GLASS_METHODS
+
+    if config.glass is None:
+        return
+    for block in [results, *(results.get(b) or {} for b in config.extra_maps)]:
+        for level in ("L0", "L1", "L2"):
+            for m in GLASS_METHODS:
+                row = (block.get(level) or {}).get(m)
+                if row is not None:
+                    row["glass_source"] = config.glass
+
+
+def _frame_counts(config: ReproConfig, nav: dict, extra_nav: dict[str, dict]) -> dict:
+    """Frames this run's stages cover (rendered now or read from the caches): the costmap sequences, the Table IV
+    sequences, and the closed loop's sensed steps of the methods that render (the controls do not; methods of one
+    scenario share a render only where their poses coincide, so this is an upper bound of the nav renders)."""
+    from pipeline.config import NAV_CONTROLS
+
+    def steps(results: dict) -> int:
+        return int(sum(r.get("steps", 0) for trials in results.values() for t in trials
+                       for m, r in t["methods"].items() if m not in NAV_CONTROLS))
+
+    levels = len(config.levels)
+    return {"sequences": levels * config.sequences_per_level * config.frames_per_sequence,
+            "table4": levels * config.table4_sequences * config.table4_frames,
+            "nav_steps": steps(nav), **{f"{b}_nav_steps": steps(v) for b, v in extra_nav.items()}}
 
 
 def _copy_nav_pictures(nav: dict[str, list[dict]], src: Path, dst: Path) -> dict[str, list[dict]]:

@@ -14,6 +14,16 @@ trials only). Rows ``none`` (a map that marks nothing) and ``gt`` (the ground-tr
 pipeline.config.NAV_CONTROLS; ``nav_checks`` says whether the control collided in most trials. The same navigation
 figures per obstacle kind are ``meta.nav_by_kind.<level>.<kind>.<method>`` (``aggregate_by_kind``); whether the
 planner allowed unknown cells is ``meta.nav.allow_unknown``.
+
+Issue 43's keys: ``<level>.<method>.by_kind.<kind>.success_rate`` (Wilson, with ``_ci95`` and ``_n``, ``successes``
+and ``nav_trials``) for every kind of pipeline.scenarios.SCENARIO_KINDS (``_n`` 0 and a null rate where the level
+drove none of that kind); ``<level>.<method>.vs_drm.*``, the paired tests against DRM+RGF (pipeline.stats.VS_KEYS:
+``success_p`` exact McNemar, ``stops_per_10m_p`` Wilcoxon, ``for_diff`` / ``fsr_diff`` / ``or_diff`` /
+``or_other_diff`` / ``or_glass_diff`` the mean of (method - DRM+RGF) over the sequences with ``_ci95`` a paired
+bootstrap interval and ``_n``); rows of a method that needs a glass source carry ``glass_source`` (the
+``ReproConfig.glass`` that drove them: 'gt' = the oracle, labelled so in every table); ``table4.<level>.<row>``
+(``aggregate_table4``: rows 'raw' and 'evidence', pipeline.sensor.TABLE4_METRICS); ``<backend>.<level>.<method>``
+for each of ``ReproConfig.extra_maps`` (e.g. ``tsdf.L2.drm.FOR``), the same structure.
 """
 
 from __future__ import annotations
@@ -24,11 +34,16 @@ from collections.abc import Sequence
 import numpy as np
 
 from glaresim.costmap import PAPER_METHOD
-from pipeline.config import METHOD_LABELS
+from pipeline.config import GLASS_ORACLE, METHOD_LABELS
 from pipeline.fuse import FUSE_METRICS
+from pipeline.scenarios import SCENARIO_KINDS
 
-__all__ = ["PAPER", "aggregate", "aggregate_by_kind", "claims_check", "mean_ci", "nav_checks", "render_tables",
-           "too_easy_levels", "wilson_ci"]
+__all__ = ["PAPER", "VS_KEY", "aggregate", "aggregate_by_kind", "aggregate_table4", "claims_check", "extra_map_lines",
+           "mean_ci", "method_label", "nav_checks", "render_tables", "significance_table", "too_easy_levels",
+           "wilson_ci"]
+
+VS_KEY = f"vs_{PAPER_METHOD}"
+"""The key of each row's paired tests against DRM+RGF ('vs_drm'; pipeline.stats.vs_reference)."""
 
 PAPER: dict = {
     "table4": {  # level -> row -> (HR %, SR %, RMSE m)
@@ -102,7 +117,11 @@ def _put(row: dict, name: str, stat: tuple[float, float, float, int]) -> None:
 
 
 def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[str, dict[str, dict]]:
-    """{level: {method: {metric: mean, metric_ci95: [lo, hi], metric_n: n}}} over sequences and trials."""
+    """{level: {method: {metric: mean, metric_ci95: [lo, hi], metric_n: n}}} over sequences and trials, with each
+    driven method's ``by_kind`` success rates and, for every method but DRM+RGF, ``vs_drm`` (the paired tests
+    against it: pipeline.stats.vs_reference) where DRM+RGF ran too."""
+    from pipeline.stats import vs_reference
+
     out: dict[str, dict[str, dict]] = {}
     for level, seqs in fuse.items():
         lv = out.setdefault(level, {})
@@ -113,7 +132,64 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
                 _put(row, metric, mean_ci([s["methods"][m].get(metric, float("nan")) for s in seqs]))
     for level, trials in nav.items():
         _nav_rows(out.setdefault(level, {}), trials)
+        for m, rows in _by_kind(trials).items():
+            out[level][m]["by_kind"] = rows
+    for level, lv in out.items():
+        if PAPER_METHOD not in lv:
+            continue
+        for k, m in enumerate(lv):
+            if m != PAPER_METHOD:
+                lv[m][VS_KEY] = vs_reference(fuse.get(level, []), nav.get(level, []), m, PAPER_METHOD, seed=k)
     return out
+
+
+def _by_kind(trials: list[dict]) -> dict[str, dict[str, dict]]:
+    """{method: {kind: {success_rate, _ci95, _n, successes, nav_trials}}} over every kind of SCENARIO_KINDS (and any
+    other kind the trials name), n = 0 where no trial was of that kind."""
+    methods = list(dict.fromkeys(m for t in trials for m in t["methods"]))
+    kinds = list(SCENARIO_KINDS) + sorted({(t.get("scenario") or {}).get("kind") or "unknown" for t in trials}
+                                          - set(SCENARIO_KINDS))
+    out: dict[str, dict[str, dict]] = {}
+    for m in methods:
+        for kind in kinds:
+            runs = [t["methods"][m] for t in trials
+                    if m in t["methods"] and ((t.get("scenario") or {}).get("kind") or "unknown") == kind]
+            row: dict = {}
+            ok = sum(bool(r["success"]) for r in runs)
+            _put(row, "success_rate", wilson_ci(ok, len(runs)))
+            row.update({"successes": ok, "nav_trials": len(runs)})
+            out.setdefault(m, {})[kind] = row
+    return out
+
+
+def aggregate_table4(sensor: dict[str, list[dict]]) -> dict[str, dict[str, dict]]:
+    """{level: {row: {metric: mean, _ci95, _n}}} of the Table IV stage (pipeline.sensor: rows 'raw' and 'evidence',
+    per-sequence figures -> Student-t intervals over the sequences, rates clipped to [0, 1])."""
+    from pipeline.sensor import TABLE4_METRICS
+
+    out: dict[str, dict[str, dict]] = {}
+    for level, seqs in sensor.items():
+        if not seqs:
+            continue
+        for name in seqs[0]["rows"]:
+            row = out.setdefault(level, {}).setdefault(name, {})
+            for metric in TABLE4_METRICS:
+                stat = mean_ci([s["rows"][name].get(metric, float("nan")) for s in seqs])
+                lo, hi = stat[1], stat[2]
+                if not metric.startswith("RMSE"):
+                    lo, hi = max(lo, 0.0), min(hi, 1.0)
+                row[metric], row[f"{metric}_ci95"], row[f"{metric}_n"] = stat[0], [lo, hi], stat[3]
+            row["frames"] = int(sum(s["frames"] for s in seqs))
+    return out
+
+
+def method_label(method: str, row: dict | None = None) -> str:
+    """A method's table label; a glass method's row driven by the oracle (``glass_source`` 'gt') says so."""
+    label = METHOD_LABELS.get(method, method)
+    source = (row or {}).get("glass_source")
+    if source is None:
+        return label
+    return f"{label} (oracle glass)" if source == GLASS_ORACLE else f"{label} (glass head {source})"
 
 
 def aggregate_by_kind(nav: dict[str, list[dict]]) -> dict[str, dict[str, dict[str, dict]]]:
@@ -178,8 +254,16 @@ def render_tables(results: dict, meta: dict) -> str:
     levels = [lv for lv in ("L0", "L1", "L2") if lv in results]
     lines: list[str] = []
     add = lines.append
-    add("## Table IV analog: sensor-level depth corruption")
+    t4 = results.get("table4") or {}
+    if t4:
+        lines.extend(_table4_lines(t4, meta.get("table4") or {}))
+    add("## Table IV analog: sensor-level depth corruption" + (
+        " of the costmap sequences (whole frame, exact depth)" if t4 else ""))
     add("")
+    if t4:
+        add(f"The costmap sequences' frames ({_size(meta)}), every pixel, against the exact depth D*: the table "
+            "before issue 43's ruling, kept beside it.")
+        add("")
     add("Raw = the depth the emulated D435 produced (identical input for every method). Evidence = the depth "
         "that reached the map after DRM+RGF's gate (pixels with R <= tau_R removed and counted as holes). "
         "Gating cannot fill holes, so evidence HR is never a property of the sensor; the paper's Table IV "
@@ -209,7 +293,7 @@ def render_tables(results: dict, meta: dict) -> str:
     for lv in levels:
         for m, row in results[lv].items():
             p = PAPER["table5"][lv].get(m, (None,) * 4)
-            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {_ci(row, 'FOR')} | {_f(p[0])} | {_ci(row, 'FSR')} | "
+            add(f"| {lv} | {method_label(m, row)} | {_ci(row, 'FOR')} | {_f(p[0])} | {_ci(row, 'FSR')} | "
                 f"{_f(p[1])} | {_ci(row, 'OR')} | {_ci(row, 'OR_glass')} | {_ci(row, 'OR_other')} | "
                 f"{_ci(row, 'stops_per_10m', 2)} | "
                 f"{_f(p[2], 2)} | {_ci(row, 'success_rate', 1, 100)} | {_f(p[3], 1)} |")
@@ -226,7 +310,7 @@ def render_tables(results: dict, meta: dict) -> str:
             pp = (f"{p[0]:.2f} ± {p[1]:.2f}", f"{p[2]:.0f}", f"{p[3]:.1f}") if p else ("–", "–", "–")
             sd = row.get("PLR_sd")
             plr = _f(row["PLR"], 2) + (f" ± {_f(sd, 2)}" if sd is not None and math.isfinite(sd) else "")
-            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {plr} | {pp[0]} | {_ci(row, 'detour_rate', 0, 100)} | {pp[1]} | "
+            add(f"| {lv} | {method_label(m, row)} | {plr} | {pp[0]} | {_ci(row, 'detour_rate', 0, 100)} | {pp[1]} | "
                 f"{_ci(row, 'time_to_goal_s', 1)} | {pp[2]} |")
     nav_rows = [(lv, m, row) for lv in levels for m, row in results[lv].items() if row.get("nav_trials")]
     if nav_rows:
@@ -242,7 +326,7 @@ def render_tables(results: dict, meta: dict) -> str:
             "trials with e-stop (%) (↓) | stops / 10 m (↓) |")
         add("|---|---|---|---|---|---|---|---|")
         for lv, m, row in nav_rows:
-            add(f"| {lv} | {METHOD_LABELS.get(m, m)} | {row['nav_trials']} | {_ci(row, 'success_rate', 1, 100)} | "
+            add(f"| {lv} | {method_label(m, row)} | {row['nav_trials']} | {_ci(row, 'success_rate', 1, 100)} | "
                 f"{_ci(row, 'collision_rate', 1, 100)} | {_ci(row, 'timeout_rate', 1, 100)} | "
                 f"{_ci(row, 'estop_rate', 1, 100)} | {_ci(row, 'stops_per_10m', 2)} |")
         by_kind = meta.get("nav_by_kind") or {}
@@ -258,7 +342,7 @@ def render_tables(results: dict, meta: dict) -> str:
             for lv in levels:
                 for kind, rows in sorted((by_kind.get(lv) or {}).items()):
                     for m, row in rows.items():
-                        add(f"| {lv} | {kind} | {METHOD_LABELS.get(m, m)} | {row['nav_trials']} | "
+                        add(f"| {lv} | {kind} | {method_label(m, row)} | {row['nav_trials']} | "
                             f"{_ci(row, 'success_rate', 1, 100)} | {_ci(row, 'collision_rate', 1, 100)} | "
                             f"{_ci(row, 'timeout_rate', 1, 100)} |")
         checks = nav_checks(results)
@@ -267,6 +351,11 @@ def render_tables(results: dict, meta: dict) -> str:
             add("## Navigation scenario checks")
             add("")
             lines.extend(f"- {c}" for c in checks)
+    for backend in (meta.get("maps") or [])[1:]:
+        extra = extra_map_lines(results, backend)
+        if extra:
+            add("")
+            lines.extend(extra[:-1])
     rt = meta.get("runtime")
     if rt:
         p = PAPER["table7"]
@@ -312,6 +401,119 @@ def render_tables(results: dict, meta: dict) -> str:
         "counts `.successes`, `.collisions`, `.timeouts`, `.estop_trials`, `.nav_trials`.")
     add("- Brackets: 95 % confidence intervals over sequences / trials (Student-t for means, Wilson for rates).")
     return "\n".join(lines) + "\n"
+
+
+def _size(meta: dict) -> str:
+    cfg = meta.get("config") or {}
+    return f"{cfg.get('width', '?')}x{cfg.get('height', '?')}"
+
+
+def _table4_lines(t4: dict, info: dict) -> list[str]:
+    """Table IV by the project's ruling (pipeline.sensor), the whole-frame and exact-depth figures beside it."""
+    res = info.get("resolution") or ["?", "?"]
+    lines = [f"## Table IV analog: sensor-level depth corruption at {res[0]}x{res[1]} (the project's ruling)", "",
+             f"{info.get('sequences', '?')} sequences per level x {info.get('frames', '?')} frames, "
+             f"{info.get('spp', '?')} spp. Ruling (issue 43): pixels whose exact depth is within "
+             f"{info.get('range_m', 5.0):g} m (the mark range) and outside the left band u < fx B / D* the right "
+             "imager cannot see; HR = holes among them; SR and RMSE against the temporally filtered reference "
+             f"(median of {info.get('reference_renders', '?')} more renders, paper eqs. (2)-(3)) where it exists. "
+             "Beside it, labelled: SR / RMSE of the same pixels against the exact depth, and HR / SR / RMSE of the "
+             "whole frame against the exact depth. Raw = the sensor's depth; evidence = after DRM+RGF's gate (a "
+             "gated pixel counts as a hole).", "",
+             "| Level | Row | HR (%) ruling | SR (%) ruling | RMSE (m) ruling | SR (%) exact | RMSE (m) exact | "
+             "HR (%) whole | SR (%) whole | RMSE (m) whole | pixels (%) | with reference (%) | paper HR / SR / RMSE |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for lv in ("L0", "L1", "L2"):
+        for key, label, paper_key in (("raw", "raw sensor depth", "naive"), ("evidence", "evidence after DRM gating",
+                                                                             PAPER_METHOD)):
+            row = (t4.get(lv) or {}).get(key)
+            if row is None:
+                continue
+            p = PAPER["table4"][lv][paper_key]
+            lines.append(
+                f"| {lv} | {label} | {_ci(row, 'HR', 1, 100)} | {_ci(row, 'SR', 1, 100)} | {_ci(row, 'RMSE_m', 3)} | "
+                f"{_ci(row, 'SR_exact', 1, 100)} | {_ci(row, 'RMSE_exact_m', 3)} | {_ci(row, 'HR_whole', 1, 100)} | "
+                f"{_ci(row, 'SR_whole', 1, 100)} | {_ci(row, 'RMSE_whole_m', 3)} | "
+                f"{_f(row.get('pixels_share'), 1, 100)} | {_f(row.get('reference_share'), 1, 100)} | "
+                f"{p[0]} / {p[1]} / {p[2]:.3f} |")
+    lines.append("")
+    return lines
+
+
+def _p_cell(entry: dict, test: str) -> str:
+    from pipeline.stats import significant
+
+    p = entry.get(f"{test}_p")
+    if p is None:
+        return "–"
+    sig = significant(entry, test)
+    note = " (no information)" if entry.get(f"{test}_note") else ""
+    return f"{p:.3g} {'**yes**' if sig else 'no'}{note}"
+
+
+def _diff_cell(entry: dict, metric: str) -> str:
+    from pipeline.stats import significant
+
+    name = metric.lower()
+    d = entry.get(f"{name}_diff")
+    if d is None or not math.isfinite(d):
+        return "–"
+    lo, hi = entry.get(f"{name}_diff_ci95") or [None, None]
+    ci = f" [{lo:+.3f}, {hi:+.3f}]" if lo is not None and hi is not None and math.isfinite(lo) else ""
+    sig = significant(entry, metric)
+    return f"{d:+.3f}{ci} " + ("**yes**" if sig else "no" if sig is not None else "(too few sequences)")
+
+
+def significance_table(results: dict, maps: tuple[str, ...] = ()) -> list[str]:
+    """Markdown lines: which differences from DRM+RGF are significant at 0.05 (pipeline.stats.ALPHA) and which are
+    not, per level and method, for the main map and each backend of ``maps`` (results[backend]); empty when no row
+    has ``vs_drm``."""
+    from pipeline.stats import ALPHA, MAP_DIFF_METRICS, MIN_BOOTSTRAP_PAIRS
+
+    blocks = [(None, results)] + [(b, results.get(b) or {}) for b in maps]
+    rows = [(b, lv, m, row[VS_KEY]) for b, res in blocks for lv in ("L0", "L1", "L2") for m, row in
+            (res.get(lv) or {}).items() if isinstance(row, dict) and row.get(VS_KEY)]
+    if not rows:
+        return []
+    lines = [f"## Which differences from DRM+RGF are significant at {ALPHA:g}", "",
+             "Paired over the same sequences and scenarios (pipeline.stats): success by the exact McNemar test, stops "
+             "per 10 m by the Wilcoxon signed-rank test (p, and **yes** where p < 0.05); map figures as the mean of "
+             "(method - DRM+RGF) over the sequences with a paired bootstrap 95 % interval (**yes** where it excludes "
+             f"0; not judged with fewer than {MIN_BOOTSTRAP_PAIRS} sequences). 'No information': no discordant pair "
+             "or every difference zero (p = 1). results.json: "
+             f"`<level>.<method>.{VS_KEY}.*`.", "",
+             "| Map | Level | Method | success p | stops / 10 m p | "
+             + " | ".join(f"{m} diff" for m in MAP_DIFF_METRICS) + " |",
+             "|---|---|---|---|---|" + "---|" * len(MAP_DIFF_METRICS)]
+    for backend, lv, m, entry in rows:
+        row = (results.get(backend) if backend else results)[lv][m]
+        lines.append(f"| {backend or 'main'} | {lv} | {method_label(m, row)} | {_p_cell(entry, 'success')} | "
+                     f"{_p_cell(entry, 'stops_per_10m')} | "
+                     + " | ".join(_diff_cell(entry, x) for x in MAP_DIFF_METRICS) + " |")
+    lines.append("")
+    return lines
+
+
+def extra_map_lines(results: dict, backend: str) -> list[str]:
+    """Markdown lines of one extra map backend's results (``results[backend]``): map figures and closed loop."""
+    res = results.get(backend) or {}
+    levels = [lv for lv in ("L0", "L1", "L2") if lv in res]
+    if not levels:
+        return []
+    lines = [f"## Map backend '{backend}': map-level figures and closed loop", "",
+             f"The same sequence renders and scenarios, every costmap fused into the '{backend}' backend "
+             f"(results.json `{backend}.<level>.<method>`).", "",
+             "| Level | Method | FOR (↓) | FSR (↑) | OR (↑) | OR glass (↑) | OR other (↑) | trials | success (%) (↑) | "
+             "collision (%) (↓) | stops / 10 m (↓) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for lv in levels:
+        for m, row in res[lv].items():
+            lines.append(f"| {lv} | {method_label(m, row)} | {_ci(row, 'FOR')} | {_ci(row, 'FSR')} | "
+                         f"{_ci(row, 'OR')} | {_ci(row, 'OR_glass')} | {_ci(row, 'OR_other')} | "
+                         f"{row.get('nav_trials', '–')} | "
+                         f"{_ci(row, 'success_rate', 1, 100)} | {_ci(row, 'collision_rate', 1, 100)} | "
+                         f"{_ci(row, 'stops_per_10m', 2)} |")
+    lines.append("")
+    return lines
 
 
 def _unknown_cells(meta: dict) -> str:
@@ -365,7 +567,7 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
                 verdict = "ties it on FOR (FSR no worse)"
             else:
                 verdict = "does NOT beat it (FOR higher)"
-            out.append(f"{lv}: DRM+RGF vs {METHOD_LABELS.get(m, m)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
+            out.append(f"{lv}: DRM+RGF vs {method_label(m, row)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
                        f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}), OR "
                        f"{_f(drm.get('OR'))} vs {_f(row.get('OR'))} ({d_or:+.3f}): {verdict}")
     return out

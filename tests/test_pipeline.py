@@ -258,3 +258,171 @@ def test_stage_keys_change_with_the_fusion_defaults(monkeypatch):
     monkeypatch.setattr(pipeline.config, "CostmapConfig", lambda **kw: dataclasses.replace(other, **kw))
     after = keys()
     assert after[0] != before[0] and after[1] != before[1]
+
+
+# --- issue 43: trials, paired statistics, per-kind outcomes, both maps, Table IV, resume ---------------------------
+
+def test_default_trials_are_twenty_per_level_balanced_over_the_four_kinds():
+    from pipeline.scenarios import SCENARIO_KINDS, scenario_kind
+
+    cfg = load_config("full")
+    assert cfg.nav_trials_per_level == 20
+    kinds = [scenario_kind(cfg.seed_base + k, cfg.nav_scenario_kinds) for k in range(cfg.nav_trials_per_level)]
+    assert {k: kinds.count(k) for k in SCENARIO_KINDS} == dict.fromkeys(SCENARIO_KINDS, 5)
+
+
+def test_extra_maps_and_table4_fields():
+    from glaresim.costmap import PAPER_METHOD
+    from pipeline.config import GLASS_METHODS
+
+    cfg = load_config("tiny", extra_maps=["tsdf"], glass="gt")
+    tsdf = cfg.on_map("tsdf")
+    assert (tsdf.map, tsdf.extra_maps) == ("tsdf", ())
+    assert tsdf.nav_methods_run == ("naive", "gating", PAPER_METHOD, *GLASS_METHODS)  # drm-glass right after drm
+    assert tsdf.costmap_config().backend == "tsdf" and cfg.costmap_config().backend == "grid"
+    assert "extra_maps" in cfg.to_dict() and "extra_maps" not in load_config("tiny").to_dict()
+    with pytest.raises(ConfigError, match="key 'extra_maps': extra_maps must name backends"):
+        load_config("tiny", extra_maps=["grid"])  # the main map itself
+    with pytest.raises(ConfigError, match="extra_maps"):
+        load_config("tiny", extra_maps=["voxels"])
+    with pytest.raises(ConfigError, match="key 'table4_frames': table4_frames must be >= 1"):
+        load_config("tiny", table4_frames=0)
+    with pytest.raises(ConfigError, match="table4_sequences must be >= 0"):
+        load_config("tiny", table4_sequences=-1)
+    with pytest.raises(ConfigError, match="need a glass source"):
+        load_config("tiny", extra_map_nav_methods=list(GLASS_METHODS))
+    full = load_config("full")
+    assert (full.table4_width, full.table4_height, full.table4_range_m) == (848, 480, 5.0)
+    assert full.table4_sequences >= 20 and full.table4_reference_renders >= 3
+
+
+def test_reproduce_v4_config_asks_for_issue_43s_run():
+    from glaresim.costmap import METHODS, PAPER_METHOD
+    from pipeline.config import GLASS_METHODS, NAV_CONTROLS
+
+    cfg = load_config("full", REPO / "pipeline" / "configs" / "reproduce-v4.json")
+    assert cfg.description and cfg.glass is not None
+    assert cfg.nav_trials_per_level >= 20 and cfg.nav_trials_per_level % len(cfg.nav_scenario_kinds) == 0
+    assert set(cfg.nav_methods_run) == set(METHODS) | set(NAV_CONTROLS)  # every method, both controls
+    assert cfg.extra_maps == ("tsdf",)
+    assert {"naive", "gating", PAPER_METHOD, *GLASS_METHODS} <= set(cfg.on_map("tsdf").nav_methods_run)
+    assert (cfg.table4_width, cfg.table4_height) == (848, 480) and cfg.table4_sequences >= 20
+    assert cfg.levels == ("L0", "L1", "L2") and cfg.nav_levels_run == cfg.levels
+
+
+def _trial(kind: str, results: dict[str, tuple[bool, float]]) -> dict:
+    return {"scenario": {"kind": kind}, "methods": {
+        m: {"success": ok, "reason": "goal" if ok else "collision", "estop": stops > 0, "stops_per_10m": stops,
+            "PLR": 1.0 if ok else float("nan"), "detour": False, "time_to_goal_s": 10.0 if ok else float("nan")}
+        for m, (ok, stops) in results.items()}}
+
+
+def test_aggregate_adds_paired_tests_and_per_kind_rates():
+    from pipeline.scenarios import SCENARIO_KINDS
+    from pipeline.tables import significance_table
+
+    # six scenarios: DRM+RGF succeeds in all, naive fusion in none (b = 6, c = 0: p = 2 * 0.5**6)
+    kinds = ["box", "pillar", "glass_gap", "narrowing", "box", "pillar"]
+    trials = [_trial(k, {"drm": (True, 0.0), "naive": (False, 2.0 + i)}) for i, k in enumerate(kinds)]
+    seqs = [{"methods": {"drm": {"FOR": 0.1, "FSR": 0.9}, "naive": {"FOR": 0.1 + d, "FSR": 0.9}}}
+            for d in (0.1, 0.2, 0.3, 0.2, 0.2)]
+    res = aggregate({"L2": seqs}, {"L2": trials})
+    naive, drm = res["L2"]["naive"], res["L2"]["drm"]
+    assert "vs_drm" not in drm
+    vs = naive["vs_drm"]
+    assert (vs["success_b"], vs["success_c"], vs["success_n"]) == (6, 0, 6)
+    assert vs["success_p"] == pytest.approx(2 * 0.5**6)
+    assert vs["stops_per_10m_p"] == pytest.approx(2 / 64)  # six positive differences, exact Wilcoxon
+    assert vs["for_diff"] == pytest.approx(0.2) and vs["for_diff_n"] == 5 and vs["for_diff_ci95"][0] > 0
+    assert vs["fsr_diff"] == 0.0 and vs["fsr_diff_ci95"] == [0.0, 0.0]
+    assert set(naive["by_kind"]) == set(SCENARIO_KINDS)
+    assert naive["by_kind"]["box"]["success_rate_n"] == 2 and drm["by_kind"]["box"]["success_rate"] == 1.0
+    assert drm["by_kind"]["glass_gap"]["success_rate_n"] == 1 and naive["by_kind"]["narrowing"]["successes"] == 0
+    md = "\n".join(significance_table(res))
+    assert "| main | L2 | Naive fusion | 0.0312 **yes** | 0.0312 **yes** | +0.200 [" in md
+    assert "+0.000 [+0.000, +0.000] no" in md  # FSR: the same in every sequence
+
+
+def test_oracle_glass_rows_are_labelled_as_the_oracle():
+    from pipeline.config import GLASS_METHODS
+    from pipeline.run import _label_glass_rows
+    from pipeline.tables import method_label
+
+    g = GLASS_METHODS[0]
+    results = {"L2": {g: {"FOR": 0.1}, "naive": {"FOR": 0.2}}, "tsdf": {"L2": {g: {"FOR": 0.1}}}}
+    _label_glass_rows(results, load_config("tiny", glass="gt", extra_maps=["tsdf"]))
+    assert results["L2"][g]["glass_source"] == results["tsdf"]["L2"][g]["glass_source"] == "gt"
+    assert "glass_source" not in results["L2"]["naive"]
+    assert method_label(g, results["L2"][g]) == "DRM+RGF+glass (oracle glass)"
+    assert method_label(g, {"glass_source": "head"}) == "DRM+RGF+glass (glass head head)"
+    assert method_label("naive", results["L2"]["naive"]) == "Naive fusion"
+
+
+def test_table4_frame_figures_from_known_depth():
+    from pipeline.sensor import frame_figures
+    from pipeline.tables import aggregate_table4
+
+    fx, b = 43.0, 0.05  # band at 2 m: fx B / 2 = 1.075 px -> columns 0, 1 out
+    gt = np.full((2, 10), 2.0, np.float32)
+    gt[1] = 8.0  # beyond 5 m: not counted by the ruling
+    ref = gt.copy()
+    ref[0, 9] = 0.0  # no temporal reference at one pixel
+    depth = gt.copy()
+    depth[0, 2] = 0.0  # a hole among the 8 pixels of row 0
+    depth[0, 3] = 3.0  # a spike (1 m off at 2 m)
+    depth[0, 8] = 2.5  # a spike against both references
+    depth[:, 0] = 0.0  # the band's holes: whole-frame only
+    f = frame_figures(depth, gt, ref, fx, b, 5.0)
+    assert f["pixels_share"] == pytest.approx(8 / 20) and f["reference_share"] == pytest.approx(7 / 8)
+    assert f["HR"] == pytest.approx(1 / 8)
+    assert f["SR"] == pytest.approx(2 / 6)  # valid with a reference: columns 3..8 (6), spikes at 3 and 8
+    assert f["SR_exact"] == pytest.approx(2 / 7)  # valid: columns 3..9
+    assert f["RMSE_exact_m"] == pytest.approx(math.sqrt((1.0**2 + 0.5**2) / 7))
+    assert f["HR_whole"] == pytest.approx(3 / 20)  # columns 0 of both rows and the hole at (0, 2)
+    seqs = [{"frames": 2, "rows": {"raw": f, "evidence": f}}, {"frames": 2, "rows": {"raw": f, "evidence": f}}]
+    agg = aggregate_table4({"L2": seqs})
+    assert agg["L2"]["raw"]["HR"] == pytest.approx(1 / 8) and agg["L2"]["raw"]["HR_n"] == 2
+    assert agg["L2"]["raw"]["HR_ci95"] == [pytest.approx(1 / 8)] * 2 and agg["L2"]["evidence"]["frames"] == 4
+
+
+def test_a_stage_interrupted_midway_resumes_without_redoing_finished_units(tmp_path, monkeypatch):
+    """The costmap and Table IV stages store each (level, seed) unit as soon as it is done: a run killed in the
+    middle of a stage recomputes only the units it had not finished."""
+    import pipeline.fuse as fuse
+    import pipeline.render as render
+    import pipeline.sensor as sensor
+
+    cfg = load_config("tiny", levels=["L0", "L2"], sequences_per_level=2, table4_sequences=2)
+    folders = {cfg.seed_base + k: tmp_path / f"renders-{k}" for k in range(2)}
+    calls: list[tuple[str, int]] = []
+    stop_at = [3]
+
+    def fake_load(folder, spec):
+        return [SimpleNamespace(spec=spec, folder=folder)]
+
+    def unit(name):
+        def compute(frames, *args, **kwargs):
+            calls.append((name, frames[0].spec))
+            if len(calls) == stop_at[0]:
+                raise KeyboardInterrupt  # the run is killed while computing its third unit
+            return {"naive": {"FOR": 0.5}} if name == "fuse" else {"raw": {"HR": 0.5}}
+        return compute
+
+    monkeypatch.setattr(render, "load_sequence", fake_load)
+    monkeypatch.setattr(fuse, "evaluate_sequence", unit("fuse"))
+    monkeypatch.setattr(sensor, "evaluate_table4_sequence", unit("table4"))
+    for name, run in (("fuse", lambda: fuse.fuse_stage(cfg, folders, tmp_path, None, "oracle")),
+                      ("table4", lambda: sensor.sensor_stage(cfg, folders, tmp_path, None, "oracle"))):
+        calls.clear()
+        stop_at[0] = 3
+        with pytest.raises(KeyboardInterrupt):
+            run()
+        assert len(calls) == 3
+        calls.clear()
+        stop_at[0] = 0
+        results = run()
+        assert len(calls) == 2, (name, calls)  # the third unit (interrupted) and the fourth; the first two reused
+        assert sum(len(v) for v in results.values()) == 4
+        calls.clear()
+        run()
+        assert calls == []  # all four stored now
