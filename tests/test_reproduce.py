@@ -132,3 +132,56 @@ def test_runtime_figures_are_timed_in_interleaved_rounds() -> None:
     ms = _interleaved_median_ms({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, repeats=3)
     assert calls == ["a", "b"] + ["a", "b"] * 3  # one warm-up call each, then the rounds
     assert set(ms) == {"a", "b"} and all(v >= 0.0 for v in ms.values())
+
+
+def test_reproduce_toy_holds_every_key_issue_43_checks(tmp_path, monkeypatch, capsys):
+    """A toy run of the v4 chain (both maps, the glass oracle, the Table IV stage) writes every results.json key
+    that issue 43's acceptance reads: success_rate_n, drm-glass rows, by_kind, vs_drm.success_p, tsdf with L0-L2,
+    table4 rows per level; the oracle's rows are labelled as the oracle."""
+    monkeypatch.syspath_prepend(str(REPO))
+    toy = tmp_path / "toy.json"
+    toy.write_text(json.dumps({"sequences_per_level": 1, "nav_levels": ["L2"], "nav_time_limit_s": 4.0,
+                               "extra_maps": ["tsdf"], "extra_map_nav_methods": ["naive", "drm"]}))
+    out = tmp_path / "run"
+    rc, _, stderr = _run(["reproduce", "--out", str(out), "--tiny", "--reliability", "oracle", "--glass", "gt",
+                          "--config", str(toy)], capsys)
+    assert rc == 0, stderr
+    results = json.loads((out / "results.json").read_text())
+    from glaresim.costmap import PAPER_METHOD
+    from pipeline.config import GLASS_METHODS
+    from pipeline.scenarios import SCENARIO_KINDS
+
+    glass_method = GLASS_METHODS[0]
+    nav_methods = results["meta"]["nav_methods"]
+    assert glass_method in nav_methods and nav_methods.index(glass_method) == nav_methods.index(PAPER_METHOD) + 1
+    for method in nav_methods:
+        row = results["L2"][method]
+        assert row["success_rate_n"] == 1, method
+        assert set(row["by_kind"]) == set(SCENARIO_KINDS)
+        assert row["by_kind"]["box"]["success_rate_n"] == 1  # seed 10000 is a box; the others drove none
+        assert all(row["by_kind"][k]["success_rate_n"] == 0 for k in SCENARIO_KINDS if k != "box")
+        if method != PAPER_METHOD:
+            vs = row["vs_drm"]
+            assert 0.0 <= vs["success_p"] <= 1.0 and vs["success_n"] == 1
+            assert "stops_per_10m_p" in vs
+        else:
+            assert "vs_drm" not in row
+    for level in ("L0", "L1", "L2"):
+        assert results[level][glass_method]["glass_source"] == "gt"
+        assert "for_diff" in results[level]["naive"]["vs_drm"] and "for_diff_ci95" in results[level]["naive"]["vs_drm"]
+        for method in results["meta"]["methods"]:
+            for metric in ("FOR", "FSR", "OR", "OR_other", "OR_glass"):
+                assert f"{metric}_ci95" in results["tsdf"][level][method], (level, method, metric)
+        for row in ("raw", "evidence"):
+            t4 = results["table4"][level][row]
+            assert t4["HR_n"] == 1 and 0.0 <= t4["HR"] <= 1.0 and 0.0 <= t4["HR_whole"] <= 1.0
+            assert 0.0 < t4["pixels_share"] <= 1.0
+    assert set(results["tsdf"]["L2"]) >= {"naive", PAPER_METHOD, glass_method}
+    assert results["tsdf"]["L2"][glass_method]["nav_trials"] == 1 and results["tsdf"]["L2"]["naive"]["vs_drm"]
+    meta = results["meta"]
+    assert meta["maps"] == ["grid", "tsdf"] and meta["table4"]["resolution"] == [64, 40]
+    assert meta["frames"]["sequences"] == 3 * 1 * 2 and meta["frames"]["table4"] == 3 * 1 * 2
+    readme = (out / "README.md").read_text()
+    assert readme.index("significant at 0.05") < readme.index("- command:")  # the README opens with the table
+    assert "DRM+RGF+glass (oracle glass)" in readme and "Map backend 'tsdf'" in readme
+    assert "the project's ruling" in readme and "cost of this run" in readme
