@@ -38,6 +38,12 @@ default here.
     .venv/bin/python benchmarks/bench_rgb.py                      # the current revision, one pose per scene
     .venv/bin/python benchmarks/bench_rgb.py --revision 5 6 --poses 2 --json rgb.json   # both, side by side
     .venv/bin/python benchmarks/bench_rgb.py --scenes corridor_L1 --no-real
+    .venv/bin/python benchmarks/bench_rgb.py --direct path lamp_pass --no-real   # the colour light's two modes
+
+``--direct`` sets ``ColourCameraConfig.direct`` of each revision's colour camera ('path': revision 6's path traced
+estimate, 'lamp_pass': the deterministic lamp pass with the coarse indirect estimate,
+``glaresim.render.colour_direct``); without it each revision's own default is measured. Its rows are named
+``emulated rev N MODE scene``.
 """
 
 from __future__ import annotations
@@ -83,15 +89,34 @@ def channel_ratios(mean_rgb: Any) -> tuple[float, float]:
     return (r / g, b / g) if g > 0 else (math.nan, math.nan)
 
 
+def revision_colour_config(revision: int, width: int = 424, height: int = 240, direct: str | None = None) -> Any:
+    """The default ``EmulatorConfig`` of emulator revision ``revision`` at ``width`` x ``height``, its colour
+    camera's ``direct`` mode set to ``direct`` (None: the revision's own); ConfigError where the revision has no
+    colour camera model to set it on (revision 5) or the mode is unknown."""
+    from dataclasses import replace
+
+    from glaresim.errors import ConfigError
+    from glaresim.render.emulator import EmulatorConfig, revision_config, with_resolution
+
+    config = revision_config(revision, with_resolution(EmulatorConfig(), width, height))
+    if direct is None:
+        return config
+    if config.rgb_camera is None:
+        raise ConfigError(f"--direct {direct}: revision {revision} has no colour camera model (rgb_camera None)",
+                          key="rgb_camera.direct")
+    return replace(config, rgb_camera=replace(config.rgb_camera, direct=direct))
+
+
 def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 240,
-                   revision: int | None = None) -> dict[str, Any]:
+                   revision: int | None = None, direct: str | None = None) -> dict[str, Any]:
     """Colour figures of ``scene`` at its first ``poses`` poses (seeds 1 and 2 each), default config of emulator
-    revision ``revision`` (None: the current one; older ones through ``revision_config``)."""
-    from glaresim.render.emulator import CURRENT_REVISION, Emulator, EmulatorConfig, revision_config, with_resolution
+    revision ``revision`` (None: the current one; older ones through ``revision_config``), its colour camera's
+    ``direct`` mode set to ``direct`` (None: the revision's own; ``revision_colour_config``)."""
+    from glaresim.render.emulator import CURRENT_REVISION, Emulator
     from glaresim.sim2real.validate import emulated_colour_valid
 
     revision = CURRENT_REVISION if revision is None else revision
-    config = revision_config(revision, with_resolution(EmulatorConfig(), width, height))
+    config = revision_colour_config(revision, width, height, direct)
     emulator = Emulator(scene, config)
     trajectory = emulator.source.trajectory
     rows = []
@@ -117,7 +142,9 @@ def emulated_stats(scene: str, poses: int = 1, width: int = 424, height: int = 2
     mean_rgb = [float(v) for v in np.mean([r["mean_rgb"] for r in rows], axis=0)]
     r_over_g, b_over_g = channel_ratios(mean_rgb)
     return {
-        "kind": "emulated", "revision": revision, "width": width, "height": height, "poses": len(rows),
+        "kind": "emulated", "revision": revision,
+        "direct": None if config.rgb_camera is None else config.rgb_camera.direct,
+        "width": width, "height": height, "poses": len(rows),
         "seeds": list(SEEDS),
         **{key: float(np.mean([r[key] for r in rows])) for key in ("covered", "diff_sigma", "immerkaer_sigma",
                                                                    "mean_level")},
@@ -181,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="emulator revisions to measure, each scene's rows side by side (default: the current "
                              "one; 5: the raw 4-spp colour estimate, 6: the colour imager model; "
                              "glaresim.render.emulator.revision_config)")
+    parser.add_argument("--direct", nargs="+", default=None, metavar="MODE",
+                        help="ColourCameraConfig.direct modes to measure for each revision ('path', 'lamp_pass'; "
+                             "default: the revision's own)")
     parser.add_argument("--real", type=Path, default=DEFAULT_REAL, help="folder of the real samples")
     parser.add_argument("--no-real", action="store_true", help="skip the real frames")
     parser.add_argument("--json", type=Path, help="write the figures here")
@@ -190,16 +220,20 @@ def main(argv: list[str] | None = None) -> int:
     from glaresim.render.emulator import CURRENT_REVISION, revision_config
 
     revisions = args.revision or [CURRENT_REVISION]
+    directs = args.direct or [None]
     for revision in revisions:
         try:
-            revision_config(revision)  # an unknown revision fails here, before any render
+            revision_config(revision)  # an unknown revision or mode fails here, before any render
+            for direct in directs:
+                revision_colour_config(revision, args.width, args.height, direct)
         except ConfigError as err:
             parser.error(str(err))
     rows: dict[str, dict[str, Any]] = {}
     for scene in args.scenes or shipped_scenes():
         for revision in revisions:
-            rows[f"emulated rev {revision} {scene}"] = emulated_stats(scene, args.poses, args.width, args.height,
-                                                                      revision)
+            for direct in directs:
+                name = " ".join(["emulated rev", str(revision), *([direct] if direct else []), scene])
+                rows[name] = emulated_stats(scene, args.poses, args.width, args.height, revision, direct)
     real_root = args.real.resolve()
     if not args.no_real:
         if real_root.is_dir():

@@ -25,6 +25,7 @@ import numpy as np
 from glaresim.config import SensorConfig
 from glaresim.errors import RenderError
 from glaresim.frame import Intrinsics
+from glaresim.render.colour_direct import colour_lamp_pass
 from glaresim.render.colour_isp import ColourCameraConfig, develop, randomised
 from glaresim.render.emulator_config import DEFAULT_RGB_WIDTH
 from glaresim.render.mitsuba_scene import translate, use_variant
@@ -33,7 +34,8 @@ if TYPE_CHECKING:
     from glaresim.render.emulator import Emulator
     from glaresim.render.mitsuba_scene import LoadedScene
 
-__all__ = ["align_rgb", "colour_image", "denoise", "guide_buffers", "imager_image", "rgb_intrinsics", "to_srgb8"]
+__all__ = ["align_rgb", "colour_image", "denoise", "guide_buffers", "imager_image", "lamp_pass_image", "rgb_intrinsics",
+           "to_srgb8"]
 
 
 def rgb_intrinsics(sensor: SensorConfig, rgb_width: int | None) -> Intrinsics:
@@ -50,12 +52,15 @@ def colour_image(emulator: Emulator, rgb_scene: LoadedScene, T: np.ndarray, seed
     s = emulator.config.sensor
     emulator._place(rgb_scene, {"d435_rgb": T @ translate(s.rgb_offset_m)})
     camera = emulator.config.rgb_camera
-    if camera is None:
+    if camera is not None and camera.direct == "lamp_pass":
+        srgb = lamp_pass_image(rgb_scene, emulator.rgb_intrinsics, T @ translate(s.rgb_offset_m), seed, camera)
+    elif camera is None:
         linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
+        srgb = to_srgb8(linear)
     else:
         with _one_render_thread():
             linear = emulator._render(rgb_scene, 0, emulator.rgb_spp, seed)
-    srgb = to_srgb8(linear) if camera is None else imager_image(rgb_scene, linear, emulator.rgb_spp, seed, camera)
+        srgb = imager_image(rgb_scene, linear, emulator.rgb_spp, seed, camera)
     return align_rgb(srgb, emulator.rgb_intrinsics, emulator.intrinsics, depth_gt_m,
                      np.asarray(s.rgb_offset_m, dtype=np.float64))
 
@@ -91,6 +96,22 @@ def imager_image(rgb_scene: LoadedScene, linear: np.ndarray, spp: int, seed: int
     if camera.denoiser == "oidn":
         albedo, normal = guide_buffers(rgb_scene, spp, seed)
         colour = denoise(colour, albedo, normal, camera.denoise_quality)
+    return _develop(colour, seed, camera)
+
+
+def lamp_pass_image(rgb_scene: LoadedScene, intrinsics: Intrinsics, T_world_from_rgb: np.ndarray, seed: int,
+                    camera: ColourCameraConfig) -> np.ndarray:
+    """(h, w, 3) uint8 of the imager model with ``ColourCameraConfig.direct`` 'lamp_pass': the linear image of
+    ``glaresim.render.colour_direct.colour_lamp_pass`` (the colour camera ``intrinsics`` at optical-frame pose
+    ``T_world_from_rgb``; its indirect part denoised by ``camera.denoiser``), developed as ``imager_image``
+    develops the path-traced one (the same draws from ``seed``)."""
+    linear = colour_lamp_pass(rgb_scene, intrinsics, T_world_from_rgb, seed, camera.direct_pass, camera.denoiser,
+                              camera.denoise_quality)
+    return _develop(linear, seed, camera)
+
+
+def _develop(colour: np.ndarray, seed: int, camera: ColourCameraConfig) -> np.ndarray:
+    """``colour`` developed with the frame's draw of the signal path and its sensor noise, both from ``seed``."""
     draw_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0x1A9]).spawn(2))
     return develop(colour, randomised(camera.isp, draw_rng), noise_rng)
 

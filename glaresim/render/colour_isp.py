@@ -28,10 +28,12 @@ from types import MappingProxyType
 import numpy as np
 
 from glaresim.errors import ConfigError
+from glaresim.render.colour_direct import ColourDirectConfig
 
 __all__ = [
     "DENOISERS",
     "DENOISE_QUALITIES",
+    "DIRECT_MODES",
     "RANDOMISATION_RANGES",
     "WHITE_BALANCE_MODES",
     "ColourCameraConfig",
@@ -50,6 +52,11 @@ WHITE_BALANCE_MODES = ("grey_world", "none")
 DENOISERS = ("oidn", "none")
 """``ColourCameraConfig.denoiser`` values: 'oidn' (Intel Open Image Denoise, ``pyoidn``, with the first hit's
 albedo and normal buffers) or 'none' (the path-traced estimate as it comes)."""
+
+DIRECT_MODES = ("path", "lamp_pass")
+"""``ColourCameraConfig.direct`` values: 'path' (revision 6: all light path traced at ``spp``, then denoised) or
+'lamp_pass' (the lamps' direct light from a deterministic pass, the rest from a coarse one-path-per-pixel
+estimate, denoised: ``glaresim.render.colour_direct``)."""
 
 DENOISE_QUALITIES = ("fast", "balanced", "high")
 """``ColourCameraConfig.denoise_quality`` values: OIDN's filter qualities."""
@@ -167,6 +174,14 @@ class ColourCameraConfig:
     at 4 spp, sharper edges neither) and takes 2x the time of 'fast'."""
     isp: ColourISPConfig = field(default_factory=ColourISPConfig)
     """Exposure, sensor noise, white balance and gamma."""
+    direct: str = field(default="path", metadata={"jsonable_omit_default": True})
+    """How the linear image is made (``DIRECT_MODES``): 'path' (revision 6) path traces every light at ``spp``
+    with ``max_depth`` segments and denoises the estimate; 'lamp_pass' takes the lamps' direct light from a
+    deterministic pass and only the indirect light from one coarse random path per pixel, denoised
+    (``glaresim.render.colour_direct``, sampled by ``direct_pass``; ``spp``, ``max_depth`` and ``rr_depth``
+    are then unused). Left out of config hashes at its default."""
+    direct_pass: ColourDirectConfig = field(default=ColourDirectConfig(), metadata={"jsonable_omit_default": True})
+    """Sampling of the 'lamp_pass' mode (unused by 'path'); left out of config hashes at its default."""
 
     def __post_init__(self) -> None:
         for name, low in (("spp", 1), ("max_depth", 2), ("rr_depth", 1)):
@@ -174,6 +189,12 @@ class ColourCameraConfig:
             if not (isinstance(value, (int, np.integer)) and value >= low):
                 raise ConfigError(f"ColourCameraConfig.{name} must be an integer >= {low}, got {value!r}",
                                   key=f"rgb_camera.{name}")
+        if self.direct not in DIRECT_MODES:
+            raise ConfigError(f"ColourCameraConfig.direct must be one of {DIRECT_MODES}, got {self.direct!r}",
+                              key="rgb_camera.direct")
+        if not isinstance(self.direct_pass, ColourDirectConfig):
+            raise ConfigError(f"ColourCameraConfig.direct_pass must be a ColourDirectConfig, got "
+                              f"{type(self.direct_pass).__name__}", key="rgb_camera.direct_pass")
         if self.denoiser not in DENOISERS:
             raise ConfigError(f"ColourCameraConfig.denoiser must be one of {DENOISERS}, got {self.denoiser!r}",
                               key="rgb_camera.denoiser")
