@@ -342,7 +342,7 @@ def render_tables(results: dict, meta: dict) -> str:
             for lv in levels:
                 for kind, rows in sorted((by_kind.get(lv) or {}).items()):
                     for m, row in rows.items():
-                        add(f"| {lv} | {kind} | {method_label(m, row)} | {row['nav_trials']} | "
+                        add(f"| {lv} | {kind} | {method_label(m, results[lv].get(m))} | {row['nav_trials']} | "
                             f"{_ci(row, 'success_rate', 1, 100)} | {_ci(row, 'collision_rate', 1, 100)} | "
                             f"{_ci(row, 'timeout_rate', 1, 100)} |")
         checks = nav_checks(results)

@@ -239,7 +239,11 @@ def test_reproduce_tiny_with_the_glass_oracle(tmp_path, monkeypatch):
     assert meta["nav_by_kind"]["L2"]["glass_gap"]["drm-glass"]["nav_trials"] == 1
     assert meta["nav_by_kind"]["L2"]["glass_gap"]["none"]["collisions"] == 1  # the scenario blocks a blind robot
     tables = (out / "tables.md").read_text()
-    assert "| L2 | DRM+RGF+glass |" in tables and "per obstacle kind" in tables
+    # the oracle's rows say so (issue 43: never presented as a learned head's); the per-kind table's rows too
+    assert "| L2 | DRM+RGF+glass (oracle glass) |" in tables and "per obstacle kind" in tables
+    assert "| L2 | DRM+RGF+glass |" not in tables and "| L2 | glass_gap | DRM+RGF+glass (oracle glass) |" in tables
+    assert rows["drm-glass"]["glass_source"] == "gt"
+    assert rows["drm-glass"]["by_kind"]["glass_gap"]["success_rate_n"] == 1
     readme = (out / "README.md").read_text()
     assert "allow_unknown: true" in readme and "glass source of DRM+RGF+glass" in readme
     assert json.loads((out / "results.json").read_text())["meta"]["nav"]["allow_unknown"] is True
