@@ -63,7 +63,7 @@ def write_readme(path: Path, meta: dict, tables_md: str, results: dict | None = 
         f"- navigation: {m['config']['nav_trials_per_level']} scenario(s) per level at "
         f"{', '.join(m.get('nav_levels') or m['config']['levels'])} (an obstacle in the way: "
         f"{', '.join(m['config'].get('nav_scenario_kinds', []))}), each driven by "
-        f"{', '.join(m['config'].get('nav_methods') or ['every method'])}, "
+        f"{', '.join(m.get('nav_methods') or m['config'].get('nav_methods') or ['every method'])}, "
         f"{m['config']['nav_goal_distance_m']} m, renders at {m['config']['nav_width']}x{m['config']['nav_height']}, "
         f"control period {m['config']['nav_control_dt_s']} s; unknown cells "
         f"{(m.get('nav') or {}).get('unknown_cells') or 'free to the planner (Nav2 allow_unknown: true)'} "

@@ -76,11 +76,13 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     from pipeline.runtime import runtime_stage
     from pipeline.sensor import sensor_stage
     from pipeline.tables import (
+        acceptance_check,
         aggregate,
         aggregate_by_kind,
         aggregate_table4,
         nav_checks,
         render_tables,
+        targets_check,
         too_easy_levels,
     )
 
@@ -168,6 +170,8 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     if l2:
         figures["fig4"] = str(figure4(l2[0], out / "fig4.png", config=config).name)
     meta["figures"] = figures
+    meta["acceptance"] = acceptance_check(results, tuple(config.extra_maps))
+    meta["targets"] = targets_check(results)
     meta["wall_time_s"] = time.perf_counter() - t_start
     tables_md = render_tables(results, meta)
     atomic_write_bytes(out / "tables.md", tables_md.encode())

@@ -34,13 +34,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from glaresim.costmap import PAPER_METHOD
-from pipeline.config import GLASS_ORACLE, METHOD_LABELS
+from pipeline.config import GLASS_METHODS, GLASS_ORACLE, METHOD_LABELS
 from pipeline.fuse import FUSE_METRICS
 from pipeline.scenarios import SCENARIO_KINDS
 
-__all__ = ["PAPER", "VS_KEY", "aggregate", "aggregate_by_kind", "aggregate_table4", "claims_check", "extra_map_lines",
-           "mean_ci", "method_label", "nav_checks", "render_tables", "significance_table", "too_easy_levels",
-           "wilson_ci"]
+__all__ = ["PAPER", "VS_KEY", "acceptance_check", "aggregate", "aggregate_by_kind", "aggregate_table4", "claims_check",
+           "extra_map_lines", "mean_ci", "method_label", "nav_checks", "render_tables", "significance_table",
+           "targets_check", "too_easy_levels", "wilson_ci"]
 
 VS_KEY = f"vs_{PAPER_METHOD}"
 """The key of each row's paired tests against DRM+RGF ('vs_drm'; pipeline.stats.vs_reference)."""
@@ -379,6 +379,12 @@ def render_tables(results: dict, meta: dict) -> str:
     add("## The paper's claims, checked on this run")
     add("")
     lines.extend(f"- {c}" for c in claims_check(results))
+    if any(m in (results.get(lv) or {}) for lv in levels for m in GLASS_METHODS) or meta.get("maps"):
+        add("")
+        add("## Issue 43's acceptance and targets, checked on this run")
+        add("")
+        lines.extend(f"- {c}" for c in acceptance_check(results, tuple((meta.get("maps") or [])[1:])))
+        lines.extend(f"- {c}" for c in targets_check(results))
     add("")
     add("## Definitions")
     add("")
@@ -570,6 +576,62 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
             out.append(f"{lv}: DRM+RGF vs {method_label(m, row)}: FOR {_f(drm['FOR'])} vs {_f(row['FOR'])} "
                        f"({d_for:+.3f}), FSR {_f(drm['FSR'])} vs {_f(row['FSR'])} ({d_fsr:+.3f}), OR "
                        f"{_f(drm.get('OR'))} vs {_f(row.get('OR'))} ({d_or:+.3f}): {verdict}")
+    return out
+
+
+def acceptance_check(results: dict, maps: tuple[str, ...] = (), min_trials: int = 20) -> list[str]:
+    """Issue 43's acceptance, one line each ('met' / 'NOT met' with what is missing): every driven row has
+    ``success_rate_n`` >= ``min_trials`` at every level; drm-glass rows exist; ``by_kind`` and ``vs_drm.success_p``
+    are present; each backend of ``maps`` (the run's extra maps) holds L0-L2."""
+    levels = ("L0", "L1", "L2")
+    rows = [(lv, m, row) for lv in levels for m, row in (results.get(lv) or {}).items() if "success_rate_n" in row]
+    few = [f"{lv} {m} {row['success_rate_n']}" for lv, m, row in rows if row["success_rate_n"] < min_trials]
+    missing_levels = [lv for lv in levels if not any(r[0] == lv for r in rows)]
+    out = [f"every method has success_rate_n >= {min_trials} at every level: "
+           + ("met" if rows and not few and not missing_levels else "NOT met (" + "; ".join(
+               few + [f"{lv}: no trials" for lv in missing_levels]) + ")")]
+    glass = [lv for lv in levels if any(m in (results.get(lv) or {}) for m in GLASS_METHODS)]
+    out.append("drm-glass rows: " + ("met (" + ", ".join(glass) + ")" if glass else "NOT met (no glass source)"))
+    no_kind = [f"{lv} {m}" for lv, m, row in rows if "by_kind" not in row]
+    no_p = [f"{lv} {m}" for lv, m, row in rows if m != PAPER_METHOD and "success_p" not in (row.get(VS_KEY) or {})]
+    out.append("by_kind and vs_drm.success_p present: " + ("met" if rows and not no_kind and not no_p else
+                                                           "NOT met (" + "; ".join(no_kind + no_p) + ")"))
+    for backend in maps or ("tsdf",):
+        held = [lv for lv in levels if lv in (results.get(backend) or {})]
+        out.append(f"{backend} holds L0-L2: " + ("met" if len(held) == 3 else f"NOT met (holds {held})"))
+    return out
+
+
+def targets_check(results: dict, or_margin: float = 0.05) -> list[str]:
+    """Issue 43's targets from the paper, one line each with the margin measured (L2 FOR / FSR are in
+    ``claims_check``): OR_other(drm) >= OR_other(naive) - ``or_margin`` at every level; drm-glass succeeds in >= 85 %
+    of the L2 trials and in >= 80 % of the glass_gap trials at L1 and L2 (a glass source's rows say which source:
+    the oracle's meet nothing a learned head must)."""
+    out: list[str] = []
+    nan = float("nan")
+    for lv in ("L0", "L1", "L2"):
+        rows = results.get(lv) or {}
+        drm, naive = rows.get(PAPER_METHOD) or {}, rows.get("naive") or {}
+        a, b = drm.get("OR_other", nan), naive.get("OR_other", nan)
+        if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)):
+            continue
+        verdict = "met" if a >= b - or_margin else f"NOT met (by {b - or_margin - a:.3f})"
+        out.append(f"{lv}: OR_other DRM+RGF {_f(a)} >= naive fusion's {_f(b)} - {or_margin:g}: {verdict}")
+    for m in GLASS_METHODS:
+        l2 = (results.get("L2") or {}).get(m) or {}
+        label = method_label(m, l2)
+        if l2.get("success_rate_n"):
+            r = l2["success_rate"]
+            out.append(f"L2: {label} success {_f(r, 1, 100)} % of {l2['success_rate_n']} trials >= 85 % "
+                       "(paper 91.4 %): " + ("met" if r >= 0.85 else f"NOT met (by {100 * (0.85 - r):.1f} points)"))
+        for lv in ("L1", "L2"):
+            row = (results.get(lv) or {}).get(m) or {}
+            g = (row.get("by_kind") or {}).get("glass_gap") or {}
+            if g.get("success_rate_n"):
+                r = g["success_rate"]
+                out.append(f"{lv}: {method_label(m, row)} success in glass_gap trials {_f(r, 1, 100)} % of "
+                           f"{g['success_rate_n']} >= 80 %: " + ("met" if r >= 0.80 else
+                                                                  f"NOT met (by {100 * (0.80 - r):.1f} points)"))
     return out
 
 

@@ -426,3 +426,27 @@ def test_a_stage_interrupted_midway_resumes_without_redoing_finished_units(tmp_p
         calls.clear()
         run()
         assert calls == []  # all four stored now
+
+
+def test_acceptance_and_targets_lines_say_what_is_missing_and_by_how_much():
+    from pipeline.config import GLASS_METHODS
+    from pipeline.tables import acceptance_check, targets_check
+
+    g = GLASS_METHODS[0]
+    kinds = ["box", "pillar", "glass_gap", "narrowing"] * 5
+    # L2: drm-glass fails 4 of the 5 glass_gap trials (16/20 = 80 % overall); naive fusion succeeds nowhere
+    trials = [_trial(k, {"drm": (True, 0.0), g: (not (k == "glass_gap" and i < 16), 0.0), "naive": (False, 1.0)})
+              for i, k in enumerate(kinds)]
+    seqs = [{"methods": {"drm": {"OR_other": 0.90}, "naive": {"OR_other": 0.97}, g: {"OR_other": 0.9}}}] * 5
+    res = aggregate({"L2": seqs}, {"L2": trials})
+    lines = acceptance_check(res, ("tsdf",))
+    assert lines[0].startswith("every method has success_rate_n >= 20 at every level: NOT met (L0: no trials")
+    assert lines[1] == "drm-glass rows: met (L2)" and lines[2] == "by_kind and vs_drm.success_p present: met"
+    assert lines[3] == "tsdf holds L0-L2: NOT met (holds [])"
+    targets = targets_check(res)
+    assert targets[0] == "L2: OR_other DRM+RGF 0.900 >= naive fusion's 0.970 - 0.05: NOT met (by 0.020)"
+    assert targets[1].endswith("80.0 % of 20 trials >= 85 % (paper 91.4 %): NOT met (by 5.0 points)")
+    assert targets[2].endswith("success in glass_gap trials 20.0 % of 5 >= 80 %: NOT met (by 60.0 points)")
+    full = {lv: res["L2"] for lv in ("L0", "L1", "L2")} | {"tsdf": {lv: {} for lv in ("L0", "L1", "L2")}}
+    assert acceptance_check(full, ("tsdf",))[0].endswith(": met") and acceptance_check(full, ("tsdf",))[3].endswith(
+        ": met")

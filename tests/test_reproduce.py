@@ -185,3 +185,8 @@ def test_reproduce_toy_holds_every_key_issue_43_checks(tmp_path, monkeypatch, ca
     assert readme.index("significant at 0.05") < readme.index("- command:")  # the README opens with the table
     assert "DRM+RGF+glass (oracle glass)" in readme and "Map backend 'tsdf'" in readme
     assert "the project's ruling" in readme and "cost of this run" in readme
+    # the acceptance lines say what a toy run misses (1 trial, not 20) and what it has
+    assert meta["acceptance"][0].startswith("every method has success_rate_n >= 20 at every level: NOT met")
+    assert meta["acceptance"][1:] == ["drm-glass rows: met (L0, L1, L2)", "by_kind and vs_drm.success_p present: met",
+                                      "tsdf holds L0-L2: met"]
+    assert "Issue 43's acceptance and targets" in readme
