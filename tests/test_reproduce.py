@@ -181,6 +181,10 @@ def test_reproduce_toy_holds_every_key_issue_43_checks(tmp_path, monkeypatch, ca
     meta = results["meta"]
     assert meta["maps"] == ["grid", "tsdf"] and meta["table4"]["resolution"] == [64, 40]
     assert meta["frames"]["sequences"] == 3 * 1 * 2 and meta["frames"]["table4"] == 3 * 1 * 2
+    # one render of the sequences serves both maps; the Table IV sequences are their own folder
+    renders = sorted(p.name[0] for p in (out / "cache" / "renders").iterdir())
+    assert renders == ["s", "t"] and not (out / "cache" / "tsdf" / "renders").exists()
+    assert len(list((out / "cache" / "tsdf" / "costmap").glob("L*_s10000.json"))) == 3
     readme = (out / "README.md").read_text()
     assert readme.index("significant at 0.05") < readme.index("- command:")  # the README opens with the table
     assert "DRM+RGF+glass (oracle glass)" in readme and "Map backend 'tsdf'" in readme
