@@ -406,6 +406,11 @@ def render_tables(results: dict, meta: dict) -> str:
         "success_rate`, `.collision_rate`, `.timeout_rate`, `.estop_rate` (Wilson), `.stops_per_10m` (t), with "
         "counts `.successes`, `.collisions`, `.timeouts`, `.estop_trials`, `.nav_trials`.")
     add("- Brackets: 95 % confidence intervals over sequences / trials (Student-t for means, Wilson for rates).")
+    add("- Per kind: `<level>.<method>.by_kind.<kind>.success_rate` (Wilson `_ci95`, `_n`, `successes`, "
+        "`nav_trials`) for box, pillar, glass_gap and narrowing (`_n` 0 where the level drove none). Table IV by the "
+        "ruling: `table4.<level>.raw|evidence.HR`, `.SR`, `.RMSE_m` (exact-depth `SR_exact`, `RMSE_exact_m`; whole "
+        "frame `HR_whole`, `SR_whole`, `RMSE_whole_m`). Other map backends: `<map>.<level>.<method>.*`. A row of a "
+        "glass method carries `glass_source` ('gt' = the oracle).")
     return "\n".join(lines) + "\n"
 
 
@@ -486,8 +491,11 @@ def significance_table(results: dict, maps: tuple[str, ...] = ()) -> list[str]:
              "per 10 m by the Wilcoxon signed-rank test (p, and **yes** where p < 0.05); map figures as the mean of "
              "(method - DRM+RGF) over the sequences with a paired bootstrap 95 % interval (**yes** where it excludes "
              f"0; not judged with fewer than {MIN_BOOTSTRAP_PAIRS} sequences). 'No information': no discordant pair "
-             "or every difference zero (p = 1). results.json: "
-             f"`<level>.<method>.{VS_KEY}.*`.", "",
+             f"or every difference zero (p = 1). results.json, per `<level>.<method>.{VS_KEY}` (and "
+             f"`<map>.<level>.<method>.{VS_KEY}`): `success_p` with the discordant counts `success_b` (DRM+RGF only) "
+             "and `success_c` (the method only) of `success_n` pairs; `stops_per_10m_p`, `_n`, `_median_diff`, "
+             "`_method` (exact or approx); `for_diff`, `fsr_diff`, `or_diff`, `or_other_diff`, `or_glass_diff` = mean "
+             "of (method - DRM+RGF) with `_ci95` and `_n`; `<test>_note` where a test has no information.", "",
              "| Map | Level | Method | success p | stops / 10 m p | "
              + " | ".join(f"{m} diff" for m in MAP_DIFF_METRICS) + " |",
              "|---|---|---|---|---|" + "---|" * len(MAP_DIFF_METRICS)]
