@@ -1,4 +1,5 @@
-"""The stage chain: render held-out scenes -> every method -> metrics -> nav -> runtime -> tables, figures.
+"""The stage chain: render held-out scenes -> every method -> metrics -> nav -> (the same on each extra map
+backend) -> Table IV's renders and figures -> runtime -> tables, figures.
 
 ``reproduce(config, out)`` runs it (resumable: each unit's output is cached under ``out`` with the hash of
 its inputs) and writes ``results.json``, ``tables.md``, ``fig3.png``, ``fig4.png``, ``README.md`` and one
