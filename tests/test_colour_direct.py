@@ -75,11 +75,21 @@ def _render(scene: dict, seed: int = 0, ambient: float = 0.0, **direct: object) 
     return linear, (em, T)
 
 
-def _wall_points(em: object, T: np.ndarray) -> np.ndarray:
-    """(h, w, 3) world points where the colour camera's pixel-centre rays meet the wall plane x = _WALL_X_M."""
-    d = em.rgb_intrinsics.ray_directions().astype(np.float64) @ T[:3, :3].T
+def _wall_points(em: object, T: np.ndarray, du: float = 0.0) -> np.ndarray:
+    """(h, w, 3) world points where the colour camera's rays through the pixel centres shifted by ``du``
+    pixels along the rows meet the wall plane x = _WALL_X_M."""
+    intr = em.rgb_intrinsics
+    v, u = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
+    d = np.stack([(u + du - intr.cx_px) / intr.fx_px, (v - intr.cy_px) / intr.fy_px, np.ones_like(u)], -1) @ T[:3, :3].T
     t = (_WALL_X_M - T[0, 3]) / d[..., 0]
     return T[:3, 3] + t[..., None] * d
+
+
+def _edge_pixels(em: object, T: np.ndarray) -> np.ndarray:
+    """(h, w) bool: the pixels whose footprint the wall's albedo edge crosses (its left and right borders on
+    either side of y = _EDGE_Y_M)."""
+    left, right = (_wall_points(em, T, du)[..., 1] > _EDGE_Y_M for du in (-0.5, 0.5))
+    return left != right
 
 
 def _analytic_radiance(p: np.ndarray, n: int = 40) -> np.ndarray:
@@ -107,9 +117,14 @@ def test_a_lamp_lit_wall_reads_its_analytic_radiance() -> None:
     expected = _analytic_radiance(_wall_points(em, T))
     # nothing else lights the wall (no environment, a black lamp body): the indirect light is 0, and the
     # direct light is the lamp's, to the quadrature's accuracy (3 x 3 points on a lamp 3 % of its distance:
-    # measured within 6e-5 everywhere, the edge's pixels included: the pixel-centre rays see one side)
+    # measured within 6e-5); the pixels the albedo edge crosses read their average albedo, between the sides
+    edge = _edge_pixels(em, T)
+    assert edge.any(axis=1).all() and edge.sum() == edge.shape[0]  # one pixel per row
+    other = np.where(_wall_points(em, T)[..., 1] > _EDGE_Y_M, _ALBEDO[1] / _ALBEDO[0], _ALBEDO[0] / _ALBEDO[1])
     for c in range(3):
-        np.testing.assert_allclose(linear[..., c], expected, rtol=5e-4)
+        np.testing.assert_allclose(linear[..., c][~edge], expected[~edge], rtol=5e-4)
+        lo, hi = np.minimum(expected, expected * other)[edge], np.maximum(expected, expected * other)[edge]
+        assert np.all((linear[..., c][edge] >= lo * 0.999) & (linear[..., c][edge] <= hi * 1.001))
     assert 0.5 < float(expected.max()) and float(expected.min()) > 0.01  # the figure is not trivially 0
 
 
@@ -138,19 +153,17 @@ def test_a_sharp_edge_stays_sharp_under_the_denoised_indirect_light() -> None:
     g = linear[..., 1].astype(np.float64)
     indirect = g - direct_only[..., 1]
     assert float(np.median(indirect / g)) > 0.2  # the environment's light is a good part of the level
+    edge = _edge_pixels(em, T)
     x = _wall_points(em, T)[..., 1]
-    rows = slice(_H // 4, 3 * _H // 4)
-    for row in range(rows.start, rows.stop, 8):
-        left = np.nonzero(x[row] > _EDGE_Y_M)[0]  # columns on the bright side
-        right = np.nonzero(x[row] <= _EDGE_Y_M)[0]
-        a, b = (left.max(), right.min()) if left.max() < right.min() else (right.max(), left.min())
-        step_a, step_b = g[row, a], g[row, b]
-        # the pixels one further out on each side: the same levels within 2 % (no blur across the edge)
-        out_a, out_b = (a - 1, b + 1) if a < b else (a + 1, b - 1)
-        assert g[row, out_a] == pytest.approx(step_a, rel=0.02)
-        assert g[row, out_b] == pytest.approx(step_b, rel=0.02)
-        bright, dark = (step_a, step_b) if x[row, a] > _EDGE_Y_M else (step_b, step_a)
+    for row in range(_H // 4, 3 * _H // 4, 8):
+        e = int(np.nonzero(edge[row])[0][0])
+        # the edge's own pixel holds both sides (the box filter's average); the pixels on either side of it
+        # already read their side's level, the same as one further out (within 2 %): no blur across the edge
+        assert g[row, e - 1] == pytest.approx(g[row, e - 2], rel=0.02)
+        assert g[row, e + 1] == pytest.approx(g[row, e + 2], rel=0.02)
+        bright, dark = (g[row, e - 1], g[row, e + 1]) if x[row, e - 1] > _EDGE_Y_M else (g[row, e + 1], g[row, e - 1])
         assert bright / dark == pytest.approx(_ALBEDO[0] / _ALBEDO[1], rel=0.05)
+        assert min(bright, dark) <= g[row, e] <= max(bright, dark)
 
 
 def test_same_seed_same_bytes_and_only_the_indirect_light_moves_with_it() -> None:

@@ -1,36 +1,39 @@
 """The colour camera's light in two parts: the lamps' direct light from a deterministic pass, the rest path
-traced at few samples and denoised (``ColourCameraConfig.direct`` 'lamp_pass'; issue 41 item 1).
+traced at one coarse sample and denoised (``ColourCameraConfig.direct`` 'lamp_pass'; issue 41 item 1).
 
 Revision 6's colour camera path traces everything at 6 spp with paths of 8 segments and lets OIDN remove the
-noise; most of that time goes to the direct light of the lamps, which a deterministic pass gets without noise,
-as the IR views' lamp pass does (``glaresim.render.lamp_pass``). Here:
+noise. Here, as the IR views' lamp pass does (``glaresim.render.lamp_pass``), the lamps' direct light has no
+sampling noise:
 
-1. **The deterministic tree** (``_trace``): ``subpixel x subpixel`` fixed camera rays per pixel. At every hit
-   the emitter's own radiance (a lamp seen, or the environment where a ray leaves the scene) and, for the
-   BSDF's *diffuse* components, next-event estimation to every finite emitter at ``lamp_samples x
-   lamp_samples`` fixed points on it, with shadow rays that stop at opaque shapes and cross thin glass
-   (``mask``) with its null transmission. The specular part of the BSDF is followed instead of sampled: thin
-   glass splits into the transmitted and the mirrored ray, delta lobes (mirrors, solid glass: reflection *and*
+1. **The deterministic tree** (``_Pass.run``): ``subpixel x subpixel`` fixed camera rays per pixel. At every
+   hit the emitter's own radiance (a lamp seen, or the environment where a ray leaves the scene) and the
+   next-event estimate of every finite emitter at ``lamp_samples x lamp_samples`` fixed points on it, for the
+   BSDF's non-delta components, with shadow rays that stop at opaque shapes and cross thin glass (``mask``)
+   with its null transmission. The specular part of the BSDF is followed instead of sampled: thin glass
+   splits into the transmitted and the mirrored ray, delta lobes (mirrors, solid glass: reflection *and*
    refraction, each with Mitsuba's weight) into one ray each, glossy lobes into ``glossy_samples`` fixed lobe
    samples (rotated by a hash of the hit's world cell, ``glaresim.render.projector_pass``'s 'world' key), up to
-   ``max_bounces`` interfaces. So a polished floor shows the lamps and the lit walls in its lobe, a glass cup
-   the table behind it through its four faces, and the glossy highlight is counted once (in the lobe, not also
-   by next-event estimation).
-2. **The indirect light** (``indirect_scale`` times coarser, one random path per pixel): from each diffuse
-   vertex of the same tree, a cosine-sampled bounce, then ``indirect_bounces`` vertices each with the
-   deterministic next-event estimation at one point per lamp (a lamp hit after a delta bounce adds its
-   radiance: caustics through glass), and the environment where a path leaves the scene. That estimate is
-   denoised by OIDN (``denoise``: the tree's diffuse albedo and first-hit normal as guides), divided by the
-   albedo, upsampled (bilinear) and multiplied by the full-resolution albedo: the indirect light carries no
-   texture of its own, the albedo keeps the texture's edges sharp.
+   ``max_bounces`` interfaces. A ray continued in a glossy lobe does not add the lamps it meets (they are in
+   the glossy part of the last hit's next-event estimate) and takes one point per lamp at its own hit (what
+   the lobe reflects, it blurs). So a polished floor shows the lamps' highlights and the lit walls, a glass
+   cup the table behind it through its four faces.
+2. **The indirect light** on a grid ``indirect_scale`` times coarser (the first ray of one pixel per cell;
+   behind a glossy lobe its first lobe sample at ``glossy_samples`` times the weight): from each diffuse
+   vertex of that ray's tree one cosine-sampled random path, all traced in one batch (``_Pass._indirect``):
+   up to ``indirect_bounces`` vertices each with the next-event estimate at one point per lamp, Russian
+   roulette from the third, a lamp's radiance only right after a delta bounce (caustics through glass), the
+   environment where a path leaves the scene. That estimate is denoised by OIDN (``denoise``: the tree's
+   diffuse albedo and first-hit normal as guides), divided by the same albedo, upsampled (bilinear) and
+   multiplied by the full-resolution albedo: the indirect light carries no texture of its own, the albedo
+   keeps the texture's and the geometry's edges sharp.
 
 ``linear = direct + albedo * indirect / albedo_coarse``, (h, w, 3) float32 linear RGB of the colour sensor,
-then developed by ``glaresim.render.colour_isp.develop`` as the path-traced estimate is. Same seed, same bytes:
-the only random numbers are the indirect paths' (numpy, from the seed), and every sum runs in a fixed order.
+developed by ``glaresim.render.colour_isp.develop`` as the path-traced estimate is. Same seed, same bytes: the
+only random numbers are the indirect paths' (numpy, from the seed); every sum runs in a fixed order.
 
-Left out against the path tracer: light that reaches a diffuse surface through glass or a mirror from a lamp
-more than one bounce on (caustics of caustics), light after more than ``indirect_bounces`` diffuse bounces,
-and the glossy lobe's noise-free average (the fixed lobe samples stand for it).
+Left out against the path tracer: the box filter's average over a pixel at ``subpixel`` 1 (texture and edges
+alias: ~3 dB of PSNR on corridor_L2), a lamp's light after a diffuse and then a glossy bounce, the glossy
+lobe's exact average (fixed lobe samples and lamp points stand for it).
 """
 
 from __future__ import annotations
@@ -61,6 +64,10 @@ class ColourDirectConfig:
     lamp_samples: int = 2
     """Fixed points per emitter along each axis of its sample square (lamp_samples^2 shadow rays per emitter
     and hit) for the visible surfaces' direct light: soft shadows and an area lamp's spread."""
+    albedo_subpixel: int = 3
+    """Rays per pixel along each axis of a first-hit albedo image (intersections only, no light): where the
+    camera sees a purely diffuse surface, the radiance is rescaled to that albedo's pixel average, so textures
+    and tile joints do not alias as a pixel-centre sample does (1: off)."""
     glossy_samples: int = 4
     """Fixed lobe samples where a ray continues in a glossy lobe (a polished floor)."""
     max_bounces: int = 5
@@ -76,7 +83,8 @@ class ColourDirectConfig:
     at 2 / 3 vertices is 0.083 / 0.090 against the 8-segment path tracer's 0.098."""
 
     def __post_init__(self) -> None:
-        for name, low in (("subpixel", 1), ("lamp_samples", 1), ("glossy_samples", 1), ("max_bounces", 0),
+        for name, low in (("subpixel", 1), ("lamp_samples", 1), ("albedo_subpixel", 1), ("glossy_samples", 1),
+                          ("max_bounces", 0),
                           ("indirect_scale", 1), ("indirect_bounces", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
@@ -130,35 +138,42 @@ class _Lights:
         hit = alive & occ.glass.ray_test(ray, alive)  # a third pane: taken as opaque
         return dr.select(hit, mi.Color3f(0.0), trans)
 
-    def direct(self, si: Any, valid: Any, ctx: Any) -> Any:
+    def direct(self, si: Any, valid: Any, ctx: Any, diffuse_ctx: Any = None) -> Any:
         """Color3f light of the finite emitters reflected at each hit towards the ray's origin by the BSDF's
-        components in ``ctx`` (0 where ``valid`` is False), emitter-major over the fixed sample points."""
+        components in ``ctx`` (0 where ``valid`` is False), emitter-major over the fixed sample points; with
+        ``diffuse_ctx``, (that, the part the components in ``diffuse_ctx`` reflect)."""
         dr, mi = self.dr, self.mi
+        n = dr.width(si)
         if not self.emitters:
-            return dr.zeros(mi.Color3f, dr.width(si))
+            zero = dr.zeros(mi.Color3f, n)
+            return zero if diffuse_ctx is None else (zero, dr.zeros(mi.Color3f, n))
         pairs = len(self.emitters) * self.n_points
         scale = 1.0 / self.n_points
         bsdf = si.bsdf()
 
-        def cond(pair: Any, total: Any) -> Any:
+        def cond(pair: Any, total: Any, part: Any) -> Any:
             return pair < pairs
 
-        def body(pair: Any, total: Any) -> tuple[Any, Any]:
+        def body(pair: Any, total: Any, part: Any) -> tuple[Any, Any, Any]:
             point = pair % self.n_points
             em = dr.gather(mi.EmitterPtr, self.ptrs, dr.gather(mi.UInt32, self.index, pair // self.n_points), valid)
             sample = mi.Point2f(dr.gather(mi.Float, self.points_u, point), dr.gather(mi.Float, self.points_v, point))
             ds, value = em.sample_direction(si, sample, valid)
             active = valid & (ds.pdf > 0) & dr.any(value > 0)
-            f = bsdf.eval(ctx, si, si.to_local(ds.d), active)
+            wo = si.to_local(ds.d)
+            f = bsdf.eval(ctx, si, wo, active)
             active &= dr.any(f > 0)  # no shadow ray where the BSDF sends nothing
             ray = si.spawn_ray_to(ds.p)
             ray.maxt = ray.maxt * _SHADOW_END
-            vis = self._transmittance(ray, active)
-            return pair + 1, total + dr.select(active, f * value * vis, mi.Color3f(0.0)) * scale
+            light = dr.select(active, value * self._transmittance(ray, active), mi.Color3f(0.0)) * scale
+            if diffuse_ctx is not None:
+                part = part + bsdf.eval(diffuse_ctx, si, wo, active) * light
+            return pair + 1, total + f * light, part
 
-        _, total = dr.while_loop(state=(dr.zeros(mi.UInt32, dr.width(si)), dr.zeros(mi.Color3f, dr.width(si))),
-                                 cond=cond, body=body, labels=("pair", "total"), label="colour lamp samples")
-        return total
+        zero = dr.zeros(mi.Color3f, n)
+        _, total, part = dr.while_loop(state=(dr.zeros(mi.UInt32, n), zero, dr.zeros(mi.Color3f, n)), cond=cond,
+                                       body=body, labels=("pair", "total", "part"), label="colour lamp samples")
+        return total if diffuse_ctx is None else (total, part)
 
 
 def _np3(v: Any) -> np.ndarray:
@@ -211,7 +226,10 @@ class _Pass:
         sub = np.tile(np.arange(strata), n_pix)
         w = np.ones((n, 3), dtype=np.float32)
         glossy_ray = np.zeros(n, dtype=bool)  # continued in a glossy lobe: the lamps it meets are in `direct`
-        out = {k: np.zeros((n_pix, 3)) for k in ("direct", "albedo")}
+        starts: list[tuple[np.ndarray, ...]] = []  # (cell, origin, direction, throughput) of indirect paths
+        cw = np.ones(n, dtype=np.float32)  # the coarse grid's weight of a ray (one glossy lobe sample carries g)
+        fine_keys = ("direct", "albedo", "diffuse_hit", "diffuse_direct", "first_albedo")
+        out = {k: np.zeros((n_pix, 3)) for k in fine_keys}
         out.update({k: np.zeros((n_cells, 3)) for k in ("indirect", "albedo_coarse", "normal")})
         null_flag = int(m.BSDFFlags.Null)
         delta = (int(m.BSDFFlags.DeltaReflection), int(m.BSDFFlags.DeltaTransmission))
@@ -219,36 +237,50 @@ class _Pass:
         for bounce in range(cfg.max_bounces + 1):
             if len(pix) == 0:
                 break
-            o, d, w, pix, sub, cell, glossy_ray = _padded(o, d, w, pix, sub, cell, glossy_ray)
+            o, d, w, pix, sub, cell, glossy_ray, cw = _padded(o, d, w, pix, sub, cell, glossy_ray, cw)
             si = self.scene.ray_intersect(mi.Ray3f(self._vec(mi.Point3f, o), self._vec(mi.Vector3f, d)))
             valid = si.is_valid()
             bsdf = si.bsdf()
             # a lamp seen (not after a glossy lobe: the lamps' light in it is the last hit's `direct`), or the
             # environment where the ray leaves the scene
-            seen = valid & mi.Bool(_aligned(glossy_ray, np.bool_))
-            light = dr.select(seen, mi.Color3f(0.0), si.emitter(self.scene).eval(si))
-            light = light + self.lights.direct(si, valid, self.ctx_all)
+            seen_glossy = mi.Bool(_aligned(glossy_ray, np.bool_))
+            light = dr.select(valid & seen_glossy, mi.Color3f(0.0), si.emitter(self.scene).eval(si))
+            diffuse_light = None
+            if bounce == 0:  # the visible surfaces' diffuse part too: it gets the albedo's pixel average
+                nee, diffuse_light = self.lights.direct(si, valid, self.ctx_all, self.ctx_diffuse)
+                light = light + nee
+            elif glossy_ray.any() and self.indirect_lights is not None:
+                # what a glossy lobe reflects is blurred by it: one point per lamp there
+                light = light + (self.lights.direct(si, valid & ~seen_glossy, self.ctx_all)
+                                 + self.indirect_lights.direct(si, valid & seen_glossy, self.ctx_all))
+            else:
+                light = light + self.lights.direct(si, valid, self.ctx_all)
             rho = dr.select(valid, bsdf.eval_diffuse_reflectance(si, valid), mi.Color3f(0.0))
             flags = dr.select(valid, bsdf.flags(), 0)
             t_null = bsdf.eval_null_transmission(si, valid)
-            dr.eval(si, light, rho, flags, t_null)
+            dr.eval(si, light, rho, flags, t_null, *(() if diffuse_light is None else (diffuse_light,)))
             light_np, rho_np = _np3(light), _np3(rho)
             out["direct"] += _bin(pix, w * light_np, n_pix)
             out["albedo"] += _bin(pix, w * rho_np, n_pix)
             sel = np.nonzero(cell >= 0)[0]
             if len(sel):
-                out["albedo_coarse"] += _bin(cell[sel], (w * rho_np)[sel], n_cells)
+                out["albedo_coarse"] += _bin(cell[sel], (cw[:, None] * w * rho_np)[sel], n_cells)
                 if bounce == 0:
                     normal = _np3(si.sh_frame.n) * np.array(valid, dtype=bool)[:, None]
                     out["normal"] += _bin(cell[sel], normal[sel], n_cells)
                 diffuse = sel[(rho_np[sel].max(axis=1) * w[sel].max(axis=1)) > cfg.min_weight]
                 if len(diffuse):
-                    ind = self._indirect(si, _padded_index(diffuse), w[_padded_index(diffuse)], rng)[:len(diffuse)]
-                    out["indirect"] += _bin(cell[diffuse], ind, n_cells)
-            if bounce == cfg.max_bounces:
-                break
+                    starts.append((cell[diffuse], *self._indirect_start(si, diffuse, cw[diffuse, None] * w[diffuse],
+                                                                        rng)))
             flags_np = np.array(flags, dtype=np.uint32)
             valid_np = np.array(valid, dtype=bool)
+            if bounce == 0:  # the camera sees a diffuse or glossy surface: its diffuse part, its albedo
+                plain = valid_np & ((flags_np & (null_flag | delta[0] | delta[1])) == 0)
+                out["diffuse_hit"] += _bin(pix, np.repeat(plain[:, None], 3, axis=1).astype(np.float64), n_pix)
+                out["diffuse_direct"] += _bin(pix, _np3(diffuse_light), n_pix)
+                out["first_albedo"] += _bin(pix, rho_np, n_pix)
+            if bounce == cfg.max_bounces:
+                break
             parts = []
             is_null = valid_np & ((flags_np & null_flag) != 0)
             if is_null.any():
@@ -260,13 +292,14 @@ class _Pass:
                 tn = _np3(t_null)[gi]
                 dg = d[gi]
                 mirrored = dg - 2.0 * np.sum(dg * n_g, axis=1, keepdims=True) * n_g
-                parts.append((gi, p_g, dg, w[gi] * tn, False))  # straight through
-                parts.append((gi, p_g, mirrored, w[gi] * (1.0 - tn), False))  # the nested conductor: a mirror
+                one = np.ones(len(gi), np.float32)
+                parts.append((gi, p_g, dg, w[gi] * tn, False, one))  # straight through
+                parts.append((gi, p_g, mirrored, w[gi] * (1.0 - tn), False, one))  # the nested conductor: a mirror
             for flag in delta:
                 idx = np.nonzero(valid_np & ~is_null & ((flags_np & flag) != 0))[0]
                 if len(idx):
                     parts.append((*self._lobe(si, idx, w[idx], flag, np.full(len(idx), 0.5), np.full(len(idx), 0.5),
-                                              np.full(len(idx), 0.5)), False))
+                                              np.full(len(idx), 0.5)), False, np.ones(len(idx), np.float32)))
             idx = np.nonzero(valid_np & ~is_null & ((flags_np & glossy) != 0))[0]
             if len(idx):
                 g = cfg.glossy_samples
@@ -280,7 +313,10 @@ class _Pass:
                 su = np.mod((np.mod(stratum, side) + 0.5) / side + _hash01(key, 2 * bounce + 1), 1.0)
                 sv = np.minimum(np.mod((np.floor(stratum / side) + 0.5) / side + _hash01(key, 2 * bounce + 2), 1.0),
                                 1.0 - 1e-6)
-                parts.append((*self._lobe(si, ridx, w[ridx] / g, glossy, np.full(len(ridx), 0.5), su, sv), True))
+                # the coarse grid follows the first lobe sample only, at g times its weight: one indirect path
+                # per lobe instead of g
+                first = np.where(k == 0, np.float32(g), np.float32(0.0))
+                parts.append((*self._lobe(si, ridx, w[ridx] / g, glossy, np.full(len(ridx), 0.5), su, sv), True, first))
             keep = [np.nonzero(np.isfinite(p[3]).all(axis=1) & (p[3].max(axis=1) > cfg.min_weight))[0] for p in parts]
             if not any(len(k) for k in keep):
                 break
@@ -289,8 +325,24 @@ class _Pass:
             o = np.concatenate([p[1][k] for p, k in zip(parts, keep, strict=True)]) + 1e-4 * d
             w = np.concatenate([p[3][k] for p, k in zip(parts, keep, strict=True)]).astype(np.float32)
             glossy_ray = np.concatenate([np.full(len(k), p[4]) for p, k in zip(parts, keep, strict=True)])
-            pix, sub, cell = pix[src], sub[src], cell[src]
-        return {k: v / strata if k in ("direct", "albedo") else v for k, v in out.items()}
+            cmul = np.concatenate([p[5][k] for p, k in zip(parts, keep, strict=True)])
+            pix, sub, cell, cw = pix[src], sub[src], np.where(cmul > 0, cell[src], -1), cw[src] * cmul
+        if starts:  # every indirect path of every vertex of the tree in one batch
+            cells, o_i, d_i, w_i = (np.concatenate(parts) for parts in zip(*starts, strict=True))
+            keep = np.nonzero(w_i.max(axis=1) > 0)[0]
+            if len(keep):
+                out["indirect"] += _bin(cells[keep], self._indirect(o_i[keep], d_i[keep], w_i[keep], rng), n_cells)
+        return {k: v / strata if k in fine_keys else v for k, v in out.items()}
+
+    def albedo_image(self, o: np.ndarray, d: np.ndarray, n_pix: int, strata: int) -> np.ndarray:
+        """(n_pix, 3) float64 mean diffuse albedo of the first hits of ``strata`` rays per pixel (rays
+        pixel-major; 0 where a ray misses): the box filter's average of the texture over each pixel."""
+        dr, mi = self.dr, self.mi
+        si = self.scene.ray_intersect(mi.Ray3f(self._vec(mi.Point3f, o), self._vec(mi.Vector3f, d)))
+        valid = si.is_valid()
+        rho = dr.select(valid, si.bsdf().eval_diffuse_reflectance(si, valid), mi.Color3f(0.0))
+        dr.eval(rho)
+        return _bin(np.repeat(np.arange(n_pix), strata), _np3(rho), n_pix) / strata
 
     def _lobe(self, si: Any, idx: np.ndarray, w: np.ndarray, flag: int, s1: np.ndarray, su: np.ndarray,
               sv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -310,44 +362,66 @@ class _Pass:
         dr.eval(wo, bw, si_r.p)
         return idx, _rows3(si_r.p)[:n], _rows3(wo)[:n], w * _np3(bw)[:n]
 
-    def _indirect(self, si: Any, idx: np.ndarray, w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(len(idx), 3) radiance that the diffuse components at hits ``idx`` reflect from light that has
-        bounced at least once (one random path each; module docstring, 2), times ``w``."""
+    def _indirect_start(self, si: Any, idx: np.ndarray, w: np.ndarray,
+                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(origins, directions, throughputs) (len(idx), 3) of the indirect paths that leave hits ``idx`` in
+        their BSDF's diffuse lobe (cosine-sampled with numbers from ``rng``), the throughput times ``w``."""
+        dr, mi = self.dr, self.mi
+        n = len(idx)
+        idx_p = _padded_index(idx)
+        si = dr.gather(type(si), si, mi.UInt32(_aligned(idx_p, np.uint32)))
+        r = rng.random((3, len(idx_p)), dtype=np.float32)
+        bs, bw = si.bsdf().sample(self.ctx_diffuse, si, mi.Float(_aligned(r[0], np.float32)),
+                                  mi.Point2f(_aligned(r[1], np.float32), _aligned(r[2], np.float32)))
+        bw = dr.select(bs.pdf > 0, bw, mi.Color3f(0.0))
+        ray = si.spawn_ray(si.to_world(bs.wo))
+        dr.eval(ray.o, ray.d, bw)
+        return _rows3(ray.o)[:n], _rows3(ray.d)[:n], (w * _np3(bw)[:n]).astype(np.float32)
+
+    def _indirect(self, o: np.ndarray, d: np.ndarray, w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(N, 3) light reaching (N, 3) origins along directions ``d`` from the scene's lit surfaces, times the
+        throughputs ``w`` (N, 3): ``indirect_bounces`` vertices each with the lamps' direct light (one point
+        per lamp), a lamp's radiance only right after a delta bounce (the other hits of a lamp are the last
+        vertex's direct light), the environment where a path leaves the scene; Russian roulette from the
+        third vertex (module docstring, 2)."""
         dr, mi, m = self.dr, self.mi, self.m
         lights = self.indirect_lights
-        n = len(idx)
-        si = dr.gather(type(si), si, mi.UInt32(_aligned(idx, np.uint32)))
+        n = len(o)
+        o, d, w = (np.concatenate([a, a]) if n == 1 else a for a in (o, d, w))  # _padded_index
+        k = len(o)
+        ray = mi.Ray3f(mi.Point3f(*[_aligned(o[:, c], np.float32) for c in range(3)]),
+                       mi.Vector3f(*[_aligned(d[:, c], np.float32) for c in range(3)]))
         throughput = mi.Color3f(*[_aligned(w[:, c], np.float32) for c in range(3)])
-        total = dr.zeros(mi.Color3f, n)
         start = dr.maximum(dr.max(throughput), 1e-8)
-        ctx = self.ctx_diffuse
-        active = mi.Bool(_aligned(np.ones(n), np.bool_))
+        total = dr.zeros(mi.Color3f, k)
+        active = mi.Bool(_aligned(np.ones(k), np.bool_))
+        prev_delta = mi.Bool(_aligned(np.zeros(k), np.bool_))
         for step in range(self.config.indirect_bounces + 1):
-            r = rng.random((4, n), dtype=np.float32)
-            if step >= _ROULETTE_FROM:  # Russian roulette on the path's throughput relative to where it started
-                q = dr.minimum(dr.max(throughput) / start, 0.95)
-                survive = mi.Float(_aligned(r[3], np.float32)) < q
-                throughput = dr.select(survive, throughput / q, mi.Color3f(0.0))
-                active = active & survive
-            bs, bw = si.bsdf().sample(ctx, si, mi.Float(_aligned(r[0], np.float32)),
-                                        mi.Point2f(_aligned(r[1], np.float32), _aligned(r[2], np.float32)), active)
-            throughput = throughput * dr.select(active & (bs.pdf > 0), bw, mi.Color3f(0.0))
-            prev_delta = m.has_flag(bs.sampled_type, m.BSDFFlags.Delta) if step > 0 else mi.Bool(False)
-            active = active & dr.any(throughput > 0)
-            si = self.scene.ray_intersect(si.spawn_ray(si.to_world(bs.wo)), active)
+            si = self.scene.ray_intersect(ray, active)
             emitter = si.emitter(self.scene)
             env = active & ~si.is_valid()
             lamp = active & si.is_valid() & prev_delta & (emitter != None)  # noqa: E711 - drjit's null test
             total += dr.select(env | lamp, throughput * emitter.eval(si, env | lamp), mi.Color3f(0.0))
             active = active & si.is_valid()
-            if step < self.config.indirect_bounces and lights is not None:
-                total += dr.select(active, throughput * lights.direct(si, active, self.ctx_all), mi.Color3f(0.0))
             if step == self.config.indirect_bounces:
                 break
-            ctx = self.ctx_all
-            dr.eval(si, throughput, total, active)
+            if lights is not None:
+                total += dr.select(active, throughput * lights.direct(si, active, self.ctx_all), mi.Color3f(0.0))
+            r = rng.random((4, k), dtype=np.float32)
+            bs, bw = si.bsdf().sample(self.ctx_all, si, mi.Float(_aligned(r[0], np.float32)),
+                                      mi.Point2f(_aligned(r[1], np.float32), _aligned(r[2], np.float32)), active)
+            throughput = throughput * dr.select(active & (bs.pdf > 0), bw, mi.Color3f(0.0))
+            prev_delta = m.has_flag(bs.sampled_type, m.BSDFFlags.Delta)
+            if step + 1 >= _ROULETTE_FROM:  # Russian roulette on the throughput against the path's start
+                q = dr.minimum(dr.max(throughput) / start, 0.95)
+                survive = mi.Float(_aligned(r[3], np.float32)) < q
+                throughput = dr.select(survive, throughput / q, mi.Color3f(0.0))
+                active = active & survive
+            active = active & dr.any(throughput > 0)
+            ray = si.spawn_ray(si.to_world(bs.wo))
+            dr.eval(ray, throughput, total, active, prev_delta)
         dr.eval(total)
-        return _np3(total)
+        return _np3(total)[:n]
 
 
 _ROULETTE_FROM = 2
@@ -374,13 +448,13 @@ def _padded_index(a: np.ndarray) -> np.ndarray:
 
 
 def _padded(o: np.ndarray, d: np.ndarray, w: np.ndarray, pix: np.ndarray, sub: np.ndarray, cell: np.ndarray,
-            flag: np.ndarray) -> tuple[np.ndarray, ...]:
+            flag: np.ndarray, cw: np.ndarray) -> tuple[np.ndarray, ...]:
     """A batch of one ray padded with a copy of weight 0 that stands for no coarse cell (``_padded_index``)."""
     if len(o) != 1:
-        return o, d, w, pix, sub, cell, flag
+        return o, d, w, pix, sub, cell, flag, cw
     return (np.concatenate([o, o]), np.concatenate([d, d]), np.concatenate([w, np.zeros_like(w)]),
             np.concatenate([pix, pix]), np.concatenate([sub, sub]), np.concatenate([cell, [-1]]),
-            np.concatenate([flag, flag]))
+            np.concatenate([flag, flag]), np.concatenate([cw, cw]))
 
 
 def _bin(pix: np.ndarray, values: np.ndarray, n_pix: int) -> np.ndarray:
@@ -446,4 +520,16 @@ def colour_lamp_pass(loaded: LoadedScene, intrinsics: Intrinsics, T_world_from_r
                           borderMode=cv2.BORDER_REPLICATE)
     albedo = out["albedo"].reshape(h, w, 3).astype(np.float32)
     direct = out["direct"].reshape(h, w, 3).astype(np.float32)
-    return np.ascontiguousarray(direct + albedo * ratio, dtype=np.float32)
+    linear = direct + albedo * ratio
+    k = config.albedo_subpixel
+    if k > 1:
+        # pixels whose rays all see a diffuse or glossy surface first: its diffuse part (direct and indirect)
+        # = albedo x shading, the shading from the traced rays, the albedo averaged over k x k rays (the box
+        # filter's average of the texture); the rest (glossy highlights, reflections) as traced
+        o, d = _camera_rays(intrinsics, T, k)
+        fine = tracer.albedo_image(o, d, h * w, k * k).reshape(h, w, 3).astype(np.float32)
+        first = out["first_albedo"].reshape(h, w, 3).astype(np.float32)
+        diffuse = out["diffuse_direct"].reshape(h, w, 3).astype(np.float32) + first * ratio
+        plain = (out["diffuse_hit"].reshape(h, w, 3) > 0.999) & (first > 1e-4)
+        linear = np.where(plain, linear + diffuse * (fine / np.maximum(first, 1e-4) - 1.0), linear)
+    return np.ascontiguousarray(linear, dtype=np.float32)
