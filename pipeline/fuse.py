@@ -168,13 +168,14 @@ def fuse_key(config: ReproConfig, spec: str, seed: int, reliability_key: str, gl
 
 def fuse_stage(config: ReproConfig, folders: dict[int, Path], out: Path, reliability: Callable | None,
                reliability_key: str, log: Callable[[str], None] | None = None, glass: Callable | None = None,
-               glass_key: str | None = None) -> dict[str, list[dict]]:
+               glass_key: str | None = None, stage: str = "costmap") -> dict[str, list[dict]]:
     """Evaluate every (level, seed) sequence; returns {level: [per-sequence result]} (cached per sequence).
-    ``glass`` / ``glass_key``: the glass source of 'drm-glass' and what identifies it (both None without one)."""
+    ``glass`` / ``glass_key``: the glass source of 'drm-glass' and what identifies it (both None without one);
+    ``stage``: the label of the progress lines (e.g. 'tsdf costmap' for an extra map backend)."""
     from pipeline.render import load_sequence
 
     results: dict[str, list[dict]] = {lv: [] for lv in config.levels}
-    progress = Progress("costmap", len(config.levels) * len(folders), log)
+    progress = Progress(stage, len(config.levels) * len(folders), log)
     for seed, folder in folders.items():
         for level in config.levels:
             spec = config.spec_of(level)

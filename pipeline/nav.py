@@ -357,15 +357,16 @@ def nav_key_fields(config: ReproConfig) -> dict:
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,
               log: Callable[[str], None] | None = None, glass: Callable | None = None,
-              glass_key: str | None = None) -> NavResults:
+              glass_key: str | None = None, stage: str = "nav") -> NavResults:
     """All closed-loop trials, cached per method (only the DRM methods depend on the reliability source, only
     'drm-glass' on ``glass_key``), with one picture per scenario ``out/nav/<level>_s<seed>.png``; then the extra
-    glass_gap scenarios of ``config.glass_gap_scenarios``; returns {level: [per-scenario result]} (NavResults)."""
+    glass_gap scenarios of ``config.glass_gap_scenarios``; returns {level: [per-scenario result]} (NavResults).
+    ``stage``: the label of the progress lines (e.g. 'tsdf nav' for an extra map backend)."""
     levels = config.nav_levels_run
     results = NavResults({lv: [] for lv in levels})
     extras = config.glass_gap_counts
     total = len(levels) * config.nav_trials_per_level + sum(extras.values())
-    progress = Progress("nav", total, log)
+    progress = Progress(stage, total, log)
     sub = nav_key_fields(config)
     methods = config.nav_methods_run
     for k in range(config.nav_trials_per_level):

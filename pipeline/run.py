@@ -113,10 +113,11 @@ def reproduce(config: ReproConfig, out: str | Path, log: Callable[[str], None] |
     for backend in config.extra_maps:  # the same renders and scenarios on another map backend, its own caches
         sub, sub_work = config.on_map(backend), work / backend
         fuse_b = timed(f"{backend} costmap",
-                       lambda sub=sub, sub_work=sub_work: fuse_stage(sub, folders, sub_work, source, rel_key, log,
-                                                                     glass, g_key))
+                       lambda sub=sub, sub_work=sub_work, b=backend: fuse_stage(
+                           sub, folders, sub_work, source, rel_key, log, glass, g_key, stage=f"{b} costmap"))
         nav_b = timed(f"{backend} nav",
-                      lambda sub=sub, sub_work=sub_work: nav_stage(sub, sub_work, source, rel_key, log, glass, g_key))
+                      lambda sub=sub, sub_work=sub_work, b=backend: nav_stage(
+                          sub, sub_work, source, rel_key, log, glass, g_key, stage=f"{b} nav"))
         extra[backend] = (fuse_b, nav_b)
     sensor = {}
     if config.table4_sequences:
