@@ -588,12 +588,15 @@ def claims_check(results: dict, or_margin: float = 0.05) -> list[str]:
 
 
 def acceptance_check(results: dict, maps: tuple[str, ...] = (), min_trials: int = 20) -> list[str]:
-    """Issue 43's acceptance, one line each ('met' / 'NOT met' with what is missing): every driven row has
-    ``success_rate_n`` >= ``min_trials`` at every level; drm-glass rows exist; ``by_kind`` and ``vs_drm.success_p``
+    """Issue 43's acceptance, one line each ('met' / 'NOT met' with what is missing): every row (method) has
+    ``success_rate_n`` >= ``min_trials`` at every level (a method the trials did not drive is named as such);
+    drm-glass rows exist; ``by_kind`` and ``vs_drm.success_p``
     are present; each backend of ``maps`` (the run's extra maps) holds L0-L2."""
     levels = ("L0", "L1", "L2")
     rows = [(lv, m, row) for lv in levels for m, row in (results.get(lv) or {}).items() if "success_rate_n" in row]
     few = [f"{lv} {m} {row['success_rate_n']}" for lv, m, row in rows if row["success_rate_n"] < min_trials]
+    few += [f"{lv} {m} not driven" for lv in levels for m, row in (results.get(lv) or {}).items()
+            if isinstance(row, dict) and "success_rate_n" not in row]
     missing_levels = [lv for lv in levels if not any(r[0] == lv for r in rows)]
     out = [f"every method has success_rate_n >= {min_trials} at every level: "
            + ("met" if rows and not few and not missing_levels else "NOT met (" + "; ".join(

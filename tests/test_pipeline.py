@@ -442,6 +442,8 @@ def test_acceptance_and_targets_lines_say_what_is_missing_and_by_how_much():
     lines = acceptance_check(res, ("tsdf",))
     assert lines[0].startswith("every method has success_rate_n >= 20 at every level: NOT met (L0: no trials")
     assert lines[1] == "drm-glass rows: met (L2)" and lines[2] == "by_kind and vs_drm.success_p present: met"
+    gating = {**res, "L2": {**res["L2"], "gating": {"FOR": 0.2}}}  # in the map tables, never driven
+    assert "L2 gating not driven" in acceptance_check(gating)[0]
     assert lines[3] == "tsdf holds L0-L2: NOT met (holds [])"
     targets = targets_check(res)
     assert targets[0] == "L2: OR_other DRM+RGF 0.900 >= naive fusion's 0.970 - 0.05: NOT met (by 0.020)"
