@@ -142,9 +142,10 @@ compiles a kernel per count."""
 @pytest.fixture(scope="module")
 def corridor_renders() -> dict[str, np.ndarray]:
     """corridor_L1's colour camera at 160x96 (rendered 160x91): the stream's linear estimate denoised, that
-    raw estimate, and the converged reference with its two halves, all developed alike (the reference's
-    exposure and white balance, no sensor noise)."""
+    raw estimate, the 'lamp_pass' mode's linear image, and the converged reference with its two halves, all
+    developed alike (the reference's exposure and white balance, no sensor noise)."""
     from glaresim.render.colour_camera import denoise, guide_buffers
+    from glaresim.render.colour_direct import ColourDirectConfig, colour_lamp_pass
     from glaresim.render.emulator import Emulator, EmulatorConfig, with_resolution
     from glaresim.render.mitsuba_scene import translate
 
@@ -160,10 +161,14 @@ def corridor_renders() -> dict[str, np.ndarray]:
     raw = np.ascontiguousarray(em._render(loaded, 0, em.rgb_spp, 5)[..., :3])
     albedo, normal = guide_buffers(loaded, em.rgb_spp, 5)
     denoised = denoise(raw, albedo, normal, config.rgb_camera.denoise_quality)
+    # ColourCameraConfig.direct 'lamp_pass' (glaresim.render.colour_direct) of the same frame
+    lamp_pass = colour_lamp_pass(loaded, em.rgb_intrinsics, em.default_pose() @ translate(config.sensor.rgb_offset_m),
+                                 5, ColourDirectConfig())
     isp = config.rgb_camera.isp
     wb = white_balance_gains(reference, isp)
     exposure = (auto_exposure(reference, isp, wb), wb)
-    images = {"reference": reference, "half_a": halves[0], "half_b": halves[1], "raw": raw, "denoised": denoised}
+    images = {"reference": reference, "half_a": halves[0], "half_b": halves[1], "raw": raw, "denoised": denoised,
+              "lamp_pass": lamp_pass}
     return {name: develop(np.ascontiguousarray(img, dtype=np.float32), isp, None, exposure).astype(np.float64)
             for name, img in images.items()}
 
@@ -209,6 +214,24 @@ def test_a_sharp_edge_stays_sharp(corridor_renders: dict[str, np.ndarray]) -> No
 
     assert kept >= kept_by_blur(0.75)  # measured 0.706; the reference blurred by 0.7 px keeps 0.714, by 1 px 0.558
     assert kept_by_blur(1.0) < kept - 0.1  # a 1-pixel blur fails it (0.56)
+    # ColourCameraConfig.direct 'lamp_pass': the direct light is not denoised, the indirect is multiplied by
+    # the full-resolution albedo. Here it keeps 0.586, less than the denoised stream (0.678), more than a 1-px
+    # blur (0.558); at 424x240 0.82 on corridor_L1 and 0.87 on L2, as the denoised stream (0.82, 0.87)
+    lamp_kept = float(grad(corridor_renders["lamp_pass"])[edges].sum() / ref[edges].sum())
+    assert lamp_kept > kept_by_blur(1.0)
+
+
+def test_lamp_pass_stream_against_the_converged_reference(corridor_renders: dict[str, np.ndarray]) -> None:
+    """ColourCameraConfig.direct 'lamp_pass' (deterministic direct light, one coarse indirect path per 2 x 2
+    pixel, denoised, ColourDirectConfig()) against the same converged path-traced frame, as the denoised stream
+    above. At 424x240 (1024-spp references) it reads 33.8-33.9 dB on corridor_L1 (the path-traced stream 37.3-37.4)
+    and 31.3-31.4 on corridor_L2 (34.8-35.0); here, at 160x96, 30.8 (the path-traced stream 33.4)."""
+    r = corridor_renders
+    own = float(np.mean((r["half_a"] - r["half_b"]) ** 2)) / 4.0
+    lamp = _psnr(float(np.mean((r["lamp_pass"] - r["reference"]) ** 2)) - own)
+    raw = _psnr(float(np.mean((r["raw"] - r["reference"]) ** 2)) - own)
+    assert lamp >= 30.0  # measured 30.84
+    assert lamp - raw > 9.0  # raw 6 spp: 19.5
 
 
 @pytest.mark.parametrize("scene", ["corridor_L2", "glass_partition"])

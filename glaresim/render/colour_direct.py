@@ -75,8 +75,11 @@ class ColourDirectConfig:
     glass cup on a table has four faces before the table."""
     min_weight: float = 1e-3
     """Continuations carrying less than this throughput (largest channel) are dropped."""
-    indirect_scale: int = 2
-    """The indirect light is estimated on a grid this many times coarser along each axis (1: full size)."""
+    indirect_scale: int = 1
+    """The indirect light is estimated on a grid this many times coarser along each axis (1: full size). At 2
+    (a quarter of the indirect paths) the bilinear upsampling of the indirect shading softens geometric edges:
+    corridor_L1 at 424x240 keeps 0.70 of the converged reference's strongest gradients (0.82 at 1, revision 6's
+    stream 0.82) and reads 33.5 dB against 33.8 at 1."""
     indirect_bounces: int = 6
     """Vertices of each indirect path after the visible surface (each with the lamps' direct light; Russian
     roulette from the third). A room's light keeps growing with them: tabletop's mean linear level (green)
