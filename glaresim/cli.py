@@ -56,12 +56,12 @@ def _glass_source(value: str | None, required: bool):
     """The glass source ``--glass`` names: the oracle for 'gt', else ``GlassHead.load(PATH)``; without the flag
     the shipped models/glass.safetensors when it exists, else None (a ConfigError when ``required``)."""
     from glaresim.costmap import glass_from_ground_truth
-    from glaresim.shipped import shipped_dir
+    from glaresim.shipped import shipped_glass_head
 
     oracles = {"gt": glass_from_ground_truth}
     if value in oracles:
         return oracles[value]
-    path = Path(value) if value is not None else shipped_dir("models") / "glass.safetensors"
+    path = Path(value) if value is not None else shipped_glass_head()
     if value is None and not path.is_file():
         if required:
             msg = ("method 'drm-glass' needs a glass source and models/glass.safetensors does not exist: pass "

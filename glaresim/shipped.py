@@ -11,10 +11,13 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["SHIPPED_NAMES", "shipped_dir"]
+__all__ = ["GLASS_HEAD_FILE", "SHIPPED_NAMES", "shipped_dir", "shipped_glass_head"]
 
 SHIPPED_NAMES = ("scenes", "models")
 """The shipped data folders."""
+
+GLASS_HEAD_FILE = "glass.safetensors"
+"""The shipped glass head's file name in ``models`` (issue 42)."""
 
 
 def shipped_dir(name: str) -> Path:
@@ -31,3 +34,9 @@ def shipped_dir(name: str) -> Path:
     if installed.is_dir():
         return installed
     return package.resolve().parent / name
+
+
+def shipped_glass_head() -> Path:
+    """``models/glass.safetensors``, the default glass head, whether or not it exists (torch-free, so the CLI
+    and the pipeline name it without loading the network)."""
+    return shipped_dir("models") / GLASS_HEAD_FILE

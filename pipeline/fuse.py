@@ -84,9 +84,9 @@ def glass_path(config: ReproConfig) -> Path | None:
     if config.glass is None or config.glass == GLASS_ORACLE:
         return None
     if config.glass == GLASS_HEAD:
-        from glaresim.shipped import shipped_dir  # glaresim.drm.glass.default_glass_path, without importing torch
+        from glaresim.shipped import shipped_glass_head  # torch-free
 
-        return shipped_dir("models") / "glass.safetensors"
+        return shipped_glass_head()
     return Path(config.glass)
 
 

@@ -630,10 +630,10 @@ class GlassWeightInfo:
 
 
 def default_glass_path() -> Path:
-    """``models/glass.safetensors`` (shipped data; ``glaresim.shipped``): the default glass head."""
-    from glaresim.shipped import shipped_dir
+    """``models/glass.safetensors`` (shipped data; ``glaresim.shipped.shipped_glass_head``): the default glass head."""
+    from glaresim.shipped import shipped_glass_head
 
-    return shipped_dir("models") / "glass.safetensors"
+    return shipped_glass_head()
 
 
 def save_glass(path: str | Path, model: GlassNet, info: Mapping[str, Any] | None = None) -> Path:
