@@ -24,6 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from glaresim.errors import ConfigError
+
 __all__ = ["ALPHA", "BOOTSTRAP_RESAMPLES", "MAP_DIFF_METRICS", "MIN_BOOTSTRAP_PAIRS", "VS_KEYS",
            "bootstrap_paired_diff", "mcnemar_exact", "significant", "vs_reference", "wilcoxon_paired"]
 
@@ -130,7 +132,7 @@ def bootstrap_paired_diff(reference: Sequence[float], other: Sequence[float], re
     """
     if resamples < 1:
         msg = f"resamples must be >= 1, got {resamples}"
-        raise ValueError(msg)
+        raise ConfigError(msg, key="resamples")
     x, y = _pairs(reference, other)
     d = y - x
     nan = float("nan")

@@ -75,7 +75,7 @@ LEFT: dict[str, dict[str, str]] = {
     "glaresim/labels.py": {"compute_labels": SHAPES, "temporal_median_reference": SHAPES},
     "glaresim/mapio.py": {"occupancy_from_costs": SHAPES, "occupancy_from_state": SHAPES, "write_pgm": SHAPES,
                           "_yaml_value": "control flow: read_map catches it and raises ReaderError with the key"},
-    "glaresim/metrics.py": {"_mask": SHAPES, "_same_shape": SHAPES},
+    "glaresim/metrics.py": {"_mask": SHAPES, "_same_shape": SHAPES, "navigation_range_mask": SHAPES},
     "glaresim/nav.py": {"EmptyCostmap.costs": "asked before the first update: a programming error",
                         "StaticCostmap.__init__": SHAPES, "plan_path": SHAPES},
     "glaresim/real/align.py": {"color_coordinates": SHAPES, "align_color_to_depth": SHAPES + " (the readers check "
@@ -90,6 +90,7 @@ LEFT: dict[str, dict[str, str]] = {
                                    "that Preset's own ConfigError already keeps (K2 <= 16383 = 4096 units)"},
     "glaresim/stereo/synthetic.py": {"DotTexture.__init__": "synthetic test patterns made by tests and benchmarks",
                                      "planar_pair": "synthetic test patterns made by tests and benchmarks"},
+    "pipeline/stats.py": {"_pairs": SHAPES, "mcnemar_exact": SHAPES},
     "pipeline/trial_picture.py": {"write_trial_picture": "no run to draw (a programming error) or cv2 failed to "
                                   "encode the picture"},
 }
