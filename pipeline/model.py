@@ -1,10 +1,11 @@
 """Rebuild the shipped DRM-Net from a clone (issue 40 item 3): ``make model`` / ``python -m pipeline.model``.
 
 Renders the model card's training, refinement-fit, calibration and held-out sets by the card's commands
-(``PLANS['full']``: the data of models/drm.safetensors; ``--plan v4`` the measured v4), trains, fits the native
-refinement, calibrates (each step records its data by render command: ``glaresim.dataset.provenance``),
-evaluates the rebuilt and the shipped weights on the same held-out render, and writes ``comparison.json`` /
-``comparison.md``: held-out AUPRC per glare level of both, and whether they agree within ``AUPRC_TOLERANCE``.
+(``PLANS['full']``: the data of models/drm.safetensors; ``--plan v4`` / ``v5`` the measured v4 / v5), trains,
+fits the native refinement, calibrates (each step records its data by render command:
+``glaresim.dataset.provenance``), evaluates the rebuilt and the shipped weights on the same held-out render, and
+writes ``comparison.json`` / ``comparison.md``: held-out AUPRC per glare level of both, and whether they agree
+within ``AUPRC_TOLERANCE``.
 
 Every step runs the ``glaresim`` command the card prints (``glaresim.cli.main``), so the card's commands and
 the rebuild cannot drift apart. Resumable: a rerun with the same ``--out`` and ``--cache`` keeps complete
@@ -112,19 +113,22 @@ _F4 = {"frames": 4, "stride": 10, **_GEOMETRY_424}
 _SMALL = {"frames": 1, "stride": 2, "width": 64, "height": 40, "burst": 2, "extra": ("--workers", "0")}
 
 _V4_SPECS = ("corridor_L0", "corridor_L1", "corridor_L2", "randomised", "tabletop")
+_V4_CORRIDORS = DataSet("v4-train-corridor", _V4_SPECS[:3], seeds=tuple(range(14)), **_R8)
+"""v4's corridor training set, which v5 trains on too (one render serves both)."""
+_V4_HELDOUT = DataSet("v4-heldout", _V4_SPECS[:3], seeds=(100, 101), **_R8)
+"""v4's held-out set (v3.1's held-out corridor seeds at revision 6), v5's too."""
 
 PLANS: dict[str, ModelPlan] = {
     # DRM-Net v4 (issue 41): corridors, domain-randomised rooms and tabletops at emulator revision 6 (the
     # colour imager model), 1184 training frames against v3.1's 781 (1.52x); fit and calibration on all five
     # families' own seeds (80 frames each), held out on v3.1's held-out corridor seeds.
     "v4": ModelPlan(
-        train=(DataSet("v4-train-corridor", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=tuple(range(14)),
-                       **_R8),
+        train=(_V4_CORRIDORS,
                DataSet("v4-train-randomised", ("randomised",), seeds=tuple(range(16)), **_R8),
                DataSet("v4-train-tabletop", ("tabletop",), seeds=tuple(range(16)), **_R8)),
         fit=DataSet("v4-fit", _V4_SPECS, seeds=(30, 31), **_F4),
         calibration=DataSet("v4-cal", _V4_SPECS, seeds=(40, 41), **_F4),
-        heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
+        heldout=_V4_HELDOUT,
         # 4 epochs of ~950 training frames: ~475 steps of 8, as many as v3.1's 480 (6 epochs of 629 frames),
         # whose validation AUPRC had flattened by its third epoch
         train_args=("--epochs", "4", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
@@ -135,13 +139,12 @@ PLANS: dict[str, ModelPlan] = {
     # cup), where the refracting solid body of revision 6 is dark, dotless and matched into noise; 6 epochs,
     # where v4's validation AUPRC was still rising after 4.
     "v5": ModelPlan(
-        train=(DataSet("v4-train-corridor", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=tuple(range(14)),
-                       **_R8),
+        train=(_V4_CORRIDORS,
                DataSet("v5-train-randomised", ("randomised",), seeds=tuple(range(16)), solid_glass="thin", **_R8),
                DataSet("v5-train-tabletop", ("tabletop",), seeds=tuple(range(16)), solid_glass="thin", **_R8)),
         fit=DataSet("v5-fit", _V4_SPECS, seeds=(30, 31), solid_glass="thin", **_F4),
         calibration=DataSet("v5-cal", _V4_SPECS, seeds=(40, 41), solid_glass="thin", **_F4),
-        heldout=DataSet("v4-heldout", ("corridor_L0", "corridor_L1", "corridor_L2"), seeds=(100, 101), **_R8),
+        heldout=_V4_HELDOUT,
         train_args=("--epochs", "6", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
     ),
     # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
@@ -168,8 +171,9 @@ PLANS: dict[str, ModelPlan] = {
     ),
 }
 PLANS["full"] = PLANS["v31"]
-"""Named builds: 'full' (the shipped model's, ``make model``: v3.1), 'v31' and 'v4' (by version; v4 was built
-and measured on 2026-12-25, not shipped: models/card-notes.md) and 'small' (the code path at toy sizes)."""
+"""Named builds: 'full' (the shipped model's, ``make model``: v3.1), 'v31', 'v4' and 'v5' (by version; v4 and v5
+were built and measured on 2026-12-25, not shipped: models/card-notes.md) and 'small' (the code path at toy
+sizes)."""
 
 
 def _run(cmd: str, log: Callable[[str], None]) -> None:
