@@ -191,7 +191,7 @@ def _label_glass_rows(results: dict, config: ReproConfig) -> None:
     if config.glass is None:
         return
     for block in [results, *(results.get(b) or {} for b in config.extra_maps)]:
-        for level in ("L0", "L1", "L2"):
+        for level in config.levels:
             for m in GLASS_METHODS:
                 row = (block.get(level) or {}).get(m)
                 if row is not None:

@@ -59,11 +59,15 @@ VS_KEYS = {
 """The keys of ``<level>.<method>.vs_drm`` in results.json and what each holds."""
 
 
-def _pairs(a: Sequence, b: Sequence) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) as float arrays without the pairs where either is None / NaN / inf."""
+def _check_paired(a: Sequence, b: Sequence) -> None:
     if len(a) != len(b):
         msg = f"paired samples must have one length, got {len(a)} and {len(b)}"
         raise ValueError(msg)
+
+
+def _pairs(a: Sequence, b: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) as float arrays without the pairs where either is None / NaN / inf."""
+    _check_paired(a, b)
     x = np.array([np.nan if v is None else float(v) for v in a], dtype=np.float64)
     y = np.array([np.nan if v is None else float(v) for v in b], dtype=np.float64)
     keep = np.isfinite(x) & np.isfinite(y)
@@ -79,9 +83,7 @@ def mcnemar_exact(reference: Sequence[bool], other: Sequence[bool]) -> dict:
     """
     from scipy.stats import binomtest
 
-    if len(reference) != len(other):
-        msg = f"paired samples must have one length, got {len(reference)} and {len(other)}"
-        raise ValueError(msg)
+    _check_paired(reference, other)
     r = np.asarray(reference, dtype=bool)
     o = np.asarray(other, dtype=bool)
     b, c = int(np.sum(r & ~o)), int(np.sum(~r & o))

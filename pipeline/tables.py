@@ -143,17 +143,24 @@ def aggregate(fuse: dict[str, list[dict]], nav: dict[str, list[dict]]) -> dict[s
     return out
 
 
+def _trials_by_kind(trials: list[dict]) -> dict[str, list[dict]]:
+    """{obstacle kind: its trials}, in the trials' order (the kind is the scenario's, 'unknown' without one)."""
+    kinds: dict[str, list[dict]] = {}
+    for t in trials:
+        kinds.setdefault((t.get("scenario") or {}).get("kind") or "unknown", []).append(t)
+    return kinds
+
+
 def _by_kind(trials: list[dict]) -> dict[str, dict[str, dict]]:
     """{method: {kind: {success_rate, _ci95, _n, successes, nav_trials}}} over every kind of SCENARIO_KINDS (and any
     other kind the trials name), n = 0 where no trial was of that kind."""
     methods = list(dict.fromkeys(m for t in trials for m in t["methods"]))
-    kinds = list(SCENARIO_KINDS) + sorted({(t.get("scenario") or {}).get("kind") or "unknown" for t in trials}
-                                          - set(SCENARIO_KINDS))
+    grouped = _trials_by_kind(trials)
+    kinds = list(SCENARIO_KINDS) + sorted(set(grouped) - set(SCENARIO_KINDS))
     out: dict[str, dict[str, dict]] = {}
     for m in methods:
         for kind in kinds:
-            runs = [t["methods"][m] for t in trials
-                    if m in t["methods"] and ((t.get("scenario") or {}).get("kind") or "unknown") == kind]
+            runs = [t["methods"][m] for t in grouped.get(kind, []) if m in t["methods"]]
             row: dict = {}
             ok = sum(bool(r["success"]) for r in runs)
             _put(row, "success_rate", wilson_ci(ok, len(runs)))
@@ -197,9 +204,7 @@ def aggregate_by_kind(nav: dict[str, list[dict]]) -> dict[str, dict[str, dict[st
     trials alone (the kind is the scenario's, pipeline.scenarios.SCENARIO_KINDS)."""
     out: dict[str, dict[str, dict[str, dict]]] = {}
     for level, trials in nav.items():
-        kinds: dict[str, list[dict]] = {}
-        for t in trials:
-            kinds.setdefault((t.get("scenario") or {}).get("kind") or "unknown", []).append(t)
+        kinds = _trials_by_kind(trials)
         if kinds:
             out[level] = {kind: _nav_rows({}, ts) for kind, ts in kinds.items()}
     return out

@@ -90,7 +90,7 @@ LEFT: dict[str, dict[str, str]] = {
                                    "that Preset's own ConfigError already keeps (K2 <= 16383 = 4096 units)"},
     "glaresim/stereo/synthetic.py": {"DotTexture.__init__": "synthetic test patterns made by tests and benchmarks",
                                      "planar_pair": "synthetic test patterns made by tests and benchmarks"},
-    "pipeline/stats.py": {"_pairs": SHAPES, "mcnemar_exact": SHAPES},
+    "pipeline/stats.py": {"_check_paired": SHAPES},
     "pipeline/trial_picture.py": {"write_trial_picture": "no run to draw (a programming error) or cv2 failed to "
                                   "encode the picture"},
 }
