@@ -153,6 +153,11 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
                    help="the IR views' model of solid glass (cups, bottles): 'refract' (the default) or 'thin' "
                         "(the dots pass to what is behind it, as through a real thin-walled vessel); part of "
                         "the config hash")
+    p.add_argument("--rgb-direct", choices=("path", "lamp_pass"), default=None,
+                   help="how the RGB camera's linear image is made: 'path' (the default) path traces every "
+                        "light and denoises the estimate; 'lamp_pass' takes the lamps' direct light from a "
+                        "deterministic pass and only the indirect light from a coarse denoised estimate; part "
+                        "of the config hash where not the default")
     p.add_argument("--workers", type=int, default=None,
                    help="0 = in this process; N = local process pool of N (default: all cores)")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
@@ -176,7 +181,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
     config = jobs.with_rgb_spp(jobs.with_rgb_width(config, args.rgb_width), args.rgb_spp)
-    config = jobs.with_ir_solid_glass(config, args.ir_solid_glass)
+    config = jobs.with_rgb_direct(jobs.with_ir_solid_glass(config, args.ir_solid_glass), args.rgb_direct)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

@@ -29,6 +29,7 @@ from glaresim.jobs.producer import (
     spec_hash,
     with_ir_solid_glass,
     with_reference_renders,
+    with_rgb_direct,
     with_rgb_spp,
     with_rgb_width,
 )
@@ -55,6 +56,7 @@ __all__ = [
     "spec_hash",
     "with_ir_solid_glass",
     "with_reference_renders",
+    "with_rgb_direct",
     "with_rgb_spp",
     "with_rgb_width",
 ]

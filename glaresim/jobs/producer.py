@@ -225,6 +225,29 @@ def with_ir_solid_glass(config: Any, mode: str | None) -> Any:
     return _with_field(config, "ir_solid_glass", str(mode))
 
 
+def with_rgb_direct(config: Any, mode: str | None) -> Any:
+    """``config`` with the colour camera's linear image made by ``mode`` (``ColourCameraConfig.direct``,
+    ``glaresim.render.colour_isp.DIRECT_MODES``: 'path', the default, path traces every light; 'lamp_pass'
+    takes the lamps' direct light from a deterministic pass and the indirect light from a coarse denoised
+    estimate); part of the config hash where not the default. None returns ``config`` unchanged.
+
+    Raises:
+        ConfigError: a config without an ``rgb_camera`` field (a custom producer's) or with ``rgb_camera``
+            None (revision 5's stream, which has no colour camera model), key 'rgb_camera.direct'; or an
+            unknown mode (``ColourCameraConfig``'s own check).
+    """
+    if mode is None:
+        return config
+    fields = {f.name for f in dataclasses.fields(config)} if dataclasses.is_dataclass(config) else set()
+    camera = getattr(config, "rgb_camera", None) if "rgb_camera" in fields else None
+    if camera is None:
+        why = "its rgb_camera is None (revision 5)" if "rgb_camera" in fields else "it has no rgb_camera field"
+        msg = (f"rgb_camera.direct {mode!r} needs a config with a colour camera model (an EmulatorConfig's "
+               f"rgb_camera); {type(config).__name__} cannot take one: {why}")
+        raise ConfigError(msg, key="rgb_camera.direct")
+    return dataclasses.replace(config, rgb_camera=dataclasses.replace(camera, direct=str(mode)))
+
+
 def _with_field(config: Any, name: str, value: Any) -> Any:
     """``dataclasses.replace(config, name=value)``, or ConfigError where ``config`` has no such field."""
     if not (dataclasses.is_dataclass(config) and name in {f.name for f in dataclasses.fields(config)}):
