@@ -54,6 +54,9 @@ class DataSet:
     """Further ``glaresim render`` arguments (the small plan's ``--workers 0``)."""
     solid_glass: str | None = None
     """The IR views' solid-glass model (``glaresim render --ir-solid-glass``); None: the emulator's default."""
+    rgb_direct: str | None = None
+    """How the colour camera's linear image is made (``glaresim render --rgb-direct``); None: the emulator's
+    default."""
 
     def command(self, out: str | Path | None = None) -> str:
         """The command line that renders this set into ``out`` (default: its name)."""
@@ -61,7 +64,7 @@ class DataSet:
 
         cmd = render_command(self.specs, self.frames, self.seeds, width=self.width, height=self.height,
                              stride=self.stride, burst=self.burst, solid_glass=self.solid_glass,
-                             out=str(out if out is not None else self.name))
+                             rgb_direct=self.rgb_direct, out=str(out if out is not None else self.name))
         return " ".join([cmd, *self.extra])
 
     def config_hash(self) -> str:
@@ -70,7 +73,7 @@ class DataSet:
         from glaresim.jobs.runner import job_config_hash
 
         config = jobs.with_ir_solid_glass(jobs.emulator_config(self.width, self.height), self.solid_glass)
-        return job_config_hash(config, jobs.DEFAULT_PRODUCER)
+        return job_config_hash(jobs.with_rgb_direct(config, self.rgb_direct), jobs.DEFAULT_PRODUCER)
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,12 @@ def plane_frame(spec: str, seed: int, frame_index: int, config: PlaneConfig) -> 
                  meta={"scene": spec, "glare_level": level, "source": "tests.plane"})
 
 
+def emulator_plane_frame(spec: str, seed: int, frame_index: int, config) -> Frame:
+    """``plane_frame`` at the size of an ``EmulatorConfig``'s sensor: a producer for tests of the flags that
+    ``glaresim render`` applies to the default config factory's config, without rendering."""
+    return plane_frame(spec, seed, frame_index, PlaneConfig(width=config.sensor.width, height=config.sensor.height))
+
+
 def plane_dataset(root, scenes: tuple[str, ...] = ("plane", "gloss"), frames: int = 3,
                   config: PlaneConfig = PlaneConfig()) -> Path:
     """Render a data set folder of ``plane_frame`` scenes in this process (one seed each); returns ``root``."""

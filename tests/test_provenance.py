@@ -3,6 +3,7 @@ it, and the committed results name configs that live in the repository."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shlex
@@ -205,3 +206,93 @@ def test_solid_glass_mode_is_part_of_the_job_and_its_command(tmp_path: Path) -> 
     job = render_command_of(folder)
     assert job is not None and job.solid_glass == "thin" and job.command == ds.command()
     assert dataset_command(folder) == f"`{ds.command()}` (config hash {h_thin[:12]})"
+
+
+def test_rgb_direct_mode_is_part_of_the_job_and_its_command(tmp_path: Path) -> None:
+    """``--rgb-direct lamp_pass`` changes the config hash and comes back from the folder's dataset.json; the default
+    ('path') is left out of the hash, so every hash made before the option stays what it was."""
+    from glaresim import jobs
+    from glaresim.dataset.format import jsonable
+    from glaresim.dataset.provenance import render_command_of
+    from glaresim.drm.card import dataset_command
+    from glaresim.errors import ConfigError
+    from glaresim.jobs.runner import job_config_hash
+    from glaresim.render.colour_isp import DIRECT_MODES
+    from pipeline.model import DataSet
+
+    assert DIRECT_MODES == ("path", "lamp_pass")  # glaresim render --rgb-direct spells the same choices out
+    base = jobs.emulator_config(64, 40)
+    assert jobs.with_rgb_direct(base, None) is base
+    lamp = jobs.with_rgb_direct(base, "lamp_pass")
+    assert lamp.rgb_camera.direct == "lamp_pass" and base.rgb_camera.direct == "path"
+    assert dataclasses.replace(lamp.rgb_camera, direct="path") == base.rgb_camera  # nothing else changed
+    assert "direct" not in jsonable(base)["rgb_camera"] and jsonable(lamp)["rgb_camera"]["direct"] == "lamp_pass"
+    h_base, h_lamp = (job_config_hash(c, jobs.DEFAULT_PRODUCER) for c in (base, lamp))
+    assert h_base == job_config_hash(jobs.with_rgb_direct(base, "path"), jobs.DEFAULT_PRODUCER)
+    assert h_lamp != h_base
+    with pytest.raises(ConfigError, match=r"ColourCameraConfig\.direct must be one of") as err:
+        jobs.with_rgb_direct(base, "lamps")
+    assert err.value.key == "rgb_camera.direct"
+    with pytest.raises(ConfigError, match="its rgb_camera is None") as err:
+        jobs.with_rgb_direct(dataclasses.replace(base, rgb_camera=None), "lamp_pass")
+    assert err.value.key == "rgb_camera.direct"
+    from jobs_helpers import PlaneConfig
+
+    with pytest.raises(ConfigError, match="PlaneConfig cannot take one: it has no rgb_camera field") as err:
+        jobs.with_rgb_direct(PlaneConfig(), "path")
+    assert err.value.key == "rgb_camera.direct"
+
+    ds = DataSet("c", ("tabletop",), frames=1, seeds=(3,), stride=2, width=64, height=40, solid_glass="thin",
+                 rgb_direct="lamp_pass")
+    assert ds.command() == ("glaresim render tabletop --frames 1 --stride 2 --seed 3 --width 64 --height 40 "
+                            "--ir-solid-glass thin --rgb-direct lamp_pass --out c")
+    both = jobs.with_rgb_direct(jobs.with_ir_solid_glass(base, "thin"), "lamp_pass")
+    assert ds.config_hash() == job_config_hash(both, jobs.DEFAULT_PRODUCER) not in (h_base, h_lamp)
+    plain = dataclasses.replace(ds, solid_glass=None, rgb_direct=None)
+    assert "--rgb-direct" not in plain.command() and plain.config_hash() == h_base
+    # a folder's dataset.json as the render job writes it (rgb_camera's canonical JSON records the mode)
+    folder = tmp_path / "c"
+    folder.mkdir()
+    (folder / "dataset.json").write_text(json.dumps({
+        "config": jsonable(both), "config_hash": ds.config_hash(), "specs": ["tabletop"], "frames_per_spec": 1,
+        "seeds": [3], "stride": 2, "burst": 1}))
+    job = render_command_of(folder)
+    assert job is not None and (job.solid_glass, job.rgb_direct) == ("thin", "lamp_pass")
+    assert job.command == ds.command()
+    assert dataset_command(folder) == f"`{ds.command()}` (config hash {ds.config_hash()[:12]})"
+
+
+def test_cli_render_rgb_direct_round_trip(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """``glaresim render --rgb-direct lamp_pass`` records the mode; the command read back from the folder, run
+    again, is the same job (a different config would be refused); without the flag the command omits it. The
+    frames come from a plane producer at the emulator config's size, so nothing is rendered."""
+    from glaresim import jobs
+    from glaresim.cli import main
+    from glaresim.dataset.provenance import render_command_of
+    from glaresim.drm.card import dataset_command
+    from glaresim.jobs.runner import job_config_hash
+
+    producer = "jobs_helpers:emulator_plane_frame"
+    how = ["--workers", "0", "--producer", producer, "--progress", "off"]
+    monkeypatch.chdir(tmp_path)
+    for name, flags, direct in (("lamp", ["--rgb-direct", "lamp_pass"], "lamp_pass"), ("plain", [], None)):
+        args = ["render", "plane", "--frames", "1", "--width", "64", "--height", "40", "--out", name]
+        assert main([*args, *flags, *how]) == 0
+        assert "rendered 1 frames (0 already done) of 1" in capsys.readouterr().out
+        info = json.loads((tmp_path / name / "dataset.json").read_text())
+        assert info["config"]["rgb_camera"].get("direct") == direct
+        config = jobs.with_rgb_direct(jobs.emulator_config(64, 40), direct)
+        assert info["config_hash"] == job_config_hash(config, producer)
+        job = render_command_of(tmp_path / name)
+        assert job is not None and job.rgb_direct == direct and job.config_hash == info["config_hash"]
+        assert ("--rgb-direct lamp_pass" in job.command) == (direct is not None)
+        assert "not what this glaresim" not in dataset_command(tmp_path / name)
+        words = shlex.split(job.command)
+        assert words[:2] == ["glaresim", "render"]
+        assert main([*words[1:], *how]) == 0
+        assert "rendered 0 frames (1 already done) of 1" in capsys.readouterr().out
+    # a config factory whose config has no colour camera: a one-line error naming the key
+    assert main(["render", "plane", "--frames", "1", "--out", "x", "--config-factory", "jobs_helpers:plane_config",
+                 "--rgb-direct", "lamp_pass", *how]) == 2
+    assert "rgb_camera.direct 'lamp_pass' needs a config with a colour camera model" in capsys.readouterr().err

@@ -22,15 +22,16 @@ def seed_arg(seeds: Sequence[int]) -> str:
 
 def render_command(specs: Sequence[str], frames: int, seeds: Sequence[int], *, width: int, height: int,
                    stride: int = 1, burst: int = 1, spp: int | None = None, solid_glass: str | None = None,
-                   out: str = "DATA") -> str:
+                   rgb_direct: str | None = None, out: str = "DATA") -> str:
     """The ``glaresim render`` command line of a job (what a model card names its data by); ``solid_glass``
-    its ``--ir-solid-glass`` (None: the emulator's default, left out)."""
+    its ``--ir-solid-glass``, ``rgb_direct`` its ``--rgb-direct`` (None: the emulator's default, left out)."""
     words = ["glaresim render", *specs, f"--frames {frames}"]
     words += [f"--stride {stride}"] if stride != 1 else []
     words += [f"--burst {burst}"] if burst != 1 else []
     words += [f"--seed {seed_arg(seeds)}", f"--width {width} --height {height}"]
     words += [f"--spp {spp}"] if spp is not None else []
     words += [f"--ir-solid-glass {solid_glass}"] if solid_glass is not None else []
+    words += [f"--rgb-direct {rgb_direct}"] if rgb_direct is not None else []
     return " ".join([*words, f"--out {out}"])
 
 
@@ -48,6 +49,9 @@ class DatasetJob(NamedTuple):
     solid_glass: str | None = None
     """Its ``--ir-solid-glass`` (``EmulatorConfig.ir_solid_glass`` where the config records one; None: the
     default)."""
+    rgb_direct: str | None = None
+    """Its ``--rgb-direct`` (``ColourCameraConfig.direct`` where the config's ``rgb_camera`` records one; None:
+    the default)."""
 
 
 def render_command_of(folder: str | Path) -> DatasetJob | None:
@@ -59,10 +63,13 @@ def render_command_of(folder: str | Path) -> DatasetJob | None:
         sensor = info["config"]["sensor"]
         width, height, spp = int(sensor["width"]), int(sensor["height"]), info["config"].get("spp")
         glass = info["config"].get("ir_solid_glass")  # recorded only where not the default
+        camera = info["config"].get("rgb_camera")  # absent where None (revision 5)
+        direct = camera.get("direct") if isinstance(camera, dict) else None  # recorded only where not the default
         cmd = render_command(info["specs"], int(info["frames_per_spec"]), info.get("seeds") or [info["seed"]],
                              width=width, height=height, stride=int(info.get("stride", 1)),
-                             burst=int(info.get("burst", 1)), spp=spp, solid_glass=glass, out=folder.name)
-        return DatasetJob(cmd, str(info["config_hash"]), width, height, spp, info.get("producer"), glass)
+                             burst=int(info.get("burst", 1)), spp=spp, solid_glass=glass, rgb_direct=direct,
+                             out=folder.name)
+        return DatasetJob(cmd, str(info["config_hash"]), width, height, spp, info.get("producer"), glass, direct)
     except (OSError, ValueError, KeyError, TypeError):
         return None
 

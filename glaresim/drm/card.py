@@ -58,8 +58,8 @@ def dataset_command(folder: str | Path) -> str | None:
     if job is None:
         return None
     try:
-        same = job_config_hash(jobs.with_ir_solid_glass(jobs.emulator_config(job.width, job.height, job.spp),
-                                                        job.solid_glass), job.producer or jobs.DEFAULT_PRODUCER)
+        config = jobs.with_ir_solid_glass(jobs.emulator_config(job.width, job.height, job.spp), job.solid_glass)
+        same = job_config_hash(jobs.with_rgb_direct(config, job.rgb_direct), job.producer or jobs.DEFAULT_PRODUCER)
     except (GlaresimError, TypeError, ValueError):  # a size the emulator refuses: the hash alone identifies it
         same = None
     note = "" if same == job.config_hash else ", not what this glaresim's `glaresim render` makes of the command"
