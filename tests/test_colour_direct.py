@@ -144,6 +144,37 @@ def test_thin_glass_passes_its_transmission() -> None:
     np.testing.assert_allclose(ratio[inner], 1.0 - thin_glass_reflectance(), rtol=1e-3)
 
 
+def test_solid_glass_casts_its_fresnel_shadow_or_a_black_one() -> None:
+    """A glass slab (solid ``dielectric``, 4 cm thick) between the lamp and the wall, out of the camera's view:
+    'transmit' (the default) lights its shadow with two faces' transmission, 'opaque' leaves it black as the
+    path tracer does without caustics."""
+    from glaresim.render.scene_dict import solid_glass_reflectance
+
+    def with_slab() -> dict:
+        scene = _wall_scene()
+        # x 1.20-1.24, y +-0.1, z 1.6-1.75: above the view (the camera sees z < 1.46 at x 1.2); its shadow falls
+        # on the visible wall at z ~ 0.9-1.55
+        scene["slab"] = {"type": "cube", "bsdf": {"type": "dielectric", "int_ior": 1.5046, "ext_ior": 1.000277},
+                         "to_world": _rect((1.22, 0.0, 1.675), np.eye(3), 0.02, 0.1) @ np.diag([1.0, 1.0, 0.075, 1.0])}
+        return scene
+
+    clear, _ = _render(_wall_scene())
+    shadowed = {mode: _render(with_slab(), glass_shadows=mode)[0] for mode in ("transmit", "opaque")}
+    ratio = shadowed["transmit"][..., 1] / clear[..., 1]
+    two_faces = (1.0 - solid_glass_reflectance()) ** 2  # 0.921
+    # every lamp point's shadow ray crosses both faces (the umbra), some of them (the penumbra) or none; the
+    # slab's mirrored light adds at most 4e-4 (the indirect paths' caustic)
+    assert np.all((ratio > two_faces * 0.999) & (ratio < 1.001))
+    umbra = ratio < two_faces + 0.01
+    assert 500 < umbra.sum() < 0.5 * umbra.size
+    np.testing.assert_allclose(ratio[umbra], two_faces, rtol=1e-3)
+    assert np.all(shadowed["opaque"][..., 1][umbra] < 1e-3 * clear[..., 1][umbra])  # the caustic's trace alone
+    outside = ~(np.abs(ratio - 1.0) > 1e-3)
+    np.testing.assert_allclose(shadowed["opaque"][..., 1][outside], clear[..., 1][outside], rtol=1e-3)
+    with pytest.raises(ConfigError, match="glass_shadows"):
+        ColourDirectConfig(glass_shadows="soft")
+
+
 def test_a_sharp_edge_stays_sharp_under_the_denoised_indirect_light() -> None:
     """With a uniform environment the wall also gets indirect light (from the coarse grid, denoised by OIDN
     and upsampled); the albedo edge still goes from one side's level to the other's within one pixel, and

@@ -9,7 +9,8 @@ sampling noise:
    hit the emitter's own radiance (a lamp seen, or the environment where a ray leaves the scene) and the
    next-event estimate of every finite emitter at ``lamp_samples x lamp_samples`` fixed points on it, for the
    BSDF's non-delta components, with shadow rays that stop at opaque shapes and cross thin glass (``mask``)
-   with its null transmission. The specular part of the BSDF is followed instead of sampled: thin glass
+   with its null transmission, and solid glass with each face's Fresnel transmission
+   (``ColourDirectConfig.glass_shadows``). The specular part of the BSDF is followed instead of sampled: thin glass
    splits into the transmitted and the mirrored ray, delta lobes (mirrors, solid glass: reflection *and*
    refraction, each with Mitsuba's weight) into one ray each, glossy lobes into ``glossy_samples`` fixed lobe
    samples (rotated by a hash of the hit's world cell, ``glaresim.render.projector_pass``'s 'world' key), up to
@@ -51,7 +52,15 @@ from glaresim.render.projector_pass import _hash01, _rows3, _world_cells
 if TYPE_CHECKING:
     from glaresim.render.mitsuba_scene import LoadedScene
 
-__all__ = ["ColourDirectConfig", "colour_lamp_pass"]
+__all__ = ["GLASS_SHADOWS", "SHADOW_GLASS_FACES", "ColourDirectConfig", "colour_lamp_pass"]
+
+
+GLASS_SHADOWS = ("transmit", "opaque")
+"""``ColourDirectConfig.glass_shadows`` values."""
+
+SHADOW_GLASS_FACES = 8
+"""Glass faces a shadow ray crosses at most under ``glass_shadows`` 'transmit' (two cups in a row; one more:
+taken as opaque); 'opaque' keeps the thin panes' two."""
 
 
 @dataclass(frozen=True)
@@ -70,9 +79,10 @@ class ColourDirectConfig:
     and tile joints do not alias as a pixel-centre sample does (1: off)."""
     glossy_samples: int = 4
     """Fixed lobe samples where a ray continues in a glossy lobe (a polished floor)."""
-    max_bounces: int = 5
+    max_bounces: int = 9
     """Interfaces after the first that a camera ray may be followed through (mirror, glass, glossy lobe): a
-    glass cup on a table has four faces before the table."""
+    glass cup on a table has four faces before the table, a bottle's thick base or a lying cup more. At 5 those
+    stayed dark: tabletop seeds 0-3 (8 frames, 424x240) read glass / ring mean level 0.94, 0.98 at 9."""
     min_weight: float = 1e-3
     """Continuations carrying less than this throughput (largest channel) are dropped."""
     indirect_scale: int = 1
@@ -80,12 +90,23 @@ class ColourDirectConfig:
     (a quarter of the indirect paths) the bilinear upsampling of the indirect shading softens geometric edges:
     corridor_L1 at 424x240 keeps 0.70 of the converged reference's strongest gradients (0.82 at 1, revision 6's
     stream 0.82) and reads 33.5 dB against 33.8 at 1."""
+    glass_shadows: str = "transmit"
+    """How solid glass (cups, bottles, vases: Mitsuba ``dielectric``) meets the shadow rays (``GLASS_SHADOWS``):
+    'transmit' lets them through with each face's Fresnel transmission (the thin-glass mask of one
+    interface, ~0.96, up to ``SHADOW_GLASS_FACES`` faces), 'opaque' stops them as the path tracer does. A real
+    clear cup casts a faint shadow brightened by its caustic; a path tracer lit by small lamps cannot find that
+    caustic and draws the cup's shadow, and the table seen through and inside it, black: the emulated glass of
+    the tabletop family read 0.80 of its surroundings' mean level where the real ClearGrasp glass reads
+    1.16-2.06 (models/card-notes.md). Transmitted shadows drop the caustic's focusing but keep its light."""
     indirect_bounces: int = 6
     """Vertices of each indirect path after the visible surface (each with the lamps' direct light; Russian
     roulette from the third). A room's light keeps growing with them: tabletop's mean linear level (green)
     at 2 / 3 vertices is 0.083 / 0.090 against the 8-segment path tracer's 0.098."""
 
     def __post_init__(self) -> None:
+        if self.glass_shadows not in GLASS_SHADOWS:
+            raise ConfigError(f"ColourDirectConfig.glass_shadows must be one of {GLASS_SHADOWS}, got "
+                              f"{self.glass_shadows!r}", key="rgb_camera.direct_pass.glass_shadows")
         for name, low in (("subpixel", 1), ("lamp_samples", 1), ("albedo_subpixel", 1), ("glossy_samples", 1),
                           ("max_bounces", 0),
                           ("indirect_scale", 1), ("indirect_bounces", 0)):
@@ -101,7 +122,7 @@ class ColourDirectConfig:
 class _Lights:
     """A loaded colour scene's finite emitters at fixed sample points, and its shadow-ray occluders."""
 
-    def __init__(self, loaded: LoadedScene, samples: int, occluders: Any) -> None:
+    def __init__(self, loaded: LoadedScene, samples: int, occluders: Any, max_glass: int = 2) -> None:
         import drjit as dr
         import mitsuba
 
@@ -117,10 +138,11 @@ class _Lights:
         self.ptrs = self.scene.emitters_dr()
         self.index = mi.UInt32([i for i, em in enumerate(self.scene.emitters()) if not em.is_environment()])
         self.occluders = occluders
+        self.max_glass = int(max_glass)
 
     def _transmittance(self, ray: Any, active: Any) -> Any:
         """Color3f transmittance of shadow segments: 0 behind an opaque shape, the null transmission of each
-        thin-glass pane crossed (at most two)."""
+        glass face crossed (at most ``max_glass``; one more: opaque)."""
         dr, mi = self.dr, self.mi
         occ = self.occluders
         if occ is None:
@@ -131,14 +153,14 @@ class _Lights:
             return trans
         alive = mi.Bool(clear)
         target = ray.o + ray.d * ray.maxt
-        for _ in range(2):
+        for _ in range(self.max_glass):
             si = occ.glass.ray_intersect(ray, alive)
             hit = alive & si.is_valid()
             t_null = si.bsdf().eval_null_transmission(si, hit)
             trans = dr.select(hit, trans * t_null, trans)
             ray = si.spawn_ray_to(target)
             alive = hit
-        hit = alive & occ.glass.ray_test(ray, alive)  # a third pane: taken as opaque
+        hit = alive & occ.glass.ray_test(ray, alive)  # one face more: taken as opaque
         return dr.select(hit, mi.Color3f(0.0), trans)
 
     def direct(self, si: Any, valid: Any, ctx: Any, diffuse_ctx: Any = None) -> Any:
@@ -465,9 +487,13 @@ def _bin(pix: np.ndarray, values: np.ndarray, n_pix: int) -> np.ndarray:
     return np.stack([np.bincount(pix, weights=values[:, c], minlength=n_pix) for c in range(3)], axis=1)
 
 
-def _occluders(loaded: LoadedScene) -> Any:
-    """The colour scene's shadow-ray occluders (``split_occluders``, made once, under the 'rgb' variant)."""
-    if loaded.occluders is None:
+def _occluders(loaded: LoadedScene, glass_shadows: str) -> Any:
+    """The colour scene's shadow-ray occluders for ``glass_shadows`` (``split_occluders``, solid glass among
+    the glass where 'transmit'; made once per mode, under the 'rgb' variant; ``LoadedScene.occluders`` holds
+    them by mode)."""
+    if not isinstance(loaded.occluders, dict):
+        loaded.occluders = {}
+    if glass_shadows not in loaded.occluders:
         import mitsuba
 
         from glaresim.render.mitsuba_scene import use_variant
@@ -475,11 +501,11 @@ def _occluders(loaded: LoadedScene) -> Any:
         before = mitsuba.variant()
         use_variant("rgb")
         try:
-            loaded.occluders = split_occluders(loaded.scene) or False
+            loaded.occluders[glass_shadows] = split_occluders(loaded.scene, glass_shadows == "transmit") or False
         finally:
             if before is not None and mitsuba.variant() != before:
                 mitsuba.set_variant(before)
-    return loaded.occluders or None
+    return loaded.occluders[glass_shadows] or None
 
 
 def colour_lamp_pass(loaded: LoadedScene, intrinsics: Intrinsics, T_world_from_rgb: np.ndarray, seed: int,
@@ -496,8 +522,10 @@ def colour_lamp_pass(loaded: LoadedScene, intrinsics: Intrinsics, T_world_from_r
     from glaresim.render.colour_camera import denoise
 
     T = check_pose(T_world_from_rgb, "T_world_from_rgb")
-    occ = _occluders(loaded)
-    tracer = _Pass(loaded, config, _Lights(loaded, config.lamp_samples, occ), _Lights(loaded, 1, occ))
+    occ = _occluders(loaded, config.glass_shadows)
+    faces = SHADOW_GLASS_FACES if config.glass_shadows == "transmit" else 2
+    tracer = _Pass(loaded, config, _Lights(loaded, config.lamp_samples, occ, faces),
+                   _Lights(loaded, 1, occ, faces))
     h, w = intrinsics.height, intrinsics.width
     n, s = config.subpixel, config.indirect_scale
     off = (s - 1) // 2

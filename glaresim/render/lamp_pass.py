@@ -79,15 +79,24 @@ def _thin_glass_split(mi_scene: Any) -> tuple[list, list] | None:
     return glass, opaque
 
 
-def split_occluders(mi_scene: Any) -> Occluders | None:
+def split_occluders(mi_scene: Any, solid_glass: bool = False) -> Occluders | None:
     """The scene's shadow-ray occluders split into opaque and thin-glass scenes (:class:`Occluders`); None
-    where a shape could stand for others (an instance), whose BSDF the split cannot read."""
+    where a shape could stand for others (an instance), whose BSDF the split cannot read. With
+    ``solid_glass``, meshes of solid glass (``dielectric``, ``roughdielectric``) join the glass scene as copies
+    whose BSDF is the thin-glass mask of one air-glass interface (``scene_dict.solid_glass_mask_mesh``), so a
+    shadow ray crosses each of their faces with its Fresnel transmission instead of stopping."""
     import mitsuba as mi
+
+    from glaresim.render.scene_dict import solid_glass_mask_mesh
 
     split = _thin_glass_split(mi_scene)
     if split is None:
         return None
     glass, opaque = split
+    if solid_glass:
+        masks = [solid_glass_mask_mesh(sh, mi) if isinstance(sh, mi.Mesh) else None for sh in opaque]
+        glass = glass + [m for m in masks if m is not None]
+        opaque = [sh for sh, m in zip(opaque, masks, strict=True) if m is None]
 
     def scene_of(group: list) -> Any:
         # the loader renames each object to its key: the shapes keep their ids (the exact pass's material

@@ -124,7 +124,8 @@ class LoadedScene:
     """The scene holds emitters (lamps, sun, ambient, the path-traced projector): render the path tracer."""
     occluders: Any = None
     """``glaresim.render.lamp_pass.split_occluders`` of the scene, made on the first lamp pass by
-    ``Emulator._occluders`` (False: the scene cannot be split)."""
+    ``Emulator._occluders`` (False: the scene cannot be split); for a colour scene, those of
+    ``colour_direct``'s lamp pass by its ``glass_shadows`` mode (a dict)."""
 
 
 def load_scene(mi: Any, mode: str, source: Mapping[str, Any], name: str, max_depth: int,

@@ -43,6 +43,7 @@ __all__ = [
     "material_class_of_bsdf",
     "material_classes_from_dict",
     "mitsuba_to_world",
+    "solid_glass_mask_mesh",
     "solid_glass_reflectance",
     "thin_glass_reflectance",
 ]
@@ -106,7 +107,7 @@ _SOLID_GLASS_CLASSES = frozenset({"SmoothDielectric", "RoughDielectric"})
 ``glaresim.render.scene_export`` makes a generated scene's vessels, holds its BSDF loaded)."""
 
 
-def _solid_glass_mesh(mesh: Any, mi: Any) -> Any | None:
+def solid_glass_mask_mesh(mesh: Any, mi: Any) -> Any | None:
     """A copy of a loaded ``mi.Mesh`` of solid glass with its BSDF swapped for the thin-glass mask; None when the
     mesh is not solid glass. The mesh itself is left as it is: a scene's cached dict shares it with every
     emulator of that scene, 'refract' ones too."""
@@ -133,7 +134,7 @@ def _solid_glass_mesh(mesh: Any, mi: Any) -> Any | None:
 
 def _convert(value: Any, mi: Any, stats: dict[str, int], solid_glass: str) -> Any:
     if solid_glass == "thin" and isinstance(value, mi.Mesh):
-        copy = _solid_glass_mesh(value, mi)
+        copy = solid_glass_mask_mesh(value, mi)
         if copy is not None:
             stats["thin_glass"] += 1
             return copy
