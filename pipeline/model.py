@@ -150,6 +150,23 @@ PLANS: dict[str, ModelPlan] = {
         heldout=_V4_HELDOUT,
         train_args=("--epochs", "6", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
     ),
+    # DRM-Net v6 (issues 41, 42): v5's sets with the colour camera's deterministic lamp pass (--rgb-direct
+    # lamp_pass), whose solid glass passes the lamps' light (ColourDirectConfig.glass_shadows): revision 6's
+    # path-traced colour draws a cup's shadow and the table inside it black, so emulated glass read darker
+    # and smoother than its surroundings (glass / ring mean level 0.80) where real ClearGrasp glass reads
+    # brighter (1.16-2.06); the lamp pass reads 0.98. The corridors and the held-out set stay v4's.
+    "v6": ModelPlan(
+        train=(_V4_CORRIDORS,
+               DataSet("v6-train-randomised", ("randomised",), seeds=tuple(range(16)), solid_glass="thin",
+                       rgb_direct="lamp_pass", **_R8),
+               DataSet("v6-train-tabletop", ("tabletop",), seeds=tuple(range(16)), solid_glass="thin",
+                       rgb_direct="lamp_pass", **_R8)),
+        fit=DataSet("v6-fit", _V4_SPECS, seeds=(30, 31), solid_glass="thin", rgb_direct="lamp_pass", **_F4),
+        calibration=DataSet("v6-cal", _V4_SPECS, seeds=(40, 41), solid_glass="thin", rgb_direct="lamp_pass",
+                            **_F4),
+        heldout=_V4_HELDOUT,
+        train_args=("--epochs", "6", "--batch-size", "8", "--target", "soft", "--seed", "0", "--cache"),
+    ),
     # DRM-Net v3.1's data (models/MODEL_CARD.md until v4). Its corridor_L0 + L1 render was stopped after
     # 557 frames (L0 seeds 0-23 whole, L1 seeds 0-12 in part); the rebuild renders L0 and L1 whole. Its
     # weights were trained on revision 3 frames: this plan renders with the current revision.
@@ -174,8 +191,8 @@ PLANS: dict[str, ModelPlan] = {
     ),
 }
 PLANS["full"] = PLANS["v31"]
-"""Named builds: 'full' (the shipped model's, ``make model``: v3.1), 'v31', 'v4' and 'v5' (by version; v4 and v5
-were built and measured on 2026-12-25, not shipped: models/card-notes.md) and 'small' (the code path at toy
+"""Named builds: 'full' (the shipped model's, ``make model``: v3.1), 'v31', 'v4', 'v5' and 'v6' (by version; v4,
+v5 and v6 were built and measured on 2026-12-25, not shipped: models/card-notes.md) and 'small' (the code path at toy
 sizes)."""
 
 
