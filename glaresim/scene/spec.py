@@ -344,6 +344,21 @@ class TabletopSpec:
     """Heading of the optical axis about world z (random); 0 = along +x."""
     orbit_deg: Span = field(default=_s((-8.0, 8.0)), metadata=_meta(-90.0, 90.0))
     """How far the camera circles the look-at point over the trajectory (random, degrees of yaw)."""
+    windows: IntSpan = field(default=IntSpan(0, 0), metadata=_meta(0, 8))
+    """Daylit windows on the room's walls (random count; 0 = none): each a diffusely emitting panel on the
+    inner face of a wall drawn among the back, front and side walls, as an overcast sky through a window is
+    (drawn from their own 'windows' stream, so a spec without them keeps its draws)."""
+    window_width_m: Span = field(default=_s((0.8, 2.0)), metadata=_meta(0.1, 10.0))
+    """Window width (random; at most the wall's length less 0.2 m)."""
+    window_height_m: Span = field(default=_s((0.8, 1.5)), metadata=_meta(0.1, 10.0))
+    """Window height (random; at most up to 0.1 m below the ceiling)."""
+    window_sill_m: Span = field(default=_s((0.7, 1.1)), metadata=_meta(0.0, 5.0))
+    """Height of a window's lower edge above the floor (random; the window stops short of the ceiling)."""
+    window_radiance: Span = field(default=_s((5.0, 30.0)), metadata=_meta(0.0, 10000.0))
+    """Visible radiance of the windows (random; the lamps' intensity is on the same scale)."""
+    window_ir_ratio: float = field(default=1.0, metadata=_meta(0.0, 100.0))
+    """850 nm radiance / visible radiance of the windows: daylight is as strong in the near IR as in the
+    visible (the corridors' sky panels: 1)."""
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,9 @@ at z = 0. A closed room (floor, ceiling, four walls) holds the table; the back w
 ``tabletop.wall_gap_m`` beyond the table's far edge and, with ``side_wall_prob``, a side wall
 ``side_wall_gap_m`` beside it. The camera looks at the middle of the objects from ``view_distance_m``
 pitched down by ``camera.pitch_down_deg`` and circles that point by ``orbit_deg`` over the trajectory
-(``camera.frames`` poses, default 60, with the camera's jitter).
+(``camera.frames`` poses, default 60, with the camera's jitter). With ``tabletop.windows``, daylit windows
+(diffusely emitting panels, in the visible and at 850 nm) hang on the walls: the real ClearGrasp rooms are
+lit by daylight, which whitens the walls, brightens the glass's surroundings and washes out the dots.
 """
 
 from __future__ import annotations
@@ -19,10 +21,10 @@ import numpy as np
 from glaresim.frame import robot_camera_pose
 from glaresim.scene.geometry import box_mesh, quad_mesh
 from glaresim.scene.lighting import lamp_row
-from glaresim.scene.materials import corridor_texture, randomised_surface, surface_material
-from glaresim.scene.model import Scene, SceneMesh
+from glaresim.scene.materials import Material, corridor_texture, randomised_surface, surface_material
+from glaresim.scene.model import Light, Scene, SceneMesh
 from glaresim.scene.objects import furnished_table
-from glaresim.scene.spec import SceneSpec
+from glaresim.scene.spec import SceneSpec, TabletopSpec
 from glaresim.scene.streams import stream_rng
 
 __all__ = ["DEFAULT_FRAMES", "build_tabletop"]
@@ -47,6 +49,56 @@ def _smooth(rng: np.random.Generator, n: int, std: float) -> np.ndarray:
     walk -= walk.mean()
     s = float(walk.std())
     return std * walk / s if s > 0 else np.zeros(n)
+
+
+_WINDOW_INSET_M = 0.005
+"""How far a window's emitting panel stands in front of its wall's inner face."""
+
+
+def _windows(tt: TabletopSpec, seed: int, room: tuple[float, float, float, float, float], meshes: list[SceneMesh],
+             params: dict[str, Any]) -> list[Light]:
+    """``tt.windows`` daylit windows (appended to ``meshes``; ``params['windows']``) on the inner faces of the room
+    ``(x_front, x_back, y_lo, y_hi, height)``: diffusely emitting panels facing into the room, not obstacles."""
+    rw = stream_rng(seed, "windows")
+    n = tt.windows.sample(rw)
+    if n == 0:
+        return []
+    x0, x1, y0, y1, h = room
+    # wall: (fixed coordinate, along-axis span, inward normal)
+    walls = {"back": (x1 - _WINDOW_INSET_M, (y0, y1), (-1.0, 0.0)),
+             "front": (x0 + _WINDOW_INSET_M, (y0, y1), (1.0, 0.0)),
+             "left": (y1 - _WINDOW_INSET_M, (x0, x1), (0.0, -1.0)),
+             "right": (y0 + _WINDOW_INSET_M, (x0, x1), (0.0, 1.0))}
+    names = list(walls)
+    lights, placed = [], []
+    for k in range(n):
+        wall = names[int(rw.integers(len(names)))]
+        fixed, (a0, a1), (nx, ny) = walls[wall]
+        width = min(tt.window_width_m.sample(rw), a1 - a0 - 0.2)
+        sill = tt.window_sill_m.sample(rw)
+        top = min(sill + tt.window_height_m.sample(rw), h - 0.1)
+        centre = rw.uniform(a0 + 0.1 + width / 2, a1 - 0.1 - width / 2)
+        radiance = tt.window_radiance.sample(rw)
+        if width <= 0.05 or top <= sill:
+            continue
+        lo, hi = centre - width / 2, centre + width / 2
+        if nx != 0.0:  # on a wall of constant x, spanning y
+            corners = np.array([[fixed, lo, sill], [fixed, hi, sill], [fixed, hi, top], [fixed, lo, top]])
+        else:
+            corners = np.array([[lo, fixed, sill], [hi, fixed, sill], [hi, fixed, top], [lo, fixed, top]])
+        normal = np.cross(corners[1] - corners[0], corners[2] - corners[0])
+        if np.dot(normal[:2], (nx, ny)) < 0:  # counter-clockwise seen from the room
+            corners = corners[::-1]
+        name = f"window_{k}"
+        rgb = (0.8 * radiance, 0.9 * radiance, radiance)  # an overcast sky's blue-white, as the sky panels'
+        ir = radiance * tt.window_ir_ratio
+        mat = Material(name, "emitter", (0.0, 0.0, 0.0), 0.0, 0.0, 1.0, radiance_rgb=rgb, radiance_ir=ir)
+        meshes.append(SceneMesh(name, quad_mesh(corners), mat, obstacle=False))
+        lights.append(Light(name, "area", rgb, ir, mesh=name))
+        placed.append({"wall": wall, "centre_m": float(centre), "width_m": float(width), "sill_m": float(sill),
+                       "top_m": float(top), "radiance": float(radiance)})
+    params["windows"] = placed
+    return lights
 
 
 def build_tabletop(spec: SceneSpec, seed: int) -> Scene:
@@ -135,6 +187,7 @@ def build_tabletop(spec: SceneSpec, seed: int) -> Scene:
                      for m in (floor_mat, wall_mat, top_mat)},
     }
     lights = lamp_row(spec, seed, x_front + _ROOM_MARGIN_M / 2, x_back, float(target[1]), room_h, meshes, params)
+    lights += _windows(tt, seed, (x_front, x_back, y_lo, y_hi, room_h), meshes, params)
     solid = np.concatenate([np.asarray(m.mesh.vertices)[:, :2] for m in meshes if m.obstacle])
     bounds = (tuple(float(v) for v in solid.min(axis=0)), tuple(float(v) for v in solid.max(axis=0)))
     return Scene(spec.name, spec.glare_level, meshes, lights, poses, [k / cam.fps for k in range(n)], seed, spec,
