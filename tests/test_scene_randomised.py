@@ -274,3 +274,30 @@ def test_spec_at_level_names_the_key():
     with pytest.raises(SceneError, match="not one of the spec's glare_levels") as err:
         spec_at_level(load_spec("tabletop").with_overrides({"glare_levels": ["L0"]}), "L1")
     assert err.value.key == "glare_levels"
+
+
+def test_daylight_windows_hang_on_the_walls_facing_in_and_leave_the_rest_alone():
+    """tabletop_daylight: 1-2 emitting windows on the room's inner wall faces, facing into the room, within the
+    wall and below the ceiling; not obstacles; the table, objects, lamps and camera are tabletop's own draws."""
+    for seed in range(6):
+        day, plain = build("tabletop_daylight", seed), build("tabletop", seed)
+        wins = [m for m in day.meshes if m.name.startswith("window_")]
+        assert 1 <= len(wins) <= 2 and len(wins) == len(day.params["windows"])
+        room = day.params["room"]
+        centre = np.array([(room["x_front_m"] + room["x_back_m"]) / 2, (room["y_lo_m"] + room["y_hi_m"]) / 2])
+        for m, info in zip(wins, day.params["windows"], strict=True):
+            assert not m.obstacle and m.material.kind == "emitter" and m.material.radiance_ir > 0
+            assert 10 <= info["radiance"] <= 40
+            v = np.asarray(m.mesh.vertices)
+            assert v[:, 2].min() >= 0.7 - 1e-9 and v[:, 2].max() <= room["height_m"] - 0.1 + 1e-9
+            assert np.all(v[:, 0] >= room["x_front_m"] - 1e-9) and np.all(v[:, 0] <= room["x_back_m"] + 1e-9)
+            assert np.all(v[:, 1] >= room["y_lo_m"] - 1e-9) and np.all(v[:, 1] <= room["y_hi_m"] + 1e-9)
+            fixed = {"back": (0, room["x_back_m"]), "front": (0, room["x_front_m"]),
+                     "left": (1, room["y_hi_m"]), "right": (1, room["y_lo_m"])}[info["wall"]]
+            np.testing.assert_allclose(v[:, fixed[0]], fixed[1], atol=0.006)  # on the wall's inner face
+            normal = np.asarray(m.mesh.face_normals)[0]
+            assert np.dot(normal[:2], centre - v[0, :2]) > 0  # emitting into the room
+        same = [n for n in ("table", "camera", "lamps") if day.params.get(n) != plain.params.get(n)]
+        assert same == []
+        assert [np.asarray(T).tobytes() for T in day.trajectory] == [np.asarray(T).tobytes() for T in plain.trajectory]
+    assert "windows" not in build("tabletop", 0).params  # the plain family has none
