@@ -180,8 +180,11 @@ class ColourCameraConfig:
     deterministic pass and only the indirect light from one coarse random path per pixel, denoised
     (``glaresim.render.colour_direct``, sampled by ``direct_pass``; ``spp``, ``max_depth`` and ``rr_depth``
     are then unused). Left out of config hashes at its default. At 424x240 against 1024-spp references
-    (2026-12-25, own noise subtracted, 'path' / 'lamp_pass'): corridor_L0 38.2 / 34.7 dB, L1 37.4 / 33.8,
-    L2 34.9 / 31.3 (its polished floor's lamp highlights from fixed lamp points), tabletop 37.5 / 34.8;
+    (2026-12-25, own noise subtracted, 'path' / 'lamp_pass' as it was then: ``max_bounces`` 5, glass shadows
+    opaque as the reference's): corridor_L0 38.2 / 34.7 dB, L1 37.4 / 33.8, L2 34.9 / 31.3 (its polished
+    floor's lamp highlights from fixed lamp points), tabletop 37.5 / 34.8 (since then the lamp pass lets the
+    lamps' light through solid glass, ``ColourDirectConfig.glass_shadows``, which a path-traced reference
+    lit by small lamps cannot: its glass shadows are black, so it no longer measures the lamp pass there);
     Immerkaer sigma (1.57-1.79 against 1.20-1.55) and mean level (114.6-114.9) within issue 41's bounds in
     both. Not faster: with each configuration alone in its process (load average 3.4-5.2 on 2 cores) its colour
     part took 1.2-2.3x 'path''s (corridor_L2 3.53 / 3.05 s against 1.80 / 1.50 s, tabletop 2.01 against
