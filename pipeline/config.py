@@ -42,6 +42,9 @@ GLASS_ORACLE = "gt"
 GLASS_HEAD = "head"
 """``ReproConfig.glass`` for the shipped glass head (models/glass.safetensors)."""
 GLASS_SOURCES = (GLASS_ORACLE, GLASS_HEAD)
+_RGB_DIRECT_MODES = ("path", "lamp_pass")
+"""``ReproConfig.rgb_direct`` values besides None: ``glaresim.render.colour_isp.DIRECT_MODES`` (spelt out so the
+config loads without the render package; tests/test_pipeline_glass.py keeps them equal)."""
 """Named glass sources of ``ReproConfig.glass`` besides a weight-file path: 'gt' = the oracle
 (``glaresim.costmap.glass_from_ground_truth``: material_id 4 at the exact depth), 'head' = the shipped glass head
 models/glass.safetensors (``glaresim.drm.glass.default_glass_path``)."""
@@ -187,6 +190,12 @@ class ReproConfig:
     'head' = models/glass.safetensors; else a glass-head weight file path (.safetensors). When set, 'drm-glass'
     joins ``methods`` and ``nav_methods`` right after 'drm' and its cache keys hold the source ('gt' or the
     weight file's sha256). Left out of ``to_dict`` at None."""
+    rgb_direct: str | None = field(default=None, metadata={"omit_default": True})
+    """The colour camera's linear image in every render of the run (``glaresim render --rgb-direct``,
+    ``ColourCameraConfig.direct``): None = the emulator's default ('path'); 'lamp_pass' = the deterministic lamp
+    pass, whose solid glass lets the lamps' light through, the colour the glass heads trained on the v6 sets
+    were trained on (models/card-notes.md: a head shown the other colour model finds fewer panes). Part of the
+    render and trial cache keys when set; left out of ``to_dict`` at None."""
     nav_allow_unknown: bool = field(default=True, metadata={"omit_default": True})
     """Planner treatment of unknown cells in the closed-loop trials (Nav2's ``allow_unknown``): True = A* plans
     through cells no frame has seen, at the cost of free cells (as every trial before the field existed); False =
@@ -301,6 +310,9 @@ class ReproConfig:
         if named and self.glass is None:
             raise ConfigError(f"method(s) {sorted(set(named))} need a glass source: set glass to 'gt' (the oracle), "
                               "'head' (models/glass.safetensors) or a glass-head weight file", key="glass")
+        if self.rgb_direct is not None and self.rgb_direct not in _RGB_DIRECT_MODES:
+            raise ConfigError(f"rgb_direct must be one of {list(_RGB_DIRECT_MODES)} or null, got {self.rgb_direct!r}",
+                              key="rgb_direct")
         if not isinstance(self.nav_allow_unknown, bool):
             raise ConfigError(f"nav_allow_unknown must be true or false, got {self.nav_allow_unknown!r}",
                               key="nav_allow_unknown")

@@ -342,7 +342,7 @@ def nav_key_fields(config: ReproConfig) -> dict:
     The run's ``CostmapConfig`` is among them: the fusion defaults and the map backend drive every map the robot
     plans on, so a change of them must not reuse trials driven with the old ones (at the 'grid' backend it
     hashes as ``CostmapConfig()`` did). ``allow_unknown`` joins them only when False (the trials' planner before
-    the field existed allowed unknown cells: their keys are unchanged).
+    the field existed allowed unknown cells: their keys are unchanged), ``rgb_direct`` only when set.
     """
     from pipeline.render import preset_fingerprint
 
@@ -352,7 +352,8 @@ def nav_key_fields(config: ReproConfig) -> dict:
                                                       "scenario_version": SCENARIO_VERSION,
                                                       "trial_version": TRIAL_VERSION,
                                                       "costmap": config.costmap_config()} | (
-        {} if config.nav_allow_unknown else {"allow_unknown": False})
+        {} if config.nav_allow_unknown else {"allow_unknown": False}) | (
+        {} if config.rgb_direct is None else {"rgb_direct": config.rgb_direct})
 
 
 def nav_stage(config: ReproConfig, out: Path, reliability: Callable | None, reliability_key: str,

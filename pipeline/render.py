@@ -46,9 +46,10 @@ class EvalRenderConfig:
 
 def emulator_settings(config: ReproConfig, width: int, height: int, spp: int):
     """The EmulatorConfig of a ``width`` x ``height`` render at ``spp`` with the run's matcher preset."""
-    from glaresim.jobs import emulator_config
+    from glaresim.jobs import emulator_config, with_rgb_direct
 
-    return dataclasses.replace(emulator_config(width, height, spp), preset=config.preset)
+    return with_rgb_direct(dataclasses.replace(emulator_config(width, height, spp), preset=config.preset),
+                           config.rgb_direct)
 
 
 def preset_fingerprint(config: ReproConfig) -> str:

@@ -17,7 +17,7 @@ from pipeline.config import GLASS_GAP_SEED_BASE, load_config
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "pipeline" / "configs" / "reproduce-rev5.json"
-NEW_FIELDS = ("glass", "nav_allow_unknown", "glass_gap_scenarios")
+NEW_FIELDS = ("glass", "nav_allow_unknown", "glass_gap_scenarios", "rgb_direct")
 
 
 def _write(tmp_path: Path, data: dict, name: str = "c.json") -> Path:
@@ -158,6 +158,25 @@ def test_glass_source_enters_only_the_keys_of_drm_glass():
     # the planner setting: every trial's key, and only when it is not the old default
     strict = nav_key_fields(load_config("tiny", nav_allow_unknown=False))
     assert strict == sub | {"allow_unknown": False}
+
+
+def test_rgb_direct_reaches_every_render_and_the_keys_only_when_set():
+    from glaresim.render.colour_isp import DIRECT_MODES
+    from pipeline.config import _RGB_DIRECT_MODES
+    from pipeline.fuse import fuse_key
+    from pipeline.nav import nav_key_fields
+    from pipeline.render import emulator_settings
+
+    assert _RGB_DIRECT_MODES == DIRECT_MODES
+    plain, lamp = load_config("tiny"), load_config("tiny", rgb_direct="lamp_pass")
+    assert "rgb_direct" not in plain.to_dict() and lamp.to_dict()["rgb_direct"] == "lamp_pass"
+    assert emulator_settings(plain, 64, 40, 1).rgb_camera.direct == "path"
+    assert emulator_settings(lamp, 64, 40, 1).rgb_camera.direct == "lamp_pass"
+    assert nav_key_fields(lamp) == nav_key_fields(plain) | {"rgb_direct": "lamp_pass"}
+    spec = plain.spec_of("L2")
+    assert fuse_key(plain, spec, 10000, "oracle") != fuse_key(lamp, spec, 10000, "oracle")
+    with pytest.raises(ConfigError, match="rgb_direct must be one of"):
+        load_config("tiny", rgb_direct="raytraced")
 
 
 def _unknown_corridor(free_gap: bool) -> tuple[np.ndarray, GridSpec]:
