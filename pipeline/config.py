@@ -42,12 +42,12 @@ GLASS_ORACLE = "gt"
 GLASS_HEAD = "head"
 """``ReproConfig.glass`` for the shipped glass head (models/glass.safetensors)."""
 GLASS_SOURCES = (GLASS_ORACLE, GLASS_HEAD)
-_RGB_DIRECT_MODES = ("path", "lamp_pass")
-"""``ReproConfig.rgb_direct`` values besides None: ``glaresim.render.colour_isp.DIRECT_MODES`` (spelt out so the
-config loads without the render package; tests/test_pipeline_glass.py keeps them equal)."""
 """Named glass sources of ``ReproConfig.glass`` besides a weight-file path: 'gt' = the oracle
 (``glaresim.costmap.glass_from_ground_truth``: material_id 4 at the exact depth), 'head' = the shipped glass head
 models/glass.safetensors (``glaresim.drm.glass.default_glass_path``)."""
+_RGB_DIRECT_MODES = ("path", "lamp_pass")
+"""``ReproConfig.rgb_direct`` values besides None: ``glaresim.render.colour_isp.DIRECT_MODES`` (spelt out so the
+config loads without the render package; tests/test_pipeline_glass.py keeps them equal)."""
 
 GLASS_GAP_SEED_BASE = 20000
 """First scene seed of the extra glass_gap scenarios (``ReproConfig.glass_gap_scenarios``): apart from the
