@@ -14,7 +14,8 @@ from glaresim.scene.model import Light, SceneMesh
 from glaresim.scene.spec import LAMP_IR_RATIO, SceneSpec
 from glaresim.scene.streams import stream_rng
 
-__all__ = ["LAMP_TINTS", "blackbody_tint", "lamp_lights", "lamp_row", "sky_panels", "sun_lights"]
+__all__ = ["LAMP_TINTS", "SKY_TINT", "blackbody_tint", "lamp_lights", "lamp_row", "sky_panel", "sky_panels",
+           "sun_lights"]
 
 
 LAMP_TINTS = {"led": (1.0, 1.0, 1.0), "fluorescent": (0.95, 1.0, 1.0), "halogen": (1.0, 0.85, 0.65),
@@ -117,8 +118,6 @@ def sky_panels(spec: SceneSpec, windows: list[dict[str, Any]], half_width: float
     if spec.sun is None or spec.sun.sky_radiance <= 0 or not windows:
         return []
     s = spec.sun.sky_radiance
-    rgb = (0.8 * s, 0.9 * s, s)
-    mat = Material("sky", "emitter", (0.0, 0.0, 0.0), 0.0, 0.0, 1.0, radiance_rgb=rgb, radiance_ir=s)
     lights = []
     for k, w in enumerate(windows):
         side = 1.0 if w["side"] == "left" else -1.0
@@ -128,7 +127,20 @@ def sky_panels(spec: SceneSpec, windows: list[dict[str, Any]], half_width: float
         corners = np.array([[x0, y, z0], [x1, y, z0], [x1, y, z1], [x0, y, z1]])
         if side < 0:  # counter-clockwise seen from the corridor (normal toward -side)
             corners = corners[::-1]
-        name = f"sky_{k}"
-        meshes.append(SceneMesh(name, quad_mesh(corners), mat, obstacle=False))
-        lights.append(Light(name, "area", rgb, s, mesh=name))
+        lights.append(sky_panel(f"sky_{k}", "sky", corners, s, s, meshes))
     return lights
+
+
+SKY_TINT = (0.8, 0.9, 1.0)
+"""Visible colour of an overcast sky's panel per unit radiance (a blue-white)."""
+
+
+def sky_panel(name: str, material: str, corners: np.ndarray, radiance: float, radiance_ir: float,
+              meshes: list[SceneMesh]) -> Light:
+    """One diffusely emitting quad of sky light (appended to ``meshes``, not an obstacle) over ``corners`` (4, 3)
+    counter-clockwise seen from where it shines: visible radiance ``radiance`` x ``SKY_TINT``, 850 nm
+    ``radiance_ir``; its material named ``material``."""
+    rgb = tuple(radiance * c for c in SKY_TINT)
+    mat = Material(material, "emitter", (0.0, 0.0, 0.0), 0.0, 0.0, 1.0, radiance_rgb=rgb, radiance_ir=radiance_ir)
+    meshes.append(SceneMesh(name, quad_mesh(corners), mat, obstacle=False))
+    return Light(name, "area", rgb, radiance_ir, mesh=name)

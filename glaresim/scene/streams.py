@@ -11,7 +11,7 @@ __all__ = ["STREAMS", "stream_rng"]
 STREAMS = {"dims": 0, "materials": 1, "path": 2, "glass": 3, "obstacles": 4, "lamps": 5, "sun": 6, "jitter": 7,
             "openings": 8, "camera": 9, "texture": 10, "scenario": 11,
             "level": 12, "palette": 13, "decor": 14, "clutter": 15, "tabletop": 16,
-           "windows": 17}
+            "windows": 17}
 
 
 def stream_rng(seed: int, stream: str) -> np.random.Generator:

@@ -20,8 +20,8 @@ import numpy as np
 
 from glaresim.frame import robot_camera_pose
 from glaresim.scene.geometry import box_mesh, quad_mesh
-from glaresim.scene.lighting import lamp_row
-from glaresim.scene.materials import Material, corridor_texture, randomised_surface, surface_material
+from glaresim.scene.lighting import lamp_row, sky_panel
+from glaresim.scene.materials import corridor_texture, randomised_surface, surface_material
 from glaresim.scene.model import Light, Scene, SceneMesh
 from glaresim.scene.objects import furnished_table
 from glaresim.scene.spec import SceneSpec, TabletopSpec
@@ -90,11 +90,7 @@ def _windows(tt: TabletopSpec, seed: int, room: tuple[float, float, float, float
         if np.dot(normal[:2], (nx, ny)) < 0:  # counter-clockwise seen from the room
             corners = corners[::-1]
         name = f"window_{k}"
-        rgb = (0.8 * radiance, 0.9 * radiance, radiance)  # an overcast sky's blue-white, as the sky panels'
-        ir = radiance * tt.window_ir_ratio
-        mat = Material(name, "emitter", (0.0, 0.0, 0.0), 0.0, 0.0, 1.0, radiance_rgb=rgb, radiance_ir=ir)
-        meshes.append(SceneMesh(name, quad_mesh(corners), mat, obstacle=False))
-        lights.append(Light(name, "area", rgb, ir, mesh=name))
+        lights.append(sky_panel(name, name, corners, radiance, radiance * tt.window_ir_ratio, meshes))
         placed.append({"wall": wall, "centre_m": float(centre), "width_m": float(width), "sill_m": float(sill),
                        "top_m": float(top), "radiance": float(radiance)})
     params["windows"] = placed
