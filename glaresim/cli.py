@@ -181,7 +181,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     factory = jobs.resolve_producer(args.config_factory) if args.config_factory else jobs.emulator_config
     config = jobs.with_reference_renders(factory(args.width, args.height, args.spp), args.reference_renders)
     config = jobs.with_rgb_spp(jobs.with_rgb_width(config, args.rgb_width), args.rgb_spp)
-    config = jobs.with_rgb_direct(jobs.with_ir_solid_glass(config, args.ir_solid_glass), args.rgb_direct)
+    config = jobs.with_render_flags(config, solid_glass=args.ir_solid_glass, rgb_direct=args.rgb_direct)
     result = jobs.render_dataset(
         args.specs, args.out, args.frames, config, seed=args.seed if len(args.seed) > 1 else args.seed[0],
         stride=args.stride, burst=args.burst,

@@ -72,8 +72,9 @@ class DataSet:
         from glaresim import jobs
         from glaresim.jobs.runner import job_config_hash
 
-        config = jobs.with_ir_solid_glass(jobs.emulator_config(self.width, self.height), self.solid_glass)
-        return job_config_hash(jobs.with_rgb_direct(config, self.rgb_direct), jobs.DEFAULT_PRODUCER)
+        config = jobs.with_render_flags(jobs.emulator_config(self.width, self.height), solid_glass=self.solid_glass,
+                                        rgb_direct=self.rgb_direct)
+        return job_config_hash(config, jobs.DEFAULT_PRODUCER)
 
 
 @dataclass(frozen=True)

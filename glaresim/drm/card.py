@@ -58,8 +58,9 @@ def dataset_command(folder: str | Path) -> str | None:
     if job is None:
         return None
     try:
-        config = jobs.with_ir_solid_glass(jobs.emulator_config(job.width, job.height, job.spp), job.solid_glass)
-        same = job_config_hash(jobs.with_rgb_direct(config, job.rgb_direct), job.producer or jobs.DEFAULT_PRODUCER)
+        config = jobs.with_render_flags(jobs.emulator_config(job.width, job.height, job.spp),
+                                        solid_glass=job.solid_glass, rgb_direct=job.rgb_direct)
+        same = job_config_hash(config, job.producer or jobs.DEFAULT_PRODUCER)
     except (GlaresimError, TypeError, ValueError):  # a size the emulator refuses: the hash alone identifies it
         same = None
     note = "" if same == job.config_hash else ", not what this glaresim's `glaresim render` makes of the command"

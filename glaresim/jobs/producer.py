@@ -248,6 +248,14 @@ def with_rgb_direct(config: Any, mode: str | None) -> Any:
     return dataclasses.replace(config, rgb_camera=dataclasses.replace(camera, direct=str(mode)))
 
 
+def with_render_flags(config: Any, *, solid_glass: str | None = None, rgb_direct: str | None = None) -> Any:
+    """``config`` with the emulator flags a dataset's provenance records (``glaresim.dataset.provenance``):
+    ``glaresim render --ir-solid-glass`` (``with_ir_solid_glass``) and ``--rgb-direct`` (``with_rgb_direct``);
+    None leaves a field as it is. The one place the render command, the model card's hash check and
+    ``pipeline.model`` build a job's config from its flags."""
+    return with_rgb_direct(with_ir_solid_glass(config, solid_glass), rgb_direct)
+
+
 def _with_field(config: Any, name: str, value: Any) -> Any:
     """``dataclasses.replace(config, name=value)``, or ConfigError where ``config`` has no such field."""
     if not (dataclasses.is_dataclass(config) and name in {f.name for f in dataclasses.fields(config)}):
